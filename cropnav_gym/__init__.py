@@ -1,0 +1,13 @@
+"""cropnav-gym: a Gymnasium benchmark for under-canopy row-crop navigation.
+
+Importing the package registers the environment ids (``CropNav-v0``, ``CropNav-Serpentine-v0``,
+``CropNav-LongPath-v0``, ``CropNav-RandomField-v0``) with Gymnasium.
+"""
+
+from cropnav_gym.envs.registration import ENV_IDS, register_envs
+
+__version__ = "0.1.0"
+
+register_envs()
+
+__all__ = ["ENV_IDS", "__version__", "register_envs"]

@@ -1,0 +1,1 @@
+"""The Gymnasium layer: environment, scenarios, registration and rendering."""

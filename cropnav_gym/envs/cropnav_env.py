@@ -1,0 +1,393 @@
+"""The CropNav Gymnasium environment."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from cropnav_gym.envs.scenario import Scenario, load_scenario
+from cropnav_gym.sensors import (
+    FIX_NONE,
+    Compass,
+    Gnss,
+    GnssReading,
+    Imu,
+    Lidar,
+    Odometry,
+)
+from cropnav_gym.sim.field import Field
+from cropnav_gym.sim.mission import Mission
+from cropnav_gym.sim.world import World
+
+GYRO_RANGE = math.radians(2000.0)  # [rad/s] IMU full scale
+ACCEL_RANGE = 16.0 * 9.81  # [m/s²]
+COORD_RANGE = 1.0e4  # [m] bound of world coordinates in the observation space
+
+
+class CropNavEnv(gym.Env):
+    """Under-canopy navigation of a skid-steer robot through a cornfield.
+
+    ## Description
+
+    A 2D pymunk cornfield — rows of 2 cm stalks 0.76 m apart with emergence gaps and long gaps,
+    optionally curved, headlands at both ends, terrain patches that change traction, and a canopy
+    that degrades GNSS and clutters the LiDAR — and a TerraSentia-like skid-steer robot. The robot
+    must drive a mission: a list of waypoints, one at each row entry and one at each row exit,
+    joined by straight lines (the paper's Fig. 7). A simulated person intervenes when the robot
+    is stuck or lost.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``: left and right wheel-speed commands as fractions of the
+    wheel-speed limit (1.2 m/s). Values outside [-1, 1] are clipped; NaN or inf raise
+    ``ValueError``. The wheels follow the command with a first-order motor lag (0.1 s) and the
+    body moves as v = μ·(v_l + v_r)/2, ω = ν·(v_r − v_l)/L with the terrain's true μ, ν, unless
+    stalks stop it.
+
+    ## Observation Space
+
+    A ``Dict`` of float32 ``Box`` es, each the newest reading of a sensor at its own rate:
+
+    | key | shape | content |
+    |---|---|---|
+    | ``lidar`` | (1081,) | ranges [m] over 270°, right to left, 0.06–10 m; no return = 10 m (40 Hz) |
+    | ``gnss`` | (5,) | east, north [m], reported std [m], fix (0 none, 1 single, 2 float, 3 RTK), age [s] (5 Hz) |
+    | ``compass`` | (1,) | heading [rad] minus the episode's unknown offset Δθ, plus noise (20 Hz) |
+    | ``imu`` | (k, 6) | every 100 Hz sample since the last step: gyro x, y, z [rad/s], accel x, y, z [m/s²] |
+    | ``odometry`` | (2,) | measured left, right wheel speeds [m/s] (they spin on when the robot is stuck) |
+    | ``mission`` | (4,) | the next two waypoints (x₁, y₁, x₂, y₂) [m] |
+
+    ## Rewards
+
+    A sum of named terms, each reported in ``info["rewards"]`` (weights in ``scenario.reward``):
+    ``progress`` (+1 per metre of new progress along the mission path), ``contact`` (−0.5 per
+    plant contact begun), ``intervention`` (−20 each), ``completion`` (+50 once).
+
+    ## Starting State
+
+    The robot stands 2 m before the first waypoint, facing along the first lane, with a small
+    random lateral offset (σ 5 cm) and heading error (σ 0.05 rad). The field itself (every stalk,
+    gap and patch), the GNSS bias, the compass offset and the IMU biases are drawn from the seed.
+
+    ## Episode End
+
+    Terminates when the mission is complete (within 0.5 m of the end of the path) or, with
+    ``intervention="terminate"``, at the first intervention. Truncates at the registered
+    ``max_episode_steps``. An intervention happens when the robot is stuck (under 0.5 m of
+    progress in 30 s) or lost (over 2 m from the mission path, or outside the field); with
+    ``intervention="place"`` it is counted and the robot is put back on the path 1 m ahead of its
+    best progress.
+
+    ## Arguments
+
+    - ``scenario``: a preset name, a YAML path or a dict overriding the id's preset
+      (see :mod:`cropnav_gym.envs.scenario`); unknown keys and bad values raise ``ConfigError``.
+    - ``intervention``: ``"place"`` or ``"terminate"``, overriding ``scenario.intervention.mode``.
+    - ``render_mode``: ``"rgb_array"`` or ``"human"`` (pygame; works headless).
+
+    ## Info
+
+    Ground truth (``pose``, ``velocity``, ``mu``, ``nu``, ``plot``, ``lane``, ``lane_offset``,
+    ``in_row``, ``gnss_bias``, ``compass_offset``), counters (``time``, ``distance``, ``progress``,
+    ``contacts``, ``interventions``), the step's ``intervention`` reason (``"stuck"``,
+    ``"lost"`` or None) and ``rewards``; at reset also ``mission`` (the waypoints) and
+    ``mission_path``.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+
+    def __init__(
+        self,
+        preset: str = "default",
+        scenario: str | Path | dict[str, Any] | Scenario | None = None,
+        intervention: str | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        base = load_scenario(preset, scenario)
+        if intervention is not None:
+            if intervention not in ("place", "terminate"):
+                raise ValueError(
+                    f"intervention: must be 'place' or 'terminate', got {intervention!r}"
+                )
+            rules = dataclasses.replace(base.intervention, mode=intervention)
+            base = dataclasses.replace(base, intervention=rules)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode: {render_mode!r} is not one of {self.metadata['render_modes']}"
+            )
+        self.base_scenario = base
+        self.scenario = base
+        self.render_mode = render_mode
+        self.lidar = Lidar(base.sensors.lidar)
+        self.gnss = Gnss(base.sensors.gnss)
+        self.compass = Compass(base.sensors.compass)
+        self.imu = Imu(base.sensors.imu)
+        self.odometry = Odometry(base.sensors.odometry)
+        self._substeps = round(base.control_period * base.physics_rate)
+        self._wheel_max = base.robot.wheel_speed_max
+        lidar = base.sensors.lidar
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        gnss_low = np.array([-COORD_RANGE, -COORD_RANGE, 0.0, 0.0, 0.0], np.float32)
+        gnss_high = np.array([COORD_RANGE, COORD_RANGE, 100.0, 3.0, 1.0e5], np.float32)
+        imu_high = np.tile(
+            np.array([GYRO_RANGE] * 3 + [ACCEL_RANGE] * 3, np.float32), (self._substeps, 1)
+        )
+        self._imu_high = imu_high
+        wheel_high = 2.0 * self._wheel_max
+        self.observation_space = spaces.Dict(
+            {
+                "lidar": spaces.Box(0.0, lidar.range_max, (lidar.n_beams,), np.float32),
+                "gnss": spaces.Box(gnss_low, gnss_high, dtype=np.float32),
+                "compass": spaces.Box(-math.pi, math.pi, (1,), np.float32),
+                "imu": spaces.Box(-imu_high, imu_high, dtype=np.float32),
+                "odometry": spaces.Box(-wheel_high, wheel_high, (2,), np.float32),
+                "mission": spaces.Box(-COORD_RANGE, COORD_RANGE, (4,), np.float32),
+            }
+        )
+        self.field: Field | None = None
+        self.world: World | None = None
+        self.mission: Mission | None = None
+        self._renderer = None
+        self._overlay: dict[str, Any] = {}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        rng = self.np_random
+        scenario = self.base_scenario
+        if scenario.randomize is not None:
+            scenario = scenario.randomize.draw(scenario, rng)
+            self.gnss = Gnss(scenario.sensors.gnss)
+        self.scenario = scenario
+        self.field = Field(scenario.field, rng)
+        self.world = World(self.field, scenario.robot, scenario.physics_rate)
+        self.mission = Mission.build(scenario.mission, self.field, rng)
+        self.world.reset(self.mission.start, rng)
+        self.lidar.reset(rng)
+        self.gnss.reset(rng, time=0.0)
+        self.compass.reset(rng)
+        self.imu.reset(rng)
+        self.odometry.reset(rng)
+        self._waypoint_s = self.mission.path.s_start[1:]
+        self._progress = 0.0
+        self._stuck_since = (0.0, 0.0)
+        self._distance = 0.0
+        self._interventions = 0
+        self._overlay = {}
+        self._gnss_reading = GnssReading(0.0, 0.0, 100.0, FIX_NONE, -math.inf)
+        self._gnss_obs = np.zeros(5, np.float32)
+        self._next_gnss = 0.0
+        self._imu = np.zeros((self._substeps, 6), np.float32)
+        self._imu[:, 5] = scenario.sensors.imu.gravity
+        self._sense()
+        obs = self._observation()
+        info = self._info({}, None)
+        info["mission"] = self.mission.waypoints.copy()
+        info["mission_path"] = self.mission.path.points.copy()
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (2,):
+            raise ValueError(f"action: expected shape (2,), got {action.shape}")
+        if not np.isfinite(action).all():
+            raise ValueError(f"action: must be finite, got {action.tolist()}")
+        left = min(max(float(action[0]), -1.0), 1.0) * self._wheel_max
+        right = min(max(float(action[1]), -1.0), 1.0) * self._wheel_max
+        scenario = self.scenario
+        truth = self.world.step(left, right, scenario.control_period, self.np_random)
+        self._distance += truth.distance
+        self._imu = self.imu.measure(truth.yaw_rates, truth.accels)
+        np.clip(self._imu, -self._imu_high, self._imu_high, out=self._imu)
+        self._sense()
+
+        weights = scenario.reward
+        rules = scenario.intervention
+        x, y, _ = self.world.robot.pose
+        path = self.mission.path
+        s, off_path = path.project(x, y, self._progress - 2.0, self._progress + 5.0)
+        gained = max(0.0, s - self._progress)
+        self._progress += gained
+        rewards = {
+            "progress": weights.progress * gained,
+            "contact": weights.contact * truth.new_contacts,
+            "intervention": 0.0,
+            "completion": 0.0,
+        }
+        terminated = False
+        reason = self._intervention_reason(off_path, x, y)
+        if reason is not None:
+            self._interventions += 1
+            rewards["intervention"] = weights.intervention
+            if rules.mode == "terminate":
+                terminated = True
+            else:
+                self._place_on_path()
+        if self._progress >= path.length - rules.goal_tolerance:
+            rewards["completion"] = weights.completion
+            terminated = True
+        obs = self._observation()
+        info = self._info(rewards, reason)
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(sum(rewards.values())), terminated, False, info
+
+    def _intervention_reason(self, off_path: float, x: float, y: float) -> str | None:
+        rules = self.scenario.intervention
+        now = self.world.time
+        since_time, since_progress = self._stuck_since
+        if self._progress - since_progress >= rules.stuck_progress:
+            self._stuck_since = (now, self._progress)
+        elif now - since_time >= rules.stuck_window:
+            return "stuck"
+        if off_path > rules.corridor or not self.field.inside(x, y):
+            return "lost"
+        return None
+
+    def _place_on_path(self) -> None:
+        path = self.mission.path
+        s = min(self._progress + self.scenario.intervention.place_ahead, path.length)
+        self.world.place(path.point_at(s))
+        self._progress = max(self._progress, s)
+        self._stuck_since = (self.world.time, self._progress)
+
+    def _sense(self) -> None:
+        """Newest reading of every sensor at the current simulated time."""
+        world = self.world
+        x, y, theta = world.robot.pose
+        now = world.time
+        if now >= self._next_gnss - 1e-9:
+            period = 1.0 / self.gnss.spec.rate
+            epoch = math.floor(now / period + 1e-9) * period
+            self._next_gnss = epoch + period
+            reading = self.gnss.measure(epoch, (x, y), world.site.exposure)
+            obs = self._gnss_obs
+            if reading is None:
+                obs[3] = FIX_NONE
+            else:
+                self._gnss_reading = reading
+                obs[:4] = (reading.east, reading.north, reading.std, reading.fix)
+        age = now - self._gnss_reading.time
+        self._gnss_obs[4] = min(age, 1.0e5)
+        idx = world.stalks_near(self.lidar.spec.range_max + 0.5)
+        self._scan = self.lidar.measure(
+            (x, y, theta),
+            self.field.centres[idx],
+            self.field.radii[idx],
+            world.site.clutter,
+        )
+        self._compass = self.compass.measure(theta)
+        robot = world.robot
+        self._odometry = self.odometry.measure(robot.wheel_left, robot.wheel_right)
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        k = int(np.searchsorted(self._waypoint_s, self._progress + 1e-6))
+        wps = self.mission.waypoints
+        first = wps[min(k, len(wps) - 1)]
+        second = wps[min(k + 1, len(wps) - 1)]
+        return {
+            "lidar": self._scan,
+            "gnss": self._gnss_obs.copy(),
+            "compass": np.array([self._compass], np.float32),
+            "imu": self._imu,
+            "odometry": self._odometry,
+            "mission": np.array([first[0], first[1], second[0], second[1]], np.float32),
+        }
+
+    def _info(self, rewards: dict[str, float], reason: str | None) -> dict[str, Any]:
+        world = self.world
+        robot = world.robot
+        x, y, theta = robot.pose
+        vx, vy = robot.body.velocity
+        lane = world.site.lane
+        return {
+            "pose": np.array([x, y, theta]),
+            "velocity": np.array(
+                [vx * math.cos(theta) + vy * math.sin(theta), robot.body.angular_velocity]
+            ),
+            "mu": robot.mu,
+            "nu": robot.nu,
+            "plot": -1 if lane is None else lane.plot,
+            "lane": -1 if lane is None else lane.lane,
+            "lane_offset": math.nan if lane is None else lane.lateral_offset,
+            "in_row": False if lane is None else lane.in_row,
+            "gnss_bias": self.gnss.bias.copy(),
+            "compass_offset": self.compass.offset,
+            "time": world.time,
+            "distance": self._distance,
+            "progress": self._progress,
+            "path_length": self.mission.path.length,
+            "contacts": world.contacts,
+            "touching": world.touching > 0,
+            "interventions": self._interventions,
+            "intervention": reason,
+            "is_success": self._progress
+            >= self.mission.path.length - self.scenario.intervention.goal_tolerance,
+            "rewards": rewards,
+        }
+
+    def set_render_overlay(
+        self, mode: str | None = None, reference: np.ndarray | None = None
+    ) -> None:
+        """Let an agent show its navigation mode and reference path in the rendering."""
+        self._overlay = {"mode": mode, "reference": reference}
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode to make()")
+            return None
+        if self.world is None:
+            raise RuntimeError("call reset() before render()")
+        from cropnav_gym.envs.rendering import RenderFrame, Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.render_mode)
+        x, y, theta = self.world.robot.pose
+        c, s = math.cos(theta), math.sin(theta)
+        mount = self.lidar.spec.mount_x
+        origin = (x + mount * c, y + mount * s)
+        body_points = self.lidar.points(self._scan)
+        world_points = np.column_stack(
+            [
+                x + c * body_points[:, 0] - s * body_points[:, 1],
+                y + s * body_points[:, 0] + c * body_points[:, 1],
+            ]
+        )
+        reading = self._gnss_reading
+        px, py, _ = self.mission.path.point_at(self._progress)
+        spec = self.scenario.robot
+        frame = RenderFrame(
+            pose=(x, y, theta),
+            robot_size=(spec.length, spec.width),
+            lidar_origin=origin,
+            lidar_points=world_points,
+            gnss=None if reading.fix == FIX_NONE else (reading.east, reading.north),
+            gnss_std=reading.std,
+            mission=self.mission.path.points,
+            progress_point=(px, py),
+            time=self.world.time,
+            distance=self._distance,
+            contacts=self.world.contacts,
+            interventions=self._interventions,
+            mode=self._overlay.get("mode"),
+            reference=self._overlay.get("reference"),
+        )
+        return self._renderer.render(self.field, frame)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

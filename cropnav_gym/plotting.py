@@ -1,0 +1,240 @@
+"""Top-down overview of a whole field with matplotlib: ground, stalks, mission, driven path.
+
+Figures are built as :class:`matplotlib.figure.Figure` objects on an Agg canvas, never through
+pyplot, so plotting needs no display and leaves no global state behind. matplotlib is imported
+inside the functions: importing this module costs nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import matplotlib.axes
+    import matplotlib.figure
+
+    from cropnav_gym.sim.field import Field
+
+#: Ground colours, the same as the top-down renderer's.
+TERRAIN_COLOURS: dict[str, str] = {
+    "soil": "#765e44",
+    "grass": "#627c46",
+    "wet_grass": "#4c6a52",
+    "gravel": "#928e84",
+    "mud": "#544234",
+}
+STALK_COLOUR = "#cedd70"
+MISSION_COLOUR = "#1f5fa8"
+TRAJECTORY_COLOUR = "#ffc21a"
+RECOVERY_COLOUR = "#3ec1d3"
+INTERVENTION_COLOUR = "#e0301e"
+
+
+def _points(name: str, value: np.ndarray | None) -> np.ndarray | None:
+    """``value`` as a float (k, 2) array, None kept; anything else raises naming ``name``."""
+    if value is None:
+        return None
+    array = np.asarray(value, dtype=np.float64)
+    if array.ndim == 1 and array.size == 0:
+        return np.zeros((0, 2))
+    if array.ndim != 2 or array.shape[1] != 2:
+        raise ValueError(f"{name}: expected a (k, 2) array of x, y points, got shape {array.shape}")
+    return array
+
+
+def _figure_size(width: float, height: float) -> tuple[float, float]:
+    """Inches for a field ``width`` × ``height`` metres: 12 in wide, height from the aspect."""
+    fig_width = 12.0
+    plot_height = fig_width * height / max(width, 1e-9)
+    return fig_width, float(np.clip(plot_height, 2.0, 12.0) + 1.6)  # room for title and legend
+
+
+def plot_field(
+    field: Field,
+    ax: matplotlib.axes.Axes | None = None,
+    *,
+    mission: np.ndarray | None = None,
+    trajectory: np.ndarray | None = None,
+    recoveries: np.ndarray | None = None,
+    interventions: np.ndarray | None = None,
+    title: str | None = None,
+    stalk_size: float = 0.3,
+) -> matplotlib.axes.Axes:
+    """Draw the whole field top-down, with the mission and what the robot did on it.
+
+    Args:
+        field: the generated field.
+        ax: axes to draw on; a new Agg figure sized from the field's aspect ratio when None.
+        mission: (m, 2) mission path [m] (start point + waypoints), drawn dashed.
+        trajectory: (k, 2) driven path [m], drawn solid; NaN rows break the line.
+        recoveries: (k, 2) where recoveries started [m].
+        interventions: (k, 2) where interventions happened [m].
+        title: axes title.
+        stalk_size: scatter marker area of a stalk [pt²].
+
+    Returns:
+        The axes; ``ax.figure`` is its figure.
+
+    Raises:
+        ValueError: a point array is not (k, 2), or ``stalk_size`` is not positive.
+    """
+    mission = _points("mission", mission)
+    trajectory = _points("trajectory", trajectory)
+    recoveries = _points("recoveries", recoveries)
+    interventions = _points("interventions", interventions)
+    if not np.isfinite(stalk_size) or stalk_size <= 0.0:
+        raise ValueError(f"stalk_size: must be a positive marker area, got {stalk_size!r}")
+
+    from matplotlib.patches import Circle, Patch, Polygon, Rectangle
+    from matplotlib.transforms import offset_copy
+
+    xmin, ymin, xmax, ymax = field.bounds
+    if ax is None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=_figure_size(xmax - xmin, ymax - ymin), dpi=150, layout="constrained")
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+
+    spec = field.spec
+    ax.add_patch(
+        Rectangle(
+            (xmin, ymin),
+            xmax - xmin,
+            ymax - ymin,
+            facecolor=TERRAIN_COLOURS[spec.headland_terrain],
+            edgecolor="none",
+            zorder=0,
+        )
+    )
+    for plot in field.plots:
+        xs = np.linspace(plot.x0, plot.x1, 2 if plot.curve == "straight" else 200)
+        offset = np.asarray(plot.offset(xs), dtype=np.float64)
+        outline = np.concatenate(
+            [np.column_stack([xs, plot.y0 + offset]), np.column_stack([xs[::-1], plot.y1 + offset[::-1]])]
+        )
+        ax.add_patch(
+            Polygon(outline, facecolor=TERRAIN_COLOURS[spec.plot_terrain], edgecolor="none", zorder=1)
+        )
+    for patch in field.patches:
+        ax.add_patch(
+            Circle(
+                (patch.x, patch.y),
+                patch.radius,
+                facecolor=TERRAIN_COLOURS[patch.kind],
+                edgecolor="none",
+                zorder=2,
+            )
+        )
+    if field.n_stalks:
+        ax.scatter(
+            field.centres[:, 0],
+            field.centres[:, 1],
+            s=stalk_size,
+            c=STALK_COLOUR,
+            marker="o",
+            linewidths=0,
+            rasterized=True,
+            zorder=3,
+        )
+
+    if mission is not None and len(mission):
+        ax.plot(
+            mission[:, 0],
+            mission[:, 1],
+            linestyle=(0, (5, 3)),
+            color=MISSION_COLOUR,
+            linewidth=1.2,
+            marker="o",
+            markersize=3,
+            label="mission",
+            zorder=4,
+        )
+    if trajectory is not None and len(trajectory):
+        ax.plot(
+            trajectory[:, 0],
+            trajectory[:, 1],
+            color=TRAJECTORY_COLOUR,
+            linewidth=1.0,
+            label="trajectory",
+            zorder=5,
+        )
+    if recoveries is not None and len(recoveries):
+        ax.scatter(
+            recoveries[:, 0],
+            recoveries[:, 1],
+            s=36,
+            marker="^",
+            c=RECOVERY_COLOUR,
+            edgecolors="black",
+            linewidths=0.6,
+            label=f"recovery ({len(recoveries)})",
+            zorder=6,
+        )
+    if interventions is not None and len(interventions):
+        ax.scatter(
+            interventions[:, 0],
+            interventions[:, 1],
+            s=48,
+            marker="X",
+            c=INTERVENTION_COLOUR,
+            edgecolors="black",
+            linewidths=0.6,
+            label=f"intervention ({len(interventions)})",
+            zorder=7,
+        )
+
+    kinds = [spec.plot_terrain, spec.headland_terrain] + [p.kind for p in field.patches]
+    ground = [Patch(color=TERRAIN_COLOURS[k], label=k.replace("_", " ")) for k in dict.fromkeys(kinds)]
+    handles, _ = ax.get_legend_handles_labels()
+    ax.legend(
+        handles=handles + ground,
+        loc="upper center",
+        # below the tick labels and axis label, whatever the axes' height
+        bbox_to_anchor=(0.5, 0.0),
+        bbox_transform=offset_copy(ax.transAxes, ax.figure, y=-34.0, units="points"),
+        ncol=min(len(handles) + len(ground), 8),
+        frameon=False,
+        fontsize="small",
+    )
+
+    extent = [np.array([[xmin, ymin], [xmax, ymax]])]
+    extent += [a for a in (mission, trajectory, recoveries, interventions) if a is not None and len(a)]
+    points = np.concatenate(extent)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    low, high = points.min(axis=0), points.max(axis=0)
+    pad = 0.02 * (high - low).max()
+    ax.set_xlim(low[0] - pad, high[0] + pad)
+    ax.set_ylim(low[1] - pad, high[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def save_figure(fig: matplotlib.figure.Figure, path: str | os.PathLike[str]) -> Path:
+    """Write ``fig`` to ``path`` atomically, creating parent folders; the format follows the suffix.
+
+    The figure goes to a temporary file in the same folder first and is moved into place with
+    :func:`os.replace`, so a reader never sees a half-written file.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fmt = path.suffix[1:].lower() or "png"
+    handle, temp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(handle)
+    try:
+        fig.savefig(temp_name, format=fmt, bbox_inches="tight")
+        os.replace(temp_name, path)
+    except BaseException:
+        Path(temp_name).unlink(missing_ok=True)
+        raise
+    return path

@@ -1,0 +1,102 @@
+"""Magnetic compass with a per-episode constant heading offset.
+
+The offset stands for the mounting error and local magnetic disturbance that the paper's MHE
+estimates as the parameter Δθ: its measurement model is ``θ_k − (z_θ + Δθ)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import overload
+
+import numpy as np
+
+__all__ = ["Compass", "CompassSpec", "wrap_angle"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+@overload
+def wrap_angle(angle: float) -> float: ...
+@overload
+def wrap_angle(angle: np.ndarray) -> np.ndarray: ...
+def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
+    """Wraps an angle to ``[-pi, pi)``.
+
+    Args:
+        angle: Angle(s) [rad]; a Python or numpy float, or an array.
+
+    Returns:
+        The wrapped angle(s) [rad], a float for a scalar input, else a float64 array.
+    """
+    if isinstance(angle, float | int):
+        wrapped = (angle + math.pi) % _TWO_PI - math.pi
+        # The modulo of a tiny negative number rounds up to exactly 2π, which lands on +π.
+        return float(wrapped - _TWO_PI if wrapped >= math.pi else wrapped)
+    wrapped = np.mod(np.asarray(angle, dtype=np.float64) + math.pi, _TWO_PI) - math.pi
+    return np.where(wrapped >= math.pi, wrapped - _TWO_PI, wrapped)
+
+
+@dataclass(frozen=True)
+class CompassSpec:
+    """Parameters of the compass."""
+
+    rate: float = 20.0  # [Hz] reading rate (the caller schedules readings)
+    offset_max: float = math.radians(20.0)  # [rad] offset Δθ is uniform in [-max, max]
+    noise_std: float = math.radians(1.0)  # [rad] white heading noise
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.rate < math.inf:
+            raise ValueError(f"CompassSpec.rate must be in (0, inf) Hz, got {self.rate}")
+        if not 0.0 <= self.offset_max <= math.pi:
+            raise ValueError(
+                f"CompassSpec.offset_max must be in [0, pi] rad, got {self.offset_max}"
+            )
+        if not 0.0 <= self.noise_std < math.inf:
+            raise ValueError(f"CompassSpec.noise_std must be in [0, inf) rad, got {self.noise_std}")
+
+
+class Compass:
+    """Compass that reads the heading minus a constant offset, plus noise.
+
+    Attributes:
+        spec: The compass parameters.
+        offset: The episode's offset Δθ [rad] (ground truth): ``heading ≈ reading + offset``.
+    """
+
+    def __init__(self, spec: CompassSpec = CompassSpec()) -> None:
+        """Builds the compass.
+
+        Args:
+            spec: The compass parameters.
+        """
+        self.spec = spec
+        self.offset = 0.0
+        self._rng: np.random.Generator | None = None
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Starts an episode and draws its offset.
+
+        Args:
+            rng: The generator all of this sensor's randomness is drawn from.
+        """
+        self._rng = rng
+        self.offset = float(rng.uniform(-self.spec.offset_max, self.spec.offset_max))
+
+    def measure(self, heading: float) -> float:
+        """One compass reading.
+
+        Args:
+            heading: True heading θ [rad].
+
+        Returns:
+            ``wrap_angle(heading - offset + noise)`` [rad], in ``[-pi, pi)``.
+
+        Raises:
+            RuntimeError: If called before ``reset``.
+        """
+        if self._rng is None:
+            raise RuntimeError("Compass.measure called before Compass.reset")
+        noise = self.spec.noise_std * self._rng.standard_normal()
+        return wrap_angle(float(heading) - self.offset + noise)

@@ -1,0 +1,217 @@
+"""GNSS receiver: RTK in the open, slow multipath bias and degraded fixes under a canopy.
+
+The slow bias, not the white noise, is what matters for row navigation: it drifts over tens of
+seconds and pushes a GNSS-only robot into one side of the lane (paper Fig. 5).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["FIX_FLOAT", "FIX_NONE", "FIX_RTK", "FIX_SINGLE", "Gnss", "GnssReading", "GnssSpec"]
+
+FIX_NONE, FIX_SINGLE, FIX_FLOAT, FIX_RTK = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class GnssSpec:
+    """Parameters of the GNSS receiver."""
+
+    rate: float = 5.0  # [Hz] solution rate (the caller schedules epochs)
+    rtk_std: float = 0.02  # [m] per-axis white noise with an RTK fix (open sky)
+    float_std: float = 0.12  # [m] per-axis white noise, float solution
+    single_std: float = 0.6  # [m] per-axis white noise, single-point solution
+    bias_std: float = 0.5  # [m] per-axis stationary std of the multipath bias at exposure 1
+    bias_tau_min: float = 30.0  # [s] Gauss–Markov correlation time, drawn per episode in [min, max]
+    bias_tau_max: float = 60.0  # [s]
+    dropout_prob: float = 0.05  # [-] probability that an epoch has no solution, at exposure 1
+    reported_std_optimism: float = 0.35  # [-] reported std = optimism × the true error std
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.rate < math.inf:
+            raise ValueError(f"GnssSpec.rate must be in (0, inf) Hz, got {self.rate}")
+        for name in ("rtk_std", "float_std", "single_std", "bias_std"):
+            value = getattr(self, name)
+            if not 0.0 <= value < math.inf:
+                raise ValueError(f"GnssSpec.{name} must be in [0, inf) m, got {value}")
+        if not 0.0 < self.bias_tau_min < math.inf:
+            raise ValueError(
+                f"GnssSpec.bias_tau_min must be in (0, inf) s, got {self.bias_tau_min}"
+            )
+        if not self.bias_tau_min <= self.bias_tau_max < math.inf:
+            raise ValueError(
+                f"GnssSpec.bias_tau_max must be in [bias_tau_min={self.bias_tau_min}, inf) s, "
+                f"got {self.bias_tau_max}"
+            )
+        if not 0.0 <= self.dropout_prob <= 1.0:
+            raise ValueError(f"GnssSpec.dropout_prob must be in [0, 1], got {self.dropout_prob}")
+        if not 0.0 < self.reported_std_optimism < math.inf:
+            raise ValueError(
+                "GnssSpec.reported_std_optimism must be in (0, inf), "
+                f"got {self.reported_std_optimism}"
+            )
+
+
+class GnssReading(NamedTuple):
+    """One GNSS solution."""
+
+    east: float  # [m] reported position, world x
+    north: float  # [m] reported position, world y
+    std: float  # [m] reported per-axis standard deviation
+    fix: int  # one of FIX_SINGLE, FIX_FLOAT, FIX_RTK
+    time: float  # [s] simulated time of the solution
+
+
+class Gnss:
+    """GNSS receiver with a Gauss–Markov multipath bias and exposure-driven fix quality.
+
+    Error model, per epoch at sky exposure ``e`` in ``[0, 1]`` (0 open sky, 1 deep under a
+    closed canopy)::
+
+        position = truth + bias_std · e · b + std(fix) · n,    n ~ N(0, I₂)
+
+    where ``b`` is a 2-D first-order Gauss–Markov process of unit stationary variance and
+    correlation time ``τ`` (drawn per episode in ``[bias_tau_min, bias_tau_max]``), advanced
+    exactly over the time since the previous epoch.
+
+    Fix quality follows a noisy exposure ``ẽ = e · exp(σ·z)``, ``z ~ N(0, 1)``, ``σ = 0.25``,
+    with hysteresis, because a receiver loses a fix as soon as the sky closes but needs
+    sustained good sky to regain one:
+
+    - degradation is immediate: RTK is lost when ``ẽ > 0.3``, float is lost (to single) when
+      ``ẽ > 0.6``;
+    - recovery is one level per epoch and needs a clearer sky: single → float when
+      ``ẽ < 0.5``, float → RTK when ``ẽ < 0.2``;
+    - a dropout (no solution, probability ``dropout_prob · e``) loses the solution, so the
+      receiver climbs back one level per epoch: at best single, then float, then RTK.
+
+    Under the open sky (``e = 0``) an RTK fix is never lost and any other fix is back to RTK
+    within two epochs. The reported std is
+    ``reported_std_optimism`` times the true per-axis error std ``sqrt((bias_std·e)² +
+    std(fix)²)``, but never below ``rtk_std``: receivers under canopy are over-confident.
+
+    Attributes:
+        spec: The receiver parameters.
+        bias: ``(2,)`` the multipath bias [m] applied to the latest epoch (ground truth).
+        tau: The episode's bias correlation time [s].
+        fix: The fix state after the latest epoch (``FIX_NONE`` after a dropout).
+    """
+
+    _FIX_JITTER = 0.25  # [-] log-std of the exposure that the fix logic sees
+    _RTK_LOSS = 0.3  # [-] noisy exposure above which RTK is lost
+    _FLOAT_LOSS = 0.6  # [-] noisy exposure above which the float solution is lost
+    _FLOAT_RECOVERY = 0.5  # [-] noisy exposure below which single recovers to float
+    _RTK_RECOVERY = 0.2  # [-] noisy exposure below which float recovers to RTK
+
+    def __init__(self, spec: GnssSpec = GnssSpec()) -> None:
+        """Builds the receiver.
+
+        Args:
+            spec: The receiver parameters.
+        """
+        self.spec = spec
+        self._fix_std = {
+            FIX_RTK: spec.rtk_std,
+            FIX_FLOAT: spec.float_std,
+            FIX_SINGLE: spec.single_std,
+        }
+        self._rng: np.random.Generator | None = None
+        self._state = np.zeros(2)
+        self._time = 0.0
+        self.bias = np.zeros(2)
+        self.tau = spec.bias_tau_min
+        self.fix = FIX_RTK
+
+    def reset(self, rng: np.random.Generator, time: float = 0.0) -> None:
+        """Starts an episode.
+
+        The bias starts from its stationary distribution, so the statistics do not depend on
+        how long the episode has run.
+
+        Args:
+            rng: The generator all of this sensor's randomness is drawn from.
+            time: Simulated time of the episode start [s].
+        """
+        self._rng = rng
+        self._time = float(time)
+        self.tau = float(rng.uniform(self.spec.bias_tau_min, self.spec.bias_tau_max))
+        self._state = rng.standard_normal(2)
+        self.bias = np.zeros(2)
+        self.fix = FIX_RTK
+
+    def measure(
+        self, time: float, true_xy: tuple[float, float], exposure: float
+    ) -> GnssReading | None:
+        """One GNSS epoch.
+
+        Args:
+            time: Simulated time of this epoch [s], not before the previous one.
+            true_xy: True antenna position ``(east, north)`` [m].
+            exposure: Canopy exposure in ``[0, 1]`` (0 open sky, 1 deep under a closed canopy).
+
+        Returns:
+            The solution, or ``None`` for a dropout epoch.
+
+        Raises:
+            RuntimeError: If called before ``reset``.
+            ValueError: If ``time`` goes backwards or ``exposure`` is outside ``[0, 1]``.
+        """
+        rng = self._rng
+        if rng is None:
+            raise RuntimeError("Gnss.measure called before Gnss.reset")
+        if not 0.0 <= exposure <= 1.0:
+            raise ValueError(f"Gnss.measure exposure must be in [0, 1], got {exposure}")
+        dt = time - self._time
+        if dt < 0.0:
+            raise ValueError(f"Gnss.measure time went backwards: {time} < {self._time}")
+        spec = self.spec
+        # Drawn unconditionally so that the random stream does not depend on which branch runs.
+        normals = rng.standard_normal(5)
+        dropout_draw = rng.random()
+
+        # Exact discretisation of the Gauss–Markov process over dt: any epoch spacing gives the
+        # same statistics.
+        decay = math.exp(-dt / self.tau)
+        self._state = decay * self._state + math.sqrt(1.0 - decay * decay) * normals[:2]
+        self._time = float(time)
+        self.bias = (spec.bias_std * exposure) * self._state
+
+        if dropout_draw < spec.dropout_prob * exposure:
+            self.fix = FIX_NONE
+            return None
+
+        self.fix = self._next_fix(exposure * math.exp(self._FIX_JITTER * normals[4]))
+        noise_std = self._fix_std[self.fix]
+        true_std = math.hypot(spec.bias_std * exposure, noise_std)
+        reported_std = max(spec.rtk_std, spec.reported_std_optimism * true_std)
+        return GnssReading(
+            east=float(true_xy[0] + self.bias[0] + noise_std * normals[2]),
+            north=float(true_xy[1] + self.bias[1] + noise_std * normals[3]),
+            std=reported_std,
+            fix=self.fix,
+            time=float(time),
+        )
+
+    def _next_fix(self, noisy_exposure: float) -> int:
+        """Fix state after this epoch, with immediate loss and hysteretic one-level recovery.
+
+        Args:
+            noisy_exposure: The exposure as the fix logic sees it this epoch [-].
+
+        Returns:
+            The new fix state.
+        """
+        if noisy_exposure > self._FLOAT_LOSS:
+            return FIX_SINGLE
+        fix = min(self.fix, FIX_FLOAT) if noisy_exposure > self._RTK_LOSS else self.fix
+        if fix == FIX_NONE:
+            return FIX_SINGLE
+        if fix == FIX_SINGLE and noisy_exposure < self._FLOAT_RECOVERY:
+            return FIX_FLOAT
+        if fix == FIX_FLOAT and noisy_exposure < self._RTK_RECOVERY:
+            return FIX_RTK
+        return fix

@@ -1,0 +1,104 @@
+"""Planar 6-axis IMU: gyro and accelerometer with per-episode biases and white noise.
+
+The robot moves in the plane, so the roll and pitch rates are pure error and the vertical
+accelerometer reads gravity.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Imu", "ImuSpec"]
+
+
+@dataclass(frozen=True)
+class ImuSpec:
+    """Parameters of the IMU."""
+
+    rate: float = 100.0  # [Hz] sample rate (the caller schedules samples)
+    gyro_noise_std: float = 0.005  # [rad/s] white noise per sample
+    gyro_bias_std: float = 0.002  # [rad/s] per-axis constant bias drawn per episode
+    accel_noise_std: float = 0.05  # [m/s²] white noise per sample
+    accel_bias_std: float = 0.02  # [m/s²] per-axis constant bias drawn per episode
+    gravity: float = 9.81  # [m/s²] what the vertical axis reads at rest
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.rate < math.inf:
+            raise ValueError(f"ImuSpec.rate must be in (0, inf) Hz, got {self.rate}")
+        for name, unit in (
+            ("gyro_noise_std", "rad/s"),
+            ("gyro_bias_std", "rad/s"),
+            ("accel_noise_std", "m/s²"),
+            ("accel_bias_std", "m/s²"),
+        ):
+            value = getattr(self, name)
+            if not 0.0 <= value < math.inf:
+                raise ValueError(f"ImuSpec.{name} must be in [0, inf) {unit}, got {value}")
+        if not 0.0 <= self.gravity < math.inf:
+            raise ValueError(f"ImuSpec.gravity must be in [0, inf) m/s², got {self.gravity}")
+
+
+class Imu:
+    """IMU whose samples are truth + episode bias + white noise.
+
+    Attributes:
+        spec: The IMU parameters.
+        bias: ``(6,)`` the episode's biases ``[gx, gy, gz, ax, ay, az]`` [rad/s, m/s²].
+    """
+
+    def __init__(self, spec: ImuSpec = ImuSpec()) -> None:
+        """Builds the IMU.
+
+        Args:
+            spec: The IMU parameters.
+        """
+        self.spec = spec
+        self._noise_std = np.repeat([spec.gyro_noise_std, spec.accel_noise_std], 3)
+        self._bias_std = np.repeat([spec.gyro_bias_std, spec.accel_bias_std], 3)
+        self.bias = np.zeros(6)
+        self._rng: np.random.Generator | None = None
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Starts an episode and draws its biases.
+
+        Args:
+            rng: The generator all of this sensor's randomness is drawn from.
+        """
+        self._rng = rng
+        self.bias = self._bias_std * rng.standard_normal(6)
+
+    def measure(self, yaw_rates: np.ndarray, accels: np.ndarray) -> np.ndarray:
+        """A batch of IMU samples.
+
+        Args:
+            yaw_rates: ``(k,)`` true yaw rate per sample [rad/s].
+            accels: ``(k, 2)`` true body-frame acceleration (forward, left) per sample [m/s²].
+
+        Returns:
+            ``(k, 6)`` float32 rows ``[gx, gy, gz, ax, ay, az]`` [rad/s, m/s²]: truth (zero roll
+            and pitch rates, ``az = +gravity``) + bias + white noise.
+
+        Raises:
+            RuntimeError: If called before ``reset``.
+            ValueError: If the input shapes do not match.
+        """
+        if self._rng is None:
+            raise RuntimeError("Imu.measure called before Imu.reset")
+        yaw_rates = np.asarray(yaw_rates, dtype=np.float64)
+        accels = np.asarray(accels, dtype=np.float64)
+        k = yaw_rates.shape[0] if yaw_rates.ndim == 1 else -1
+        if k < 0 or accels.shape != (k, 2):
+            raise ValueError(
+                f"Imu.measure expects yaw_rates (k,) and accels (k, 2), got "
+                f"{yaw_rates.shape} and {accels.shape}"
+            )
+        samples = self._rng.standard_normal((k, 6))
+        samples *= self._noise_std
+        samples += self.bias
+        samples[:, 2] += yaw_rates
+        samples[:, 3:5] += accels
+        samples[:, 5] += self.spec.gravity
+        return samples.astype(np.float32)

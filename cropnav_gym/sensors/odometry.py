@@ -1,0 +1,79 @@
+"""Wheel encoders: measured wheel surface speeds.
+
+They read the wheels, not the ground: a robot stuck against a stalk keeps reporting spinning
+wheels, which is why the paper drives its MHE with commands rather than encoders.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Odometry", "OdometrySpec"]
+
+
+@dataclass(frozen=True)
+class OdometrySpec:
+    """Parameters of the wheel encoders."""
+
+    noise_std: float = 0.01  # [m/s] white noise per reading and wheel
+    scale_error_std: float = 0.01  # [-] per-wheel constant scale error (tyre radius) per episode
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.noise_std < math.inf:
+            raise ValueError(
+                f"OdometrySpec.noise_std must be in [0, inf) m/s, got {self.noise_std}"
+            )
+        if not 0.0 <= self.scale_error_std < 1.0:
+            raise ValueError(
+                f"OdometrySpec.scale_error_std must be in [0, 1), got {self.scale_error_std}"
+            )
+
+
+class Odometry:
+    """Wheel-speed encoders with a per-wheel scale error and white noise.
+
+    Attributes:
+        spec: The encoder parameters.
+        scale: ``(2,)`` the episode's scale factors ``[left, right]`` [-] (ground truth).
+    """
+
+    def __init__(self, spec: OdometrySpec = OdometrySpec()) -> None:
+        """Builds the encoders.
+
+        Args:
+            spec: The encoder parameters.
+        """
+        self.spec = spec
+        self.scale = np.ones(2)
+        self._rng: np.random.Generator | None = None
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Starts an episode and draws the wheels' scale errors.
+
+        Args:
+            rng: The generator all of this sensor's randomness is drawn from.
+        """
+        self._rng = rng
+        self.scale = 1.0 + self.spec.scale_error_std * rng.standard_normal(2)
+
+    def measure(self, wheel_left: float, wheel_right: float) -> np.ndarray:
+        """One encoder reading.
+
+        Args:
+            wheel_left: True left wheel surface speed [m/s].
+            wheel_right: True right wheel surface speed [m/s].
+
+        Returns:
+            ``(2,)`` float32 measured wheel surface speeds ``[left, right]`` [m/s].
+
+        Raises:
+            RuntimeError: If called before ``reset``.
+        """
+        if self._rng is None:
+            raise RuntimeError("Odometry.measure called before Odometry.reset")
+        noise = self.spec.noise_std * self._rng.standard_normal(2)
+        speeds = self.scale * np.array((wheel_left, wheel_right)) + noise
+        return speeds.astype(np.float32)

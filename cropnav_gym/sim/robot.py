@@ -1,0 +1,141 @@
+"""Skid-steer robot: a pymunk body driven through traction-limited joints, with motor lag.
+
+The commanded wheel speeds pass through a first-order motor lag; the resulting wheel speeds give
+the body velocity the ground would impose without obstacles (paper Eq. (1)):
+
+    v = μ·(v_l + v_r)/2,   ω = ν·(v_r − v_l)/L.
+
+That velocity is given to a kinematic "control body" joined to the chassis by a pivot joint and
+a gear joint. With their error correction switched off, the joints only match velocities, and
+their ``max_force`` is the traction limit: on open ground the chassis moves as Eq. (1) says; when
+it is pushed against stalks, the contact forces win and it slides or stops while the wheels keep
+spinning, which is what the MHE's μ estimate must reveal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from cropnav_gym.config import check_range
+from cropnav_gym.sim.field import Terrain
+
+GRAVITY = 9.81  # [m/s²]
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A TerraSentia-like under-canopy robot."""
+
+    length: float = 0.508  # [m] chassis, along the body x axis
+    width: float = 0.353  # [m] chassis, across
+    track_width: float = 0.27  # [m] L in Eq. (1)
+    mass: float = 14.0  # [kg]
+    wheel_speed_max: float = 1.2  # [m/s] limit of each side's wheel surface speed
+    motor_tau: float = 0.1  # [s] first-order lag from commanded to actual wheel speed
+    mu_nominal: float = 0.97  # [-] linear traction coefficient on soil
+    nu_nominal: float = 0.85  # [-] angular traction coefficient on soil (skid-steer yaw slip)
+    traction_variation: float = 0.03  # [-] std of the slow relative variation of μ and ν
+    traction_tau: float = 8.0  # [s] correlation time of that variation
+    corner_radius: float = 0.06  # [m] rounding of the outline (tyres, bumpers): shallow hits slide
+    chassis_friction: float = 0.25  # [-] pymunk friction of the chassis against stalks
+
+    def __post_init__(self) -> None:
+        check_range("length", self.length, 0.1, 3.0)
+        check_range("width", self.width, 0.1, 3.0)
+        check_range("track_width", self.track_width, 0.05, self.width)
+        check_range("mass", self.mass, 0.5, 2000.0)
+        check_range("wheel_speed_max", self.wheel_speed_max, 0.05, 10.0)
+        check_range("motor_tau", self.motor_tau, 0.0, 2.0)
+        check_range("mu_nominal", self.mu_nominal, 0.05, 1.0)
+        check_range("nu_nominal", self.nu_nominal, 0.05, 1.0)
+        check_range("traction_variation", self.traction_variation, 0.0, 0.3)
+        check_range("traction_tau", self.traction_tau, 0.1, 1000.0, low_open=True)
+        check_range("corner_radius", self.corner_radius, 0.0, 0.45 * min(self.length, self.width))
+        check_range("chassis_friction", self.chassis_friction, 0.0, 2.0)
+
+
+class Robot:
+    """The chassis, its drive joints and its motor and traction states."""
+
+    def __init__(self, spec: RobotSpec, space: pymunk.Space, collision_type: int) -> None:
+        self.spec = spec
+        moment = pymunk.moment_for_box(spec.mass, (spec.length, spec.width))
+        self.body = pymunk.Body(spec.mass, moment)
+        inner = (spec.length - 2.0 * spec.corner_radius, spec.width - 2.0 * spec.corner_radius)
+        self.shape = pymunk.Poly.create_box(self.body, inner, radius=spec.corner_radius)
+        self.shape.friction = spec.chassis_friction
+        self.shape.collision_type = collision_type
+        self.control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self.pivot = pymunk.PivotJoint(self.control, self.body, (0.0, 0.0), (0.0, 0.0))
+        self.pivot.max_bias = 0.0
+        self.gear = pymunk.GearJoint(self.control, self.body, 0.0, 1.0)
+        self.gear.max_bias = 0.0
+        space.add(self.body, self.shape, self.control, self.pivot, self.gear)
+        self.wheel_left = 0.0  # actual wheel surface speeds [m/s]
+        self.wheel_right = 0.0
+        self.command_left = 0.0  # commanded wheel speeds [m/s]
+        self.command_right = 0.0
+        self.variation = np.zeros(2)  # unit Gauss–Markov states of the μ, ν variation
+        self.mu = spec.mu_nominal
+        self.nu = spec.nu_nominal
+
+    def place(self, x: float, y: float, theta: float) -> None:
+        """Put the chassis at a pose, at rest, with the motors stopped."""
+        self.body.position = (x, y)
+        self.body.angle = theta
+        self.body.velocity = (0.0, 0.0)
+        self.body.angular_velocity = 0.0
+        self.control.position = (x, y)
+        self.control.angle = theta
+        self.control.velocity = (0.0, 0.0)
+        self.control.angular_velocity = 0.0
+        self.wheel_left = self.wheel_right = 0.0
+        self.command_left = self.command_right = 0.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.variation = rng.normal(0.0, 1.0, 2)
+
+    def set_terrain(self, terrain: Terrain, dt: float, rng: np.random.Generator) -> None:
+        """True μ, ν and traction limits for the next ``dt`` seconds on ``terrain``."""
+        spec = self.spec
+        decay = math.exp(-dt / spec.traction_tau)
+        self.variation = decay * self.variation + math.sqrt(1.0 - decay * decay) * rng.normal(
+            0.0, 1.0, 2
+        )
+        scale = 1.0 + spec.traction_variation * self.variation
+        self.mu = float(np.clip(spec.mu_nominal * terrain.mu * scale[0], 0.02, 1.0))
+        self.nu = float(np.clip(spec.nu_nominal * terrain.nu * scale[1], 0.02, 1.0))
+        weight = spec.mass * GRAVITY
+        self.pivot.max_force = terrain.grip * weight
+        # both tracks push in opposite directions at ±L/2 to yaw the chassis
+        self.gear.max_force = terrain.grip * weight * 0.5 * spec.track_width
+
+    def command(self, left: float, right: float) -> None:
+        """Commanded wheel speeds [m/s], clipped to the wheel-speed limit."""
+        limit = self.spec.wheel_speed_max
+        self.command_left = min(max(left, -limit), limit)
+        self.command_right = min(max(right, -limit), limit)
+
+    def lag_gain(self, dt: float) -> float:
+        """Exact discretisation of the first-order motor lag over ``dt``."""
+        tau = self.spec.motor_tau
+        return 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
+
+    def drive(self, gain: float, theta: float) -> None:
+        """Advance the motor lag by one substep (``gain`` from :meth:`lag_gain`) and set the
+        ground velocity of Eq. (1) for a chassis heading ``theta``."""
+        self.wheel_left += gain * (self.command_left - self.wheel_left)
+        self.wheel_right += gain * (self.command_right - self.wheel_right)
+        v = self.mu * 0.5 * (self.wheel_left + self.wheel_right)
+        omega = self.nu * (self.wheel_right - self.wheel_left) / self.spec.track_width
+        self.control.velocity = (v * math.cos(theta), v * math.sin(theta))
+        self.control.angular_velocity = omega
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        x, y = self.body.position
+        return float(x), float(y), float(self.body.angle)

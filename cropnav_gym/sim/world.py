@@ -1,0 +1,124 @@
+"""The pymunk world: a field's stalks as static circles, the robot, substeps and contacts."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from cropnav_gym.sim.field import Field
+from cropnav_gym.sim.robot import Robot, RobotSpec
+
+ROBOT_TYPE = 1
+STALK_TYPE = 2
+
+
+@dataclass
+class StepTruth:
+    """What happened during one control period, sampled at every physics substep."""
+
+    yaw_rates: np.ndarray  # (k,) [rad/s]
+    accels: np.ndarray  # (k, 2) body-frame acceleration, forward and left [m/s²]
+    new_contacts: int  # chassis–stalk contacts that began during the period
+    distance: float  # [m] path length driven by the chassis centre
+
+
+class World:
+    """A field and a robot in a pymunk space, advanced in fixed physics substeps."""
+
+    def __init__(self, field: Field, robot_spec: RobotSpec, physics_rate: float = 100.0) -> None:
+        self.field = field
+        self.physics_dt = 1.0 / physics_rate
+        self.space = pymunk.Space()
+        self.space.iterations = 10
+        # pymunk's default slop (0.1) is meant for pixels; in metres it would let the chassis
+        # sink 10 cm into a row before contacts push back
+        self.space.collision_slop = 0.0005
+        static = self.space.static_body
+        shapes = []
+        for (x, y), r in zip(field.centres, field.radii, strict=True):
+            shape = pymunk.Circle(static, float(r), (float(x), float(y)))
+            shape.friction = 0.4
+            shape.collision_type = STALK_TYPE
+            shapes.append(shape)
+        self.space.add(*shapes)
+        self.robot = Robot(robot_spec, self.space, ROBOT_TYPE)
+        self.space.on_collision(
+            ROBOT_TYPE, STALK_TYPE, begin=_count_contact, separate=_end_contact, data=self
+        )
+        self.contacts = 0  # contacts begun since the world was built or reset
+        self.touching = 0  # stalks touching the chassis right now
+        self.time = 0.0  # [s]
+        self.site = field.site(0.0, 0.0)  # conditions at the robot, refreshed every step
+        self._near_centre = (math.inf, math.inf)
+        self._near_radius = 0.0
+        self._near_idx = np.zeros(0, dtype=np.int64)
+
+    def reset(self, pose: tuple[float, float, float], rng: np.random.Generator) -> None:
+        self.robot.reset(rng)
+        self.place(pose)
+        self.contacts = 0
+        self.time = 0.0
+
+    def place(self, pose: tuple[float, float, float]) -> None:
+        """Teleport the robot (the simulated person carrying it)."""
+        self.robot.place(*pose)
+        self.space.reindex_shapes_for_body(self.robot.body)
+        self._update_site()
+
+    def step(self, left: float, right: float, duration: float, rng: np.random.Generator) -> StepTruth:
+        """Drive with wheel-speed commands [m/s] for ``duration`` seconds of substeps."""
+        robot = self.robot
+        body = robot.body
+        space = self.space
+        n = max(1, round(duration / self.physics_dt))
+        dt = duration / n
+        robot.set_terrain(self.site.terrain, duration, rng)
+        robot.command(left, right)
+        gain = robot.lag_gain(dt)
+        yaw_rates = np.empty(n)
+        accels = np.empty((n, 2))
+        contacts_before = self.contacts
+        vx0, vy0 = body.velocity
+        theta = body.angle
+        distance = 0.0
+        for i in range(n):
+            robot.drive(gain, theta)
+            # chipmunk moves a body with the velocity it had before the step's impulses
+            distance += math.sqrt(vx0 * vx0 + vy0 * vy0) * dt
+            space.step(dt)
+            vx, vy = body.velocity
+            theta = body.angle
+            c, s = math.cos(theta), math.sin(theta)
+            ax, ay = (vx - vx0) / dt, (vy - vy0) / dt
+            accels[i] = (c * ax + s * ay, c * ay - s * ax)
+            yaw_rates[i] = body.angular_velocity
+            vx0, vy0 = vx, vy
+        self.time += n * dt
+        self._update_site()
+        return StepTruth(yaw_rates, accels, self.contacts - contacts_before, distance)
+
+    def _update_site(self) -> None:
+        x, y = self.robot.body.position
+        self.site = self.field.site(x, y)
+
+    def stalks_near(self, radius: float, refresh: float = 1.0) -> np.ndarray:
+        """Indices of stalks within ``radius`` of the robot, cached until it moves ``refresh`` m."""
+        x, y = self.robot.body.position
+        cx, cy = self._near_centre
+        if (x - cx) ** 2 + (y - cy) ** 2 > refresh * refresh or radius > self._near_radius:
+            self._near_idx = self.field.stalks_near(x, y, radius + refresh)
+            self._near_centre = (x, y)
+            self._near_radius = radius
+        return self._near_idx
+
+
+def _count_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, world: World) -> None:
+    world.contacts += 1
+    world.touching += 1
+
+
+def _end_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, world: World) -> None:
+    world.touching = max(0, world.touching - 1)

@@ -1,0 +1,136 @@
+"""Physics against closed form: Eq. (1) kinematics with motor lag, and stalks that stop a robot."""
+
+import math
+
+import numpy as np
+import pytest
+
+from cropnav_gym.sim.field import TERRAINS, Field, FieldSpec, TerrainPatch
+from cropnav_gym.sim.robot import RobotSpec
+from cropnav_gym.sim.world import World
+
+STEADY = RobotSpec(traction_variation=0.0)
+
+
+def world_on(terrain: str = "soil", robot: RobotSpec = STEADY, **field) -> World:
+    spec = FieldSpec(headland_terrain=terrain, headland=30.0, **field)
+    return World(Field(spec, np.random.default_rng(0)), robot)
+
+
+def drive(world: World, left: float, right: float, seconds: float, seed: int = 0) -> None:
+    rng = np.random.default_rng(seed)
+    for _ in range(round(seconds / 0.1)):
+        world.step(left, right, 0.1, rng)
+
+
+def lagged_distance(v: float, t: float, tau: float) -> float:
+    """∫ v·(1 − e^(−s/τ)) ds from 0 to t: distance of a first-order lag from rest."""
+    return v * (t - tau * (1.0 - math.exp(-t / tau)))
+
+
+@pytest.mark.parametrize("terrain", ["soil", "grass", "mud"])
+def test_straight_drive_distance_is_mu_v_t(terrain):
+    world = world_on(terrain)
+    world.reset((-25.0, 0.38, 0.0), np.random.default_rng(0))
+    drive(world, 0.8, 0.8, 10.0)
+    x, y, theta = world.robot.pose
+    mu = STEADY.mu_nominal * TERRAINS[terrain].mu
+    assert x + 25.0 == pytest.approx(lagged_distance(mu * 0.8, 10.0, STEADY.motor_tau), rel=5e-3)
+    assert y == pytest.approx(0.38, abs=1e-6)
+    assert theta == pytest.approx(0.0, abs=1e-6)
+    assert world.robot.mu == pytest.approx(mu)
+
+
+@pytest.mark.parametrize("terrain", ["soil", "wet_grass"])
+def test_turn_rate_is_nu_dv_over_L(terrain):
+    world = world_on(terrain)
+    world.reset((-15.0, 0.38, 0.0), np.random.default_rng(0))
+    dv = 0.4
+    drive(world, 0.3 - dv / 2, 0.3 + dv / 2, 3.0)
+    nu = STEADY.nu_nominal * TERRAINS[terrain].nu
+    expected = nu * dv / STEADY.track_width
+    assert world.robot.body.angular_velocity == pytest.approx(expected, rel=5e-3)
+    turned = world.robot.pose[2]
+    assert turned == pytest.approx(lagged_distance(expected, 3.0, STEADY.motor_tau), rel=5e-3)
+
+
+def test_turn_in_place_keeps_the_centre():
+    world = world_on()
+    world.reset((-15.0, 0.38, 0.0), np.random.default_rng(0))
+    drive(world, -0.3, 0.3, 2.0)
+    x, y, _ = world.robot.pose
+    assert math.hypot(x + 15.0, y - 0.38) < 1e-6
+
+
+def test_robot_driven_into_a_row_is_stopped_by_the_stalks():
+    world = world_on(emergence=1.0, long_gap_rate=0.0)
+    start = (30.0, 0.38 + 0.76, math.radians(60.0))  # lane 1, aimed at row 2
+    world.reset(start, np.random.default_rng(0))
+    drive(world, 0.6, 0.6, 6.0)
+    x, y, _ = world.robot.pose
+    speed = math.hypot(*world.robot.body.velocity)
+    assert world.contacts > 0 and world.touching > 0
+    assert speed < 0.05
+    # the chassis never crosses row 2 at y = 1.52 m (its half width is 0.18 m)
+    assert y < 1.52
+    # the wheels keep spinning: encoders cannot tell a stuck robot
+    assert world.robot.wheel_left == pytest.approx(0.6, rel=1e-3)
+    # a free robot would have covered ≈ 3.3 m
+    assert math.hypot(x - start[0], y - start[1]) < 1.0
+
+
+def test_shallow_contact_slides_along_the_row():
+    world = world_on(emergence=1.0, long_gap_rate=0.0)
+    world.reset((30.0, 0.38 + 0.76, math.radians(6.0)), np.random.default_rng(0))
+    drive(world, 0.6, 0.6, 8.0)
+    x, y, theta = world.robot.pose
+    assert world.contacts > 0
+    assert x - 30.0 > 3.5  # it keeps moving along the lane (4.6 m when free)
+    assert abs(theta) < math.radians(6.0)  # the stalks turned it along the row
+    assert y < 1.52
+
+
+def test_mud_patch_slows_the_robot():
+    patch = TerrainPatch(kind="mud", x=-10.0, y=0.38, radius=6.0)
+    world = world_on(terrain_patches=(patch,))
+    world.reset((-12.0, 0.38, 0.0), np.random.default_rng(0))
+    drive(world, 0.5, 0.5, 2.0)
+    assert world.robot.mu == pytest.approx(STEADY.mu_nominal * TERRAINS["mud"].mu)
+
+
+def test_traction_varies_slowly_around_nominal():
+    robot = RobotSpec(mu_nominal=0.8, traction_variation=0.05, traction_tau=5.0)
+    world = world_on(robot=robot)
+    world.reset((-25.0, 0.38, 0.0), np.random.default_rng(1))
+    rng = np.random.default_rng(2)
+    mus = []
+    for _ in range(6000):
+        world.step(0.0, 0.0, 0.1, rng)
+        mus.append(world.robot.mu)
+    mus = np.array(mus) / 0.8 - 1.0
+    assert np.mean(mus) == pytest.approx(0.0, abs=0.02)
+    assert np.std(mus) == pytest.approx(0.05, rel=0.3)
+    # Gauss–Markov: lag-1 autocorrelation e^(−dt/τ), slow rather than white
+    lag1 = np.corrcoef(mus[:-1], mus[1:])[0, 1]
+    assert lag1 == pytest.approx(math.exp(-0.1 / 5.0), abs=0.01)
+
+
+def test_imu_truth_matches_motion():
+    world = world_on()
+    world.reset((-20.0, 0.38, 0.0), np.random.default_rng(0))
+    truth = world.step(0.5, 0.5, 0.1, np.random.default_rng(0))
+    mu = STEADY.mu_nominal
+    # first substep: the lag passes 1 − e^(−dt/τ) of the 0.5 m/s command within 10 ms
+    gain = 1.0 - math.exp(-0.01 / STEADY.motor_tau)
+    assert truth.accels[0, 0] == pytest.approx(mu * 0.5 * gain / 0.01, rel=1e-3)
+    assert np.allclose(truth.accels[:, 1], 0.0, atol=1e-9)
+    assert np.allclose(truth.yaw_rates, 0.0, atol=1e-9)
+    assert truth.distance == pytest.approx(world.robot.pose[0] + 20.0, rel=1e-6)
+
+
+def test_acceleration_is_limited_by_traction():
+    world = world_on()
+    world.reset((-20.0, 0.38, 0.0), np.random.default_rng(0))
+    truth = world.step(1.2, 1.2, 0.1, np.random.default_rng(0))
+    # the lag asks for ≈ 10 m/s² in the first substep; the tyres give at most grip·g
+    assert truth.accels[0, 0] == pytest.approx(TERRAINS["soil"].grip * 9.81, rel=1e-6)
