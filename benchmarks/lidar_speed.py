@@ -18,7 +18,7 @@ import time
 import numpy as np
 import pymunk
 
-from cropnav_gym.sensors import Lidar, LidarSpec
+from cropnav_gym.sensors import Lidar, LidarSpec, StalkSet
 
 
 def corn_field(
@@ -100,23 +100,24 @@ def main() -> None:
     candidates = []
     for x, y, _ in poses:
         near = np.hypot(centres[:, 0] - x, centres[:, 1] - y) < args.cull_radius
-        candidates.append((centres[near], radii[near]))
+        # the env's world caches its neighbourhood as a StalkSet, as here
+        candidates.append(StalkSet(centres[near, 0], centres[near, 1], radii[near], (x, y)))
 
-    for pose, (near_centres, near_radii) in zip(poses[:5], candidates[:5], strict=True):
-        lidar.true_ranges(pose, near_centres, near_radii)
+    for pose, stalks in zip(poses[:5], candidates[:5], strict=True):
+        lidar.scan(pose, stalks)
     numpy_times = []
     numpy_scans = []
-    for pose, (near_centres, near_radii) in zip(poses, candidates, strict=True):
+    for pose, stalks in zip(poses, candidates, strict=True):
         start = time.perf_counter()
-        scan = lidar.true_ranges(pose, near_centres, near_radii)
+        scan = lidar.scan(pose, stalks)
         numpy_times.append(time.perf_counter() - start)
         numpy_scans.append(scan)
 
     lidar.reset(np.random.default_rng(args.seed))
     measure_times = []
-    for pose, (near_centres, near_radii) in zip(poses, candidates, strict=True):
+    for pose, stalks in zip(poses, candidates, strict=True):
         start = time.perf_counter()
-        lidar.measure(pose, near_centres, near_radii, clutter=0.8)
+        lidar.measure_set(pose, stalks, clutter=0.8)
         measure_times.append(time.perf_counter() - start)
 
     pymunk_times = []
@@ -130,7 +131,7 @@ def main() -> None:
     numpy_ms = 1e3 * float(np.median(numpy_times))
     measure_ms = 1e3 * float(np.median(measure_times))
     pymunk_ms = 1e3 * float(np.median(pymunk_times))
-    n_candidates = np.median([len(r) for _, r in candidates])
+    n_candidates = np.median([len(c) for c in candidates])
     print(f"field: {len(radii)} stalks ({args.rows} rows x {args.row_length:g} m)")
     print(f"candidates within {args.cull_radius:g} m: median {n_candidates:.0f} stalks")
     print(f"scans: {lidar.spec.n_beams} beams, {args.repeats} repeats, medians")

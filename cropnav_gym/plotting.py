@@ -117,10 +117,15 @@ def plot_field(
         xs = np.linspace(plot.x0, plot.x1, 2 if plot.curve == "straight" else 200)
         offset = np.asarray(plot.offset(xs), dtype=np.float64)
         outline = np.concatenate(
-            [np.column_stack([xs, plot.y0 + offset]), np.column_stack([xs[::-1], plot.y1 + offset[::-1]])]
+            [
+                np.column_stack([xs, plot.y0 + offset]),
+                np.column_stack([xs[::-1], plot.y1 + offset[::-1]]),
+            ]
         )
         ax.add_patch(
-            Polygon(outline, facecolor=TERRAIN_COLOURS[spec.plot_terrain], edgecolor="none", zorder=1)
+            Polygon(
+                outline, facecolor=TERRAIN_COLOURS[spec.plot_terrain], edgecolor="none", zorder=1
+            )
         )
     for patch in field.patches:
         ax.add_patch(
@@ -191,7 +196,9 @@ def plot_field(
         )
 
     kinds = [spec.plot_terrain, spec.headland_terrain] + [p.kind for p in field.patches]
-    ground = [Patch(color=TERRAIN_COLOURS[k], label=k.replace("_", " ")) for k in dict.fromkeys(kinds)]
+    ground = [
+        Patch(color=TERRAIN_COLOURS[k], label=k.replace("_", " ")) for k in dict.fromkeys(kinds)
+    ]
     handles, _ = ax.get_legend_handles_labels()
     ax.legend(
         handles=handles + ground,
@@ -205,7 +212,9 @@ def plot_field(
     )
 
     extent = [np.array([[xmin, ymin], [xmax, ymax]])]
-    extent += [a for a in (mission, trajectory, recoveries, interventions) if a is not None and len(a)]
+    extent += [
+        a for a in (mission, trajectory, recoveries, interventions) if a is not None and len(a)
+    ]
     points = np.concatenate(extent)
     points = points[np.all(np.isfinite(points), axis=1)]
     low, high = points.min(axis=0), points.max(axis=0)

@@ -56,11 +56,11 @@ class CropNavEnv(gym.Env):
 
     | key | shape | content |
     |---|---|---|
-    | ``lidar`` | (1081,) | ranges [m] over 270°, right to left, 0.06–10 m; no return = 10 m (40 Hz) |
-    | ``gnss`` | (5,) | east, north [m], reported std [m], fix (0 none, 1 single, 2 float, 3 RTK), age [s] (5 Hz) |
-    | ``compass`` | (1,) | heading [rad] minus the episode's unknown offset Δθ, plus noise (20 Hz) |
-    | ``imu`` | (k, 6) | every 100 Hz sample since the last step: gyro x, y, z [rad/s], accel x, y, z [m/s²] |
-    | ``odometry`` | (2,) | measured left, right wheel speeds [m/s] (they spin on when the robot is stuck) |
+    | ``lidar`` | (1081,) | ranges [m] over 270°, right to left; no return reads 10 m (40 Hz) |
+    | ``gnss`` | (5,) | east, north [m], reported std [m], fix (0 none … 3 RTK), age [s] (5 Hz) |
+    | ``compass`` | (1,) | heading [rad] minus the episode's unknown offset Δθ, noisy (20 Hz) |
+    | ``imu`` | (k, 6) | the 100 Hz samples since the last step: gyro xyz, accel xyz |
+    | ``odometry`` | (2,) | measured wheel speeds [m/s] (they spin on when the robot is stuck) |
     | ``mission`` | (4,) | the next two waypoints (x₁, y₁, x₂, y₂) [m] |
 
     ## Rewards
@@ -100,7 +100,7 @@ class CropNavEnv(gym.Env):
     ``mission_path``.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}  # noqa: RUF012
 
     def __init__(
         self,
@@ -282,13 +282,8 @@ class CropNavEnv(gym.Env):
                 obs[:4] = (reading.east, reading.north, reading.std, reading.fix)
         age = now - self._gnss_reading.time
         self._gnss_obs[4] = min(age, 1.0e5)
-        idx = world.stalks_near(self.lidar.spec.range_max + 0.5)
-        self._scan = self.lidar.measure(
-            (x, y, theta),
-            self.field.centres[idx],
-            self.field.radii[idx],
-            world.site.clutter,
-        )
+        stalks = world.stalks_near(self.lidar.spec.range_max + 0.5, refresh=2.0)
+        self._scan = self.lidar.measure_set((x, y, theta), stalks, world.site.clutter)
         self._compass = self.compass.measure(theta)
         robot = world.robot
         self._odometry = self.odometry.measure(robot.wheel_left, robot.wheel_right)
@@ -351,7 +346,7 @@ class CropNavEnv(gym.Env):
             return None
         if self.world is None:
             raise RuntimeError("call reset() before render()")
-        from cropnav_gym.envs.rendering import RenderFrame, Renderer
+        from cropnav_gym.envs.rendering import Renderer, RenderFrame
 
         if self._renderer is None:
             self._renderer = Renderer(self.render_mode)

@@ -100,7 +100,9 @@ class RenderFrame:
         if len(self.pose) != 3 or not all(math.isfinite(v) for v in self.pose):
             raise ValueError(f"pose: expected finite (x, y, theta), got {self.pose!r}")
         if len(self.robot_size) != 2 or not all(v > 0.0 for v in self.robot_size):
-            raise ValueError(f"robot_size: expected positive (length, width), got {self.robot_size!r}")
+            raise ValueError(
+                f"robot_size: expected positive (length, width), got {self.robot_size!r}"
+            )
 
 
 def _clip_segments(
@@ -170,7 +172,7 @@ class Renderer:
             return None
 
     def render(self, field: Field, frame: RenderFrame) -> np.ndarray | None:
-        """Draw one frame: an (height, width, 3) uint8 image for ``rgb_array``, None for ``human``."""
+        """Draw a frame: a (height, width, 3) uint8 image for ``rgb_array``, None for ``human``."""
         x, y, _ = frame.pose
         self._centre = (float(x), float(y))
         half_w = 0.5 * self.width / self.scale
@@ -269,7 +271,12 @@ class Renderer:
             pg.draw.circle(self._canvas, colours[patch.kind], centre, patch.radius * self.scale)
 
     def _draw_canopy(
-        self, field: Field, plot: Plot, xs: np.ndarray, offset: np.ndarray, y_range: tuple[float, float]
+        self,
+        field: Field,
+        plot: Plot,
+        xs: np.ndarray,
+        offset: np.ndarray,
+        y_range: tuple[float, float],
     ) -> None:
         """Leaf bands along the rows; wider and darker as the canopy closes."""
         closure = field.spec.canopy_closure
@@ -385,9 +392,13 @@ class Renderer:
         c, s = math.cos(theta), math.sin(theta)
         rotation = np.array([[c, -s], [s, c]])
         half_l, half_w = 0.5 * length, 0.5 * width
-        body = np.array([[half_l, half_w], [-half_l, half_w], [-half_l, -half_w], [half_l, -half_w]])
+        body = np.array(
+            [[half_l, half_w], [-half_l, half_w], [-half_l, -half_w], [half_l, -half_w]]
+        )
         # the heading mark fills the front third, leaving the body centre in the chassis colour
-        arrow = np.array([[0.92 * half_l, 0.0], [0.3 * half_l, 0.6 * half_w], [0.3 * half_l, -0.6 * half_w]])
+        arrow = np.array(
+            [[0.92 * half_l, 0.0], [0.3 * half_l, 0.6 * half_w], [0.3 * half_l, -0.6 * half_w]]
+        )
         body_px = self._to_px(body @ rotation.T + (x, y))
         arrow_px = self._to_px(arrow @ rotation.T + (x, y))
         pg.draw.polygon(self._canvas, self.palette.robot, body_px)
@@ -396,7 +407,10 @@ class Renderer:
 
     def _draw_scale_bar(self) -> None:
         pg = self._pg
-        metres = 1.0 if self.view_size <= 20.0 else 10.0 ** math.floor(math.log10(self.view_size / 4))
+        # the longest of 1, 2, 5 × 10^k metres that fits in a fifth of the view
+        target = self.view_size / 5.0
+        decade = 10.0 ** math.floor(math.log10(target))
+        metres = max(m * decade for m in (1.0, 2.0, 5.0) if m * decade <= target)
         length = round(metres * self.scale)
         left, base = 12, self.height - 14
         colour = self.palette.hud_text
@@ -412,7 +426,7 @@ class Renderer:
             return
         pg = self._pg
         text = (
-            f"t {frame.time:7.1f} s    {frame.distance:7.1f} m    "
+            f"t {frame.time:7.1f} s    driven {frame.distance:7.1f} m    "
             f"contacts {frame.contacts}    interventions {frame.interventions}"
         )
         label = self._font.render(text, True, self.palette.hud_text)

@@ -11,7 +11,7 @@ from cropnav_gym.sensors.gnss import (
     GnssSpec,
 )
 from cropnav_gym.sensors.imu import Imu, ImuSpec
-from cropnav_gym.sensors.lidar import Lidar, LidarSpec
+from cropnav_gym.sensors.lidar import Lidar, LidarSpec, StalkSet
 from cropnav_gym.sensors.odometry import Odometry, OdometrySpec
 
 __all__ = [
@@ -30,5 +30,6 @@ __all__ = [
     "LidarSpec",
     "Odometry",
     "OdometrySpec",
+    "StalkSet",
     "wrap_angle",
 ]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Lidar", "LidarSpec"]
+__all__ = ["Lidar", "LidarSpec", "StalkSet"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,46 @@ class LidarSpec:
             )
 
 
+class StalkSet:
+    """Stalk circles prepared for repeated scans from poses near a reference point.
+
+    A scan first selects the stalks and beams that can meet, over every candidate, in float32
+    on offsets from ``reference`` (float32 resolves ≈ 1 µm at 10 m, and vector passes run
+    about twice as fast as in float64); it then intersects the few selected stalk–beam pairs
+    exactly, in float64 world coordinates.
+    """
+
+    def __init__(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        radius: np.ndarray,
+        reference: tuple[float, float] | None = None,
+    ) -> None:
+        self.x = np.ascontiguousarray(x, dtype=np.float64)
+        self.y = np.ascontiguousarray(y, dtype=np.float64)
+        self.radius = np.ascontiguousarray(radius, dtype=np.float64)
+        if not self.x.shape == self.y.shape == self.radius.shape or self.x.ndim != 1:
+            raise ValueError("StalkSet: x, y and radius must be 1-D arrays of one length")
+        if reference is None:
+            reference = (float(self.x.mean()), float(self.y.mean())) if self.x.size else (0, 0)
+        self.reference = (float(reference[0]), float(reference[1]))
+        self.offset_x = (self.x - self.reference[0]).astype(np.float32)
+        self.offset_y = (self.y - self.reference[1]).astype(np.float32)
+        self.radius_sq = (self.radius * self.radius).astype(np.float32)
+        self.radius_max = float(self.radius.max()) if self.radius.size else 0.0
+
+    @classmethod
+    def from_centres(
+        cls, centres: np.ndarray, radii: np.ndarray, reference: tuple[float, float] | None = None
+    ) -> StalkSet:
+        centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+        return cls(centres[:, 0], centres[:, 1], np.asarray(radii, np.float64), reference)
+
+    def __len__(self) -> int:
+        return int(self.x.size)
+
+
 class Lidar:
     """Planar scanning LiDAR that sees circular stalks.
 
@@ -70,7 +110,7 @@ class Lidar:
     # Widening of each stalk's angular interval before the exact ray-circle test: the interval
     # only selects candidate beams, so a generous margin costs nothing but a few dropped pairs,
     # while a too-tight one would lose grazing hits to rounding.
-    _ANGLE_MARGIN = 1e-9  # [rad]
+    _ANGLE_MARGIN = 1e-5  # [rad] float32 bearings are good to ≈ 1e-6 rad
 
     def __init__(self, spec: LidarSpec = LidarSpec()) -> None:
         """Builds the beam geometry.
@@ -83,6 +123,7 @@ class Lidar:
         self._cos = np.cos(self.angles)
         self._sin = np.sin(self.angles)
         self._increment = spec.fov / (spec.n_beams - 1)
+        self._inverse_increment = np.float32(1.0 / self._increment)
         self._rng: np.random.Generator | None = None
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -113,66 +154,86 @@ class Lidar:
             circle along each beam, ``range_max`` where none is hit within ``range_max``.
             Circles that contain the sensor origin are ignored.
         """
+        return self.scan(pose, StalkSet.from_centres(centres, radii, reference=pose[:2]))
+
+    def scan(self, pose: tuple[float, float, float], stalks: StalkSet) -> np.ndarray:
+        """:meth:`true_ranges` over a prepared :class:`StalkSet` (the env's hot path)."""
         spec = self.spec
         ranges = np.full(spec.n_beams, spec.range_max)
-        centres = np.asarray(centres, dtype=np.float64)
-        radii = np.asarray(radii, dtype=np.float64)
-        if radii.size == 0:
+        if len(stalks) == 0:
             return ranges
-
         x, y, theta = pose
         cos_t, sin_t = math.cos(theta), math.sin(theta)
-        rel_x = centres[:, 0] - (x + spec.mount_x * cos_t)
-        rel_y = centres[:, 1] - (y + spec.mount_x * sin_t)
-        cx = cos_t * rel_x + sin_t * rel_y
-        cy = cos_t * rel_y - sin_t * rel_x
-        dist_sq = cx * cx + cy * cy
-        radius_sq = radii * radii
-        # Cheap tests before any trigonometry; they also guarantee d > r for arcsin(r / d).
-        reach = spec.range_max + radii
-        keep = (dist_sq > radius_sq) & (dist_sq < reach * reach)
-        cx, cy, radii = cx[keep], cy[keep], radii[keep]
-        clearance = dist_sq[keep] - radius_sq[keep]
-        dist = np.sqrt(dist_sq[keep])
+        origin_x = x + spec.mount_x * cos_t
+        origin_y = y + spec.mount_x * sin_t
 
-        half_width = np.arcsin(radii / dist)
-        # Interval start measured from the first beam, reduced to [0, 2π) so that a stalk
-        # straddling the bearing ±π (behind the sensor) still maps to the beams it covers.
-        start = np.mod(np.arctan2(cy, cx) - half_width + spec.fov / 2.0, 2.0 * math.pi)
-        stop = start + 2.0 * half_width
-
-        lo, hi = self._beam_span(start, stop)
-        # An interval that runs past 2π wraps onto the first beams as well.
-        wraps = np.flatnonzero(stop > 2.0 * math.pi - self._ANGLE_MARGIN)
-        stalk = np.arange(radii.size)
-        if wraps.size:
-            wrap_lo, wrap_hi = self._beam_span(
-                start[wraps] - 2.0 * math.pi, stop[wraps] - 2.0 * math.pi
-            )
-            lo = np.concatenate((lo, wrap_lo))
-            hi = np.concatenate((hi, wrap_hi))
-            stalk = np.concatenate((stalk, wraps))
+        # Selection in float32: which stalks can a beam reach, and which beams do they span?
+        rel_x = stalks.offset_x - np.float32(origin_x - stalks.reference[0])
+        rel_y = stalks.offset_y - np.float32(origin_y - stalks.reference[1])
+        dist_sq = rel_x * rel_x + rel_y * rel_y
+        reach = spec.range_max + stalks.radius_max + 1e-3
+        keep = np.flatnonzero((dist_sq > stalks.radius_sq) & (dist_sq < reach * reach))
+        if keep.size == 0:
+            return ranges
+        rel_x, rel_y = rel_x[keep], rel_y[keep]
+        c32, s32 = np.float32(cos_t), np.float32(sin_t)
+        bearing = np.arctan2(c32 * rel_y - s32 * rel_x, c32 * rel_x + s32 * rel_y)
+        ratio_sq = stalks.radius_sq[keep] / dist_sq[keep]
+        ratio = np.sqrt(ratio_sq)
+        if float(ratio.max()) > 0.5:
+            half_width = np.arcsin(np.minimum(ratio, np.float32(1.0)))
+        else:
+            # q(1 + q²/4) bounds asin(q) from above for q <= 0.5: intervals only widen,
+            # and the exact test below drops the extra pairs
+            half_width = ratio * (1.0 + 0.25 * ratio_sq)
+        stalk = keep
+        if spec.fov + 2.0 * float(half_width.max()) < 2.0 * math.pi:
+            # no interval can reach round the back of the sensor onto the first beams
+            start = bearing - half_width + np.float32(spec.fov / 2.0)
+            lo, hi = self._beam_span(start, start + 2.0 * half_width)
+        else:
+            # Interval start measured from the first beam, reduced to [0, 2π) so that a stalk
+            # straddling the bearing ±π (behind the sensor) still maps to the beams it covers.
+            start = np.mod(bearing - half_width + spec.fov / 2.0, 2.0 * math.pi)
+            stop = start + 2.0 * half_width
+            lo, hi = self._beam_span(start, stop)
+            wraps = np.flatnonzero(stop > 2.0 * math.pi - self._ANGLE_MARGIN)
+            if wraps.size:
+                wrap_lo, wrap_hi = self._beam_span(
+                    start[wraps] - 2.0 * math.pi, stop[wraps] - 2.0 * math.pi
+                )
+                lo = np.concatenate((lo, wrap_lo))
+                hi = np.concatenate((hi, wrap_hi))
+                stalk = np.concatenate((stalk, keep[wraps]))
 
         counts = hi - lo + 1
-        seen = counts > 0
-        counts, lo, stalk = counts[seen], lo[seen], stalk[seen]
-        if counts.size == 0:
+        seen = np.flatnonzero(counts > 0)
+        if seen.size == 0:
             return ranges
+        counts, lo, stalk = counts[seen], lo[seen], stalk[seen]
+
+        # Exact geometry in float64, for the selected stalks only.
+        ex = stalks.x[stalk] - origin_x
+        ey = stalks.y[stalk] - origin_y
+        cx = cos_t * ex + sin_t * ey
+        cy = cos_t * ey - sin_t * ex
+        clearance = ex * ex + ey * ey - stalks.radius[stalk] ** 2
 
         # Expand to one entry per (stalk, beam) pair: pair j of a stalk whose pairs start at
         # offset o and whose first beam is lo gets beam lo + (j - o).
-        offsets = np.cumsum(counts) - counts
-        pair_stalk = np.repeat(stalk, counts)
-        beam = np.arange(int(offsets[-1] + counts[-1])) + np.repeat(lo - offsets, counts)
+        ends = np.cumsum(counts)
+        pair_stalk = np.repeat(np.arange(counts.size), counts)
+        beam = np.arange(int(ends[-1])) + np.repeat(lo - (ends - counts), counts)
 
         along = self._cos[beam] * cx[pair_stalk] + self._sin[beam] * cy[pair_stalk]
         pair_clearance = clearance[pair_stalk]
         discriminant = along * along - pair_clearance
-        hit = discriminant >= 0.0
         # t = b·c - sqrt((b·c)² - (|c|² - r²)), written as a quotient to avoid the cancellation
-        # of two nearly equal terms for stalks close to the sensor.
-        distance = pair_clearance[hit] / (along[hit] + np.sqrt(discriminant[hit]))
-        np.minimum.at(ranges, beam[hit], distance)
+        # of two nearly equal terms for stalks close to the sensor; a pair whose beam misses
+        # the circle (negative discriminant) or whose circle holds the sensor gets no range
+        distance = pair_clearance / (along + np.sqrt(np.maximum(discriminant, 0.0)))
+        distance[(discriminant < 0.0) | (pair_clearance <= 0.0)] = math.inf
+        np.minimum.at(ranges, beam, distance)
         return ranges
 
     def _beam_span(self, start: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -186,8 +247,8 @@ class Lidar:
             ``(lo, hi)`` int64 beam indices clipped to the scan; ``hi < lo`` for an interval
             that covers no beam.
         """
-        lo = np.ceil((start - self._ANGLE_MARGIN) / self._increment).astype(np.int64)
-        hi = np.floor((stop + self._ANGLE_MARGIN) / self._increment).astype(np.int64)
+        lo = np.ceil((start - self._ANGLE_MARGIN) * self._inverse_increment).astype(np.int64)
+        hi = np.floor((stop + self._ANGLE_MARGIN) * self._inverse_increment).astype(np.int64)
         np.maximum(lo, 0, out=lo)
         np.minimum(hi, self.spec.n_beams - 1, out=hi)
         return lo, hi
@@ -224,18 +285,34 @@ class Lidar:
             raise RuntimeError("Lidar.measure called before Lidar.reset")
         if not 0.0 <= clutter <= 1.0:
             raise ValueError(f"Lidar.measure clutter must be in [0, 1], got {clutter}")
-        spec = self.spec
-        truth = self.true_ranges(pose, centres, radii)
-        noise = self._rng.standard_normal(spec.n_beams)
-        uniforms = self._rng.random((2, spec.n_beams))
+        return self._noisy(self.true_ranges(pose, centres, radii), clutter)
 
+    def _noisy(self, truth: np.ndarray, clutter: float) -> np.ndarray:
+        if self._rng is None:
+            raise RuntimeError("Lidar.measure called before Lidar.reset")
+        if not 0.0 <= clutter <= 1.0:
+            raise ValueError(f"Lidar.measure clutter must be in [0, 1], got {clutter}")
+        spec = self.spec
+        rng = self._rng
+        # float32 draws: half the cost of float64 and the scan is float32 anyway
+        noise = rng.standard_normal(spec.n_beams, dtype=np.float32)
         returned = truth < spec.range_max
         ranges = np.where(returned, truth + spec.noise_std * noise, spec.range_max)
-        leaf = uniforms[0] < clutter * spec.leaf_return_prob
-        leaf_top = np.minimum(truth[leaf], spec.leaf_range_max)
-        ranges[leaf] = spec.range_min + uniforms[1, leaf] * (leaf_top - spec.range_min)
+        leaf = np.flatnonzero(
+            rng.random(spec.n_beams, dtype=np.float32) < clutter * spec.leaf_return_prob
+        )
+        if leaf.size:
+            leaf_top = np.minimum(truth[leaf], spec.leaf_range_max)
+            share = rng.random(leaf.size, dtype=np.float32)
+            ranges[leaf] = spec.range_min + share * (leaf_top - spec.range_min)
         np.clip(ranges, spec.range_min, spec.range_max, out=ranges)
         return ranges.astype(np.float32)
+
+    def measure_set(
+        self, pose: tuple[float, float, float], stalks: StalkSet, clutter: float
+    ) -> np.ndarray:
+        """:meth:`measure` over a prepared :class:`StalkSet` (the env's hot path)."""
+        return self._noisy(self.scan(pose, stalks), clutter)
 
     def points(self, ranges: np.ndarray) -> np.ndarray:
         """Returns of a scan as points in the body frame.

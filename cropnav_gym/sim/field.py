@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -176,15 +176,16 @@ class Plot:
         if self.curve == "arc":
             half = 0.5 * (self.x1 - self.x0)
             r = abs(self.radius)
-            return -math.copysign(1.0, self.radius) * (s - half) / math.sqrt(r * r - (s - half) ** 2)
+            return (
+                -math.copysign(1.0, self.radius) * (s - half) / math.sqrt(r * r - (s - half) ** 2)
+            )
         return 0.0
 
     def lane_centre_y(self, lane: int, x: float) -> float:
         return self.y0 + (lane + 0.5) * self.spacing + float(self.offset(x))
 
 
-@dataclass(frozen=True)
-class LanePosition:
+class LanePosition(NamedTuple):
     """Where a point is relative to the rows (ground truth)."""
 
     plot: int
@@ -195,8 +196,7 @@ class LanePosition:
     in_row: bool  # between two rows of this plot and inside their length
 
 
-@dataclass(frozen=True)
-class Site:
+class Site(NamedTuple):
     """Everything the world and the sensors need to know about one point of the field."""
 
     lane: LanePosition | None  # None beside every plot
@@ -261,7 +261,11 @@ class Field:
         row_index = 0
         for plot in plots:
             for j in range(plot.n_rows):
-                s = along + rng.normal(0.0, spec.plant_jitter, n_seeds) if spec.plant_jitter else along
+                s = (
+                    along + rng.normal(0.0, spec.plant_jitter, n_seeds)
+                    if spec.plant_jitter
+                    else along
+                )
                 keep = rng.random(n_seeds) < spec.emergence
                 keep &= (s >= 0.0) & (s <= length)
                 n_gaps = rng.poisson(spec.long_gap_rate * length)
@@ -286,7 +290,9 @@ class Field:
             np.concatenate(all_row).astype(np.int32),
         )
 
-    def _random_patches(self, spec: FieldSpec, rng: np.random.Generator) -> tuple[TerrainPatch, ...]:
+    def _random_patches(
+        self, spec: FieldSpec, rng: np.random.Generator
+    ) -> tuple[TerrainPatch, ...]:
         patches = []
         for _ in range(spec.random_patches):
             plot = self.plots[int(rng.integers(len(self.plots)))]
@@ -356,7 +362,7 @@ class Field:
         return self.site(x, y).exposure
 
     def clutter(self, x: float, y: float) -> float:
-        """LiDAR leaf-clutter level in [0, 1]: the canopy closure where leaves surround the robot."""
+        """LiDAR leaf-clutter level in [0, 1]: canopy closure where leaves surround the robot."""
         return self.site(x, y).clutter
 
     def terrain_at(self, x: float, y: float) -> Terrain:

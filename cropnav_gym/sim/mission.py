@@ -3,6 +3,7 @@ and the polyline path through them that progress and interventions are measured 
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -89,22 +90,30 @@ class MissionPath:
         self.seg_dir = seg / self.seg_len[:, None]
         self.s_start = np.concatenate([[0.0], np.cumsum(self.seg_len)])
         self.length = float(self.s_start[-1])
+        self._starts = self.s_start.tolist()
+        self._segments = [
+            (float(a[0]), float(a[1]), float(d[0]), float(d[1]), float(n))
+            for a, d, n in zip(self.points[:-1], self.seg_dir, self.seg_len, strict=True)
+        ]
 
     def project(self, x: float, y: float, s_low: float, s_high: float) -> tuple[float, float]:
         """(arc length, distance) of the closest path point with arc length in [s_low, s_high]."""
-        first = max(int(np.searchsorted(self.s_start, s_low, side="right")) - 1, 0)
-        last = min(int(np.searchsorted(self.s_start, s_high, side="left")), len(self.seg_len))
-        a = self.points[first:last]
-        d = self.seg_dir[first:last]
-        t = (x - a[:, 0]) * d[:, 0] + (y - a[:, 1]) * d[:, 1]
-        lo = np.maximum(s_low - self.s_start[first:last], 0.0)
-        hi = np.minimum(s_high - self.s_start[first:last], self.seg_len[first:last])
-        t = np.clip(t, lo, np.maximum(lo, hi))
-        px = a[:, 0] + t * d[:, 0] - x
-        py = a[:, 1] + t * d[:, 1] - y
-        dist2 = px * px + py * py
-        k = int(np.argmin(dist2))
-        return float(self.s_start[first + k] + t[k]), math.sqrt(float(dist2[k]))
+        starts = self._starts
+        first = max(bisect.bisect_right(starts, s_low) - 1, 0)
+        last = min(bisect.bisect_left(starts, s_high), len(self._segments))
+        best = (math.inf, 0.0)
+        # a plain loop: the window holds one to three segments, too few for numpy to pay off
+        for k in range(first, max(last, first + 1)):
+            ax, ay, dx, dy, length = self._segments[k]
+            s0 = starts[k]
+            lo = max(s_low - s0, 0.0)
+            hi = max(min(s_high - s0, length), lo)
+            t = min(max((x - ax) * dx + (y - ay) * dy, lo), hi)
+            px, py = ax + t * dx - x, ay + t * dy - y
+            dist2 = px * px + py * py
+            if dist2 < best[0]:
+                best = (dist2, s0 + t)
+        return best[1], math.sqrt(best[0])
 
     def point_at(self, s: float) -> tuple[float, float, float]:
         """(x, y, heading) on the path at arc length s (clamped to the path)."""
@@ -134,7 +143,10 @@ class Mission:
         lateral = rng.normal(0.0, spec.start_lateral_std) if spec.start_lateral_std else 0.0
         x = wps[0, 0] - spec.start_distance * ux - lateral * uy
         y = wps[0, 1] - spec.start_distance * uy + lateral * ux
-        theta = heading + (rng.normal(0.0, spec.start_heading_std) if spec.start_heading_std else 0.0)
-        path_points = np.vstack([[wps[0, 0] - spec.start_distance * ux,
-                                  wps[0, 1] - spec.start_distance * uy], wps])
+        theta = heading + (
+            rng.normal(0.0, spec.start_heading_std) if spec.start_heading_std else 0.0
+        )
+        path_points = np.vstack(
+            [[wps[0, 0] - spec.start_distance * ux, wps[0, 1] - spec.start_distance * uy], wps]
+        )
         return cls(tuple(lanes), wps, (float(x), float(y), float(theta)), MissionPath(path_points))

@@ -79,7 +79,8 @@ class Robot:
         self.wheel_right = 0.0
         self.command_left = 0.0  # commanded wheel speeds [m/s]
         self.command_right = 0.0
-        self.variation = np.zeros(2)  # unit Gauss–Markov states of the μ, ν variation
+        self.variation = (0.0, 0.0)  # unit Gauss–Markov states of the μ, ν variation
+        self._terrain: Terrain | None = None
         self.mu = spec.mu_nominal
         self.nu = spec.nu_nominal
 
@@ -97,22 +98,29 @@ class Robot:
         self.command_left = self.command_right = 0.0
 
     def reset(self, rng: np.random.Generator) -> None:
-        self.variation = rng.normal(0.0, 1.0, 2)
+        self.variation = tuple(rng.standard_normal(2).tolist())
+        self._terrain = None
 
     def set_terrain(self, terrain: Terrain, dt: float, rng: np.random.Generator) -> None:
         """True μ, ν and traction limits for the next ``dt`` seconds on ``terrain``."""
         spec = self.spec
         decay = math.exp(-dt / spec.traction_tau)
-        self.variation = decay * self.variation + math.sqrt(1.0 - decay * decay) * rng.normal(
-            0.0, 1.0, 2
+        kick = math.sqrt(1.0 - decay * decay)
+        z_mu, z_nu = rng.standard_normal(2).tolist()
+        self.variation = (
+            decay * self.variation[0] + kick * z_mu,
+            decay * self.variation[1] + kick * z_nu,
         )
-        scale = 1.0 + spec.traction_variation * self.variation
-        self.mu = float(np.clip(spec.mu_nominal * terrain.mu * scale[0], 0.02, 1.0))
-        self.nu = float(np.clip(spec.nu_nominal * terrain.nu * scale[1], 0.02, 1.0))
-        weight = spec.mass * GRAVITY
-        self.pivot.max_force = terrain.grip * weight
-        # both tracks push in opposite directions at ±L/2 to yaw the chassis
-        self.gear.max_force = terrain.grip * weight * 0.5 * spec.track_width
+        mu = spec.mu_nominal * terrain.mu * (1.0 + spec.traction_variation * self.variation[0])
+        nu = spec.nu_nominal * terrain.nu * (1.0 + spec.traction_variation * self.variation[1])
+        self.mu = min(max(mu, 0.02), 1.0)
+        self.nu = min(max(nu, 0.02), 1.0)
+        if terrain is not self._terrain:
+            self._terrain = terrain
+            weight = spec.mass * GRAVITY
+            self.pivot.max_force = terrain.grip * weight
+            # both tracks push in opposite directions at ±L/2 to yaw the chassis
+            self.gear.max_force = terrain.grip * weight * 0.5 * spec.track_width
 
     def command(self, left: float, right: float) -> None:
         """Commanded wheel speeds [m/s], clipped to the wheel-speed limit."""
@@ -125,15 +133,38 @@ class Robot:
         tau = self.spec.motor_tau
         return 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
 
-    def drive(self, gain: float, theta: float) -> None:
-        """Advance the motor lag by one substep (``gain`` from :meth:`lag_gain`) and set the
-        ground velocity of Eq. (1) for a chassis heading ``theta``."""
-        self.wheel_left += gain * (self.command_left - self.wheel_left)
-        self.wheel_right += gain * (self.command_right - self.wheel_right)
-        v = self.mu * 0.5 * (self.wheel_left + self.wheel_right)
-        omega = self.nu * (self.wheel_right - self.wheel_left) / self.spec.track_width
-        self.control.velocity = (v * math.cos(theta), v * math.sin(theta))
-        self.control.angular_velocity = omega
+    def run(self, space: pymunk.Space, n: int, dt: float) -> list[tuple[float, float, float]]:
+        """Advance the motor lag and the physics by ``n`` substeps of ``dt``.
+
+        Before each substep the lagged wheel speeds set the control body's velocity, the
+        ground velocity of Eq. (1) along the current heading. Returns the chassis'
+        (vx, vy, θ) before the first substep and after each one (n + 1 rows).
+        """
+        body, control = self.body, self.control
+        # the property setters themselves, without pymunk's per-attribute __setattr__ hook:
+        # this loop runs 100 times per simulated second
+        set_velocity = pymunk.Body.velocity.fset
+        set_angular_velocity = pymunk.Body.angular_velocity.fset
+        gain = self.lag_gain(dt)
+        target_left, target_right = self.command_left, self.command_right
+        left, right = self.wheel_left, self.wheel_right
+        mu = self.mu
+        yaw_gain = self.nu / self.spec.track_width
+        vx, vy = body.velocity
+        theta = body.angle
+        trace = [(vx, vy, theta)]
+        for _ in range(n):
+            left += gain * (target_left - left)
+            right += gain * (target_right - right)
+            v = mu * 0.5 * (left + right)
+            set_velocity(control, (v * math.cos(theta), v * math.sin(theta)))
+            set_angular_velocity(control, yaw_gain * (right - left))
+            space.step(dt)
+            vx, vy = body.velocity
+            theta = body.angle
+            trace.append((vx, vy, theta))
+        self.wheel_left, self.wheel_right = left, right
+        return trace
 
     @property
     def pose(self) -> tuple[float, float, float]:

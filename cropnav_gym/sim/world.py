@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
+from cropnav_gym.sensors.lidar import StalkSet
 from cropnav_gym.sim.field import Field
 from cropnav_gym.sim.robot import Robot, RobotSpec
 
@@ -54,7 +55,7 @@ class World:
         self.site = field.site(0.0, 0.0)  # conditions at the robot, refreshed every step
         self._near_centre = (math.inf, math.inf)
         self._near_radius = 0.0
-        self._near_idx = np.zeros(0, dtype=np.int64)
+        self._near = StalkSet(np.zeros(0), np.zeros(0), np.zeros(0))
 
     def reset(self, pose: tuple[float, float, float], rng: np.random.Generator) -> None:
         self.robot.reset(rng)
@@ -68,34 +69,27 @@ class World:
         self.space.reindex_shapes_for_body(self.robot.body)
         self._update_site()
 
-    def step(self, left: float, right: float, duration: float, rng: np.random.Generator) -> StepTruth:
+    def step(
+        self, left: float, right: float, duration: float, rng: np.random.Generator
+    ) -> StepTruth:
         """Drive with wheel-speed commands [m/s] for ``duration`` seconds of substeps."""
         robot = self.robot
-        body = robot.body
-        space = self.space
         n = max(1, round(duration / self.physics_dt))
         dt = duration / n
         robot.set_terrain(self.site.terrain, duration, rng)
         robot.command(left, right)
-        gain = robot.lag_gain(dt)
-        yaw_rates = np.empty(n)
-        accels = np.empty((n, 2))
         contacts_before = self.contacts
-        vx0, vy0 = body.velocity
-        theta = body.angle
-        distance = 0.0
-        for i in range(n):
-            robot.drive(gain, theta)
-            # chipmunk moves a body with the velocity it had before the step's impulses
-            distance += math.sqrt(vx0 * vx0 + vy0 * vy0) * dt
-            space.step(dt)
-            vx, vy = body.velocity
-            theta = body.angle
-            c, s = math.cos(theta), math.sin(theta)
-            ax, ay = (vx - vx0) / dt, (vy - vy0) / dt
-            accels[i] = (c * ax + s * ay, c * ay - s * ax)
-            yaw_rates[i] = body.angular_velocity
-            vx0, vy0 = vx, vy
+        trace = np.array(robot.run(self.space, n, dt))
+        velocity, theta = trace[:, :2], trace[:, 2]
+        # chipmunk moves a body with the velocity it had before the substep's impulses, and
+        # turns it by ω·dt: so these are the substeps' distance and yaw rates exactly
+        distance = float(np.hypot(velocity[:-1, 0], velocity[:-1, 1]).sum()) * dt
+        yaw_rates = np.diff(theta) / dt
+        accel = np.diff(velocity, axis=0) / dt
+        c, s = np.cos(theta[1:]), np.sin(theta[1:])
+        accels = np.column_stack(
+            [c * accel[:, 0] + s * accel[:, 1], c * accel[:, 1] - s * accel[:, 0]]
+        )
         self.time += n * dt
         self._update_site()
         return StepTruth(yaw_rates, accels, self.contacts - contacts_before, distance)
@@ -104,15 +98,18 @@ class World:
         x, y = self.robot.body.position
         self.site = self.field.site(x, y)
 
-    def stalks_near(self, radius: float, refresh: float = 1.0) -> np.ndarray:
-        """Indices of stalks within ``radius`` of the robot, cached until it moves ``refresh`` m."""
+    def stalks_near(self, radius: float, refresh: float = 1.0) -> StalkSet:
+        """The stalks within ``radius`` of the robot, prepared for LiDAR scans; recomputed
+        only when the robot has moved ``refresh`` m since the last query."""
         x, y = self.robot.body.position
         cx, cy = self._near_centre
         if (x - cx) ** 2 + (y - cy) ** 2 > refresh * refresh or radius > self._near_radius:
-            self._near_idx = self.field.stalks_near(x, y, radius + refresh)
+            idx = self.field.stalks_near(x, y, radius + refresh)
+            centres = self.field.centres[idx]
+            self._near = StalkSet(centres[:, 0], centres[:, 1], self.field.radii[idx], (x, y))
             self._near_centre = (x, y)
             self._near_radius = radius
-        return self._near_idx
+        return self._near
 
 
 def _count_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, world: World) -> None:

@@ -42,7 +42,7 @@ def test_straight_drive_distance_is_mu_v_t(terrain):
 
 
 @pytest.mark.parametrize("terrain", ["soil", "wet_grass"])
-def test_turn_rate_is_nu_dv_over_L(terrain):
+def test_turn_rate_is_nu_dv_over_track_width(terrain):
     world = world_on(terrain)
     world.reset((-15.0, 0.38, 0.0), np.random.default_rng(0))
     dv = 0.4
