@@ -281,7 +281,7 @@ class CropNavEnv(gym.Env):
                 self._gnss_reading = reading
                 obs[:4] = (reading.east, reading.north, reading.std, reading.fix)
         age = now - self._gnss_reading.time
-        self._gnss_obs[4] = min(age, 1.0e5)
+        self._gnss_obs[4] = min(max(age, 0.0), 1.0e5)
         stalks = world.stalks_near(self.lidar.spec.range_max + 0.5, refresh=2.0)
         self._scan = self.lidar.measure_set((x, y, theta), stalks, world.site.clutter)
         self._compass = self.compass.measure(theta)

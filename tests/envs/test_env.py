@@ -1,0 +1,290 @@
+"""The Gymnasium contract on every registered id, determinism, vectorisation, and bad input."""
+
+import math
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+
+import cropnav_gym
+from cropnav_gym.config import ConfigError
+from cropnav_gym.oracle import OraclePursuit
+
+ENV_IDS = list(cropnav_gym.ENV_IDS)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_env_checker(env_id):
+    env = gym.make(env_id)
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sb3_env_checker(env_id):
+    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(env_id)
+    sb3_env_checker.check_env(env, warn=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_registered_with_a_step_limit(env_id):
+    spec = gym.spec(env_id)
+    assert spec.max_episode_steps == cropnav_gym.ENV_IDS[env_id][1]
+    env = gym.make(env_id)
+    assert isinstance(env, gym.wrappers.TimeLimit)
+
+
+def rollout(env_id, seed, steps=200, **kwargs):
+    env = gym.make(env_id, **kwargs)
+    env.action_space.seed(seed)
+    obs, info = env.reset(seed=seed)
+    record = [obs, info["pose"]]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        record += [obs, reward, info["pose"], info["contacts"]]
+        if terminated or truncated:
+            break
+    env.close()
+    return record
+
+
+def assert_same(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        if isinstance(x, dict):
+            assert x.keys() == y.keys()
+            for key in x:
+                np.testing.assert_array_equal(x[key], y[key])
+        else:
+            np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_rollout(env_id):
+    assert_same(rollout(env_id, 7), rollout(env_id, 7))
+
+
+def test_other_seed_other_episode():
+    a, b = rollout("CropNav-v0", 1, steps=5), rollout("CropNav-v0", 2, steps=5)
+    assert not np.array_equal(a[0]["lidar"], b[0]["lidar"])
+
+
+def test_reset_without_seed_continues_the_generator():
+    env = gym.make("CropNav-v0")
+    first, _ = env.reset(seed=3)
+    second, _ = env.reset()
+    assert not np.array_equal(first["lidar"], second["lidar"])
+    again, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(first["lidar"], again["lidar"])
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_observations_stay_in_their_spaces(env_id):
+    env = gym.make(env_id)
+    env.action_space.seed(0)
+    obs, _ = env.reset(seed=0)
+    space = env.observation_space
+    for _ in range(100):
+        assert space.contains(obs), {k: space[k].contains(v) for k, v in obs.items()}
+        obs, *_ = env.step(env.action_space.sample())
+    for key, box in space.items():
+        assert box.dtype == np.float32, key
+
+
+def test_observation_contents():
+    env = gym.make("CropNav-Serpentine-v0")
+    obs, info = env.reset(seed=0)
+    assert obs["lidar"].shape == (1081,)
+    assert obs["imu"].shape == (10, 6)
+    # the robot starts in the open headland: RTK fix within centimetres
+    assert obs["gnss"][3] == 3
+    assert np.hypot(*(obs["gnss"][:2] - info["pose"][:2])) < 0.1
+    heading = obs["compass"][0] + info["compass_offset"]
+    assert math.remainder(heading - info["pose"][2], 2 * math.pi) == pytest.approx(0, abs=0.1)
+    np.testing.assert_allclose(obs["mission"], info["mission"][:2].ravel(), rtol=1e-6)
+    assert len(info["mission"]) == 12
+    assert info["path_length"] == pytest.approx(580, abs=5)
+
+
+def test_long_path_mission():
+    env = gym.make("CropNav-LongPath-v0")
+    _, info = env.reset(seed=0)
+    assert len(info["mission"]) == 28
+    assert info["path_length"] == pytest.approx(1200, rel=0.05)
+    assert len(env.unwrapped.field.plots) == 2
+
+
+def test_random_field_varies_between_episodes():
+    env = gym.make("CropNav-RandomField-v0")
+    env.reset(seed=0)
+    first = env.unwrapped.scenario.field
+    env.reset(seed=1)
+    assert env.unwrapped.scenario.field != first
+
+
+def test_rewards_are_reported_per_term():
+    env = gym.make("CropNav-v0")
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(np.array([0.5, 0.5], np.float32))
+    assert set(info["rewards"]) == {"progress", "contact", "intervention", "completion"}
+    assert reward == pytest.approx(sum(info["rewards"].values()))
+    assert info["rewards"]["progress"] > 0
+
+
+@pytest.mark.parametrize("bad", [[math.nan, 0.0], [0.0, math.inf], [-math.inf, 1.0]])
+def test_non_finite_actions_raise(bad):
+    env = gym.make("CropNav-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array(bad, np.float32))
+
+
+def test_wrong_action_shape_raises():
+    env = gym.make("CropNav-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3))
+
+
+def test_out_of_range_actions_are_clipped():
+    a, b = gym.make("CropNav-v0"), gym.make("CropNav-v0")
+    a.reset(seed=4)
+    b.reset(seed=4)
+    for _ in range(20):
+        obs_a, *_, info_a = a.step(np.array([5.0, 3.0], np.float32))
+        obs_b, *_, info_b = b.step(np.array([1.0, 1.0], np.float32))
+    np.testing.assert_array_equal(info_a["pose"], info_b["pose"])
+
+
+def test_step_before_reset_raises():
+    env = gym.make("CropNav-v0").unwrapped
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(2))
+
+
+def test_unknown_scenario_key_names_it():
+    with pytest.raises(ConfigError, match=r"scenario\.field\.row_spacin"):
+        gym.make("CropNav-v0", scenario={"field": {"row_spacin": 0.7}})
+
+
+def test_out_of_range_scenario_value_names_it():
+    with pytest.raises(ConfigError, match="row_spacing"):
+        gym.make("CropNav-v0", scenario={"field": {"row_spacing": 5.0}})
+
+
+def test_bad_intervention_mode_is_refused():
+    with pytest.raises(ValueError, match="intervention"):
+        gym.make("CropNav-v0", intervention="teleport")
+
+
+def test_pickle_env_and_spec():
+    env = gym.make("CropNav-v0")
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(np.array([0.4, 0.5], np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    a = env.step(np.array([0.5, 0.3], np.float32))
+    b = clone.step(np.array([0.5, 0.3], np.float32))
+    np.testing.assert_allclose(a[4]["pose"], b[4]["pose"], atol=1e-6)
+    spec = pickle.loads(pickle.dumps(gym.spec("CropNav-Serpentine-v0")))
+    assert gym.make(spec).spec.id == "CropNav-Serpentine-v0"
+
+
+def test_async_vector_env_matches_sync():
+    kwargs = {"num_envs": 2}
+    async_env = gym.make_vec("CropNav-v0", vectorization_mode="async", **kwargs)
+    sync_env = gym.make_vec("CropNav-v0", vectorization_mode="sync", **kwargs)
+    obs_a, _ = async_env.reset(seed=[0, 1])
+    obs_s, _ = sync_env.reset(seed=[0, 1])
+    actions = np.tile(np.array([[0.6, 0.5]], np.float32), (2, 1))
+    for _ in range(10):
+        obs_a, rew_a, *_ = async_env.step(actions)
+        obs_s, rew_s, *_ = sync_env.step(actions)
+    assert obs_a["lidar"].shape == (2, 1081)
+    for key in obs_a:
+        np.testing.assert_array_equal(obs_a[key], obs_s[key])
+    np.testing.assert_array_equal(rew_a, rew_s)
+    async_env.close()
+    sync_env.close()
+
+
+def drive_with_oracle(env, seed):
+    _, info = env.reset(seed=seed)
+    oracle = OraclePursuit()
+    oracle.reset(info)
+    total = 0.0
+    while True:
+        _, reward, terminated, truncated, info = env.step(oracle.act(info))
+        total += reward
+        if terminated or truncated:
+            return info, total
+
+
+def test_oracle_completes_a_mission():
+    info, total = drive_with_oracle(gym.make("CropNav-v0"), seed=0)
+    assert info["is_success"]
+    assert info["interventions"] == 0
+    assert info["rewards"]["completion"] > 0
+    assert info["distance"] == pytest.approx(info["path_length"], rel=0.05)
+    assert total == pytest.approx(info["path_length"] + 50.0, abs=5.0)
+
+
+def test_stuck_robot_is_placed_back_on_the_path():
+    scenario = {"intervention": {"stuck_window": 3.0}}
+    env = gym.make("CropNav-v0", scenario=scenario)
+    env.reset(seed=0)
+    info = {}
+    for _ in range(50):  # 5 s without moving
+        *_, info = env.step(np.zeros(2, np.float32))
+        if info["intervention"]:
+            break
+    assert info["intervention"] == "stuck"
+    assert info["interventions"] == 1
+    assert info["rewards"]["intervention"] < 0
+    path = env.unwrapped.mission.path
+    x, y, heading = path.point_at(info["progress"])
+    np.testing.assert_allclose(info["pose"], [x, y, heading], atol=1e-9)
+
+
+def test_terminate_mode_ends_the_episode():
+    scenario = {"intervention": {"stuck_window": 2.0}}
+    env = gym.make("CropNav-v0", scenario=scenario, intervention="terminate")
+    env.reset(seed=0)
+    for _ in range(100):
+        *_, terminated, _, info = env.step(np.zeros(2, np.float32))
+        if terminated:
+            break
+    assert terminated and info["intervention"] == "stuck"
+
+
+def test_lost_robot_is_an_intervention():
+    env = gym.make("CropNav-v0", intervention="terminate")
+    _, info = env.reset(seed=0)
+    start = info["pose"][:2].copy()
+    for _ in range(100):  # reverse away from the mission's start
+        *_, terminated, _, info = env.step(np.array([-1.0, -1.0], np.float32))
+        if terminated:
+            break
+    assert terminated and info["intervention"] == "lost"
+    # the corridor is 2 m wide on each side of the path
+    assert np.hypot(*(info["pose"][:2] - start)) == pytest.approx(2.0, abs=0.15)
+
+
+def test_contacts_are_counted_and_penalised():
+    env = gym.make("CropNav-v0")
+    _, info = env.reset(seed=0)
+    oracle = OraclePursuit()
+    oracle.reset(info)
+    for _ in range(120):  # into the first lane
+        *_, info = env.step(oracle.act(info))
+    assert info["in_row"]
+    contact_reward = 0.0
+    for _ in range(40):  # turn hard into a row
+        *_, info = env.step(np.array([0.8, 0.2], np.float32))
+        contact_reward += info["rewards"]["contact"]
+    assert info["contacts"] > 0
+    assert contact_reward == pytest.approx(-0.5 * info["contacts"])
