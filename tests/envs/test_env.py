@@ -155,8 +155,8 @@ def test_out_of_range_actions_are_clipped():
     a.reset(seed=4)
     b.reset(seed=4)
     for _ in range(20):
-        obs_a, *_, info_a = a.step(np.array([5.0, 3.0], np.float32))
-        obs_b, *_, info_b = b.step(np.array([1.0, 1.0], np.float32))
+        *_, info_a = a.step(np.array([5.0, 3.0], np.float32))
+        *_, info_b = b.step(np.array([1.0, 1.0], np.float32))
     np.testing.assert_array_equal(info_a["pose"], info_b["pose"])
 
 

@@ -1,8 +1,8 @@
 """The env's render modes, including Gymnasium's RecordVideo wrapper."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
-import gymnasium as gym
 
 import cropnav_gym  # noqa: F401
 
@@ -48,7 +48,7 @@ def test_render_without_mode_warns():
 
 def test_bad_render_mode_is_refused():
     with pytest.raises(ValueError, match="render_mode"):
-        gym.make("CropNav-v0", render_mode="ascii").unwrapped
+        gym.make("CropNav-v0", render_mode="ascii")
 
 
 def test_record_video(tmp_path):

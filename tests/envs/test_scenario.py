@@ -50,7 +50,7 @@ def test_preset_name_as_scenario():
 
 
 def test_missing_file_is_named():
-    with pytest.raises(FileNotFoundError, match="nowhere.yaml"):
+    with pytest.raises(FileNotFoundError, match=r"nowhere\.yaml"):
         load_scenario("default", "nowhere.yaml")
 
 
