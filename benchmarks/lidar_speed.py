@@ -101,7 +101,7 @@ def main() -> None:
     for x, y, _ in poses:
         near = np.hypot(centres[:, 0] - x, centres[:, 1] - y) < args.cull_radius
         # the env's world caches its neighbourhood as a StalkSet, as here
-        candidates.append(StalkSet(centres[near, 0], centres[near, 1], radii[near], (x, y)))
+        candidates.append(StalkSet(centres[near, 0], centres[near, 1], radii[near]))
 
     for pose, stalks in zip(poses[:5], candidates[:5], strict=True):
         lidar.scan(pose, stalks)

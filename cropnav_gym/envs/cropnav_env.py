@@ -216,7 +216,7 @@ class CropNavEnv(gym.Env):
 
         weights = scenario.reward
         rules = scenario.intervention
-        x, y, _ = self.world.robot.pose
+        x, y, _ = self.world.pose
         path = self.mission.path
         s, off_path = path.project(x, y, self._progress - 2.0, self._progress + 5.0)
         gained = max(0.0, s - self._progress)
@@ -267,7 +267,7 @@ class CropNavEnv(gym.Env):
     def _sense(self) -> None:
         """Newest reading of every sensor at the current simulated time."""
         world = self.world
-        x, y, theta = world.robot.pose
+        x, y, theta = world.pose
         now = world.time
         if now >= self._next_gnss - 1e-9:
             period = 1.0 / self.gnss.spec.rate
@@ -350,7 +350,7 @@ class CropNavEnv(gym.Env):
 
         if self._renderer is None:
             self._renderer = Renderer(self.render_mode)
-        x, y, theta = self.world.robot.pose
+        x, y, theta = self.world.pose
         c, s = math.cos(theta), math.sin(theta)
         mount = self.lidar.spec.mount_x
         origin = (x + mount * c, y + mount * s)

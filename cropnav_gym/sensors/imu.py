@@ -56,9 +56,12 @@ class Imu:
             spec: The IMU parameters.
         """
         self.spec = spec
-        self._noise_std = np.repeat([spec.gyro_noise_std, spec.accel_noise_std], 3)
+        self._noise_std32 = np.repeat([spec.gyro_noise_std, spec.accel_noise_std], 3).astype(
+            np.float32
+        )
         self._bias_std = np.repeat([spec.gyro_bias_std, spec.accel_bias_std], 3)
         self.bias = np.zeros(6)
+        self._offset = self._truth_offset()
         self._rng: np.random.Generator | None = None
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -69,6 +72,13 @@ class Imu:
         """
         self._rng = rng
         self.bias = self._bias_std * rng.standard_normal(6)
+        self._offset = self._truth_offset()
+
+    def _truth_offset(self) -> np.ndarray:
+        """What every sample reads at rest, level: the biases plus gravity on az."""
+        offset = self.bias.copy()
+        offset[5] += self.spec.gravity
+        return offset.astype(np.float32)
 
     def measure(self, yaw_rates: np.ndarray, accels: np.ndarray) -> np.ndarray:
         """A batch of IMU samples.
@@ -95,10 +105,9 @@ class Imu:
                 f"Imu.measure expects yaw_rates (k,) and accels (k, 2), got "
                 f"{yaw_rates.shape} and {accels.shape}"
             )
-        samples = self._rng.standard_normal((k, 6))
-        samples *= self._noise_std
-        samples += self.bias
+        samples = self._rng.standard_normal((k, 6), dtype=np.float32)
+        samples *= self._noise_std32
+        samples += self._offset
         samples[:, 2] += yaw_rates
         samples[:, 3:5] += accels
-        samples[:, 5] += self.spec.gravity
-        return samples.astype(np.float32)
+        return samples

@@ -2,7 +2,9 @@
 
 The scan is computed analytically against circles rather than by ray casting in the physics
 space: pymunk ray casts cost milliseconds per scan and grow with the whole field, while the
-stalks near the robot are a few thousand circles whose ray intersections are closed-form.
+stalks near the robot are a couple of thousand circles whose ray intersections are closed-form.
+The kernel is compiled with numba: every stalk's angular interval picks the few beams it can
+cut, and only those stalk–beam pairs are intersected.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 __all__ = ["Lidar", "LidarSpec", "StalkSet"]
@@ -59,43 +62,115 @@ class LidarSpec:
 
 
 class StalkSet:
-    """Stalk circles prepared for repeated scans from poses near a reference point.
+    """Stalk circles as contiguous float64 arrays, the layout the scan kernel reads."""
 
-    A scan first selects the stalks and beams that can meet, over every candidate, in float32
-    on offsets from ``reference`` (float32 resolves ≈ 1 µm at 10 m, and vector passes run
-    about twice as fast as in float64); it then intersects the few selected stalk–beam pairs
-    exactly, in float64 world coordinates.
-    """
-
-    def __init__(
-        self,
-        x: np.ndarray,
-        y: np.ndarray,
-        radius: np.ndarray,
-        reference: tuple[float, float] | None = None,
-    ) -> None:
+    def __init__(self, x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> None:
         self.x = np.ascontiguousarray(x, dtype=np.float64)
         self.y = np.ascontiguousarray(y, dtype=np.float64)
         self.radius = np.ascontiguousarray(radius, dtype=np.float64)
         if not self.x.shape == self.y.shape == self.radius.shape or self.x.ndim != 1:
             raise ValueError("StalkSet: x, y and radius must be 1-D arrays of one length")
-        if reference is None:
-            reference = (float(self.x.mean()), float(self.y.mean())) if self.x.size else (0, 0)
-        self.reference = (float(reference[0]), float(reference[1]))
-        self.offset_x = (self.x - self.reference[0]).astype(np.float32)
-        self.offset_y = (self.y - self.reference[1]).astype(np.float32)
-        self.radius_sq = (self.radius * self.radius).astype(np.float32)
-        self.radius_max = float(self.radius.max()) if self.radius.size else 0.0
 
     @classmethod
-    def from_centres(
-        cls, centres: np.ndarray, radii: np.ndarray, reference: tuple[float, float] | None = None
-    ) -> StalkSet:
+    def from_centres(cls, centres: np.ndarray, radii: np.ndarray) -> StalkSet:
         centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
-        return cls(centres[:, 0], centres[:, 1], np.asarray(radii, np.float64), reference)
+        return cls(centres[:, 0], centres[:, 1], np.asarray(radii, np.float64))
 
     def __len__(self) -> int:
         return int(self.x.size)
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_kernel(
+    origin_x: float,
+    origin_y: float,
+    cos_t: float,
+    sin_t: float,
+    xs: np.ndarray,
+    ys: np.ndarray,
+    radii: np.ndarray,
+    range_max: float,
+    fov: float,
+    beam_cos: np.ndarray,
+    beam_sin: np.ndarray,
+    ranges: np.ndarray,
+) -> None:
+    """Lower ``ranges`` to the first circle hit along each beam (sensor at the origin)."""
+    n_beams = beam_cos.shape[0]
+    per_radian = (n_beams - 1) / fov
+    half_fov = 0.5 * fov
+    margin = 1e-9  # [beams] keeps grazing hits that rounding would put just outside an interval
+    # the blind cone behind the sensor, of half-angle `blind`: circles wholly inside it are
+    # skipped before any trigonometry
+    blind = math.pi - half_fov
+    sin_blind, cos_blind = math.sin(blind), math.cos(blind)
+    cull_blind = 0.0 < blind < 0.5 * math.pi
+    for i in range(xs.shape[0]):
+        ex = xs[i] - origin_x
+        ey = ys[i] - origin_y
+        dist_sq = ex * ex + ey * ey
+        radius = radii[i]
+        clearance = dist_sq - radius * radius
+        reach = range_max + radius
+        if clearance <= 0.0 or dist_sq >= reach * reach:
+            continue  # holds the sensor, or out of range
+        cx = cos_t * ex + sin_t * ey
+        cy = cos_t * ey - sin_t * ex
+        if cull_blind and cx * sin_blind + abs(cy) * cos_blind < -radius:
+            continue
+        bearing = math.atan2(cy, cx)
+        ratio = radius / math.sqrt(dist_sq)
+        # q(1 + q²/4) bounds asin(q) from above for q <= 1/2: the interval can only widen,
+        # and the exact test below drops pairs that miss
+        half_width = ratio * (1.0 + 0.25 * ratio * ratio) if ratio <= 0.5 else math.asin(ratio)
+        for turn in (0.0, -2.0 * math.pi, 2.0 * math.pi):
+            start = bearing + turn - half_width + half_fov
+            stop = bearing + turn + half_width + half_fov
+            if stop < 0.0 or start > fov:
+                continue
+            lo = max(int(math.ceil(start * per_radian - margin)), 0)
+            hi = min(int(math.floor(stop * per_radian + margin)), n_beams - 1)
+            for k in range(lo, hi + 1):
+                along = beam_cos[k] * cx + beam_sin[k] * cy
+                discriminant = along * along - clearance
+                if discriminant < 0.0:
+                    continue
+                # t = b·c − sqrt((b·c)² − (|c|² − r²)), as a quotient to avoid cancelling
+                # two nearly equal terms for stalks close to the sensor
+                distance = clearance / (along + math.sqrt(discriminant))
+                if distance < ranges[k]:
+                    ranges[k] = distance
+
+
+@numba.njit(cache=True, nogil=True)
+def _apply_noise(
+    truth: np.ndarray,
+    noise: np.ndarray,
+    uniform: np.ndarray,
+    leaf_prob: float,
+    noise_std: float,
+    range_min: float,
+    range_max: float,
+    leaf_range_max: float,
+    ranges: np.ndarray,
+) -> None:
+    """Noisy, cluttered, clipped readings of the true ranges, into ``ranges``.
+
+    ``noise`` holds one standard normal per real return, in beam order; ``uniform`` one
+    uniform per beam. A beam is a leaf return when its uniform u < leaf_prob, and then
+    u / leaf_prob, itself uniform on [0, 1), places the leaf between the sensor and the stalk.
+    """
+    returned = 0
+    for k in range(truth.shape[0]):
+        reading = truth[k]
+        if reading < range_max:
+            reading += noise_std * noise[returned]
+            returned += 1
+        u = uniform[k]
+        if u < leaf_prob:
+            top = min(truth[k], leaf_range_max)
+            reading = range_min + (u / leaf_prob) * (top - range_min)
+        ranges[k] = min(max(reading, range_min), range_max)
 
 
 class Lidar:
@@ -107,11 +182,6 @@ class Lidar:
             ``+fov/2``, counter-clockwise, float64.
     """
 
-    # Widening of each stalk's angular interval before the exact ray-circle test: the interval
-    # only selects candidate beams, so a generous margin costs nothing but a few dropped pairs,
-    # while a too-tight one would lose grazing hits to rounding.
-    _ANGLE_MARGIN = 1e-5  # [rad] float32 bearings are good to ≈ 1e-6 rad
-
     def __init__(self, spec: LidarSpec = LidarSpec()) -> None:
         """Builds the beam geometry.
 
@@ -122,8 +192,6 @@ class Lidar:
         self.angles = np.linspace(-spec.fov / 2.0, spec.fov / 2.0, spec.n_beams)
         self._cos = np.cos(self.angles)
         self._sin = np.sin(self.angles)
-        self._increment = spec.fov / (spec.n_beams - 1)
-        self._inverse_increment = np.float32(1.0 / self._increment)
         self._rng: np.random.Generator | None = None
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -139,10 +207,6 @@ class Lidar:
     ) -> np.ndarray:
         """Exact distance along each beam to the first stalk surface.
 
-        Each stalk's angular interval ``bearing ± asin(r / d)`` selects the few beams that can
-        hit it; only those stalk-beam pairs are intersected, so the cost grows with the number
-        of pairs (a few per stalk) rather than beams × stalks.
-
         Args:
             pose: ``(x, y, theta)`` of the body centre in the world [m, m, rad]; the sensor
                 origin is ``mount_x`` ahead along ``theta``.
@@ -154,104 +218,30 @@ class Lidar:
             circle along each beam, ``range_max`` where none is hit within ``range_max``.
             Circles that contain the sensor origin are ignored.
         """
-        return self.scan(pose, StalkSet.from_centres(centres, radii, reference=pose[:2]))
+        return self.scan(pose, StalkSet.from_centres(centres, radii))
 
     def scan(self, pose: tuple[float, float, float], stalks: StalkSet) -> np.ndarray:
         """:meth:`true_ranges` over a prepared :class:`StalkSet` (the env's hot path)."""
         spec = self.spec
         ranges = np.full(spec.n_beams, spec.range_max)
-        if len(stalks) == 0:
-            return ranges
-        x, y, theta = pose
-        cos_t, sin_t = math.cos(theta), math.sin(theta)
-        origin_x = x + spec.mount_x * cos_t
-        origin_y = y + spec.mount_x * sin_t
-
-        # Selection in float32: which stalks can a beam reach, and which beams do they span?
-        rel_x = stalks.offset_x - np.float32(origin_x - stalks.reference[0])
-        rel_y = stalks.offset_y - np.float32(origin_y - stalks.reference[1])
-        dist_sq = rel_x * rel_x + rel_y * rel_y
-        reach = spec.range_max + stalks.radius_max + 1e-3
-        keep = np.flatnonzero((dist_sq > stalks.radius_sq) & (dist_sq < reach * reach))
-        if keep.size == 0:
-            return ranges
-        rel_x, rel_y = rel_x[keep], rel_y[keep]
-        c32, s32 = np.float32(cos_t), np.float32(sin_t)
-        bearing = np.arctan2(c32 * rel_y - s32 * rel_x, c32 * rel_x + s32 * rel_y)
-        ratio_sq = stalks.radius_sq[keep] / dist_sq[keep]
-        ratio = np.sqrt(ratio_sq)
-        if float(ratio.max()) > 0.5:
-            half_width = np.arcsin(np.minimum(ratio, np.float32(1.0)))
-        else:
-            # q(1 + q²/4) bounds asin(q) from above for q <= 0.5: intervals only widen,
-            # and the exact test below drops the extra pairs
-            half_width = ratio * (1.0 + 0.25 * ratio_sq)
-        stalk = keep
-        if spec.fov + 2.0 * float(half_width.max()) < 2.0 * math.pi:
-            # no interval can reach round the back of the sensor onto the first beams
-            start = bearing - half_width + np.float32(spec.fov / 2.0)
-            lo, hi = self._beam_span(start, start + 2.0 * half_width)
-        else:
-            # Interval start measured from the first beam, reduced to [0, 2π) so that a stalk
-            # straddling the bearing ±π (behind the sensor) still maps to the beams it covers.
-            start = np.mod(bearing - half_width + spec.fov / 2.0, 2.0 * math.pi)
-            stop = start + 2.0 * half_width
-            lo, hi = self._beam_span(start, stop)
-            wraps = np.flatnonzero(stop > 2.0 * math.pi - self._ANGLE_MARGIN)
-            if wraps.size:
-                wrap_lo, wrap_hi = self._beam_span(
-                    start[wraps] - 2.0 * math.pi, stop[wraps] - 2.0 * math.pi
-                )
-                lo = np.concatenate((lo, wrap_lo))
-                hi = np.concatenate((hi, wrap_hi))
-                stalk = np.concatenate((stalk, keep[wraps]))
-
-        counts = hi - lo + 1
-        seen = np.flatnonzero(counts > 0)
-        if seen.size == 0:
-            return ranges
-        counts, lo, stalk = counts[seen], lo[seen], stalk[seen]
-
-        # Exact geometry in float64, for the selected stalks only.
-        ex = stalks.x[stalk] - origin_x
-        ey = stalks.y[stalk] - origin_y
-        cx = cos_t * ex + sin_t * ey
-        cy = cos_t * ey - sin_t * ex
-        clearance = ex * ex + ey * ey - stalks.radius[stalk] ** 2
-
-        # Expand to one entry per (stalk, beam) pair: pair j of a stalk whose pairs start at
-        # offset o and whose first beam is lo gets beam lo + (j - o).
-        ends = np.cumsum(counts)
-        pair_stalk = np.repeat(np.arange(counts.size), counts)
-        beam = np.arange(int(ends[-1])) + np.repeat(lo - (ends - counts), counts)
-
-        along = self._cos[beam] * cx[pair_stalk] + self._sin[beam] * cy[pair_stalk]
-        pair_clearance = clearance[pair_stalk]
-        discriminant = along * along - pair_clearance
-        # t = b·c - sqrt((b·c)² - (|c|² - r²)), written as a quotient to avoid the cancellation
-        # of two nearly equal terms for stalks close to the sensor; a pair whose beam misses
-        # the circle (negative discriminant) or whose circle holds the sensor gets no range
-        distance = pair_clearance / (along + np.sqrt(np.maximum(discriminant, 0.0)))
-        distance[(discriminant < 0.0) | (pair_clearance <= 0.0)] = math.inf
-        np.minimum.at(ranges, beam, distance)
+        if len(stalks):
+            x, y, theta = pose
+            cos_t, sin_t = math.cos(theta), math.sin(theta)
+            _scan_kernel(
+                x + spec.mount_x * cos_t,
+                y + spec.mount_x * sin_t,
+                cos_t,
+                sin_t,
+                stalks.x,
+                stalks.y,
+                stalks.radius,
+                spec.range_max,
+                spec.fov,
+                self._cos,
+                self._sin,
+                ranges,
+            )
         return ranges
-
-    def _beam_span(self, start: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Indices of the first and last beam inside each angular interval.
-
-        Args:
-            start: Interval starts, measured from the first beam [rad].
-            stop: Interval ends, measured from the first beam [rad].
-
-        Returns:
-            ``(lo, hi)`` int64 beam indices clipped to the scan; ``hi < lo`` for an interval
-            that covers no beam.
-        """
-        lo = np.ceil((start - self._ANGLE_MARGIN) * self._inverse_increment).astype(np.int64)
-        hi = np.floor((stop + self._ANGLE_MARGIN) * self._inverse_increment).astype(np.int64)
-        np.maximum(lo, 0, out=lo)
-        np.minimum(hi, self.spec.n_beams - 1, out=hi)
-        return lo, hi
 
     def measure(
         self,
@@ -294,19 +284,23 @@ class Lidar:
             raise ValueError(f"Lidar.measure clutter must be in [0, 1], got {clutter}")
         spec = self.spec
         rng = self._rng
-        # float32 draws: half the cost of float64 and the scan is float32 anyway
-        noise = rng.standard_normal(spec.n_beams, dtype=np.float32)
-        returned = truth < spec.range_max
-        ranges = np.where(returned, truth + spec.noise_std * noise, spec.range_max)
-        leaf = np.flatnonzero(
-            rng.random(spec.n_beams, dtype=np.float32) < clutter * spec.leaf_return_prob
+        returned = int(np.count_nonzero(truth < spec.range_max))
+        # float32 draws: half the cost of float64, and the scan is float32 anyway
+        noise = rng.standard_normal(returned, dtype=np.float32)
+        uniform = rng.random(spec.n_beams, dtype=np.float32)
+        ranges = np.empty(spec.n_beams, dtype=np.float32)
+        _apply_noise(
+            truth,
+            noise,
+            uniform,
+            clutter * spec.leaf_return_prob,
+            spec.noise_std,
+            spec.range_min,
+            spec.range_max,
+            spec.leaf_range_max,
+            ranges,
         )
-        if leaf.size:
-            leaf_top = np.minimum(truth[leaf], spec.leaf_range_max)
-            share = rng.random(leaf.size, dtype=np.float32)
-            ranges[leaf] = spec.range_min + share * (leaf_top - spec.range_min)
-        np.clip(ranges, spec.range_min, spec.range_max, out=ranges)
-        return ranges.astype(np.float32)
+        return ranges
 
     def measure_set(
         self, pose: tuple[float, float, float], stalks: StalkSet, clutter: float

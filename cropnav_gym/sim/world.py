@@ -52,6 +52,7 @@ class World:
         self.contacts = 0  # contacts begun since the world was built or reset
         self.touching = 0  # stalks touching the chassis right now
         self.time = 0.0  # [s]
+        self.pose = (0.0, 0.0, 0.0)  # the robot's pose, refreshed every step
         self.site = field.site(0.0, 0.0)  # conditions at the robot, refreshed every step
         self._near_centre = (math.inf, math.inf)
         self._near_radius = 0.0
@@ -80,33 +81,36 @@ class World:
         robot.command(left, right)
         contacts_before = self.contacts
         trace = np.array(robot.run(self.space, n, dt))
-        velocity, theta = trace[:, :2], trace[:, 2]
+        vx, vy, theta = trace[:, 0], trace[:, 1], trace[:, 2]
         # chipmunk moves a body with the velocity it had before the substep's impulses, and
         # turns it by ω·dt: so these are the substeps' distance and yaw rates exactly
-        distance = float(np.hypot(velocity[:-1, 0], velocity[:-1, 1]).sum()) * dt
-        yaw_rates = np.diff(theta) / dt
-        accel = np.diff(velocity, axis=0) / dt
+        distance = float(np.sqrt(vx[:-1] * vx[:-1] + vy[:-1] * vy[:-1]).sum()) * dt
+        yaw_rates = (theta[1:] - theta[:-1]) / dt
+        ax = (vx[1:] - vx[:-1]) / dt
+        ay = (vy[1:] - vy[:-1]) / dt
         c, s = np.cos(theta[1:]), np.sin(theta[1:])
-        accels = np.column_stack(
-            [c * accel[:, 0] + s * accel[:, 1], c * accel[:, 1] - s * accel[:, 0]]
-        )
+        accels = np.empty((n, 2))
+        accels[:, 0] = c * ax + s * ay
+        accels[:, 1] = c * ay - s * ax
         self.time += n * dt
         self._update_site()
         return StepTruth(yaw_rates, accels, self.contacts - contacts_before, distance)
 
     def _update_site(self) -> None:
-        x, y = self.robot.body.position
+        body = self.robot.body
+        x, y = body.position
+        self.pose = (float(x), float(y), float(body.angle))  # the robot's pose after the step
         self.site = self.field.site(x, y)
 
     def stalks_near(self, radius: float, refresh: float = 1.0) -> StalkSet:
         """The stalks within ``radius`` of the robot, prepared for LiDAR scans; recomputed
         only when the robot has moved ``refresh`` m since the last query."""
-        x, y = self.robot.body.position
+        x, y, _ = self.pose
         cx, cy = self._near_centre
         if (x - cx) ** 2 + (y - cy) ** 2 > refresh * refresh or radius > self._near_radius:
             idx = self.field.stalks_near(x, y, radius + refresh)
             centres = self.field.centres[idx]
-            self._near = StalkSet(centres[:, 0], centres[:, 1], self.field.radii[idx], (x, y))
+            self._near = StalkSet(centres[:, 0], centres[:, 1], self.field.radii[idx])
             self._near_centre = (x, y)
             self._near_radius = radius
         return self._near

@@ -70,13 +70,13 @@ def test_biases_are_drawn_per_episode_with_the_spec_std() -> None:
 
 
 def test_one_rng_call_per_measure() -> None:
-    """The measure draws exactly k × 6 normals: the stream after it matches a direct draw."""
+    """The measure draws exactly k × 6 float32 normals: the stream after it matches a direct draw."""
     imu = Imu()
     imu.reset(np.random.default_rng(5))
     imu.measure(np.zeros(9), np.zeros((9, 2)))
     reference = np.random.default_rng(5)
     reference.standard_normal(6)
-    reference.standard_normal((9, 6))
+    reference.standard_normal((9, 6), dtype=np.float32)
     assert imu._rng.standard_normal() == reference.standard_normal()
 
 

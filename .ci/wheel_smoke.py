@@ -1,0 +1,61 @@
+"""Smoke test of an installed (non-editable) cropnav-gym wheel, run from outside the repo.
+
+Checks that ``cropnav_gym`` is imported from this interpreter's site-packages and that every
+registered id makes, resets and steps, with observations inside the observation space.
+"""
+
+from __future__ import annotations
+
+import sys
+import sysconfig
+from pathlib import Path
+
+import gymnasium as gym
+
+import cropnav_gym
+
+RANDOM_STEPS = 5
+
+
+def check_installed_copy() -> Path:
+    """The package folder, which must lie in site-packages, not in a source checkout."""
+    package = Path(cropnav_gym.__file__).resolve().parent
+    site_packages = Path(sysconfig.get_paths()["purelib"]).resolve()
+    if not package.is_relative_to(site_packages):
+        sys.exit(f"wheel smoke: cropnav_gym imported from {package}, not from {site_packages}")
+    return package
+
+
+def check_env(env_id: str) -> str:
+    env = gym.make(env_id)
+    try:
+        obs, _ = env.reset(seed=0)
+        if obs not in env.observation_space:
+            raise AssertionError(f"{env_id}: reset observation outside the observation space")
+        env.action_space.seed(0)
+        for step in range(RANDOM_STEPS):
+            obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            if obs not in env.observation_space:
+                raise AssertionError(f"{env_id}: step {step} observation outside the space")
+            if terminated or truncated:
+                obs, _ = env.reset()
+        spec = env.spec
+        return (
+            f"{env_id:<24} ok  max_episode_steps={spec.max_episode_steps}  "
+            f"lidar={obs['lidar'].shape[0]} beams  last reward={reward:+.3f}"
+        )
+    finally:
+        env.close()
+
+
+def main() -> int:
+    package = check_installed_copy()
+    print(f"cropnav_gym {cropnav_gym.__version__} from {package}")
+    for env_id in cropnav_gym.ENV_IDS:
+        print(check_env(env_id), flush=True)
+    print(f"wheel smoke: {len(cropnav_gym.ENV_IDS)} ids ok")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
