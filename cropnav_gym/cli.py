@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import sys
 import tempfile
 import time
@@ -34,6 +33,7 @@ from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 import cropnav_gym
+from cropnav_gym.fileio import write_atomic
 from cropnav_gym.oracle import OraclePursuit
 
 logger = logging.getLogger(__name__)
@@ -108,24 +108,11 @@ def _check_writable(folder: Path) -> None:
 
 
 def _write_atomic(path: Path, write: Callable[[str], None]) -> None:
-    """Run ``write(temp_name)`` on a temporary file beside ``path``, then move it into place."""
+    """:func:`cropnav_gym.fileio.write_atomic`, with OS errors as one-line CLI errors."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle, temp_name = tempfile.mkstemp(
-            dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"
-        )
+        write_atomic(path, write)
     except OSError as error:
         raise CliError(f"cannot write {str(path)!r}: {error.strerror or error}") from None
-    os.close(handle)
-    try:
-        write(temp_name)
-        os.replace(temp_name, path)
-    except OSError as error:
-        Path(temp_name).unlink(missing_ok=True)
-        raise CliError(f"cannot write {str(path)!r}: {error.strerror or error}") from None
-    except BaseException:
-        Path(temp_name).unlink(missing_ok=True)
-        raise
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
@@ -185,6 +172,8 @@ def _rollout(env: gym.Env, seed: int, max_steps: int | None = None) -> Rollout:
             if progress - shown >= 0.5 or terminated or truncated:
                 bar.update(min(progress, bar.total) - shown)
                 shown = min(progress, bar.total)
+        if info["is_success"]:  # complete within the goal tolerance: show a full bar
+            bar.update(bar.total - shown)
     wall_time = time.perf_counter() - started
     return Rollout(
         info_at_reset=info_at_reset,

@@ -8,11 +8,12 @@ inside the functions: importing this module costs nothing.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from cropnav_gym.fileio import write_atomic
 
 if TYPE_CHECKING:
     import matplotlib.axes
@@ -236,14 +237,5 @@ def save_figure(fig: matplotlib.figure.Figure, path: str | os.PathLike[str]) -> 
     :func:`os.replace`, so a reader never sees a half-written file.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fmt = path.suffix[1:].lower() or "png"
-    handle, temp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
-        fig.savefig(temp_name, format=fmt, bbox_inches="tight")
-        os.replace(temp_name, path)
-    except BaseException:
-        Path(temp_name).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, lambda name: fig.savefig(name, format=fmt, bbox_inches="tight"))

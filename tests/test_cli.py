@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -51,8 +52,11 @@ def test_mission_writes_plot_json_and_table(tmp_path: Path, capsys: pytest.Captu
     png = out.with_suffix(".png")
     assert png.read_bytes()[:8] == PNG_SIGNATURE
     assert read_png(png).shape[0] > 100
-    # Atomic writes leave no temporary files behind.
+    # Atomic writes leave no temporary files behind, and no owner-only files.
     assert sorted(p.name for p in out.parent.iterdir()) == ["run.json", "run.png"]
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert out.with_suffix(".json").stat().st_mode & 0o777 == 0o666 & ~umask
 
     table = capsys.readouterr().out
     assert "ground-truth oracle" in table

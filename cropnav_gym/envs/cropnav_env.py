@@ -200,13 +200,14 @@ class CropNavEnv(gym.Env):
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (2,):
-            raise ValueError(f"action: expected shape (2,), got {action.shape}")
-        if not np.isfinite(action).all():
-            raise ValueError(f"action: must be finite, got {action.tolist()}")
-        left = min(max(float(action[0]), -1.0), 1.0) * self._wheel_max
-        right = min(max(float(action[1]), -1.0), 1.0) * self._wheel_max
+        shape = np.shape(action)
+        if shape != (2,):
+            raise ValueError(f"action: expected shape (2,), got {shape}")
+        left, right = (float(v) for v in action)
+        if not (math.isfinite(left) and math.isfinite(right)):
+            raise ValueError(f"action: must be finite, got {[left, right]}")
+        left = min(max(left, -1.0), 1.0) * self._wheel_max
+        right = min(max(right, -1.0), 1.0) * self._wheel_max
         scenario = self.scenario
         truth = self.world.step(left, right, scenario.control_period, self.np_random)
         self._distance += truth.distance
@@ -305,7 +306,7 @@ class CropNavEnv(gym.Env):
     def _info(self, rewards: dict[str, float], reason: str | None) -> dict[str, Any]:
         world = self.world
         robot = world.robot
-        x, y, theta = robot.pose
+        x, y, theta = world.pose
         vx, vy = robot.body.velocity
         lane = world.site.lane
         return {

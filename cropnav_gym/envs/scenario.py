@@ -148,7 +148,7 @@ class RandomizeSpec:
 class Scenario:
     """A complete environment definition."""
 
-    name: str = "custom"
+    name: str = "custom"  # label used in logs, tables and plots
     field: FieldSpec = dataclasses.field(default_factory=FieldSpec)
     robot: RobotSpec = dataclasses.field(default_factory=RobotSpec)
     sensors: SensorsSpec = dataclasses.field(default_factory=SensorsSpec)

@@ -128,8 +128,8 @@ def _scan_kernel(
             stop = bearing + turn + half_width + half_fov
             if stop < 0.0 or start > fov:
                 continue
-            lo = max(int(math.ceil(start * per_radian - margin)), 0)
-            hi = min(int(math.floor(stop * per_radian + margin)), n_beams - 1)
+            lo = max(math.ceil(start * per_radian - margin), 0)
+            hi = min(math.floor(stop * per_radian + margin), n_beams - 1)
             for k in range(lo, hi + 1):
                 along = beam_cos[k] * cx + beam_sin[k] * cy
                 discriminant = along * along - clearance

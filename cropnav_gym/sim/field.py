@@ -81,7 +81,7 @@ class FieldSpec:
     headland_terrain: str = "grass"  # ground outside the rows
     terrain_patches: tuple[TerrainPatch, ...] = ()  # explicit patches, world frame
     random_patches: int = 0  # [-] extra patches drawn per episode in the headlands
-    random_patch_kinds: tuple[str, ...] = ("mud", "wet_grass", "gravel")
+    random_patch_kinds: tuple[str, ...] = ("mud", "wet_grass", "gravel")  # drawn uniformly
     random_patch_radius: tuple[float, float] = (1.0, 3.0)  # [m] range of drawn patch radii
 
     def __post_init__(self) -> None:

@@ -70,7 +70,7 @@ def test_biases_are_drawn_per_episode_with_the_spec_std() -> None:
 
 
 def test_one_rng_call_per_measure() -> None:
-    """The measure draws exactly k × 6 float32 normals: the stream after it matches a direct draw."""
+    """Exactly k × 6 float32 normals are drawn: the stream after matches a direct draw."""
     imu = Imu()
     imu.reset(np.random.default_rng(5))
     imu.measure(np.zeros(9), np.zeros((9, 2)))
