@@ -21,6 +21,7 @@ import numpy as np
 import pymunk
 
 from cropnav_gym.config import check_range
+from cropnav_gym.sim import chipmunk
 from cropnav_gym.sim.field import Terrain
 
 GRAVITY = 9.81  # [m/s²]
@@ -140,29 +141,49 @@ class Robot:
         ground velocity of Eq. (1) along the current heading. Returns the chassis'
         (vx, vy, θ) before the first substep and after each one (n + 1 rows).
         """
-        body, control = self.body, self.control
-        # the property setters themselves, without pymunk's per-attribute __setattr__ hook:
-        # this loop runs 100 times per simulated second
-        set_velocity = pymunk.Body.velocity.fset
-        set_angular_velocity = pymunk.Body.angular_velocity.fset
+        raw = chipmunk.handles(space, self.body, self.control)
         gain = self.lag_gain(dt)
         target_left, target_right = self.command_left, self.command_right
         left, right = self.wheel_left, self.wheel_right
         mu = self.mu
         yaw_gain = self.nu / self.spec.track_width
-        vx, vy = body.velocity
-        theta = body.angle
-        trace = [(vx, vy, theta)]
-        for _ in range(n):
-            left += gain * (target_left - left)
-            right += gain * (target_right - right)
-            v = mu * 0.5 * (left + right)
-            set_velocity(control, (v * math.cos(theta), v * math.sin(theta)))
-            set_angular_velocity(control, yaw_gain * (right - left))
-            space.step(dt)
+        if raw is not None:
+            lib = chipmunk.lib
+            step, get_velocity, get_angle = (
+                lib.cpSpaceStep,
+                lib.cpBodyGetVelocity,
+                lib.cpBodyGetAngle,
+            )
+            set_velocity, set_angular_velocity = lib.cpBodySetVelocity, lib.cpBodySetAngularVelocity
+            space_handle, body, control = raw
+            v = get_velocity(body)
+            theta = get_angle(body)
+            trace = [(v.x, v.y, theta)]
+            for _ in range(n):
+                left += gain * (target_left - left)
+                right += gain * (target_right - right)
+                speed = mu * 0.5 * (left + right)
+                set_velocity(control, (speed * math.cos(theta), speed * math.sin(theta)))
+                set_angular_velocity(control, yaw_gain * (right - left))
+                step(space_handle, dt)
+                v = get_velocity(body)
+                theta = get_angle(body)
+                trace.append((v.x, v.y, theta))
+        else:
+            body, control = self.body, self.control
             vx, vy = body.velocity
             theta = body.angle
-            trace.append((vx, vy, theta))
+            trace = [(vx, vy, theta)]
+            for _ in range(n):
+                left += gain * (target_left - left)
+                right += gain * (target_right - right)
+                speed = mu * 0.5 * (left + right)
+                control.velocity = (speed * math.cos(theta), speed * math.sin(theta))
+                control.angular_velocity = yaw_gain * (right - left)
+                space.step(dt)
+                vx, vy = body.velocity
+                theta = body.angle
+                trace.append((vx, vy, theta))
         self.wheel_left, self.wheel_right = left, right
         return trace
 

@@ -134,3 +134,22 @@ def test_acceleration_is_limited_by_traction():
     truth = world.step(1.2, 1.2, 0.1, np.random.default_rng(0))
     # the lag asks for ≈ 10 m/s² in the first substep; the tyres give at most grip·g
     assert truth.accels[0, 0] == pytest.approx(TERRAINS["soil"].grip * 9.81, rel=1e-6)
+
+
+def test_direct_chipmunk_calls_match_the_public_api(monkeypatch):
+    from cropnav_gym.sim import chipmunk
+
+    def trajectory() -> list:
+        world = world_on(robot=RobotSpec(), emergence=1.0, long_gap_rate=0.0)
+        world.reset((28.0, 0.38 + 0.76, math.radians(5.0)), np.random.default_rng(0))
+        rng = np.random.default_rng(1)
+        out = []
+        for k in range(80):  # drives, turns and rubs along row 2
+            truth = world.step(0.6, 0.5 + 0.2 * math.sin(k / 7), 0.1, rng)
+            out.append((*world.pose, world.contacts, *truth.accels[-1]))
+        return out
+
+    fast = trajectory()
+    monkeypatch.setattr(chipmunk, "ENABLED", False)
+    assert chipmunk.handles(world_on().space) is None
+    assert trajectory() == fast
