@@ -31,13 +31,21 @@ from cropnav_gym.oracle import OraclePursuit
 Policy = Callable[[dict], np.ndarray]
 
 
-def run(env_id: str, steps: int, seed: int, policy: str) -> tuple[float, float]:
+#: The serpentine field with three more identical plots beside it: four times the stalks, the
+#: same neighbourhood around the robot. Its ratio to the plain serpentine isolates the cost of
+#: the field's size from the cost of the stalks the LiDAR sees.
+FOUR_PLOTS = {"field": {"rows_per_plot": [7, 7, 7, 7]}}
+
+
+def run(
+    env_id: str, steps: int, seed: int, policy: str, scenario: dict | None = None
+) -> tuple[float, float]:
     """(steps per second, seconds of the first reset) of ``env_id`` over ``steps`` steps.
 
     The first reset is timed on its own; resets at the ends of episodes within the run count
     in the steps' time, as they would in training.
     """
-    env = gym.make(env_id)
+    env = gym.make(env_id, scenario=scenario) if scenario else gym.make(env_id)
     env.action_space.seed(seed)
     oracle = OraclePursuit()
     elapsed = 0.0
@@ -72,12 +80,15 @@ def main() -> None:
         ("CropNav-LongPath-v0", "random"),
         ("CropNav-Serpentine-v0", "oracle"),
         ("CropNav-LongPath-v0", "oracle"),
+        ("CropNav-Serpentine-v0 x4 plots", "oracle"),
     ]
     results: dict[tuple[str, str], list[float]] = {case: [] for case in cases}
     resets: dict[tuple[str, str], list[float]] = {case: [] for case in cases}
     for round_index in range(args.rounds):
         for env_id, policy in cases:
-            rate, reset = run(env_id, args.steps, args.seed + round_index, policy)
+            base_id, _, variant = env_id.partition(" ")
+            scenario = FOUR_PLOTS if variant else None
+            rate, reset = run(base_id, args.steps, args.seed + round_index, policy, scenario)
             results[(env_id, policy)].append(rate)
             resets[(env_id, policy)].append(reset)
     median = {case: statistics.median(values) for case, values in results.items()}
@@ -90,7 +101,7 @@ def main() -> None:
         spread = f"{min(results[(env_id, policy)]):.0f}-{max(results[(env_id, policy)]):.0f}"
         reset_ms = 1e3 * statistics.median(resets[(env_id, policy)])
         print(
-            f"  {env_id:<24} {policy:<7} {value:8.0f}   (range {spread:>11})"
+            f"  {env_id:<30} {policy:<7} {value:8.0f}   (range {spread:>11})"
             f"   reset {reset_ms:6.1f} ms"
         )
     walker = median[("BipedalWalker-v3", "random")]
@@ -100,6 +111,11 @@ def main() -> None:
         long_path = median[("CropNav-LongPath-v0", policy)]
         print(f"  {policy:<7} Serpentine / BipedalWalker = {serpentine / walker:5.2f}")
         print(f"  {policy:<7} LongPath / Serpentine      = {long_path / serpentine:5.2f}")
+    four = median[("CropNav-Serpentine-v0 x4 plots", "oracle")]
+    serpentine = median[("CropNav-Serpentine-v0", "oracle")]
+    print(
+        f"  oracle  Serpentine x4 plots / Serpentine = {four / serpentine:5.2f} (field size alone)"
+    )
 
 
 if __name__ == "__main__":

@@ -100,8 +100,10 @@ def main() -> None:
     candidates = []
     for x, y, _ in poses:
         near = np.hypot(centres[:, 0] - x, centres[:, 1] - y) < args.cull_radius
-        # the env's world caches its neighbourhood as a StalkSet, as here
-        candidates.append(StalkSet(centres[near, 0], centres[near, 1], radii[near]))
+        # the env's world caches its neighbourhood as a StalkSet, nearest first, as here
+        order = np.argsort(np.hypot(centres[near, 0] - x, centres[near, 1] - y))
+        near_xy, near_r = centres[near][order], radii[near][order]
+        candidates.append(StalkSet(near_xy[:, 0], near_xy[:, 1], near_r))
 
     for pose, stalks in zip(poses[:5], candidates[:5], strict=True):
         lidar.scan(pose, stalks)

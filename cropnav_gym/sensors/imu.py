@@ -97,13 +97,11 @@ class Imu:
         """
         if self._rng is None:
             raise RuntimeError("Imu.measure called before Imu.reset")
-        yaw_rates = np.asarray(yaw_rates, dtype=np.float64)
-        accels = np.asarray(accels, dtype=np.float64)
-        k = yaw_rates.shape[0] if yaw_rates.ndim == 1 else -1
-        if k < 0 or accels.shape != (k, 2):
+        k = np.shape(yaw_rates)[0] if np.ndim(yaw_rates) == 1 else -1
+        if k < 0 or np.shape(accels) != (k, 2):
             raise ValueError(
                 f"Imu.measure expects yaw_rates (k,) and accels (k, 2), got "
-                f"{yaw_rates.shape} and {accels.shape}"
+                f"{np.shape(yaw_rates)} and {np.shape(accels)}"
             )
         samples = self._rng.standard_normal((k, 6), dtype=np.float32)
         samples *= self._noise_std32

@@ -80,6 +80,38 @@ class StalkSet:
         return int(self.x.size)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cut_beams(
+    start: float,
+    stop: float,
+    per_radian: float,
+    cx: float,
+    cy: float,
+    clearance: float,
+    nearest: float,
+    beam_cos: np.ndarray,
+    beam_sin: np.ndarray,
+    ranges: np.ndarray,
+) -> None:
+    """Intersect one circle with the beams whose angles (from the first beam) lie in
+    [start, stop], lowering their ranges."""
+    margin = 1e-9  # [beams] keeps grazing hits that rounding would put just outside
+    lo = max(math.ceil(start * per_radian - margin), 0)
+    hi = min(math.floor(stop * per_radian + margin), ranges.shape[0] - 1)
+    for k in range(lo, hi + 1):
+        if ranges[k] <= nearest:
+            continue  # a nearer stalk already hides this one on this beam
+        along = beam_cos[k] * cx + beam_sin[k] * cy
+        discriminant = along * along - clearance
+        if discriminant < 0.0:
+            continue
+        # t = b·c − sqrt((b·c)² − (|c|² − r²)), as a quotient to avoid cancelling two nearly
+        # equal terms for stalks close to the sensor
+        distance = clearance / (along + math.sqrt(discriminant))
+        if distance < ranges[k]:
+            ranges[k] = distance
+
+
 @numba.njit(cache=True, nogil=True)
 def _scan_kernel(
     origin_x: float,
@@ -95,11 +127,14 @@ def _scan_kernel(
     beam_sin: np.ndarray,
     ranges: np.ndarray,
 ) -> None:
-    """Lower ``ranges`` to the first circle hit along each beam (sensor at the origin)."""
+    """Lower ``ranges`` to the first circle hit along each beam (sensor at the origin).
+
+    Stalks given nearest first let most beams of far stalks be skipped as already hidden.
+    """
     n_beams = beam_cos.shape[0]
     per_radian = (n_beams - 1) / fov
     half_fov = 0.5 * fov
-    margin = 1e-9  # [beams] keeps grazing hits that rounding would put just outside an interval
+    full_turn = 2.0 * math.pi
     # the blind cone behind the sensor, of half-angle `blind`: circles wholly inside it are
     # skipped before any trigonometry
     blind = math.pi - half_fov
@@ -119,27 +154,46 @@ def _scan_kernel(
         if cull_blind and cx * sin_blind + abs(cy) * cos_blind < -radius:
             continue
         bearing = math.atan2(cy, cx)
-        ratio = radius / math.sqrt(dist_sq)
+        distance = math.sqrt(dist_sq)
+        ratio = radius / distance
         # q(1 + q²/4) bounds asin(q) from above for q <= 1/2: the interval can only widen,
-        # and the exact test below drops pairs that miss
+        # and the exact test drops pairs that miss
         half_width = ratio * (1.0 + 0.25 * ratio * ratio) if ratio <= 0.5 else math.asin(ratio)
-        for turn in (0.0, -2.0 * math.pi, 2.0 * math.pi):
-            start = bearing + turn - half_width + half_fov
-            stop = bearing + turn + half_width + half_fov
-            if stop < 0.0 or start > fov:
-                continue
-            lo = max(math.ceil(start * per_radian - margin), 0)
-            hi = min(math.floor(stop * per_radian + margin), n_beams - 1)
-            for k in range(lo, hi + 1):
-                along = beam_cos[k] * cx + beam_sin[k] * cy
-                discriminant = along * along - clearance
-                if discriminant < 0.0:
-                    continue
-                # t = b·c − sqrt((b·c)² − (|c|² − r²)), as a quotient to avoid cancelling
-                # two nearly equal terms for stalks close to the sensor
-                distance = clearance / (along + math.sqrt(discriminant))
-                if distance < ranges[k]:
-                    ranges[k] = distance
+        start = bearing - half_width + half_fov
+        stop = bearing + half_width + half_fov
+        nearest = distance - radius
+        if stop >= 0.0 and start <= fov:
+            _cut_beams(
+                start, stop, per_radian, cx, cy, clearance, nearest, beam_cos, beam_sin, ranges
+            )
+        if fov + 2.0 * half_width > full_turn:
+            # a wide field of view: the interval may wrap round behind onto the other end
+            if start < 0.0:
+                _cut_beams(
+                    start + full_turn,
+                    stop + full_turn,
+                    per_radian,
+                    cx,
+                    cy,
+                    clearance,
+                    nearest,
+                    beam_cos,
+                    beam_sin,
+                    ranges,
+                )
+            if stop > fov:
+                _cut_beams(
+                    start - full_turn,
+                    stop - full_turn,
+                    per_radian,
+                    cx,
+                    cy,
+                    clearance,
+                    nearest,
+                    beam_cos,
+                    beam_sin,
+                    ranges,
+                )
 
 
 @numba.njit(cache=True, nogil=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pymunk
 
@@ -81,17 +82,7 @@ class World:
         robot.command(left, right)
         contacts_before = self.contacts
         trace = np.array(robot.run(self.space, n, dt))
-        vx, vy, theta = trace[:, 0], trace[:, 1], trace[:, 2]
-        # chipmunk moves a body with the velocity it had before the substep's impulses, and
-        # turns it by ω·dt: so these are the substeps' distance and yaw rates exactly
-        distance = float(np.sqrt(vx[:-1] * vx[:-1] + vy[:-1] * vy[:-1]).sum()) * dt
-        yaw_rates = (theta[1:] - theta[:-1]) / dt
-        ax = (vx[1:] - vx[:-1]) / dt
-        ay = (vy[1:] - vy[:-1]) / dt
-        c, s = np.cos(theta[1:]), np.sin(theta[1:])
-        accels = np.empty((n, 2))
-        accels[:, 0] = c * ax + s * ay
-        accels[:, 1] = c * ay - s * ax
+        distance, yaw_rates, accels = _substep_kinematics(trace, dt)
         self.time += n * dt
         self._update_site()
         return StepTruth(yaw_rates, accels, self.contacts - contacts_before, distance)
@@ -110,10 +101,35 @@ class World:
         if (x - cx) ** 2 + (y - cy) ** 2 > refresh * refresh or radius > self._near_radius:
             idx = self.field.stalks_near(x, y, radius + refresh)
             centres = self.field.centres[idx]
+            # nearest first: the LiDAR kernel then skips far stalks already hidden
+            order = np.argsort(np.einsum("ij,ij->i", centres - (x, y), centres - (x, y)))
+            idx, centres = idx[order], centres[order]
             self._near = StalkSet(centres[:, 0], centres[:, 1], self.field.radii[idx])
             self._near_centre = (x, y)
             self._near_radius = radius
         return self._near
+
+
+@numba.njit(cache=True, nogil=True)
+def _substep_kinematics(trace: np.ndarray, dt: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """Distance, yaw rates and body-frame accelerations from (vx, vy, θ) before and after
+    each substep. Chipmunk moves a body with the velocity it had before the substep's
+    impulses and turns it by ω·dt, so the distance and the yaw rates are exact."""
+    n = trace.shape[0] - 1
+    yaw_rates = np.empty(n)
+    accels = np.empty((n, 2))
+    distance = 0.0
+    for i in range(n):
+        vx, vy = trace[i, 0], trace[i, 1]
+        distance += math.sqrt(vx * vx + vy * vy) * dt
+        theta = trace[i + 1, 2]
+        yaw_rates[i] = (theta - trace[i, 2]) / dt
+        ax = (trace[i + 1, 0] - vx) / dt
+        ay = (trace[i + 1, 1] - vy) / dt
+        c, s = math.cos(theta), math.sin(theta)
+        accels[i, 0] = c * ax + s * ay
+        accels[i, 1] = c * ay - s * ax
+    return distance, yaw_rates, accels
 
 
 def _count_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, world: World) -> None:
