@@ -130,13 +130,16 @@ class CropNavEnv(gym.Env):
         self.imu = Imu(base.sensors.imu)
         self.odometry = Odometry(base.sensors.odometry)
         self._substeps = round(base.control_period * base.physics_rate)
+        # the IMU reads every `_imu_every`-th physics substep
+        self._imu_every = round(base.physics_rate / base.sensors.imu.rate)
+        self._imu_samples = self._substeps // self._imu_every
         self._wheel_max = base.robot.wheel_speed_max
         lidar = base.sensors.lidar
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         gnss_low = np.array([-COORD_RANGE, -COORD_RANGE, 0.0, 0.0, 0.0], np.float32)
         gnss_high = np.array([COORD_RANGE, COORD_RANGE, 100.0, 3.0, 1.0e5], np.float32)
         imu_high = np.tile(
-            np.array([GYRO_RANGE] * 3 + [ACCEL_RANGE] * 3, np.float32), (self._substeps, 1)
+            np.array([GYRO_RANGE] * 3 + [ACCEL_RANGE] * 3, np.float32), (self._imu_samples, 1)
         )
         self._imu_high = imu_high
         wheel_high = 2.0 * self._wheel_max
@@ -183,8 +186,8 @@ class CropNavEnv(gym.Env):
         self._overlay = {}
         self._gnss_reading = GnssReading(0.0, 0.0, 100.0, FIX_NONE, -math.inf)
         self._gnss_obs = np.zeros(5, np.float32)
-        self._next_gnss = 0.0
-        self._imu = np.zeros((self._substeps, 6), np.float32)
+        self._next_reading = dict.fromkeys(("gnss", "lidar", "compass", "odometry"), 0.0)
+        self._imu = np.zeros((self._imu_samples, 6), np.float32)
         self._imu[:, 5] = scenario.sensors.imu.gravity
         self._sense()
         obs = self._observation()
@@ -211,7 +214,10 @@ class CropNavEnv(gym.Env):
         scenario = self.scenario
         truth = self.world.step(left, right, scenario.control_period, self.np_random)
         self._distance += truth.distance
-        self._imu = self.imu.measure(truth.yaw_rates, truth.accels)
+        every = self._imu_every
+        self._imu = self.imu.measure(
+            truth.yaw_rates[every - 1 :: every], truth.accels[every - 1 :: every]
+        )
         np.clip(self._imu, -self._imu_high, self._imu_high, out=self._imu)
         self._sense()
 
@@ -270,10 +276,8 @@ class CropNavEnv(gym.Env):
         world = self.world
         x, y, theta = world.pose
         now = world.time
-        if now >= self._next_gnss - 1e-9:
-            period = 1.0 / self.gnss.spec.rate
-            epoch = math.floor(now / period + 1e-9) * period
-            self._next_gnss = epoch + period
+        if self._due("gnss", self.gnss.spec.rate, now):
+            epoch = self._next_reading["gnss"] - 1.0 / self.gnss.spec.rate
             reading = self.gnss.measure(epoch, (x, y), world.site.exposure)
             obs = self._gnss_obs
             if reading is None:
@@ -283,11 +287,26 @@ class CropNavEnv(gym.Env):
                 obs[:4] = (reading.east, reading.north, reading.std, reading.fix)
         age = now - self._gnss_reading.time
         self._gnss_obs[4] = min(max(age, 0.0), 1.0e5)
-        stalks = world.stalks_near(self.lidar.spec.range_max + 0.5, refresh=2.0)
-        self._scan = self.lidar.measure_set((x, y, theta), stalks, world.site.clutter)
-        self._compass = self.compass.measure(theta)
-        robot = world.robot
-        self._odometry = self.odometry.measure(robot.wheel_left, robot.wheel_right)
+        if self._due("lidar", self.lidar.spec.rate, now):
+            stalks = world.stalks_near(self.lidar.spec.range_max + 0.5, refresh=2.0)
+            self._scan = self.lidar.measure_set((x, y, theta), stalks, world.site.clutter)
+        if self._due("compass", self.compass.spec.rate, now):
+            self._compass = self.compass.measure(theta)
+        if self._due("odometry", self.odometry.spec.rate, now):
+            robot = world.robot
+            self._odometry = self.odometry.measure(robot.wheel_left, robot.wheel_right)
+
+    def _due(self, sensor: str, rate: float, now: float) -> bool:
+        """Whether ``sensor`` has a new reading by ``now``; if so, schedule the next one.
+
+        A sensor reads at multiples of its period; the newest reading is taken at the current
+        pose (exact when the period divides the control period, as for the defaults).
+        """
+        if now + 1e-9 < self._next_reading[sensor]:
+            return False
+        period = 1.0 / rate
+        self._next_reading[sensor] = (math.floor(now / period + 1e-9) + 1) * period
+        return True
 
     def _observation(self) -> dict[str, np.ndarray]:
         k = int(np.searchsorted(self._waypoint_s, self._progress + 1e-6))

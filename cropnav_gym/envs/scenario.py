@@ -165,6 +165,14 @@ class Scenario:
         substeps = self.control_period * self.physics_rate
         if abs(substeps - round(substeps)) > 1e-6:
             raise ValueError("control_period: must be a whole number of physics substeps")
+        # the IMU samples the physics: a whole number of substeps per sample, of samples per step
+        per_sample = self.physics_rate / self.sensors.imu.rate
+        per_step = self.control_period * self.sensors.imu.rate
+        if abs(per_sample - round(per_sample)) > 1e-6 or abs(per_step - round(per_step)) > 1e-6:
+            raise ValueError(
+                "sensors.imu.rate: must divide physics_rate and give a whole number of samples "
+                "per control_period"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return to_dict(self)

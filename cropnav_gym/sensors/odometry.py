@@ -20,8 +20,11 @@ class OdometrySpec:
 
     noise_std: float = 0.01  # [m/s] white noise per reading and wheel
     scale_error_std: float = 0.01  # [-] per-wheel constant scale error (tyre radius) per episode
+    rate: float = 50.0  # [Hz] readings per second (the caller schedules them)
 
     def __post_init__(self) -> None:
+        if not 0.0 < self.rate < math.inf:
+            raise ValueError(f"OdometrySpec.rate must be in (0, inf) Hz, got {self.rate}")
         if not 0.0 <= self.noise_std < math.inf:
             raise ValueError(
                 f"OdometrySpec.noise_std must be in [0, inf) m/s, got {self.noise_std}"

@@ -288,3 +288,72 @@ def test_contacts_are_counted_and_penalised():
         contact_reward += info["rewards"]["contact"]
     assert info["contacts"] > 0
     assert contact_reward == pytest.approx(-0.5 * info["contacts"])
+
+
+def test_gnss_degrades_under_the_canopy():
+    env = gym.make("CropNav-Serpentine-v0")
+    obs, info = env.reset(seed=3)
+    oracle = OraclePursuit()
+    oracle.reset(info)
+    open_sky, deep = [], []
+    for _ in range(1000):  # the approach and 55 m into the first lane
+        obs, *_, info = env.step(oracle.act(info))
+        gnss = obs["gnss"]
+        if gnss[4] > 0.01 or gnss[3] == 0:
+            continue  # not a fresh fix
+        error = float(np.hypot(*(gnss[:2] - info["pose"][:2])))
+        x = info["pose"][0]
+        if x < -0.5:
+            open_sky.append((error, gnss[3], gnss[2]))
+        elif x > 20.0:
+            deep.append((error, gnss[3], gnss[2]))
+    open_sky, deep = np.array(open_sky), np.array(deep)
+    assert len(open_sky) >= 5 and len(deep) >= 100
+    assert np.sqrt(np.mean(open_sky[:, 0] ** 2)) < 0.05  # RTK: 2 cm per axis
+    assert np.all(open_sky[:, 1] == 3)
+    deep_rms = np.sqrt(np.mean(deep[:, 0] ** 2))
+    assert deep_rms > 0.3  # multipath bias and a degraded fix
+    assert np.mean(deep[:, 1] == 3) < 0.1
+    assert np.mean(deep[:, 2]) < deep_rms  # the reported std is optimistic
+
+
+def test_lidar_observation_matches_the_analytic_scan_of_the_whole_field():
+    env = gym.make("CropNav-Serpentine-v0")
+    obs, info = env.reset(seed=5)
+    oracle = OraclePursuit()
+    oracle.reset(info)
+    for _ in range(15):  # still in the open headland: no leaf clutter
+        obs, *_, info = env.step(oracle.act(info))
+    unwrapped = env.unwrapped
+    assert unwrapped.world.site.clutter == 0.0
+    field = unwrapped.field
+    truth = unwrapped.lidar.true_ranges(tuple(info["pose"]), field.centres, field.radii)
+    hit = truth < 10.0
+    assert hit.sum() > 50  # the row ends ahead
+    noise = obs["lidar"][hit] - truth[hit]
+    assert np.abs(noise).max() < 6 * 0.01
+    assert np.std(noise) == pytest.approx(0.01, rel=0.2)
+    np.testing.assert_array_equal(obs["lidar"][~hit], 10.0)
+
+
+def test_each_sensor_reads_at_its_own_rate():
+    scenario = {"sensors": {"lidar": {"rate": 5.0}, "imu": {"rate": 50.0}, "gnss": {"rate": 1.0}}}
+    env = gym.make("CropNav-v0", scenario=scenario)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space["imu"].shape == (5, 6)
+    scans, fixes = [obs["lidar"]], [obs["gnss"]]
+    for _ in range(20):
+        obs, *_ = env.step(np.array([0.5, 0.5], np.float32))
+        scans.append(obs["lidar"])
+        fixes.append(obs["gnss"])
+        assert obs["imu"].shape == (5, 6)
+    new_scan = [not np.array_equal(a, b) for a, b in zip(scans, scans[1:], strict=False)]
+    assert new_scan == [k % 2 == 1 for k in range(20)]  # 5 Hz: every other 0.1 s step
+    ages = np.array([f[4] for f in fixes])
+    assert ages.max() == pytest.approx(0.9, abs=1e-6)  # 1 Hz GNSS: ages 0, 0.1, …, 0.9
+    np.testing.assert_allclose(ages[:11], np.arange(11) % 10 * 0.1, atol=1e-6)
+
+
+def test_imu_rate_must_fit_the_physics():
+    with pytest.raises(ConfigError, match=r"sensors\.imu\.rate"):
+        gym.make("CropNav-v0", scenario={"sensors": {"imu": {"rate": 30.0}}})
