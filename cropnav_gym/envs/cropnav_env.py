@@ -25,8 +25,6 @@ from cropnav_gym.sim.field import Field
 from cropnav_gym.sim.mission import Mission
 from cropnav_gym.sim.world import World
 
-GYRO_RANGE = math.radians(2000.0)  # [rad/s] IMU full scale
-ACCEL_RANGE = 16.0 * 9.81  # [m/s²]
 COORD_RANGE = 1.0e4  # [m] bound of world coordinates in the observation space
 
 
@@ -138,10 +136,7 @@ class CropNavEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         gnss_low = np.array([-COORD_RANGE, -COORD_RANGE, 0.0, 0.0, 0.0], np.float32)
         gnss_high = np.array([COORD_RANGE, COORD_RANGE, 100.0, 3.0, 1.0e5], np.float32)
-        imu_high = np.tile(
-            np.array([GYRO_RANGE] * 3 + [ACCEL_RANGE] * 3, np.float32), (self._imu_samples, 1)
-        )
-        self._imu_high = imu_high
+        imu_high = np.tile(self.imu.full_scale, (self._imu_samples, 1))
         wheel_high = 2.0 * self._wheel_max
         self.observation_space = spaces.Dict(
             {
@@ -215,10 +210,12 @@ class CropNavEnv(gym.Env):
         truth = self.world.step(left, right, scenario.control_period, self.np_random)
         self._distance += truth.distance
         every = self._imu_every
-        self._imu = self.imu.measure(
-            truth.yaw_rates[every - 1 :: every], truth.accels[every - 1 :: every]
-        )
-        np.clip(self._imu, -self._imu_high, self._imu_high, out=self._imu)
+        if every == 1:
+            self._imu = self.imu.measure(truth.yaw_rates, truth.accels)
+        else:
+            self._imu = self.imu.measure(
+                truth.yaw_rates[every - 1 :: every], truth.accels[every - 1 :: every]
+            )
         self._sense()
 
         weights = scenario.reward

@@ -9,9 +9,31 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 __all__ = ["Imu", "ImuSpec"]
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_truth(
+    samples: np.ndarray,
+    noise_std: np.ndarray,
+    offset: np.ndarray,
+    yaw_rates: np.ndarray,
+    accels: np.ndarray,
+    full_scale: np.ndarray,
+) -> None:
+    """samples (standard normals, in place) ← truth + offset + noise_std · samples, saturated
+    at ±full_scale."""
+    for i in range(samples.shape[0]):
+        for j in range(6):
+            samples[i, j] = offset[j] + noise_std[j] * samples[i, j]
+        samples[i, 2] += yaw_rates[i]
+        samples[i, 3] += accels[i, 0]
+        samples[i, 4] += accels[i, 1]
+        for j in range(6):
+            samples[i, j] = min(max(samples[i, j], -full_scale[j]), full_scale[j])
 
 
 @dataclass(frozen=True)
@@ -24,8 +46,13 @@ class ImuSpec:
     accel_noise_std: float = 0.05  # [m/s²] white noise per sample
     accel_bias_std: float = 0.02  # [m/s²] per-axis constant bias drawn per episode
     gravity: float = 9.81  # [m/s²] what the vertical axis reads at rest
+    gyro_range: float = math.radians(2000.0)  # [rad/s] full scale: readings saturate here
+    accel_range: float = 16.0 * 9.81  # [m/s²] full scale (±16 g)
 
     def __post_init__(self) -> None:
+        for name in ("gyro_range", "accel_range"):
+            if not 0.0 < getattr(self, name) < math.inf:
+                raise ValueError(f"ImuSpec.{name} must be in (0, inf), got {getattr(self, name)}")
         if not 0.0 < self.rate < math.inf:
             raise ValueError(f"ImuSpec.rate must be in (0, inf) Hz, got {self.rate}")
         for name, unit in (
@@ -60,6 +87,8 @@ class Imu:
             np.float32
         )
         self._bias_std = np.repeat([spec.gyro_bias_std, spec.accel_bias_std], 3)
+        #: (6,) float32 saturation of each axis [rad/s, m/s²]
+        self.full_scale = np.repeat([spec.gyro_range, spec.accel_range], 3).astype(np.float32)
         self.bias = np.zeros(6)
         self._offset = self._truth_offset()
         self._rng: np.random.Generator | None = None
@@ -104,8 +133,5 @@ class Imu:
                 f"{np.shape(yaw_rates)} and {np.shape(accels)}"
             )
         samples = self._rng.standard_normal((k, 6), dtype=np.float32)
-        samples *= self._noise_std32
-        samples += self._offset
-        samples[:, 2] += yaw_rates
-        samples[:, 3:5] += accels
+        _add_truth(samples, self._noise_std32, self._offset, yaw_rates, accels, self.full_scale)
         return samples

@@ -115,3 +115,12 @@ def test_measure_rejects_bad_calls() -> None:
 def test_spec_validation_names_the_field(field: str, kwargs: dict[str, float]) -> None:
     with pytest.raises(ValueError, match=field):
         ImuSpec(**kwargs)
+
+
+def test_readings_saturate_at_full_scale() -> None:
+    imu = Imu(ImuSpec(gyro_range=1.0, accel_range=20.0))
+    imu.reset(np.random.default_rng(0))
+    samples = imu.measure(np.array([5.0, -5.0, 0.0]), np.array([[100.0, -100.0]] * 3))
+    assert samples[0, 2] == pytest.approx(1.0) and samples[1, 2] == pytest.approx(-1.0)
+    assert samples[0, 3] == pytest.approx(20.0) and samples[0, 4] == pytest.approx(-20.0)
+    assert abs(samples[2, 2]) < 0.1
