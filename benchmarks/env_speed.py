@@ -111,22 +111,21 @@ def main() -> None:
     )
     for case in cases:
         rates = case.rates
+        reset_ms = 1e3 * case.first_reset
         print(
             f"  {case.label:<24} {case.policy:<7} {statistics.median(rates):7.0f}"
-            f"   ({min(rates):5.0f}-{max(rates):5.0f})   first reset {1e3 * case.first_reset:6.1f} ms"
+            f"   ({min(rates):5.0f}-{max(rates):5.0f})   first reset {reset_ms:6.1f} ms"
         )
     print("ratios, median over rounds of the ratio within a round:")
-    print(
-        f"  Serpentine / BipedalWalker (random)   {ratio(serp_random, walker):5.2f}  target >= 1.0"
-    )
-    print(f"  Serpentine / BipedalWalker (oracle)   {ratio(serp_oracle, walker):5.2f}")
-    print(
-        f"  LongPath / Serpentine (random)        {ratio(long_random, serp_random):5.2f}  target >= 0.9"
-    )
-    print(f"  LongPath / Serpentine (oracle)        {ratio(long_oracle, serp_oracle):5.2f}")
-    print(
-        f"  Serpentine 4 plots / Serpentine       {ratio(four_plots, serp_oracle):5.2f}  field size alone"
-    )
+    rows = [
+        ("Serpentine / BipedalWalker (random)", ratio(serp_random, walker), "target >= 1.0"),
+        ("Serpentine / BipedalWalker (oracle)", ratio(serp_oracle, walker), ""),
+        ("LongPath / Serpentine (random)", ratio(long_random, serp_random), "target >= 0.9"),
+        ("LongPath / Serpentine (oracle)", ratio(long_oracle, serp_oracle), ""),
+        ("Serpentine 4 plots / Serpentine", ratio(four_plots, serp_oracle), "field size alone"),
+    ]
+    for name, value, note in rows:
+        print(f"  {name:<38} {value:5.2f}  {note}")
     for case in cases:
         case.env.close()
 

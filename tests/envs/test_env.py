@@ -1,5 +1,6 @@
 """The Gymnasium contract on every registered id, determinism, vectorisation, and bad input."""
 
+import itertools
 import math
 import pickle
 
@@ -347,7 +348,7 @@ def test_each_sensor_reads_at_its_own_rate():
         scans.append(obs["lidar"])
         fixes.append(obs["gnss"])
         assert obs["imu"].shape == (5, 6)
-    new_scan = [not np.array_equal(a, b) for a, b in zip(scans, scans[1:], strict=False)]
+    new_scan = [not np.array_equal(a, b) for a, b in itertools.pairwise(scans)]
     assert new_scan == [k % 2 == 1 for k in range(20)]  # 5 Hz: every other 0.1 s step
     ages = np.array([f[4] for f in fixes])
     assert ages.max() == pytest.approx(0.9, abs=1e-6)  # 1 Hz GNSS: ages 0, 0.1, …, 0.9
