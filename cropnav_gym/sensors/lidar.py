@@ -80,6 +80,43 @@ class StalkSet:
         return int(self.x.size)
 
 
+#: Bound on the error of :func:`_rough_bearing` [rad] (the approximation's is 0.0015 rad).
+ROUGH_BEARING_ERROR = 0.002
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _rough_bearing(y: float, x: float) -> float:
+    """atan2(y, x) within ROUGH_BEARING_ERROR, without libm: octant reduction and the
+    approximation atan z ≈ πz/4 − z(z − 1)(0.2447 + 0.0663z) on [0, 1] (Rajan et al., 2006)."""
+    ax, ay = abs(x), abs(y)
+    big = max(ax, ay)
+    if big == 0.0:
+        return 0.0
+    z = min(ax, ay) / big
+    angle = 0.25 * math.pi * z - z * (z - 1.0) * (0.2447 + 0.0663 * z)
+    if ay > ax:
+        angle = 0.5 * math.pi - angle
+    if x < 0.0:
+        angle = math.pi - angle
+    return -angle if y < 0.0 else angle
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _hidden(
+    start: float, stop: float, per_radian: float, nearest: float, ranges: np.ndarray
+) -> bool:
+    """Whether every beam in [start, stop] (angles from the first beam) already reads no more
+    than ``nearest``; False when the interval runs off either end of the scan."""
+    lo = math.ceil(start * per_radian)
+    hi = math.floor(stop * per_radian)
+    if lo < 0 or hi >= ranges.shape[0]:
+        return False
+    for k in range(lo, hi + 1):  # noqa: SIM110 (a plain loop compiles to a tight one)
+        if ranges[k] > nearest:
+            return False
+    return True
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _cut_beams(
     start: float,
@@ -153,15 +190,21 @@ def _scan_kernel(
         cy = cos_t * ey - sin_t * ex
         if cull_blind and cx * sin_blind + abs(cy) * cos_blind < -radius:
             continue
-        bearing = math.atan2(cy, cx)
         distance = math.sqrt(dist_sq)
         ratio = radius / distance
         # q(1 + q²/4) bounds asin(q) from above for q <= 1/2: the interval can only widen,
         # and the exact test drops pairs that miss
         half_width = ratio * (1.0 + 0.25 * ratio * ratio) if ratio <= 0.5 else math.asin(ratio)
+        nearest = distance - radius
+        # Most far stalks hide behind nearer ones: a rough bearing, widened by its error
+        # bound, tells so before the exact (libm) one is needed.
+        rough = _rough_bearing(cy, cx) + half_fov
+        reach_rough = half_width + ROUGH_BEARING_ERROR
+        if _hidden(rough - reach_rough, rough + reach_rough, per_radian, nearest, ranges):
+            continue
+        bearing = math.atan2(cy, cx)
         start = bearing - half_width + half_fov
         stop = bearing + half_width + half_fov
-        nearest = distance - radius
         if stop >= 0.0 and start <= fov:
             _cut_beams(
                 start, stop, per_radian, cx, cy, clearance, nearest, beam_cos, beam_sin, ranges

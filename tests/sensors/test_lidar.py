@@ -308,3 +308,27 @@ def test_measure_requires_reset_and_valid_clutter() -> None:
 def test_spec_validation_names_the_field(field: str, kwargs: dict[str, float]) -> None:
     with pytest.raises(ValueError, match=field):
         LidarSpec(**kwargs)
+
+
+def test_rough_bearing_stays_within_its_error_bound() -> None:
+    from cropnav_gym.sensors.lidar import ROUGH_BEARING_ERROR, _rough_bearing
+
+    angles = np.linspace(-math.pi, math.pi, 20001)
+    for radius in (0.05, 1.0, 9.0):
+        rough = np.array(
+            [_rough_bearing(radius * math.sin(a), radius * math.cos(a)) for a in angles]
+        )
+        error = np.abs(np.angle(np.exp(1j * (rough - angles))))
+        assert error.max() < ROUGH_BEARING_ERROR
+        assert error.max() > 0.5 * ROUGH_BEARING_ERROR  # the bound is not loose by orders
+
+
+def test_hidden_stalks_are_skipped_without_changing_the_scan() -> None:
+    rng = np.random.default_rng(11)
+    centres = rng.uniform(-6.0, 6.0, (2000, 2))
+    radii = np.full(2000, 0.01)
+    lidar = Lidar()
+    order = np.argsort(np.hypot(*(centres - (0.2, 0.0)).T))
+    nearest_first = lidar.true_ranges((0.0, 0.0, 0.0), centres[order], radii)
+    farthest_first = lidar.true_ranges((0.0, 0.0, 0.0), centres[order[::-1]], radii)
+    np.testing.assert_array_equal(nearest_first, farthest_first)
