@@ -208,6 +208,8 @@ class Site(NamedTuple):
 class Field:
     """A generated field: stalk arrays, plot geometry, terrain and canopy queries."""
 
+    GROUP_SIZE = 4  # stalks per group (≈ 0.7 m of row)
+
     def __init__(self, spec: FieldSpec, rng: np.random.Generator) -> None:
         self.spec = spec
         self.plots = self._layout(spec)
@@ -224,6 +226,16 @@ class Field:
             max(p.y1 for p in self.plots) + margin + self._max_offset(),
         )
         self._grid = _StalkGrid(centres, cell=4.0)
+        # runs of GROUP_SIZE neighbours along a row, for the LiDAR's occlusion culling
+        self.group_starts = self._group_starts(row_ids, self.GROUP_SIZE)
+        counts = np.diff(self.group_starts)
+        first = self.group_starts[:-1]
+        self.group_centres = (
+            np.add.reduceat(centres, first, axis=0) / counts[:, None]
+            if centres.size
+            else np.zeros((0, 2))
+        )
+        self._group_grid = _StalkGrid(self.group_centres, cell=4.0)
 
     @staticmethod
     def _layout(spec: FieldSpec) -> list[Plot]:
@@ -274,7 +286,7 @@ class Field:
                     ends = starts + rng.uniform(spec.long_gap_min, spec.long_gap_max, n_gaps)
                     for a, b in zip(starts, ends, strict=True):
                         keep &= (s < a) | (s > b)
-                s = s[keep]
+                s = np.sort(s[keep])  # along the row: neighbours are neighbours in the arrays
                 x = plot.x0 + s
                 y = plot.y0 + j * plot.spacing + plot.offset(x)
                 y = y + rng.normal(0.0, spec.lateral_jitter, s.size)
@@ -289,6 +301,17 @@ class Field:
             np.concatenate(all_r).astype(np.float64),
             np.concatenate(all_row).astype(np.int32),
         )
+
+    @staticmethod
+    def _group_starts(row_ids: np.ndarray, size: int) -> np.ndarray:
+        """Offsets where each group starts (and the end): runs of ``size`` within a row."""
+        n = row_ids.size
+        if n == 0:
+            return np.zeros(1, dtype=np.int64)
+        row_starts = np.flatnonzero(np.r_[True, row_ids[1:] != row_ids[:-1]])
+        row_ends = np.r_[row_starts[1:], n]
+        starts = [np.arange(a, b, size) for a, b in zip(row_starts, row_ends, strict=True)]
+        return np.concatenate([*starts, [n]]).astype(np.int64)
 
     def _random_patches(
         self, spec: FieldSpec, rng: np.random.Generator
@@ -378,6 +401,14 @@ class Field:
         if idx.size == 0:
             return idx
         d = self.centres[idx] - (x, y)
+        return idx[np.einsum("ij,ij->i", d, d) <= radius * radius]
+
+    def groups_near(self, x: float, y: float, radius: float) -> np.ndarray:
+        """Indices of the stalk groups whose centre lies within ``radius`` of (x, y)."""
+        idx = self._group_grid.query_box(x - radius, y - radius, x + radius, y + radius)
+        if idx.size == 0:
+            return idx
+        d = self.group_centres[idx] - (x, y)
         return idx[np.einsum("ij,ij->i", d, d) <= radius * radius]
 
     def lane_ends(self, plot: int, lane: int, margin: float) -> tuple[np.ndarray, np.ndarray]:

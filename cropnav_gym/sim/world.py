@@ -94,17 +94,25 @@ class World:
         self.site = self.field.site(x, y)
 
     def stalks_near(self, radius: float, refresh: float = 1.0) -> StalkSet:
-        """The stalks within ``radius`` of the robot, prepared for LiDAR scans; recomputed
-        only when the robot has moved ``refresh`` m since the last query."""
+        """The stalks within ``radius`` of the robot (and the rest of their groups), prepared
+        for LiDAR scans, nearest group first; recomputed only when the robot has moved
+        ``refresh`` m since the last query."""
         x, y, _ = self.pose
         cx, cy = self._near_centre
         if (x - cx) ** 2 + (y - cy) ** 2 > refresh * refresh or radius > self._near_radius:
-            idx = self.field.stalks_near(x, y, radius + refresh)
-            centres = self.field.centres[idx]
-            # nearest first: the LiDAR kernel then skips far stalks already hidden
-            order = np.argsort(np.einsum("ij,ij->i", centres - (x, y), centres - (x, y)))
-            idx, centres = idx[order], centres[order]
-            self._near = StalkSet(centres[:, 0], centres[:, 1], self.field.radii[idx])
+            field = self.field
+            # a group's members lie within a group length of its centre
+            groups = field.groups_near(x, y, radius + refresh + 0.5)
+            offsets = field.group_centres[groups] - (x, y)
+            groups = groups[np.argsort(np.einsum("ij,ij->i", offsets, offsets))]
+            first = field.group_starts[groups]
+            counts = field.group_starts[groups + 1] - first
+            ends = np.cumsum(counts)
+            idx = np.arange(int(ends[-1]) if ends.size else 0) + np.repeat(
+                first - ends + counts, counts
+            )
+            centres = field.centres[idx]
+            self._near = StalkSet(centres[:, 0], centres[:, 1], field.radii[idx], np.r_[0, ends])
             self._near_centre = (x, y)
             self._near_radius = radius
         return self._near
