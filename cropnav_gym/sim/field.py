@@ -227,14 +227,16 @@ class Field:
         )
         self._grid = _StalkGrid(centres, cell=4.0)
         # runs of GROUP_SIZE neighbours along a row, for the LiDAR's occlusion culling
-        self.group_starts = self._group_starts(row_ids, self.GROUP_SIZE)
+        self.group_starts = self._group_starts(centres, row_ids, self.GROUP_SIZE)
         counts = np.diff(self.group_starts)
         first = self.group_starts[:-1]
-        self.group_centres = (
-            np.add.reduceat(centres, first, axis=0) / counts[:, None]
-            if centres.size
-            else np.zeros((0, 2))
-        )
+        if centres.size:
+            self.group_centres = np.add.reduceat(centres, first, axis=0) / counts[:, None]
+            member_offsets = centres - np.repeat(self.group_centres, counts, axis=0)
+            #: [m] no member of any group lies farther than this from its group's centre
+            self.group_reach = float(np.hypot(*member_offsets.T).max())
+        else:
+            self.group_centres, self.group_reach = np.zeros((0, 2)), 0.0
         self._group_grid = _StalkGrid(self.group_centres, cell=4.0)
 
     @staticmethod
@@ -303,14 +305,18 @@ class Field:
         )
 
     @staticmethod
-    def _group_starts(row_ids: np.ndarray, size: int) -> np.ndarray:
-        """Offsets where each group starts (and the end): runs of ``size`` within a row."""
+    def _group_starts(centres: np.ndarray, row_ids: np.ndarray, size: int) -> np.ndarray:
+        """Offsets where each group starts (and the end): runs of up to ``size`` neighbours
+        within a row, broken at gaps wider than three plant spacings' worth (0.5 m)."""
         n = row_ids.size
         if n == 0:
             return np.zeros(1, dtype=np.int64)
-        row_starts = np.flatnonzero(np.r_[True, row_ids[1:] != row_ids[:-1]])
-        row_ends = np.r_[row_starts[1:], n]
-        starts = [np.arange(a, b, size) for a, b in zip(row_starts, row_ends, strict=True)]
+        step = np.hypot(*np.diff(centres, axis=0).T)
+        breaks = np.r_[True, (row_ids[1:] != row_ids[:-1]) | (step > 0.5)]
+        starts = []
+        run_starts = np.flatnonzero(breaks)
+        for a, b in zip(run_starts, np.r_[run_starts[1:], n], strict=True):
+            starts.append(np.arange(a, b, size))
         return np.concatenate([*starts, [n]]).astype(np.int64)
 
     def _random_patches(

@@ -101,8 +101,7 @@ class World:
         cx, cy = self._near_centre
         if (x - cx) ** 2 + (y - cy) ** 2 > refresh * refresh or radius > self._near_radius:
             field = self.field
-            # a group's members lie within a group length of its centre
-            groups = field.groups_near(x, y, radius + refresh + 0.5)
+            groups = field.groups_near(x, y, radius + refresh + field.group_reach)
             offsets = field.group_centres[groups] - (x, y)
             groups = groups[np.argsort(np.einsum("ij,ij->i", offsets, offsets))]
             first = field.group_starts[groups]

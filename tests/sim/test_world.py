@@ -153,3 +153,18 @@ def test_direct_chipmunk_calls_match_the_public_api(monkeypatch):
     monkeypatch.setattr(chipmunk, "ENABLED", False)
     assert chipmunk.handles(world_on().space) is None
     assert trajectory() == fast
+
+
+def test_lidar_neighbourhood_holds_every_stalk_in_range():
+    spec = FieldSpec(emergence=0.8, long_gap_rate=0.05)
+    world = World(Field(spec, np.random.default_rng(4)), STEADY)
+    for pose in [(-3.0, 0.4, 0.0), (45.0, 2.3, 0.3), (88.0, 4.2, 3.0)]:
+        world.reset(pose, np.random.default_rng(0))
+        near = world.stalks_near(10.5, refresh=2.0)
+        inside = world.field.stalks_near(pose[0], pose[1], 10.5)
+        got = set(zip(near.x.tolist(), near.y.tolist(), strict=True))
+        want = set(map(tuple, world.field.centres[inside].tolist()))
+        assert want <= got
+        # nearest groups first
+        d = np.hypot(near.group_x - pose[0], near.group_y - pose[1])
+        assert np.all(np.diff(d) >= -1e-9)
