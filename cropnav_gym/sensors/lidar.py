@@ -64,41 +64,15 @@ class LidarSpec:
 class StalkSet:
     """Stalk circles as contiguous float64 arrays, the layout the scan kernel reads.
 
-    Stalks may come in groups (a few neighbours along a row, contiguous in the arrays, with
-    ``groups`` the offsets where each starts, plus the end): a scan tests a group's bounding
-    circle first and skips the whole group when that is out of range or already hidden. Given
-    nearest first, most groups beyond the neighbouring rows are skipped that way.
+    Given nearest first, the scan skips most far stalks as hidden behind nearer ones.
     """
 
-    def __init__(
-        self, x: np.ndarray, y: np.ndarray, radius: np.ndarray, groups: np.ndarray | None = None
-    ) -> None:
+    def __init__(self, x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> None:
         self.x = np.ascontiguousarray(x, dtype=np.float64)
         self.y = np.ascontiguousarray(y, dtype=np.float64)
         self.radius = np.ascontiguousarray(radius, dtype=np.float64)
         if not self.x.shape == self.y.shape == self.radius.shape or self.x.ndim != 1:
             raise ValueError("StalkSet: x, y and radius must be 1-D arrays of one length")
-        n = self.x.size
-        groups = np.arange(n + 1) if groups is None else np.asarray(groups, dtype=np.int64)
-        counts = np.diff(groups)
-        if groups.ndim != 1 or groups[0] != 0 or groups[-1] != n or np.any(counts <= 0):
-            raise ValueError("StalkSet: groups must rise from 0 to len(x) in steps >= 1")
-        self.groups = np.ascontiguousarray(groups)
-        if n:
-            # a bounding circle per group: the members' mean, and the farthest member's edge
-            first = groups[:-1]
-            self.group_x = np.add.reduceat(self.x, first) / counts
-            self.group_y = np.add.reduceat(self.y, first) / counts
-            reach = (
-                np.hypot(
-                    self.x - np.repeat(self.group_x, counts),
-                    self.y - np.repeat(self.group_y, counts),
-                )
-                + self.radius
-            )
-            self.group_radius = np.maximum.reduceat(reach, first)
-        else:
-            self.group_x = self.group_y = self.group_radius = np.zeros(0)
 
     @classmethod
     def from_centres(cls, centres: np.ndarray, radii: np.ndarray) -> StalkSet:
@@ -187,10 +161,6 @@ def _scan_kernel(
     xs: np.ndarray,
     ys: np.ndarray,
     radii: np.ndarray,
-    groups: np.ndarray,
-    group_x: np.ndarray,
-    group_y: np.ndarray,
-    group_radius: np.ndarray,
     range_max: float,
     fov: float,
     beam_cos: np.ndarray,
@@ -199,8 +169,7 @@ def _scan_kernel(
 ) -> None:
     """Lower ``ranges`` to the first circle hit along each beam (sensor at the origin).
 
-    Groups given nearest first let most far groups, and most beams of far stalks, be skipped
-    as already hidden.
+    Stalks given nearest first let most far ones be skipped as already hidden.
     """
     n_beams = beam_cos.shape[0]
     per_radian = (n_beams - 1) / fov
@@ -211,87 +180,65 @@ def _scan_kernel(
     blind = math.pi - half_fov
     sin_blind, cos_blind = math.sin(blind), math.cos(blind)
     cull_blind = 0.0 < blind < 0.5 * math.pi
-    for g in range(group_x.shape[0]):
-        if groups[g + 1] - groups[g] > 1:
-            ex = group_x[g] - origin_x
-            ey = group_y[g] - origin_y
-            dist_sq = ex * ex + ey * ey
-            radius = group_radius[g]
-            reach = range_max + radius
-            if dist_sq >= reach * reach:
-                continue
-            cx = cos_t * ex + sin_t * ey
-            cy = cos_t * ey - sin_t * ex
-            if cull_blind and cx * sin_blind + abs(cy) * cos_blind < -radius:
-                continue
-            if dist_sq > 4.0 * radius * radius:
-                distance = math.sqrt(dist_sq)
-                ratio = radius / distance
-                reach_rough = ratio * (1.0 + 0.25 * ratio * ratio) + ROUGH_BEARING_ERROR
-                rough = _rough_bearing(cy, cx) + half_fov
-                if _hidden(
-                    rough - reach_rough, rough + reach_rough, per_radian, distance - radius, ranges
-                ):
-                    continue
-        for i in range(groups[g], groups[g + 1]):
-            ex = xs[i] - origin_x
-            ey = ys[i] - origin_y
-            dist_sq = ex * ex + ey * ey
-            radius = radii[i]
-            clearance = dist_sq - radius * radius
-            reach = range_max + radius
-            if clearance <= 0.0 or dist_sq >= reach * reach:
-                continue  # holds the sensor, or out of range
-            cx = cos_t * ex + sin_t * ey
-            cy = cos_t * ey - sin_t * ex
-            if cull_blind and cx * sin_blind + abs(cy) * cos_blind < -radius:
-                continue
-            distance = math.sqrt(dist_sq)
-            ratio = radius / distance
-            # q(1 + q²/4) bounds asin(q) from above for q <= 1/2: the interval can only widen,
-            # and the exact test drops pairs that miss
-            half_width = ratio * (1.0 + 0.25 * ratio * ratio) if ratio <= 0.5 else math.asin(ratio)
-            nearest = distance - radius
-            # The bearing only picks the beams to intersect (the ranges are exact), so a rough
-            # one, its interval widened by its error bound, does: a few more pairs to test,
-            # no libm atan2. Most far stalks turn out hidden behind nearer ones already.
-            rough = _rough_bearing(cy, cx) + half_fov
-            start = rough - half_width - ROUGH_BEARING_ERROR
-            stop = rough + half_width + ROUGH_BEARING_ERROR
-            if _hidden(start, stop, per_radian, nearest, ranges):
-                continue
-            if stop >= 0.0 and start <= fov:
+    for i in range(xs.shape[0]):
+        ex = xs[i] - origin_x
+        ey = ys[i] - origin_y
+        dist_sq = ex * ex + ey * ey
+        radius = radii[i]
+        clearance = dist_sq - radius * radius
+        reach = range_max + radius
+        if clearance <= 0.0 or dist_sq >= reach * reach:
+            continue  # holds the sensor, or out of range
+        cx = cos_t * ex + sin_t * ey
+        cy = cos_t * ey - sin_t * ex
+        if cull_blind and cx * sin_blind + abs(cy) * cos_blind < -radius:
+            continue
+        distance = math.sqrt(dist_sq)
+        ratio = radius / distance
+        # q(1 + q²/4) bounds asin(q) from above for q <= 1/2: the interval can only widen,
+        # and the exact test drops pairs that miss
+        half_width = ratio * (1.0 + 0.25 * ratio * ratio) if ratio <= 0.5 else math.asin(ratio)
+        nearest = distance - radius
+        # The bearing only picks the beams to intersect (the ranges are exact), so a rough
+        # one, its interval widened by its error bound, does: a few more pairs to test,
+        # no libm atan2. Most far stalks turn out hidden behind nearer ones already.
+        rough = _rough_bearing(cy, cx) + half_fov
+        start = rough - half_width - ROUGH_BEARING_ERROR
+        stop = rough + half_width + ROUGH_BEARING_ERROR
+        if _hidden(start, stop, per_radian, nearest, ranges):
+            continue
+        if stop >= 0.0 and start <= fov:
+            _cut_beams(
+                start, stop, per_radian, cx, cy, clearance, nearest, beam_cos, beam_sin, ranges
+            )
+        if fov + 2.0 * (half_width + ROUGH_BEARING_ERROR) > full_turn:
+            # a wide field of view: the interval may wrap round behind onto the other end
+            if start < 0.0:
                 _cut_beams(
-                    start, stop, per_radian, cx, cy, clearance, nearest, beam_cos, beam_sin, ranges
+                    start + full_turn,
+                    stop + full_turn,
+                    per_radian,
+                    cx,
+                    cy,
+                    clearance,
+                    nearest,
+                    beam_cos,
+                    beam_sin,
+                    ranges,
                 )
-            if fov + 2.0 * (half_width + ROUGH_BEARING_ERROR) > full_turn:
-                # a wide field of view: the interval may wrap round behind onto the other end
-                if start < 0.0:
-                    _cut_beams(
-                        start + full_turn,
-                        stop + full_turn,
-                        per_radian,
-                        cx,
-                        cy,
-                        clearance,
-                        nearest,
-                        beam_cos,
-                        beam_sin,
-                        ranges,
-                    )
-                if stop > fov:
-                    _cut_beams(
-                        start - full_turn,
-                        stop - full_turn,
-                        per_radian,
-                        cx,
-                        cy,
-                        clearance,
-                        nearest,
-                        beam_cos,
-                        beam_sin,
-                        ranges,
-                    )
+            if stop > fov:
+                _cut_beams(
+                    start - full_turn,
+                    stop - full_turn,
+                    per_radian,
+                    cx,
+                    cy,
+                    clearance,
+                    nearest,
+                    beam_cos,
+                    beam_sin,
+                    ranges,
+                )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -387,10 +334,6 @@ class Lidar:
                 stalks.x,
                 stalks.y,
                 stalks.radius,
-                stalks.groups,
-                stalks.group_x,
-                stalks.group_y,
-                stalks.group_radius,
                 spec.range_max,
                 spec.fov,
                 self._cos,

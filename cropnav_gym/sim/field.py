@@ -208,8 +208,6 @@ class Site(NamedTuple):
 class Field:
     """A generated field: stalk arrays, plot geometry, terrain and canopy queries."""
 
-    GROUP_SIZE = 4  # stalks per group (≈ 0.7 m of row)
-
     def __init__(self, spec: FieldSpec, rng: np.random.Generator) -> None:
         self.spec = spec
         self.plots = self._layout(spec)
@@ -226,18 +224,6 @@ class Field:
             max(p.y1 for p in self.plots) + margin + self._max_offset(),
         )
         self._grid = _StalkGrid(centres, cell=4.0)
-        # runs of GROUP_SIZE neighbours along a row, for the LiDAR's occlusion culling
-        self.group_starts = self._group_starts(centres, row_ids, self.GROUP_SIZE)
-        counts = np.diff(self.group_starts)
-        first = self.group_starts[:-1]
-        if centres.size:
-            self.group_centres = np.add.reduceat(centres, first, axis=0) / counts[:, None]
-            member_offsets = centres - np.repeat(self.group_centres, counts, axis=0)
-            #: [m] no member of any group lies farther than this from its group's centre
-            self.group_reach = float(np.hypot(*member_offsets.T).max())
-        else:
-            self.group_centres, self.group_reach = np.zeros((0, 2)), 0.0
-        self._group_grid = _StalkGrid(self.group_centres, cell=4.0)
 
     @staticmethod
     def _layout(spec: FieldSpec) -> list[Plot]:
@@ -303,21 +289,6 @@ class Field:
             np.concatenate(all_r).astype(np.float64),
             np.concatenate(all_row).astype(np.int32),
         )
-
-    @staticmethod
-    def _group_starts(centres: np.ndarray, row_ids: np.ndarray, size: int) -> np.ndarray:
-        """Offsets where each group starts (and the end): runs of up to ``size`` neighbours
-        within a row, broken at gaps wider than three plant spacings' worth (0.5 m)."""
-        n = row_ids.size
-        if n == 0:
-            return np.zeros(1, dtype=np.int64)
-        step = np.hypot(*np.diff(centres, axis=0).T)
-        breaks = np.r_[True, (row_ids[1:] != row_ids[:-1]) | (step > 0.5)]
-        starts = []
-        run_starts = np.flatnonzero(breaks)
-        for a, b in zip(run_starts, np.r_[run_starts[1:], n], strict=True):
-            starts.append(np.arange(a, b, size))
-        return np.concatenate([*starts, [n]]).astype(np.int64)
 
     def _random_patches(
         self, spec: FieldSpec, rng: np.random.Generator
@@ -407,14 +378,6 @@ class Field:
         if idx.size == 0:
             return idx
         d = self.centres[idx] - (x, y)
-        return idx[np.einsum("ij,ij->i", d, d) <= radius * radius]
-
-    def groups_near(self, x: float, y: float, radius: float) -> np.ndarray:
-        """Indices of the stalk groups whose centre lies within ``radius`` of (x, y)."""
-        idx = self._group_grid.query_box(x - radius, y - radius, x + radius, y + radius)
-        if idx.size == 0:
-            return idx
-        d = self.group_centres[idx] - (x, y)
         return idx[np.einsum("ij,ij->i", d, d) <= radius * radius]
 
     def lane_ends(self, plot: int, lane: int, margin: float) -> tuple[np.ndarray, np.ndarray]:

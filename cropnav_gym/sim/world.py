@@ -94,24 +94,18 @@ class World:
         self.site = self.field.site(x, y)
 
     def stalks_near(self, radius: float, refresh: float = 1.0) -> StalkSet:
-        """The stalks within ``radius`` of the robot (and the rest of their groups), prepared
-        for LiDAR scans, nearest group first; recomputed only when the robot has moved
-        ``refresh`` m since the last query."""
+        """The stalks within ``radius`` of the robot, nearest first, prepared for LiDAR scans;
+        recomputed only when the robot has moved ``refresh`` m since the last query."""
         x, y, _ = self.pose
         cx, cy = self._near_centre
         if (x - cx) ** 2 + (y - cy) ** 2 > refresh * refresh or radius > self._near_radius:
             field = self.field
-            groups = field.groups_near(x, y, radius + refresh + field.group_reach)
-            offsets = field.group_centres[groups] - (x, y)
-            groups = groups[np.argsort(np.einsum("ij,ij->i", offsets, offsets))]
-            first = field.group_starts[groups]
-            counts = field.group_starts[groups + 1] - first
-            ends = np.cumsum(counts)
-            idx = np.arange(int(ends[-1]) if ends.size else 0) + np.repeat(
-                first - ends + counts, counts
-            )
+            idx = field.stalks_near(x, y, radius + refresh)
+            offsets = field.centres[idx] - (x, y)
+            # nearest first: the LiDAR kernel then skips far stalks already hidden
+            idx = idx[np.argsort(np.einsum("ij,ij->i", offsets, offsets))]
             centres = field.centres[idx]
-            self._near = StalkSet(centres[:, 0], centres[:, 1], field.radii[idx], np.r_[0, ends])
+            self._near = StalkSet(centres[:, 0], centres[:, 1], field.radii[idx])
             self._near_centre = (x, y)
             self._near_radius = radius
         return self._near

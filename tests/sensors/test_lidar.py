@@ -8,7 +8,7 @@ import numpy as np
 import pymunk
 import pytest
 
-from cropnav_gym.sensors import Lidar, LidarSpec, StalkSet
+from cropnav_gym.sensors import Lidar, LidarSpec
 
 SPEC = LidarSpec()
 
@@ -332,27 +332,3 @@ def test_hidden_stalks_are_skipped_without_changing_the_scan() -> None:
     nearest_first = lidar.true_ranges((0.0, 0.0, 0.0), centres[order], radii)
     farthest_first = lidar.true_ranges((0.0, 0.0, 0.0), centres[order[::-1]], radii)
     np.testing.assert_array_equal(nearest_first, farthest_first)
-
-
-def test_grouped_stalks_scan_exactly_like_single_ones() -> None:
-    from cropnav_gym.sim.field import Field, FieldSpec
-
-    field = Field(FieldSpec(rows_per_plot=(9,)), np.random.default_rng(2))
-    lidar = Lidar()
-    for pose in [(-2.0, 0.4, 0.1), (30.0, 2.66, -0.05), (60.0, 3.4, 2.0)]:
-        groups = field.groups_near(pose[0], pose[1], 12.0)
-        order = np.argsort(np.hypot(*(field.group_centres[groups] - pose[:2]).T))
-        groups = groups[order]
-        first, last = field.group_starts[groups], field.group_starts[groups + 1]
-        idx = np.concatenate([np.arange(a, b) for a, b in zip(first, last, strict=True)])
-        offsets = np.r_[0, np.cumsum(last - first)]
-        grouped = StalkSet(field.centres[idx, 0], field.centres[idx, 1], field.radii[idx], offsets)
-        single = StalkSet(field.centres[idx, 0], field.centres[idx, 1], field.radii[idx])
-        np.testing.assert_array_equal(lidar.scan(pose, grouped), lidar.scan(pose, single))
-        assert grouped.group_radius.max() < 0.6  # four neighbours along a row
-
-
-@pytest.mark.parametrize("groups", [[0, 2], [1, 3], [0, 2, 2, 3], [0, 3, 2]])
-def test_stalk_set_rejects_bad_groups(groups) -> None:
-    with pytest.raises(ValueError, match="groups"):
-        StalkSet(np.zeros(3), np.zeros(3), np.full(3, 0.01), np.array(groups))

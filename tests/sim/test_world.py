@@ -165,6 +165,5 @@ def test_lidar_neighbourhood_holds_every_stalk_in_range():
         got = set(zip(near.x.tolist(), near.y.tolist(), strict=True))
         want = set(map(tuple, world.field.centres[inside].tolist()))
         assert want <= got
-        # nearest groups first
-        d = np.hypot(near.group_x - pose[0], near.group_y - pose[1])
-        assert np.all(np.diff(d) >= -1e-9)
+        # nearest first
+        assert np.all(np.diff(np.hypot(near.x - pose[0], near.y - pose[1])) >= 0.0)
