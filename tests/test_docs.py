@@ -48,7 +48,7 @@ def test_readme_python_examples_run(monkeypatch, capsys):
     assert blocks
     namespace: dict = {}  # one session: later examples build on earlier ones
     for block in blocks:
-        exec(compile(block.split("```")[0], "README.md", "exec"), namespace)  # noqa: S102
+        exec(compile(block.split("```")[0], "README.md", "exec"), namespace)
     for value in namespace.values():
         if hasattr(value, "step") and callable(getattr(value, "close", None)):
             value.close()
