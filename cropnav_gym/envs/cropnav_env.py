@@ -173,7 +173,6 @@ class CropNavEnv(gym.Env):
         self.compass.reset(rng)
         self.imu.reset(rng)
         self.odometry.reset(rng)
-        self._waypoint_s = self.mission.path.s_start[1:]
         self._progress = 0.0
         self._stuck_since = (0.0, 0.0)
         self._distance = 0.0
@@ -306,7 +305,7 @@ class CropNavEnv(gym.Env):
         return True
 
     def _observation(self) -> dict[str, np.ndarray]:
-        k = int(np.searchsorted(self._waypoint_s, self._progress + 1e-6))
+        k = int(np.searchsorted(self.mission.waypoint_s, self._progress + 1e-6))
         wps = self.mission.waypoints
         first = wps[min(k, len(wps) - 1)]
         second = wps[min(k + 1, len(wps) - 1)]

@@ -132,6 +132,7 @@ class Mission:
     waypoints: np.ndarray  # (w, 2) [m]
     start: tuple[float, float, float]  # start pose (x, y, theta)
     path: MissionPath  # start position followed by the waypoints
+    waypoint_s: np.ndarray  # (w,) arc length of each waypoint along the path [m]
 
     @classmethod
     def build(cls, spec: MissionSpec, field: Field, rng: np.random.Generator) -> Mission:
@@ -149,4 +150,11 @@ class Mission:
         path_points = np.vstack(
             [[wps[0, 0] - spec.start_distance * ux, wps[0, 1] - spec.start_distance * uy], wps]
         )
-        return cls(tuple(lanes), wps, (float(x), float(y), float(theta)), MissionPath(path_points))
+        legs = np.linalg.norm(np.diff(path_points, axis=0), axis=1)
+        return cls(
+            lanes=tuple(lanes),
+            waypoints=wps,
+            start=(float(x), float(y), float(theta)),
+            path=MissionPath(path_points),
+            waypoint_s=np.cumsum(legs),
+        )
