@@ -171,30 +171,23 @@ def plot_field(
             label="trajectory",
             zorder=5,
         )
-    if recoveries is not None and len(recoveries):
-        ax.scatter(
-            recoveries[:, 0],
-            recoveries[:, 1],
-            s=36,
-            marker="^",
-            c=RECOVERY_COLOUR,
-            edgecolors="black",
-            linewidths=0.6,
-            label=f"recovery ({len(recoveries)})",
-            zorder=6,
-        )
-    if interventions is not None and len(interventions):
-        ax.scatter(
-            interventions[:, 0],
-            interventions[:, 1],
-            s=48,
-            marker="X",
-            c=INTERVENTION_COLOUR,
-            edgecolors="black",
-            linewidths=0.6,
-            label=f"intervention ({len(interventions)})",
-            zorder=7,
-        )
+    markers = (
+        (recoveries, "recovery", "^", 36, RECOVERY_COLOUR, 6),
+        (interventions, "intervention", "X", 48, INTERVENTION_COLOUR, 7),
+    )
+    for points, name, marker, size, colour, zorder in markers:
+        if points is not None and len(points):
+            ax.scatter(
+                points[:, 0],
+                points[:, 1],
+                s=size,
+                marker=marker,
+                c=colour,
+                edgecolors="black",
+                linewidths=0.6,
+                label=f"{name} ({len(points)})",
+                zorder=zorder,
+            )
 
     kinds = [spec.plot_terrain, spec.headland_terrain] + [p.kind for p in field.patches]
     ground = [

@@ -213,23 +213,11 @@ def _scan_kernel(
             )
         if fov + 2.0 * (half_width + ROUGH_BEARING_ERROR) > full_turn:
             # a wide field of view: the interval may wrap round behind onto the other end
-            if start < 0.0:
+            shift = full_turn if start < 0.0 else (-full_turn if stop > fov else 0.0)
+            if shift != 0.0:
                 _cut_beams(
-                    start + full_turn,
-                    stop + full_turn,
-                    per_radian,
-                    cx,
-                    cy,
-                    clearance,
-                    nearest,
-                    beam_cos,
-                    beam_sin,
-                    ranges,
-                )
-            if stop > fov:
-                _cut_beams(
-                    start - full_turn,
-                    stop - full_turn,
+                    start + shift,
+                    stop + shift,
                     per_radian,
                     cx,
                     cy,
