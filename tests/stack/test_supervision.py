@@ -1,0 +1,137 @@
+"""Failure detection, the supervisor's priorities, and reference generation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from cropnav_gym.stack.failure import FailureConfig, FailureDetector
+from cropnav_gym.stack.reference import (
+    Polyline,
+    RecoveryPath,
+    ReferenceConfig,
+    WaypointPath,
+    perception_reference,
+)
+from cropnav_gym.stack.supervisor import Mode, Supervisor, SupervisorConfig
+
+
+def test_failure_needs_low_mu_for_the_confirm_time_while_commanded():
+    detector = FailureDetector(FailureConfig(mu_failure=0.2, confirm_time=0.4))
+    assert not detector.update(0.9, 0.5, 0.2)
+    assert not detector.update(0.1, 0.5, 0.2)  # 0.2 s below
+    assert detector.update(0.1, 0.5, 0.2)  # 0.4 s below
+    assert not detector.update(0.5, 0.5, 0.2)  # recovered: the clock restarts
+    assert not detector.update(0.1, 0.0, 5.0)  # standing still says nothing about μ
+
+
+def test_supervisor_priorities_and_ablations():
+    sup = Supervisor()
+    assert sup.update(False, True, False, 0.1) is Mode.IN_ROW
+    assert sup.update(False, False, False, 0.1) is Mode.OUT_ROW
+    assert sup.update(True, True, False, 0.1) is Mode.RECOVERY  # failure first
+    assert sup.recoveries == 1
+    assert sup.update(False, True, False, 0.1) is Mode.RECOVERY  # until the path is done
+    assert sup.update(False, True, True, 0.1) is Mode.IN_ROW
+    # within the grace period a lingering low μ̂ does not start another recovery
+    assert sup.update(True, True, False, 0.1) is Mode.IN_ROW
+    for _ in range(30):
+        sup.update(False, True, False, 0.1)
+    assert sup.update(True, True, False, 0.1) is Mode.RECOVERY
+
+    no_recovery = Supervisor(SupervisorConfig(recovery=False))
+    assert no_recovery.update(True, True, False, 0.1) is Mode.IN_ROW
+    gnss_only = Supervisor(SupervisorConfig(row_following=False))
+    assert gnss_only.update(False, True, False, 0.1) is Mode.OUT_ROW
+    assert gnss_only.update(True, True, False, 0.1) is Mode.RECOVERY
+
+
+def test_recovery_times_out():
+    sup = Supervisor(SupervisorConfig(recovery_timeout=1.0))
+    sup.update(True, False, False, 0.1)
+    for _ in range(9):
+        assert sup.update(False, False, False, 0.1) is Mode.RECOVERY
+    assert sup.update(False, False, False, 0.1) is Mode.OUT_ROW
+
+
+def test_polyline_projection_and_sampling():
+    line = Polyline(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 1.0]]))
+    assert line.length == pytest.approx(11.0)
+    assert line.project(4.0, 0.3) == pytest.approx(4.0)
+    assert line.project(9.8, 0.9, 10.2, 12.0) == pytest.approx(10.9)
+    np.testing.assert_allclose(line.sample(np.array([10.5]))[0], [10.0, 0.5, math.pi / 2])
+
+
+def test_waypoint_reference_runs_ahead_at_cruise_and_slows_for_turns():
+    cfg = ReferenceConfig(horizon=10, dt=0.1, speed=0.6, turn_speed=0.25)
+    path = WaypointPath(np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 0.76], [0.0, 0.76]]), cfg)
+    for x in (2.0, 4.0):
+        path.update_progress((x, 0.1, 0.0))
+    ref = path.reference((5.0, 0.1, 0.0))
+    np.testing.assert_allclose(ref.states[:, 0], 5.0 + 0.06 * np.arange(11))
+    np.testing.assert_allclose(ref.states[:, 1], 0.0)
+    np.testing.assert_allclose(ref.inputs, [[0.6, 0.0]] * 10)
+    for x in range(8, 20, 2):
+        path.update_progress((float(x), 0.0, 0.0))
+    near_turn = path.reference((19.9, 0.0, 0.0))
+    assert near_turn.inputs[0, 0] == pytest.approx(0.25)
+    # past the corner the reference turns to the short headland leg (+y)
+    assert near_turn.states[-1, 2] == pytest.approx(math.pi / 2)
+    assert path.progress == pytest.approx(19.9)
+
+
+def test_waypoint_progress_does_not_jump_to_the_next_lane():
+    path = WaypointPath(np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 0.76], [0.0, 0.76]]))
+    for x in range(0, 11, 2):
+        path.update_progress((float(x), 0.0, 0.0))
+    # drifting towards the return leg mid-lane keeps the outbound leg's progress
+    assert path.update_progress((10.5, 0.5, 0.0)) == pytest.approx(10.5)
+
+
+def test_perception_reference_is_the_lane_centre():
+    cfg = ReferenceConfig(horizon=5, dt=0.1, speed=0.5)
+    # robot 0.1 m left of the centre of a lane along +x, turned 0.2 rad to the left
+    ref = perception_reference((3.0, 0.48, 0.2), d_lane=0.1, phi=0.2, config=cfg)
+    np.testing.assert_allclose(ref.states[:, 1], 0.38, atol=1e-12)
+    np.testing.assert_allclose(ref.states[:, 2], 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.diff(ref.states[:, 0]), 0.05)
+
+
+def test_recovery_reverses_along_the_recorded_path_facing_forward():
+    cfg = ReferenceConfig(horizon=5, dt=0.1, recovery_speed=0.3, recovery_distance=1.0)
+    recovery = RecoveryPath(cfg)
+    for k in range(40):  # drove 2 m along +x, then stood stuck for a while
+        recovery.record((0.05 * k, 0.0, 0.0))
+    for _ in range(20):
+        recovery.record((1.95, 0.0, 0.0))
+    recovery.start((1.95, 0.0, 0.0))
+    ref = recovery.reference((1.95, 0.0, 0.0))
+    assert not ref.finished
+    np.testing.assert_allclose(ref.states[:, 0], 1.95 - 0.03 * np.arange(6))
+    np.testing.assert_allclose(ref.states[:, 2], 0.0)  # still facing +x
+    np.testing.assert_allclose(ref.inputs[:, 0], -0.3)
+    done = recovery.reference((0.95, 0.0, 0.0))  # 1 m back: the end of the recovery path
+    assert done.finished and not recovery.active
+
+
+def test_recovery_without_a_past_backs_straight_up():
+    recovery = RecoveryPath(ReferenceConfig(recovery_min_distance=0.4))
+    recovery.start((2.0, 1.0, math.pi / 2))
+    ref = recovery.reference((2.0, 1.0, math.pi / 2))
+    assert ref.states[-1, 1] < 1.0 and ref.states[-1, 0] == pytest.approx(2.0)
+    with pytest.raises(RuntimeError, match="start"):
+        RecoveryPath().reference((0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize(
+    ("cls", "key", "value"),
+    [
+        (FailureConfig, "mu_failure", 1.5),
+        (SupervisorConfig, "recovery_timeout", 0.0),
+        (ReferenceConfig, "speed", -1.0),
+        (ReferenceConfig, "horizon", 0),
+    ],
+)
+def test_configs_name_bad_values(cls, key, value):
+    with pytest.raises(ValueError, match=key):
+        cls(**{key: value})
