@@ -36,6 +36,7 @@ class ReferenceConfig:
     speed: float = 0.6  # [m/s] cruise speed along the waypoint and perception paths
     turn_speed: float = 0.25  # [m/s] speed where the path turns sharply ahead (headlands)
     sharp_turn: float = math.radians(30.0)  # [rad] heading change within the horizon that slows
+    yaw_rate_max: float = 1.0  # [rad/s] cap on the feed-forward yaw rate (corners jump)
     recovery_speed: float = 0.3  # [m/s] reversing speed along the recovery path
     buffer_time: float = 6.0  # [s] how much of the past the recovery buffer keeps
     recovery_distance: float = 1.5  # [m] at most this much of the buffered path is driven back
@@ -49,6 +50,7 @@ class ReferenceConfig:
         check_range("speed", self.speed, 0.05, 5.0)
         check_range("turn_speed", self.turn_speed, 0.05, self.speed)
         check_range("sharp_turn", self.sharp_turn, 0.0, math.pi)
+        check_range("yaw_rate_max", self.yaw_rate_max, 0.01, 20.0)
         check_range("recovery_speed", self.recovery_speed, 0.05, 5.0)
         check_range("buffer_time", self.buffer_time, 0.5, 120.0)
         check_range("recovery_distance", self.recovery_distance, 0.1, 50.0)
@@ -119,10 +121,15 @@ def _unwrap_from(theta0: float, headings: np.ndarray) -> np.ndarray:
     return unwrapped + 2.0 * math.pi * np.round((theta0 - unwrapped[0]) / (2.0 * math.pi))
 
 
-def _feed_forward(states: np.ndarray, dt: float, reverse: bool = False) -> np.ndarray:
+def _feed_forward(
+    states: np.ndarray, dt: float, yaw_rate_max: float, reverse: bool = False
+) -> np.ndarray:
+    """Feed-forward (v, ω) that drives the reference; a corner's heading jump is not a yaw
+    rate the robot can follow, so ω is capped."""
     step = np.diff(states, axis=0)
     v = np.hypot(step[:, 0], step[:, 1]) / dt
-    return np.column_stack([-v if reverse else v, step[:, 2] / dt])
+    omega = np.clip(step[:, 2] / dt, -yaw_rate_max, yaw_rate_max)
+    return np.column_stack([-v if reverse else v, omega])
 
 
 class WaypointPath:
@@ -151,7 +158,7 @@ class WaypointPath:
         speed = cfg.turn_speed if turn > cfg.sharp_turn else cfg.speed
         states = self.path.sample(s0 + speed * cfg.dt * np.arange(cfg.horizon + 1))
         states[:, 2] = _unwrap_from(pose[2], states[:, 2])
-        return Reference(states, _feed_forward(states, cfg.dt))
+        return Reference(states, _feed_forward(states, cfg.dt, cfg.yaw_rate_max))
 
     @property
     def finished(self) -> bool:
@@ -174,7 +181,7 @@ def perception_reference(
     s = cfg.speed * cfg.dt * np.arange(cfg.horizon + 1)
     states = np.column_stack([cx + s * math.cos(psi), cy + s * math.sin(psi), np.full(s.size, psi)])
     states[:, 2] = _unwrap_from(theta, states[:, 2])
-    return Reference(states, _feed_forward(states, cfg.dt))
+    return Reference(states, _feed_forward(states, cfg.dt, cfg.yaw_rate_max))
 
 
 class RecoveryPath:
@@ -240,4 +247,6 @@ class RecoveryPath:
         states[:, 2] = _unwrap_from(pose[2], np.interp(arc, path.starts, self._headings))
         if finished:
             self._path = None
-        return Reference(states, _feed_forward(states, cfg.dt, reverse=True), finished)
+        return Reference(
+            states, _feed_forward(states, cfg.dt, cfg.yaw_rate_max, reverse=True), finished
+        )

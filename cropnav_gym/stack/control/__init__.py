@@ -1,0 +1,1 @@
+"""Path tracking: the unified MPC of the paper's Eq. (3)."""

@@ -1,0 +1,250 @@
+"""The unified model predictive controller of the paper's Eq. (3), for every navigation mode.
+
+It tracks a reference of ``N + 1`` states from :mod:`cropnav_gym.stack.reference` with the
+kinodynamic model of Eq. (1). Its decision is the body velocity ``u = (v, ω)`` the robot should
+drive; the wheels are then commanded ``v_l,r = v/μ̂ ∓ L·ω/2`` (paper §II.F), so the model's
+translation ``μ·(v/μ̂)`` is ``v`` and its rotation ``ν̂·ω``. Every wheel command is kept within
+``±v_max``, which with μ̂ and the parameters fixed over the horizon is a linear constraint on
+``(v, ω)``::
+
+    min  Σ_{i<N} ‖x_i − x_i^r‖²_Q + ‖u_i − u_i^r‖²_R + ‖x_N − x_N^r‖²_{Q_N}          Eq. (3)
+    s.t. x_0 = x̂,  x_{i+1} = f(x_i, u_i),  −v_max ≤ v_i/μ̂ ∓ L·ω_i/2 ≤ v_max
+
+The problem is built once (multiple shooting) and solved with casadi's ``sqpmethod`` over the
+``qrqp`` QP solver, warm-started from the previous solution shifted by one step. A failed solve
+(reported failure, non-finite output, or a violated wheel limit) falls back to IPOPT; if that
+fails too the controller returns the previous plan's next input if there is one, else a stop.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from cropnav_gym.config import check_range
+from cropnav_gym.stack.model import KinodynamicModel, SkidSteer
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Horizon, weights and limits of Eq. (3)."""
+
+    horizon: int = 20  # [-] N
+    dt: float = 0.1  # [s] step of the horizon
+    q: tuple[float, float, float] = (8.0, 8.0, 1.0)  # Q: x, y [1/m²], θ [1/rad²]
+    q_terminal: tuple[float, float, float] = (16.0, 16.0, 2.0)  # Q_N
+    r: tuple[float, float] = (1.0, 0.1)  # R: v [s²/m²], ω [s²/rad²]
+    track_width: float = 0.27  # [m] L
+    wheel_speed_max: float = 1.2  # [m/s] v_max
+    mu_floor: float = 0.3  # [-] μ̂ used in v/μ̂ is at least this (μ̂ → 0 during a failure)
+    nu_floor: float = 0.3  # [-] likewise for ν̂ in the prediction
+    max_iter: int = 8  # [-] SQP iterations per solve
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.horizon <= 200:
+            raise ValueError(f"horizon: must be in [1, 200], got {self.horizon}")
+        check_range("dt", self.dt, 0.01, 1.0)
+        for name in ("q", "q_terminal", "r"):
+            if any(not math.isfinite(w) or w < 0.0 for w in getattr(self, name)):
+                raise ValueError(f"{name}: weights must be finite and >= 0")
+        if min(self.r) <= 0.0:
+            raise ValueError("r: input weights must be > 0 (R positive definite)")
+        check_range("track_width", self.track_width, 0.01, 5.0)
+        check_range("wheel_speed_max", self.wheel_speed_max, 0.01, 10.0)
+        check_range("mu_floor", self.mu_floor, 0.01, 1.0)
+        check_range("nu_floor", self.nu_floor, 0.01, 1.0)
+        if not 1 <= self.max_iter <= 100:
+            raise ValueError(f"max_iter: must be in [1, 100], got {self.max_iter}")
+
+
+@dataclass(frozen=True)
+class MpcSolution:
+    """The first input of the optimal plan and how it was obtained."""
+
+    v: float  # [m/s] body speed to drive
+    omega: float  # [rad/s] yaw-rate command
+    wheels: tuple[float, float]  # (v_l, v_r) wheel-speed commands [m/s], within ±v_max
+    states: np.ndarray  # (N + 1, 3) predicted states
+    solver: str  # "sqp", "ipopt", "previous" or "stop"
+    solve_time: float  # [s]
+
+
+class Mpc:
+    """Build once, then :meth:`solve` every control step."""
+
+    def __init__(self, config: MpcConfig | None = None) -> None:
+        self.config = cfg = config or MpcConfig()
+        self.skid = SkidSteer(track_width=cfg.track_width)
+        n = cfg.horizon
+        opti_x = ca.SX.sym("x", 3, n + 1)
+        opti_u = ca.SX.sym("u", 2, n)
+        x0 = ca.SX.sym("x0", 3)
+        x_ref = ca.SX.sym("x_ref", 3, n + 1)
+        u_ref = ca.SX.sym("u_ref", 2, n)
+        mu = ca.SX.sym("mu")
+        nu = ca.SX.sym("nu")
+        q = ca.diag(ca.DM(cfg.q))
+        q_n = ca.diag(ca.DM(cfg.q_terminal))
+        r = ca.diag(ca.DM(cfg.r))
+        cost = 0
+        gaps = [opti_x[:, 0] - x0]
+        wheels = []
+        for i in range(n):
+            dx = opti_x[:, i] - x_ref[:, i]
+            du = opti_u[:, i] - u_ref[:, i]
+            cost += ca.mtimes([dx.T, q, dx]) + ca.mtimes([du.T, r, du])
+            # μ is folded into the command v/μ̂, so the body translates at v (see the docstring)
+            step = KinodynamicModel.step_expr(opti_x[:, i], opti_u[:, i], 1.0, nu, cfg.dt)
+            gaps.append(opti_x[:, i + 1] - step)
+            left, right = self.skid.wheel_speeds(opti_u[0, i], opti_u[1, i], mu)
+            wheels += [left, right]
+        dx = opti_x[:, n] - x_ref[:, n]
+        cost += ca.mtimes([dx.T, q_n, dx])
+        variables = ca.vertcat(ca.vec(opti_x), ca.vec(opti_u))
+        params = ca.vertcat(x0, ca.vec(x_ref), ca.vec(u_ref), mu, nu)
+        constraints = ca.vertcat(*gaps, *wheels)
+        self._n_gaps = 3 * (n + 1)
+        self._n_x = 3 * (n + 1)
+        vmax = cfg.wheel_speed_max
+        self._lbg = np.r_[np.zeros(self._n_gaps), np.full(2 * n, -vmax)]
+        self._ubg = np.r_[np.zeros(self._n_gaps), np.full(2 * n, vmax)]
+        nlp = {"x": variables, "p": params, "f": cost, "g": constraints}
+        quiet = {"print_time": False, "error_on_fail": False}
+        self._sqp = ca.nlpsol(
+            "mpc_sqp",
+            "sqpmethod",
+            nlp,
+            {
+                **quiet,
+                "qpsol": "qrqp",
+                "qpsol_options": {
+                    "print_iter": False,
+                    "print_header": False,
+                    "error_on_fail": False,
+                },
+                "print_header": False,
+                "print_iteration": False,
+                "print_status": False,
+                "max_iter": cfg.max_iter,
+            },
+        )
+        self._ipopt = ca.nlpsol(
+            "mpc_ipopt",
+            "ipopt",
+            nlp,
+            {**quiet, "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 100}},
+        )
+        self._wheels_of = ca.Function("wheels", [variables, mu], [ca.vertcat(*wheels)])
+        self.reset()
+
+    def reset(self) -> None:
+        self._guess: np.ndarray | None = None
+        self._plan: np.ndarray | None = None  # (N, 2) inputs of the last good solution
+        self._plan_age = 0
+        self.failures = 0  # primary solver failures since reset
+
+    def solve(
+        self,
+        state: np.ndarray,
+        ref_states: np.ndarray,
+        ref_inputs: np.ndarray,
+        mu_hat: float,
+        nu_hat: float,
+    ) -> MpcSolution:
+        """The input to apply now, tracking the reference from the estimated state."""
+        cfg = self.config
+        n = cfg.horizon
+        if np.shape(ref_states) != (n + 1, 3) or np.shape(ref_inputs) != (n, 2):
+            raise ValueError(
+                f"reference: expected states ({n + 1}, 3) and inputs ({n}, 2) for horizon {n}, "
+                f"got {np.shape(ref_states)} and {np.shape(ref_inputs)}"
+            )
+        began = time.perf_counter()
+        mu = max(float(mu_hat), cfg.mu_floor)
+        nu = max(float(nu_hat), cfg.nu_floor)
+        state = np.asarray(state, dtype=np.float64)
+        params = np.r_[state, np.ravel(ref_states), np.ravel(ref_inputs), mu, nu]
+        if not np.all(np.isfinite(params)):
+            return self._fallback(began, "non-finite input")
+        guess = self._warm_start(state, ref_states, ref_inputs)
+        for name, solver in (("sqp", self._sqp), ("ipopt", self._ipopt)):
+            try:
+                result = solver(x0=guess, p=params, lbg=self._lbg, ubg=self._ubg)
+            except RuntimeError as err:  # casadi raises on internal errors
+                logger.debug("MPC %s raised: %s", name, err)
+                continue
+            solution = np.asarray(result["x"]).ravel()
+            if solver.stats().get("success", False) and self._valid(solution, mu):
+                return self._accept(solution, name, began, mu)
+            if name == "sqp":
+                self.failures += 1
+        return self._fallback(began, "both solvers failed")
+
+    def _warm_start(
+        self, state: np.ndarray, ref_states: np.ndarray, ref_inputs: np.ndarray
+    ) -> np.ndarray:
+        n = self.config.horizon
+        if self._guess is None:
+            xs = ref_states.copy()
+            xs[0] = state
+            return np.r_[xs.ravel(), ref_inputs.ravel()]
+        xs = self._guess[: self._n_x].reshape(n + 1, 3)
+        us = self._guess[self._n_x :].reshape(n, 2)
+        xs = np.vstack([xs[1:], xs[-1:]])
+        us = np.vstack([us[1:], us[-1:]])
+        xs[0] = state
+        # keep the guess's headings on the same branch as the new state and reference
+        xs[:, 2] += 2.0 * math.pi * np.round((state[2] - xs[1, 2]) / (2.0 * math.pi))
+        return np.r_[xs.ravel(), us.ravel()]
+
+    def _valid(self, solution: np.ndarray, mu: float) -> bool:
+        if not np.all(np.isfinite(solution)):
+            return False
+        wheels = np.asarray(self._wheels_of(solution, mu)).ravel()
+        return bool(np.all(np.abs(wheels) <= self.config.wheel_speed_max + 1e-6))
+
+    def _accept(self, solution: np.ndarray, name: str, began: float, mu: float) -> MpcSolution:
+        n = self.config.horizon
+        self._guess = solution
+        us = solution[self._n_x :].reshape(n, 2)
+        self._plan, self._plan_age = us, 0
+        v, omega = float(us[0, 0]), float(us[0, 1])
+        return MpcSolution(
+            v=v,
+            omega=omega,
+            wheels=self._wheel_command(v, omega, mu),
+            states=solution[: self._n_x].reshape(n + 1, 3),
+            solver=name,
+            solve_time=time.perf_counter() - began,
+        )
+
+    def _fallback(self, began: float, why: str) -> MpcSolution:
+        logger.debug("MPC fallback: %s", why)
+        n = self.config.horizon
+        self._guess = None
+        if self._plan is not None and self._plan_age + 1 < n:
+            self._plan_age += 1
+            v, omega = (float(c) for c in self._plan[self._plan_age])
+            name = "previous"
+        else:
+            v, omega, name = 0.0, 0.0, "stop"
+        return MpcSolution(
+            v=v,
+            omega=omega,
+            wheels=self._wheel_command(v, omega, self.config.mu_floor),
+            states=np.full((n + 1, 3), np.nan),
+            solver=name,
+            solve_time=time.perf_counter() - began,
+        )
+
+    def _wheel_command(self, v: float, omega: float, mu: float) -> tuple[float, float]:
+        limit = self.config.wheel_speed_max
+        left, right = self.skid.wheel_speeds(v, omega, mu)
+        return (min(max(left, -limit), limit), min(max(right, -limit), limit))

@@ -1,0 +1,108 @@
+"""The unified MPC (Eq. (3)): lane tracking, a headland turn, its limits and its fallbacks."""
+
+import math
+
+import numpy as np
+import pytest
+
+from cropnav_gym.stack.control.mpc import Mpc, MpcConfig
+from cropnav_gym.stack.model import KinodynamicModel
+from cropnav_gym.stack.reference import ReferenceConfig, WaypointPath
+
+MU, NU, L = 0.95, 0.85, 0.27
+LANE_AND_TURN = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 0.76], [0.0, 0.76]])
+
+
+def drive(mpc: Mpc, path: WaypointPath, x: np.ndarray, steps: int, mu_hat=MU, nu_hat=NU):
+    """Closed loop on the true model of Eq. (1) with the robot's real μ, ν."""
+    trace, wheels, solvers = [x.copy()], [], []
+    for _ in range(steps):
+        ref = path.reference(tuple(x))
+        sol = mpc.solve(x, ref.states, ref.inputs, mu_hat, nu_hat)
+        left, right = sol.wheels
+        command = np.array([(left + right) / 2.0, (right - left) / L])
+        x = KinodynamicModel.step(x, command, MU, NU, 0.1)
+        trace.append(x.copy())
+        wheels.append(sol.wheels)
+        solvers.append(sol.solver)
+    return np.array(trace), np.array(wheels), solvers
+
+
+@pytest.fixture(scope="module")
+def mpc() -> Mpc:
+    return Mpc()
+
+
+def test_tracks_a_lane_from_an_offset(mpc):
+    mpc.reset()
+    path = WaypointPath(LANE_AND_TURN)
+    trace, wheels, solvers = drive(mpc, path, np.array([0.0, 0.15, 0.1]), 150)
+    settled = trace[60:]  # after 6 s, 3.6 m
+    assert np.abs(settled[:, 1]).max() < 0.01  # on the lane centre within 1 cm
+    assert np.abs(settled[:, 2]).max() < math.radians(1.0)
+    assert np.mean(np.diff(settled[:, 0])) == pytest.approx(0.06, rel=0.02)  # 0.6 m/s
+    assert np.abs(wheels).max() <= 1.2 + 1e-9
+    assert solvers.count("sqp") >= 0.95 * len(solvers)
+
+
+def test_headland_turn_into_the_next_lane(mpc):
+    mpc.reset()
+    path = WaypointPath(LANE_AND_TURN)
+    path.progress = 16.0
+    trace, wheels, _ = drive(mpc, path, np.array([16.0, 0.0, 0.0]), 250)
+    # from the end of one lane into the next, 0.76 m over, facing back
+    assert trace[-1, 0] < 14.0
+    assert abs(trace[-1, 1] - 0.76) < 0.02
+    assert abs(math.remainder(trace[-1, 2] - math.pi, 2 * math.pi)) < math.radians(2.0)
+    # it never leaves the headland corridor (x ≤ 20.3) or swings wide of the lanes
+    assert trace[:, 0].max() < 20.3
+    assert trace[:, 1].min() > -0.1 and trace[:, 1].max() < 0.9
+    assert np.abs(wheels).max() <= 1.2 + 1e-9
+
+
+def test_wheel_limits_hold_with_a_low_mu_estimate(mpc):
+    mpc.reset()
+    path = WaypointPath(LANE_AND_TURN)
+    # μ̂ = 0.5: v/μ̂ doubles the wheel commands, which must still stay within ±v_max
+    _, wheels, _ = drive(mpc, path, np.array([0.0, 0.3, 0.4]), 60, mu_hat=0.5)
+    assert np.abs(wheels).max() <= 1.2 + 1e-9
+    assert np.abs(wheels).max() > 1.1  # the limit is what binds
+
+
+def test_non_finite_input_gives_a_safe_command(mpc):
+    mpc.reset()
+    path = WaypointPath(LANE_AND_TURN)
+    ref = path.reference((0.0, 0.0, 0.0))
+    sol = mpc.solve(np.array([np.nan, 0.0, 0.0]), ref.states, ref.inputs, MU, NU)
+    assert sol.solver == "stop" and sol.wheels == (0.0, 0.0)
+    good = mpc.solve(np.zeros(3), ref.states, ref.inputs, MU, NU)
+    assert good.solver == "sqp"
+    # after a good plan, a bad input replays the plan's next input
+    again = mpc.solve(np.array([0.0, np.inf, 0.0]), ref.states, ref.inputs, MU, NU)
+    assert again.solver == "previous" and np.all(np.isfinite(again.wheels))
+
+
+def test_primary_failure_falls_back_to_ipopt(monkeypatch):
+    controller = Mpc(MpcConfig(horizon=10))
+    path = WaypointPath(LANE_AND_TURN, ReferenceConfig(horizon=10))
+    ref = path.reference((0.0, 0.1, 0.0))
+
+    def failing(*args, **kwargs):
+        raise RuntimeError("qrqp: simulated failure")
+
+    monkeypatch.setattr(controller, "_sqp", failing)
+    sol = controller.solve(np.array([0.0, 0.1, 0.0]), ref.states, ref.inputs, MU, NU)
+    assert sol.solver == "ipopt"
+    assert sol.wheels[0] > 0.0 and abs(sol.wheels[0]) <= 1.2
+
+
+def test_reference_of_the_wrong_horizon_is_refused(mpc):
+    ref = WaypointPath(LANE_AND_TURN, ReferenceConfig(horizon=5)).reference((0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="horizon"):
+        mpc.solve(np.zeros(3), ref.states, ref.inputs, MU, NU)
+
+
+@pytest.mark.parametrize(("key", "value"), [("horizon", 0), ("r", (0.0, 1.0)), ("dt", 5.0)])
+def test_config_errors_name_the_field(key, value):
+    with pytest.raises(ValueError, match=key):
+        MpcConfig(**{key: value})
