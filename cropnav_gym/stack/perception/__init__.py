@@ -1,0 +1,25 @@
+"""Under-canopy LiDAR perception: the lane estimate with its EKF, and the in-row classifier."""
+
+from cropnav_gym.stack.perception.inrow import (
+    InRowClassifier,
+    InRowConfig,
+    InRowResult,
+    count_in_region,
+)
+from cropnav_gym.stack.perception.rows import (
+    LaneEstimate,
+    RowLine,
+    RowPerception,
+    RowPerceptionConfig,
+)
+
+__all__ = [
+    "InRowClassifier",
+    "InRowConfig",
+    "InRowResult",
+    "LaneEstimate",
+    "RowLine",
+    "RowPerception",
+    "RowPerceptionConfig",
+    "count_in_region",
+]

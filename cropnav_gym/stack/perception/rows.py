@@ -1,0 +1,646 @@
+"""LiDAR lane estimation under the canopy, with an EKF on (d_lane, φ) (paper §II.C).
+
+Each update rotates the scan by the last lane-heading estimate φ so that the rows lie along x,
+keeps a region of interest ahead of and beside the robot, centres a left and a right box on the
+highest y-histogram peak near where the last d_lane puts each row, fits a least-squares line
+y = a + b·x to the points of each box, validates each line (point count, length along the row,
+continuity of its offset and angle with the prediction) and the pair (lane-width consistency),
+and corrects an EKF whose prediction is the kinodynamic model of Eq. (1) in lane coordinates.
+One valid side is enough; with none the update only predicts.
+
+Conventions. The lane frame has its x axis along the lane, in the direction of the two lane
+directions nearer the robot's heading (a LiDAR cannot tell the rows' direction), and its origin
+on the lane centre line. ``d_lane`` is the robot's signed offset from the centre line, positive
+when the robot is LEFT of it; ``phi`` is the robot's heading relative to the lane direction,
+counter-clockwise positive, kept in [-π/2, π/2). For a field whose rows run along +x and a robot
+driving along +x, ``d_lane`` is the simulator's ``info["lane_offset"]`` and ``phi`` is
+``info["pose"][2]`` minus the lane heading; driving along −x, both change sign.
+
+With the rows along x in the rotated frame, the left row lies at y = s/2 − d_lane and the right
+row at y = −s/2 − d_lane (s the row spacing), so each line gives d_lane on its own. d_lane is
+kept in [−s/2, s/2): the lane is always the one the robot is in.
+
+Beyond the paper: each line's measurement noise comes from its least-squares covariance
+(scaled, with floors), so a sparse line weighs less than a dense one; and after a blind spell
+(a headland turn, both rows gone) the lane is re-acquired from scratch by a heading sweep
+rather than from a prediction that may have drifted by tens of degrees in the turn.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from cropnav_gym.config import check_range
+
+__all__ = [
+    "LaneEstimate",
+    "RowLine",
+    "RowPerception",
+    "RowPerceptionConfig",
+    "fit_line",
+    "lane_from_line",
+    "predict_lane",
+]
+
+#: Why a side's line was rejected; "" when it is valid.
+RejectReason = Literal[
+    "", "few_points", "short", "residual", "offset_jump", "heading_jump", "lane_width"
+]
+
+
+@dataclass(frozen=True)
+class RowPerceptionConfig:
+    """Parameters of the row perception and its EKF.
+
+    The region of interest and the boxes are in the scan rotated by the lane-heading estimate
+    (x along the lane, y to the left, origin at the body centre).
+    """
+
+    row_spacing: float = 0.76  # [m] known distance between neighbouring rows (the lane width)
+    roi_x_min: float = 0.0  # [m] nearest x of the region of interest (body centre = 0)
+    roi_x_max: float = 3.0  # [m] farthest x of the region of interest
+    roi_half_width: float = 1.5  # [row spacings] the region keeps |y| below this
+    histogram_bin: float = 0.04  # [m] width of a y-histogram bin
+    peak_search: float = 0.2  # [m] a row's peak is sought within this of its predicted y
+    box_half_width: float = 0.15  # [m] half width (in y) of a side's box around its peak
+    outlier_distance: float = 0.06  # [m] points this far from the first fit are dropped
+    min_points: int = 15  # [-] points a valid line needs after outlier removal
+    min_length: float = 1.0  # [m] x-extent a valid line needs
+    max_residual_std: float = 0.05  # [m] scatter of the points about a valid line
+    max_offset_jump: float = 0.10  # [m] continuity gate on d_lane, widened by gate_sigmas·std
+    max_heading_jump: float = math.radians(8.0)  # [rad] continuity gate on φ, widened likewise
+    gate_sigmas: float = 3.0  # [-] predicted standard deviations added to the two gates
+    lane_width_tolerance: float = 0.12  # [m] |left − right − row_spacing| of a consistent pair
+    reacquire_after: float = 2.0  # [s] this long without a correction, the lane is re-acquired
+    reacquire_heading_step: float = math.radians(3.0)  # [rad] coarse step of the heading sweep
+    offset_process_std: float = 0.03  # [m/√s] random walk of d_lane beyond Eq. (1)
+    heading_process_std: float = 0.05  # [rad/√s] random walk of φ (curvature, ν error)
+    fit_std_scale: float = 3.0  # [-] factor on a line's fitted std (beams on a stalk correlate)
+    offset_meas_std_min: float = 0.015  # [m] floor of a line's d_lane noise (stalk jitter)
+    heading_meas_std_min: float = math.radians(0.5)  # [rad] floor of a line's φ noise
+    initial_offset_std: float = 0.1  # [m] d_lane std after reset
+    initial_heading_std: float = 0.1  # [rad] φ std after reset
+
+    def __post_init__(self) -> None:
+        check_range("row_spacing", self.row_spacing, 0.2, 5.0)
+        check_range("roi_x_min", self.roi_x_min, -10.0, 10.0)
+        check_range("roi_x_max", self.roi_x_max, self.roi_x_min, 10.0, low_open=True)
+        check_range("roi_half_width", self.roi_half_width, 0.5, 5.0)
+        check_range("histogram_bin", self.histogram_bin, 0.005, 0.25 * self.row_spacing)
+        check_range("peak_search", self.peak_search, 0.0, 0.5 * self.row_spacing, low_open=True)
+        check_range(
+            "box_half_width", self.box_half_width, 0.0, 0.5 * self.row_spacing, low_open=True
+        )
+        check_range("outlier_distance", self.outlier_distance, 0.0, 1.0, low_open=True)
+        if isinstance(self.min_points, bool) or not isinstance(self.min_points, int):
+            raise ValueError(f"min_points: must be an integer, got {self.min_points!r}")
+        check_range("min_points", self.min_points, 3, 10_000)
+        check_range("min_length", self.min_length, 0.0, self.roi_x_max - self.roi_x_min)
+        check_range("max_residual_std", self.max_residual_std, 0.0, 1.0, low_open=True)
+        check_range("max_offset_jump", self.max_offset_jump, 0.0, 5.0, low_open=True)
+        check_range("max_heading_jump", self.max_heading_jump, 0.0, 0.5 * math.pi, low_open=True)
+        check_range("gate_sigmas", self.gate_sigmas, 0.0, 10.0)
+        check_range("lane_width_tolerance", self.lane_width_tolerance, 0.0, self.row_spacing)
+        check_range("reacquire_after", self.reacquire_after, 0.0, 3600.0, low_open=True)
+        check_range("reacquire_heading_step", self.reacquire_heading_step, 0.0, 0.5, low_open=True)
+        check_range("offset_process_std", self.offset_process_std, 0.0, 10.0)
+        check_range("heading_process_std", self.heading_process_std, 0.0, 10.0)
+        check_range("fit_std_scale", self.fit_std_scale, 0.0, 100.0, low_open=True)
+        check_range("offset_meas_std_min", self.offset_meas_std_min, 0.0, 1.0, low_open=True)
+        check_range("heading_meas_std_min", self.heading_meas_std_min, 0.0, 1.0, low_open=True)
+        check_range("initial_offset_std", self.initial_offset_std, 0.0, 10.0, low_open=True)
+        check_range("initial_heading_std", self.initial_heading_std, 0.0, 10.0, low_open=True)
+
+
+@dataclass(frozen=True)
+class RowLine:
+    """A least-squares line y = intercept + slope·x fitted to one side's box.
+
+    Coordinates are those of the rotated scan (see :class:`LaneEstimate.rotation`).
+    """
+
+    intercept: float  # [m] y at x = 0 (beside the body centre)
+    slope: float  # [-] dy/dx
+    n_points: int  # [-] points the line was fitted to, after outlier removal
+    x_min: float  # [m] extent of those points along x
+    x_max: float  # [m]
+    residual_std: float  # [m] scatter of the points about the line
+    cov: tuple[float, float, float]  # (var intercept [m²], cov [m], var slope [-]) of the fit
+    valid: bool = False  # passed every check
+    reason: RejectReason = ""  # why it was rejected; "" when valid
+
+    def endpoints_body(self, rotation: float) -> np.ndarray:
+        """The fitted segment in the body frame, for drawing.
+
+        Args:
+            rotation: The angle the scan was rotated by [rad] (``LaneEstimate.rotation``).
+
+        Returns:
+            ``(2, 2)`` array of the segment's ends ``[[x, y], [x, y]]`` [m], body frame.
+        """
+        xs = np.array([self.x_min, self.x_max])
+        ys = self.intercept + self.slope * xs
+        c, s = math.cos(rotation), math.sin(rotation)
+        return np.column_stack((c * xs + s * ys, -s * xs + c * ys))
+
+
+@dataclass(frozen=True)
+class LaneEstimate:
+    """The row perception's output for one update."""
+
+    d_lane: float  # [m] offset from the lane centre, positive left (filtered)
+    phi: float  # [rad] heading relative to the lane, counter-clockwise positive (filtered)
+    d_lane_std: float  # [m]
+    phi_std: float  # [rad]
+    left: RowLine | None  # the left row's line, None when no box could be placed
+    right: RowLine | None  # the right row's line
+    n_roi: int  # [-] scan points in the region of interest
+    rotation: float  # [rad] the angle the scan was rotated by (the predicted φ)
+    updated: bool  # a line corrected the filter in this update
+    tracking: bool  # False while the lane is being re-acquired (no correction for a while)
+
+    @property
+    def valid_left(self) -> bool:
+        return self.left is not None and self.left.valid
+
+    @property
+    def valid_right(self) -> bool:
+        return self.right is not None and self.right.valid
+
+    @property
+    def n_left(self) -> int:
+        return 0 if self.left is None else self.left.n_points
+
+    @property
+    def n_right(self) -> int:
+        return 0 if self.right is None else self.right.n_points
+
+
+def predict_lane(
+    state: np.ndarray,
+    cov: np.ndarray,
+    u: tuple[float, float],
+    mu: float,
+    nu: float,
+    dt: float,
+    process_std: tuple[float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """EKF prediction of (d_lane, φ) with the kinodynamic model of Eq. (1) in lane coordinates.
+
+    ḋ_lane = μ·v·sin φ and φ̇ = ν·ω (the lane taken as straight), integrated by Euler over dt;
+    F = ∂f/∂x = [[1, μ·v·cos φ·dt], [0, 1]], Q = diag(σ_d², σ_φ²)·dt.
+
+    Args:
+        state: ``(2,)`` (d_lane [m], φ [rad]).
+        cov: ``(2, 2)`` covariance of ``state``.
+        u: Commanded (v [m/s], ω [rad/s]).
+        mu: Linear traction coefficient μ of Eq. (1) [-].
+        nu: Angular traction coefficient ν of Eq. (1) [-].
+        dt: Time step [s].
+        process_std: (σ_d [m/√s], σ_φ [rad/√s]) of the random walk added per √s.
+
+    Returns:
+        The predicted state and covariance.
+    """
+    v, omega = u
+    d_lane, phi = state
+    jacobian = np.array([[1.0, mu * v * math.cos(phi) * dt], [0.0, 1.0]])
+    predicted = np.array([d_lane + mu * v * math.sin(phi) * dt, phi + nu * omega * dt])
+    q = np.diag(np.square(process_std)) * dt
+    return predicted, jacobian @ cov @ jacobian.T + q
+
+
+def fit_line(x: np.ndarray, y: np.ndarray, outlier_distance: float) -> RowLine | None:
+    """Least-squares line y = a + b·x, refitted once without the points far from the first fit.
+
+    The covariance of (a, b) is the ordinary least-squares one, σ²·(XᵀX)⁻¹ with σ the residual
+    scatter.
+
+    Args:
+        x: ``(n,)`` x of the points [m].
+        y: ``(n,)`` y of the points [m].
+        outlier_distance: Points farther than this from the first fit are dropped [m].
+
+    Returns:
+        The fitted line (not yet validated), or None with fewer than three points or no spread
+        along x.
+    """
+    fit = _least_squares(x, y)
+    if fit is None:
+        return None
+    keep = np.abs(y - (fit[0] + fit[1] * x)) <= outlier_distance
+    if not keep.all():
+        x, y = x[keep], y[keep]
+        fit = _least_squares(x, y)
+        if fit is None:
+            return None
+    a, b, x_mean, sxx = fit
+    n = x.size
+    residual = y - (a + b * x)
+    variance = float(np.dot(residual, residual)) / (n - 2)
+    cov = (
+        variance * (1.0 / n + x_mean * x_mean / sxx),
+        -variance * x_mean / sxx,
+        variance / sxx,
+    )
+    return RowLine(
+        intercept=a,
+        slope=b,
+        n_points=int(n),
+        x_min=float(x.min()),
+        x_max=float(x.max()),
+        residual_std=math.sqrt(variance),
+        cov=cov,
+    )
+
+
+def _least_squares(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float] | None:
+    """(a, b, mean of x, Σ(x − x̄)²) of the least-squares line, from the points' moments;
+    None with fewer than three points or no spread along x."""
+    n = x.size
+    if n < 3:
+        return None
+    sum_x, sum_y = float(x.sum()), float(y.sum())
+    sxx = float(np.dot(x, x)) - sum_x * sum_x / n
+    if sxx <= 1e-9:
+        return None
+    slope = (float(np.dot(x, y)) - sum_x * sum_y / n) / sxx
+    return (sum_y - slope * sum_x) / n, slope, sum_x / n, sxx
+
+
+def lane_from_line(
+    line: RowLine,
+    side: float,
+    row_spacing: float,
+    rotation: float,
+    std_min: tuple[float, float],
+    fit_scale: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The lane measurement (d_lane, φ) that one row's line gives, and its covariance.
+
+    In the rotated frame the robot's true heading relative to the rows is rotation − atan b and
+    its perpendicular distance to the row is a / √(1 + b²), so
+    d_lane = side·s/2 − a / √(1 + b²); the covariance is the fit's, scaled by fit_scale² and
+    mapped through the Jacobian of (a, b) ↦ (d_lane, φ), plus the floors ``std_min`` on the
+    diagonal.
+
+    Args:
+        line: The fitted line in the rotated frame.
+        side: +1 for the left row, −1 for the right row.
+        row_spacing: Known row spacing s [m].
+        rotation: The angle the scan was rotated by [rad].
+        std_min: Floors (d_lane [m], φ [rad]) of the measurement noise.
+        fit_scale: Factor on the fit's standard deviations [-].
+
+    Returns:
+        ``(2,)`` measurement (d_lane [m], φ [rad]) and its ``(2, 2)`` covariance.
+    """
+    a, b = line.intercept, line.slope
+    norm_sq = 1.0 + b * b
+    norm = math.sqrt(norm_sq)
+    z = np.array([side * 0.5 * row_spacing - a / norm, rotation - math.atan(b)])
+    jacobian = np.array([[-1.0 / norm, a * b / (norm_sq * norm)], [0.0, -1.0 / norm_sq]])
+    var_a, cov_ab, var_b = line.cov
+    fit_cov = np.array([[var_a, cov_ab], [cov_ab, var_b]])
+    noise = fit_scale * fit_scale * (jacobian @ fit_cov @ jacobian.T)
+    return z, noise + np.diag(np.square(std_min))
+
+
+def _kalman_correct(
+    state: np.ndarray, cov: np.ndarray, z: np.ndarray, noise: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """EKF correction with a direct measurement of the state (H = I)."""
+    gain = cov @ _inverse(cov + noise)
+    return state + gain @ (z - state), cov - gain @ cov
+
+
+def _inverse(matrix: np.ndarray) -> np.ndarray:
+    """Inverse of a 2 × 2 matrix in closed form (np.linalg.inv costs more than the maths)."""
+    (p, q), (r, t) = matrix
+    return np.array([[t, -q], [-r, p]]) / (p * t - q * r)
+
+
+def _wrap_lane(state: np.ndarray, row_spacing: float) -> np.ndarray:
+    """The state of the lane the robot is in: φ in [-π/2, π/2) and d_lane in [-s/2, s/2).
+
+    A lane has two directions (taking the other one flips d_lane's sign), and a robot between
+    two rows is never farther than s/2 from its lane's centre: an estimate beyond that says it
+    is in the neighbouring lane (after a gap, a turn or a placement).
+    """
+    d_lane, phi = float(state[0]), float(state[1])
+    turns = math.floor((phi + 0.5 * math.pi) / math.pi)
+    if turns % 2:
+        d_lane = -d_lane
+    phi -= turns * math.pi
+    d_lane -= row_spacing * math.floor(d_lane / row_spacing + 0.5)
+    return np.array([d_lane, phi])
+
+
+class RowPerception:
+    """LiDAR lane estimation with an EKF on (d_lane, φ) (paper §II.C).
+
+    Call :meth:`reset` at the start of an episode and :meth:`update` once per scan; between
+    scans :meth:`predict` may be called at any rate.
+
+    While corrections come, the boxes are placed around the rows where the prediction puts them
+    and each line must agree with the prediction (continuity). After ``reacquire_after``
+    seconds without a correction (both sides failed: a headland, a turn, a gap in both rows)
+    the prediction is no longer trusted: the scan rotation is the one, over a sweep of every
+    lane direction, with the sharpest y-histogram; the rows are sought within half a lane on
+    either side of the robot, must lie along the rotated x axis, and only a pair consistent
+    with the lane width re-initialises the filter.
+
+    Attributes:
+        config: The parameters.
+        state: ``(2,)`` current (d_lane [m], φ [rad]).
+        cov: ``(2, 2)`` its covariance.
+    """
+
+    def __init__(self, config: RowPerceptionConfig | None = None) -> None:
+        """Builds the perception.
+
+        Args:
+            config: The parameters; the defaults when None.
+        """
+        self.config = config or RowPerceptionConfig()
+        cfg = self.config
+        self._half_width = cfg.roi_half_width * cfg.row_spacing
+        self._n_bins = math.ceil(2.0 * self._half_width / cfg.histogram_bin)
+        self._bin_centres = (np.arange(self._n_bins) + 0.5) * cfg.histogram_bin - self._half_width
+        step = cfg.reacquire_heading_step
+        # the re-acquisition sweep: every lane direction (a half turn) coarsely, then finely
+        # around the best coarse one
+        self._coarse_offsets = np.arange(-0.5 * math.pi, 0.5 * math.pi, step)
+        self._fine_offsets = np.linspace(-step, step, 9)
+        self._sweep_radius = math.hypot(max(abs(cfg.roi_x_min), cfg.roi_x_max), self._half_width)
+        self.reset()
+
+    def reset(self, d_lane: float = 0.0, phi: float = 0.0) -> None:
+        """Starts an episode, tracking from (d_lane, φ) with the configured initial std.
+
+        Args:
+            d_lane: Initial offset from the lane centre [m] (the paper starts at 0).
+            phi: Initial heading relative to the lane [rad] (the paper starts at 0).
+        """
+        cfg = self.config
+        self.state = _wrap_lane(np.array([float(d_lane), float(phi)]), cfg.row_spacing)
+        self.cov = np.diag([cfg.initial_offset_std**2, cfg.initial_heading_std**2])
+        self._blind_time = 0.0
+
+    @property
+    def tracking(self) -> bool:
+        """Whether a correction came within the last ``reacquire_after`` seconds."""
+        return self._blind_time < self.config.reacquire_after
+
+    def predict(self, u: tuple[float, float], mu: float, nu: float, dt: float) -> None:
+        """Advances the filter by dt with the commanded inputs (Eq. (1)), without a scan.
+
+        Args:
+            u: Commanded (v [m/s], ω [rad/s]).
+            mu: Linear traction coefficient μ [-] (e.g. the MHE's estimate).
+            nu: Angular traction coefficient ν [-].
+            dt: Time since the last prediction [s], >= 0.
+        """
+        if not dt >= 0.0:
+            raise ValueError(f"dt: must be >= 0 s, got {dt!r}")
+        cfg = self.config
+        state, self.cov = predict_lane(
+            self.state,
+            self.cov,
+            u,
+            mu,
+            nu,
+            dt,
+            (cfg.offset_process_std, cfg.heading_process_std),
+        )
+        self.state = _wrap_lane(state, cfg.row_spacing)
+        self._blind_time += dt
+
+    def update(
+        self, points_body: np.ndarray, u: tuple[float, float], mu: float, nu: float, dt: float
+    ) -> LaneEstimate:
+        """Predicts by dt, then corrects with the lines fitted to one scan.
+
+        Args:
+            points_body: ``(k, 2)`` scan returns in the body frame [m] (x forward, y left), as
+                from :meth:`cropnav_gym.sensors.lidar.Lidar.points`; no-return beams excluded.
+            u: Commanded (v [m/s], ω [rad/s]) over the last dt.
+            mu: Linear traction coefficient μ [-].
+            nu: Angular traction coefficient ν [-].
+            dt: Time since the last update or prediction [s].
+
+        Returns:
+            The lane estimate after this scan.
+        """
+        points_body = np.asarray(points_body, dtype=np.float64)
+        if points_body.ndim != 2 or points_body.shape[1] != 2:
+            raise ValueError(f"points_body: expected shape (k, 2), got {points_body.shape}")
+        self.predict(u, mu, nu, dt)
+        tracking = self.tracking
+        cfg = self.config
+        if tracking:
+            rotation = float(self.state[1])
+            x, y = self._region(points_body, rotation)
+            expected_left = 0.5 * cfg.row_spacing - float(self.state[0])
+            search = cfg.peak_search
+        else:
+            rotation = self._sharpest_rotation(points_body, float(self.state[1]))
+            x, y = self._region(points_body, rotation)
+            # the robot is between the two rows of its lane: seek each within a half lane
+            expected_left = 0.5 * cfg.row_spacing
+            search = 0.5 * cfg.row_spacing
+        counts = self._histogram(y)
+        left = self._side_line(x, y, counts, expected_left, search)
+        right = self._side_line(x, y, counts, expected_left - cfg.row_spacing, search)
+        left, right, measurements = self._validate(left, right, rotation, tracking)
+        if measurements:
+            if tracking:
+                for z, noise in measurements:
+                    self.state, self.cov = _kalman_correct(self.state, self.cov, z, noise)
+            else:
+                self.state, self.cov = _fuse(measurements)
+            self.state = _wrap_lane(self.state, cfg.row_spacing)
+            self._blind_time = 0.0
+        return LaneEstimate(
+            d_lane=float(self.state[0]),
+            phi=float(self.state[1]),
+            d_lane_std=math.sqrt(self.cov[0, 0]),
+            phi_std=math.sqrt(self.cov[1, 1]),
+            left=left,
+            right=right,
+            n_roi=int(x.size),
+            rotation=rotation,
+            updated=bool(measurements),
+            tracking=self.tracking,
+        )
+
+    def _region(self, points: np.ndarray, rotation: float) -> tuple[np.ndarray, np.ndarray]:
+        """The points rotated by ``rotation`` (rows along x) that lie in the region of
+        interest, as (x, y)."""
+        cfg = self.config
+        c, s = math.cos(rotation), math.sin(rotation)
+        x = c * points[:, 0] - s * points[:, 1]
+        y = s * points[:, 0] + c * points[:, 1]
+        keep = (x >= cfg.roi_x_min) & (x <= cfg.roi_x_max) & (np.abs(y) < self._half_width)
+        return x[keep], y[keep]
+
+    def _histogram(self, y: np.ndarray) -> np.ndarray:
+        """Counts of y per bin over the region's width, smoothed over three bins so that a row
+        whose points straddle a bin edge still makes one peak."""
+        bins = ((y + self._half_width) / self.config.histogram_bin).astype(np.intp)
+        counts = np.bincount(np.minimum(bins, self._n_bins - 1), minlength=self._n_bins)
+        smooth = counts.copy()
+        smooth[1:] += counts[:-1]
+        smooth[:-1] += counts[1:]
+        return smooth
+
+    def _sharpest_rotation(self, points: np.ndarray, heading: float) -> float:
+        """The rotation that lines the rows up with x: the sharpest y-histogram over a
+        sweep of every lane direction, coarse then fine around the best coarse one.
+
+        The histogram is that of the points within reach of the region of interest, a set
+        that does not depend on the rotation; its sharpness is the sum of squared bin counts
+        (rows along x pile their points into few bins).
+        """
+        near = np.einsum("ij,ij->i", points, points) <= self._sweep_radius**2
+        px, py = points[near, 0], points[near, 1]
+        if px.size == 0:
+            return heading
+        coarse = heading + self._coarse_offsets
+        trials = coarse[self._sharpest(px, py, coarse)] + self._fine_offsets
+        return float(trials[self._sharpest(px, py, trials)])
+
+    def _sharpest(self, px: np.ndarray, py: np.ndarray, trials: np.ndarray) -> int:
+        """Index of the trial rotation whose rotated y-histogram is sharpest."""
+        radius, width = self._sweep_radius, self.config.histogram_bin
+        n_bins = math.ceil(2.0 * radius / width) + 1
+        y = np.sin(trials)[:, None] * px[None, :] + np.cos(trials)[:, None] * py[None, :]
+        bins = ((y + radius) / width).astype(np.intp) + n_bins * np.arange(trials.size)[:, None]
+        counts = np.bincount(bins.ravel(), minlength=n_bins * trials.size)
+        return int(np.argmax(np.square(counts.reshape(trials.size, n_bins)).sum(axis=1)))
+
+    def _side_line(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        counts: np.ndarray,
+        expected: float,
+        search: float,
+    ) -> RowLine | None:
+        """The line of the box on the highest histogram peak within ``search`` of ``expected``
+        (a row's predicted y), or None when no point lies there."""
+        cfg = self.config
+        centres = self._bin_centres
+        window = np.abs(centres - expected) <= search
+        if not window.any():
+            return None
+        windowed = np.where(window, counts, -1)
+        peak = int(np.argmax(windowed))
+        if windowed[peak] <= 0:
+            return None
+        in_box = np.abs(y - centres[peak]) <= cfg.box_half_width
+        return fit_line(x[in_box], y[in_box], cfg.outlier_distance)
+
+    def _validate(
+        self, left: RowLine | None, right: RowLine | None, rotation: float, tracking: bool
+    ) -> tuple[RowLine | None, RowLine | None, list[tuple[np.ndarray, np.ndarray]]]:
+        """Checks each side and the pair; returns the lines marked valid or not, and the
+        measurements (z, R) of the valid ones."""
+        cfg = self.config
+        std_min = (cfg.offset_meas_std_min, cfg.heading_meas_std_min)
+        sides = {}
+        for name, line, side in (("left", left, 1.0), ("right", right, -1.0)):
+            if line is None:
+                sides[name] = (None, None)
+                continue
+            z, noise = lane_from_line(
+                line, side, cfg.row_spacing, rotation, std_min, cfg.fit_std_scale
+            )
+            sides[name] = (_check_line(line, z, self.state, self.cov, cfg, tracking), (z, noise))
+        left, left_meas = sides["left"]
+        right, right_meas = sides["right"]
+        if left is not None and right is not None and left.valid and right.valid:
+            width = _perpendicular(left) - _perpendicular(right)
+            if abs(width - cfg.row_spacing) > cfg.lane_width_tolerance:
+                if not tracking:
+                    left = _reject(left, "lane_width")
+                    right = _reject(right, "lane_width")
+                # keep the side that agrees better with the prediction
+                elif _distance(left_meas, self.state, self.cov) <= _distance(
+                    right_meas, self.state, self.cov
+                ):
+                    right = _reject(right, "lane_width")
+                else:
+                    left = _reject(left, "lane_width")
+        measurements = []
+        if tracking:
+            measurements = [
+                meas
+                for line, meas in ((left, left_meas), (right, right_meas))
+                if line is not None and line.valid
+            ]
+        elif left is not None and right is not None and left.valid and right.valid:
+            # re-acquiring: only a consistent pair is trusted
+            measurements = [left_meas, right_meas]
+        return left, right, measurements
+
+
+def _check_line(
+    line: RowLine,
+    z: np.ndarray,
+    state: np.ndarray,
+    cov: np.ndarray,
+    cfg: RowPerceptionConfig,
+    tracking: bool,
+) -> RowLine:
+    """The line marked valid, or rejected with the first check it fails."""
+    if line.n_points < cfg.min_points:
+        return _reject(line, "few_points")
+    if line.x_max - line.x_min < cfg.min_length:
+        return _reject(line, "short")
+    if line.residual_std > cfg.max_residual_std:
+        return _reject(line, "residual")
+    if not tracking:
+        # re-acquiring: the sweep lined the rows up with x, so a row's line lies along x
+        if abs(math.atan(line.slope)) > cfg.max_heading_jump:
+            return _reject(line, "heading_jump")
+    else:
+        offset_gate = cfg.max_offset_jump + cfg.gate_sigmas * math.sqrt(cov[0, 0])
+        heading_gate = cfg.max_heading_jump + cfg.gate_sigmas * math.sqrt(cov[1, 1])
+        if abs(z[0] - state[0]) > offset_gate:
+            return _reject(line, "offset_jump")
+        if abs(z[1] - state[1]) > heading_gate:
+            return _reject(line, "heading_jump")
+    return dataclasses.replace(line, valid=True, reason="")
+
+
+def _reject(line: RowLine, reason: RejectReason) -> RowLine:
+    return dataclasses.replace(line, valid=False, reason=reason)
+
+
+def _perpendicular(line: RowLine) -> float:
+    """Signed perpendicular distance from the body centre to the line [m]."""
+    return line.intercept / math.sqrt(1.0 + line.slope * line.slope)
+
+
+def _distance(
+    measurement: tuple[np.ndarray, np.ndarray], state: np.ndarray, cov: np.ndarray
+) -> float:
+    """Mahalanobis distance² of a measurement from the prediction."""
+    z, noise = measurement
+    innovation = z - state
+    return float(innovation @ _inverse(cov + noise) @ innovation)
+
+
+def _fuse(measurements: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """Information-weighted mean of independent measurements of the state, and its
+    covariance (re-initialises the filter after a re-acquisition)."""
+    information = sum(_inverse(noise) for _, noise in measurements)
+    weighted = sum(_inverse(noise) @ z for z, noise in measurements)
+    cov = _inverse(information)
+    return cov @ weighted, cov
