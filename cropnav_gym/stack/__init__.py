@@ -1,1 +1,4 @@
-"""The CropNav reference navigation stack (paper §II): takes arrays, never imports the env."""
+"""The CropNav reference stack (paper §II): estimation, perception, supervision and control.
+
+Every module takes arrays and never imports the environment or Gymnasium.
+"""

@@ -1,0 +1,712 @@
+"""Moving-horizon estimation of the pose and the traction parameters (paper Eq. (1)–(2)).
+
+The MHE runs at the GNSS rate. Each call adds one epoch (a GNSS fix, a compass reading and the
+mean commanded input since the previous epoch) to a window of ``N + 1`` epochs and solves::
+
+    min_{x_k..x_{k+N}, m}  ‖x_k − x̃_k‖²_Px + ‖m − m̃‖²_Pm
+                           + Σ_i ‖y_i − h(x_i, z_i, Δθ)‖²_Pw,i                     Eq. (2)
+    s.t.  x_{i+1} = f(x_i, u_i, μ, ν, dt_i)   (exact arc step of Eq. (1)),
+          μ, ν ∈ [0, 1],   Δθ ∈ [−π, π)
+
+with ``m = (μ, ν, Δθ)`` constant over the window and the residual of the paper's measurement
+model ``y − h = (p_x − z_x, p_y − z_y, θ − (z_θ + Δθ))``.
+
+Interface::
+
+    mhe = Mhe(MheConfig())
+    mhe.reset()                      # or reset(x0=(p_x, p_y, θ)) when the pose is known
+    estimate = mhe.update(z_gnss=(east, north), gnss_std=std, gnss_fix=fix,
+                          z_compass=heading, u_mean=(v, ω), dt=0.2)
+    estimate.state, estimate.mu, estimate.nu, estimate.heading_offset, estimate.success
+
+``u_mean`` is the mean commanded ``(v, ω)`` over the interval since the previous call (the
+model input of Eq. (1), see :class:`cropnav_gym.stack.model.SkidSteer`) and ``dt`` its length;
+both are ignored on the first call. A missing fix (``z_gnss=None``, ``gnss_fix=0`` or a
+non-finite value) or a missing compass reading only removes that residual: the window keeps its
+epoch grid, so the call rate stays the GNSS rate through dropouts.
+
+Design choices:
+
+- **Heading wrap.** States keep a continuous (unwrapped) heading inside the window. Before each
+  solve every compass reading (wrapped to ``[−π, π)``) is unwrapped to within π of the warm
+  start's ``θ_i − Δθ``, so the heading residual stays the paper's plain quadratic (sin/cos
+  residuals would work too, but are not quadratic and lose curvature near ±π). The window is
+  shifted by whole turns to keep its first heading in ``[−π, π)``; reported angles are wrapped.
+- **Δθ ∈ [−π, π).** The decision variable is bounded to within π of its prior ``Δθ̃`` (itself in
+  ``[−π, π)``) and the result is wrapped: this removes the 2π ambiguity as the paper's bound does
+  but never lets the bound bind at the ±π seam.
+- **Weights.** ``Pw`` per epoch: the GNSS weight is ``1/σ²`` with ``σ`` the receiver's reported
+  std, floored at ``gnss_std_min`` and inflated by fix quality (RTK × 2, float and single × 3 by
+  default: a receiver under canopy reports an optimistic std while a slow multipath bias grows,
+  and a missing fix weighs 0); the compass weight is ``1/compass_std²``. ``Px``/``Pm`` are fixed
+  diagonal arrival weights: loose on μ and ν (0.1) so that a stuck robot shows within a window,
+  tight on Δθ (0.005 rad per epoch) because the offset is an episode constant, which keeps the
+  canopy's GNSS bias from dragging it.
+- **Initialisation.** While the window is still filling (the first ``N`` epochs) the problem is
+  full-information estimation from a weak prior: the first fix (or ``x0``), the compass with
+  ``Δθ = offset_init``, the nominal μ, ν. Once the fixes are ``course_init_distance`` apart the
+  course over ground re-seeds the warm start's Δθ if it disagrees by more than π/4 (a compass
+  mounted backwards would otherwise trap the local solver in μ = 0). Once full, the arrival
+  cost is the paper's: ``x̃_k`` the previous solution's state at the new window start, ``m̃``
+  the previous ``m``.
+- **Inputs.** ``u_i`` is the mean commanded ``(v, ω)`` between two epochs, as Eq. (1) uses
+  commands, not encoders; the motors' lag (≈ 0.1 s) is not modelled.
+- **Transcription.** By default (``transcription="single"``) the decision variables are ``x_k``
+  and ``m``, and ``x_{k+1..k+N}`` are the dynamics constraint substituted (single shooting): the
+  same minimiser as Eq. (2) with every ``x_i`` a variable (``"multiple"``, also available), but
+  a 6-variable box QP per SQP iteration instead of 36 variables and 30 equalities.
+- **Solvers.** The NLP is built once (SX, positions relative to the window start for
+  conditioning, the cost scaled by ``gnss_std_min²`` so that the SQP tolerances read in metres
+  and radians). ``sqpmethod`` with ``qrqp`` is warm-started from the previous solution shifted by
+  one epoch (and its multipliers) and called through casadi's copy-free buffer interface. A
+  solve fails when the solver says so, raises, returns non-finite values, violates the bounds
+  or the dynamics; then IPOPT (silent) solves from the same warm start; if that fails too the
+  estimate is the prediction of the previous one through Eq. (1) with ``success=False`` and
+  ``solver="prediction"``. No solve failure ever raises.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from cropnav_gym.config import check_range
+from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
+
+__all__ = ["Mhe", "MheConfig", "MheEstimate"]
+
+_TWO_PI = 2.0 * math.pi
+_BOUND_TOL = 1.0e-6  # [-, rad] a solution outside its bounds by more than this has failed
+_DYNAMICS_TOL = 1.0e-5  # [m, rad] largest accepted violation of x_{i+1} = f(x_i, u_i)
+
+SolverName = Literal["sqp", "ipopt", "prediction", "none"]
+Transcription = Literal["single", "multiple"]
+
+
+@dataclass(frozen=True)
+class MheConfig:
+    """Horizon, weights, bounds and solver options of the MHE (Eq. (2))."""
+
+    horizon: int = 10  # [-] N: intervals in the window (N + 1 epochs; 2 s at 5 Hz)
+    transcription: Transcription = "single"  # "single": x_k, m; "multiple": every x_i (slower)
+    mu_init: float = 0.97  # [-] prior μ before any data (the robot's nominal on soil)
+    nu_init: float = 0.85  # [-] prior ν before any data
+    offset_init: float = 0.0  # [rad] prior compass offset Δθ before any data
+    course_init_distance: float = 0.5  # [m] travel that lets the GNSS course seed Δθ (warm start)
+    gnss_std_min: float = 0.02  # [m] floor on the receiver's reported per-axis std
+    std_scale_single: float = 3.0  # [-] reported std × this for a single-point fix
+    std_scale_float: float = 3.0  # [-] reported std × this for a float fix
+    std_scale_rtk: float = 2.0  # [-] reported std × this for an RTK fix
+    compass_std: float = 0.03  # [rad] compass noise plus the model's heading error per epoch
+    arrival_position_std: float = 0.05  # [m] Px: window-start position vs the previous solution
+    arrival_heading_std: float = 0.03  # [rad] Px: window-start heading vs the previous solution
+    arrival_mu_std: float = 0.1  # [-] Pm: μ vs the previous window's
+    arrival_nu_std: float = 0.1  # [-] Pm: ν vs the previous window's
+    arrival_offset_std: float = 0.005  # [rad] Pm: Δθ vs the previous window's (a constant)
+    init_position_std: float = 1.0  # [m] prior on the first position around the first fix
+    init_heading_std: float = 0.5  # [rad] prior on the first heading around compass + Δθ_init
+    init_mu_std: float = 0.2  # [-] prior on μ around mu_init
+    init_nu_std: float = 0.2  # [-] prior on ν around nu_init
+    init_offset_std: float = 0.5  # [rad] prior on Δθ around offset_init
+    sqp_max_iter: int = 15  # [-] SQP iterations before the primary solve counts as failed
+    sqp_tol: float = 1.0e-6  # [m, rad] SQP primal and dual stopping tolerance (scaled cost)
+    ipopt_max_iter: int = 200  # [-] iterations of the IPOPT fallback
+    ipopt_tol: float = 1.0e-8  # [-] IPOPT's stopping tolerance
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "sqp_max_iter", "ipopt_max_iter"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"{name}: must be an integer, got {value!r}")
+        check_range("horizon", self.horizon, 1, 200)
+        check_range("sqp_max_iter", self.sqp_max_iter, 1, 1000)
+        check_range("ipopt_max_iter", self.ipopt_max_iter, 1, 10000)
+        if self.transcription not in ("single", "multiple"):
+            raise ValueError(
+                f"transcription: must be 'single' or 'multiple', got {self.transcription!r}"
+            )
+        check_range("mu_init", self.mu_init, 0.0, 1.0)
+        check_range("nu_init", self.nu_init, 0.0, 1.0)
+        check_range("offset_init", self.offset_init, -math.pi, math.pi, high_open=True)
+        check_range("gnss_std_min", self.gnss_std_min, 0.0, 100.0, low_open=True)
+        check_range("course_init_distance", self.course_init_distance, 0.0, 1000.0, low_open=True)
+        for name in ("std_scale_single", "std_scale_float", "std_scale_rtk"):
+            check_range(name, getattr(self, name), 0.0, 1000.0, low_open=True)
+        for name in (
+            "compass_std",
+            "arrival_position_std",
+            "arrival_heading_std",
+            "arrival_mu_std",
+            "arrival_nu_std",
+            "arrival_offset_std",
+            "init_position_std",
+            "init_heading_std",
+            "init_mu_std",
+            "init_nu_std",
+            "init_offset_std",
+        ):
+            check_range(name, getattr(self, name), 0.0, 1.0e4, low_open=True)
+        check_range("sqp_tol", self.sqp_tol, 0.0, 1.0, low_open=True)
+        check_range("ipopt_tol", self.ipopt_tol, 0.0, 1.0, low_open=True)
+
+    def fix_std_scale(self, fix: int) -> float:
+        """The std inflation of a fix quality.
+
+        Args:
+            fix: Fix quality as the receiver reports it (1 single, 2 float, 3 RTK).
+
+        Returns:
+            The factor [-] on the reported std.
+        """
+        if fix >= 3:
+            return self.std_scale_rtk
+        return self.std_scale_float if fix == 2 else self.std_scale_single
+
+
+@dataclass(frozen=True, eq=False)
+class MheEstimate:
+    """The MHE's output at the newest epoch."""
+
+    state: np.ndarray  # (3,) (p_x [m], p_y [m], θ [rad] in [−π, π)) at the newest epoch
+    mu: float  # [-] μ̂, the linear traction coefficient of Eq. (1)
+    nu: float  # [-] ν̂, the angular traction coefficient
+    heading_offset: float  # [rad] Δθ̂ in [−π, π): true heading ≈ compass + Δθ̂
+    solve_time: float  # [s] wall time spent in the solver(s) this call
+    solver: SolverName  # which one gave the estimate ("none": not initialised yet)
+    success: bool  # False when every solver failed (or before the first fix)
+    epochs: int  # [-] epochs in the window (N + 1 once full)
+    window: np.ndarray  # (epochs, 3) states over the window, oldest first, θ unwrapped
+
+
+class _BufferedCall:
+    """A casadi Function called through its copy-free buffer interface.
+
+    A plain call converts every numpy argument to a casadi matrix and back, ≈ 30 µs per call
+    here; the buffer reads and writes the numpy arrays ``args`` and ``res`` in place (update
+    them with ``[:] =``, never rebind them).
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        self.args = {
+            name: np.zeros(function.nnz_in(i)) for i, name in enumerate(function.name_in())
+        }
+        self.res = {
+            name: np.zeros(function.nnz_out(i)) for i, name in enumerate(function.name_out())
+        }
+        self._buffer, self._evaluate = function.buffer()
+        for i, name in enumerate(function.name_in()):
+            self._buffer.set_arg(i, memoryview(self.args[name]))
+        for i, name in enumerate(function.name_out()):
+            self._buffer.set_res(i, memoryview(self.res[name]))
+
+    def __call__(self) -> None:
+        self._evaluate()
+
+    def stats(self) -> dict:
+        """The solver statistics of the latest buffered call."""
+        return self._buffer.stats()
+
+
+class Mhe:
+    """The paper's MHE (Eq. (2)): one casadi NLP built in the constructor, warm-started per call.
+
+    Attributes:
+        config: The MHE parameters.
+        model: The shared kinodynamic model of Eq. (1).
+    """
+
+    def __init__(self, config: MheConfig | None = None, model: KinodynamicModel | None = None):
+        """Builds the NLP and both solvers.
+
+        Args:
+            config: The MHE parameters (defaults if None).
+            model: The kinodynamic model (a new one if None).
+        """
+        self.config = config or MheConfig()
+        self.model = model or KinodynamicModel()
+        cfg = self.config
+        n = cfg.horizon
+        # layout of the parameter vector p of the NLP
+        self._slices: dict[str, slice] = {}
+        offset = 0
+        for name, size in (
+            ("zx", n + 1),
+            ("zy", n + 1),
+            ("zth", n + 1),
+            ("w_gnss", n + 1),
+            ("w_compass", n + 1),
+            ("v", n),
+            ("omega", n),
+            ("dt", n),
+            ("x_arrival", 3),
+            ("m_arrival", 3),
+            ("w_x", 3),
+            ("w_m", 3),
+        ):
+            self._slices[name] = slice(offset, offset + size)
+            offset += size
+        nlp, window = self._build_nlp(offset)
+        self._n_g = nlp["g"].shape[0]
+        self._sqp = _BufferedCall(ca.nlpsol("mhe_sqp", "sqpmethod", nlp, self._sqp_options()))
+        self._ipopt = _BufferedCall(ca.nlpsol("mhe_ipopt", "ipopt", nlp, self._ipopt_options()))
+        self._window = _BufferedCall(window)
+        args = self._sqp.args
+        self._p = args["p"]
+        args["lbx"][:] = -np.inf
+        args["ubx"][:] = np.inf
+        args["lbx"][-3:-1] = 0.0  # μ, ν ∈ [0, 1]
+        args["ubx"][-3:-1] = 1.0
+
+        def inverse_square(*stds: float) -> np.ndarray:
+            return 1.0 / np.square(np.array(stds))
+
+        position, heading = cfg.arrival_position_std, cfg.arrival_heading_std
+        self._w_x_arrival = inverse_square(position, position, heading)
+        self._w_m_arrival = inverse_square(
+            cfg.arrival_mu_std, cfg.arrival_nu_std, cfg.arrival_offset_std
+        )
+        position, heading = cfg.init_position_std, cfg.init_heading_std
+        self._w_x_init = inverse_square(position, position, heading)
+        self._w_m_init = inverse_square(cfg.init_mu_std, cfg.init_nu_std, cfg.init_offset_std)
+        self._w_compass = 1.0 / cfg.compass_std**2
+        self.reset()
+
+    def _build_nlp(self, n_p: int) -> tuple[dict[str, ca.SX], ca.Function]:
+        """Eq. (2) as a casadi NLP in the window-local frame (positions minus the window start).
+
+        With ``transcription="single"`` the decision variables are ``x_k`` and ``m`` and the
+        later states are the dynamics constraint ``x_{i+1} = f(x_i, u_i)`` substituted; with
+        ``"multiple"`` every ``x_i`` is a variable and the constraint is an equality ``g = 0``.
+
+        Args:
+            n_p: Length of the parameter vector.
+
+        Returns:
+            The ``{"x", "p", "f", "g"}`` problem, and the function ``(w, p) -> states`` that
+            gives the (3, N + 1) window states of a decision vector.
+        """
+        n = self.config.horizon
+        m = ca.SX.sym("m", 3)
+        p = ca.SX.sym("p", n_p)
+        s = self._slices
+        v, omega, dt = p[s["v"]], p[s["omega"]], p[s["dt"]]
+
+        def step(x: ca.SX, i: int) -> ca.SX:
+            return self.model.discrete(x, ca.vertcat(v[i], omega[i]), m[0], m[1], dt[i])
+
+        if self.config.transcription == "multiple":
+            states = ca.SX.sym("X", 3, n + 1)
+            w = ca.vertcat(ca.vec(states), m)
+            g = ca.vertcat(*[states[:, i + 1] - step(states[:, i], i) for i in range(n)])
+        else:
+            first = ca.SX.sym("x_k", 3)
+            columns = [first]
+            for i in range(n):
+                columns.append(step(columns[-1], i))
+            states = ca.horzcat(*columns)
+            w = ca.vertcat(first, m)
+            g = ca.SX(0, 1)
+        window = ca.Function("mhe_window", [w, p], [states], ["w", "p"], ["states"])
+        return {"x": w, "p": p, "f": self._cost(states, m, p), "g": g}, window
+
+    def _cost(self, states: ca.SX, m: ca.SX, p: ca.SX) -> ca.SX:
+        """The objective of Eq. (2): arrival costs on ``x_k`` and ``m`` plus weighted residuals.
+
+        Args:
+            states: (3, N + 1) window states, window-local positions.
+            m: ``(μ, ν, Δθ)``.
+            p: The parameter vector.
+
+        Returns:
+            The scalar cost, times ``gnss_std_min²/2`` (the same minimiser; the SQP's
+            tolerances then read in metres and radians).
+        """
+        s = self._slices
+        zx, zy, zth = p[s["zx"]], p[s["zy"]], p[s["zth"]]
+        w_gnss, w_compass = p[s["w_gnss"]], p[s["w_compass"]]
+        x_arrival, m_arrival = p[s["x_arrival"]], p[s["m_arrival"]]
+        w_x, w_m = p[s["w_x"]], p[s["w_m"]]
+        cost = ca.dot(w_x, (states[:, 0] - x_arrival) ** 2) + ca.dot(w_m, (m - m_arrival) ** 2)
+        # y − h = (p_x − z_x, p_y − z_y, θ − (z_θ + Δθ)), the paper's measurement model
+        residual_x = states[0, :].T - zx
+        residual_y = states[1, :].T - zy
+        residual_th = states[2, :].T - (zth + m[2])
+        cost += ca.dot(w_gnss, residual_x**2 + residual_y**2) + ca.dot(w_compass, residual_th**2)
+        return 0.5 * self.config.gnss_std_min**2 * cost
+
+    def _sqp_options(self) -> dict:
+        cfg = self.config
+        return {
+            "qpsol": "qrqp",
+            "qpsol_options": {
+                "print_iter": False,
+                "print_header": False,
+                "print_info": False,
+                "error_on_fail": False,
+            },
+            "hessian_approximation": "exact",
+            "max_iter": cfg.sqp_max_iter,
+            "tol_pr": cfg.sqp_tol,
+            "tol_du": cfg.sqp_tol,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "print_time": False,
+            "show_eval_warnings": False,
+            "error_on_fail": False,
+        }
+
+    def _ipopt_options(self) -> dict:
+        cfg = self.config
+        return {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": cfg.ipopt_max_iter,
+            "ipopt.tol": cfg.ipopt_tol,
+            "print_time": False,
+            "show_eval_warnings": False,
+            "error_on_fail": False,
+        }
+
+    def reset(self, x0: np.ndarray | tuple[float, float, float] | None = None) -> None:
+        """Forgets every epoch and starts again.
+
+        Args:
+            x0: The pose ``(p_x, p_y, θ)`` [m, m, rad] if known; otherwise the first fix and the
+                compass (with ``Δθ = offset_init``) initialise the estimate.
+
+        Raises:
+            ValueError: If ``x0`` is not three finite numbers.
+        """
+        if x0 is not None:
+            x0 = np.asarray(x0, dtype=float)
+            if x0.shape != (3,) or not np.all(np.isfinite(x0)):
+                raise ValueError(f"x0: expected 3 finite values (p_x, p_y, θ), got {x0!r}")
+        cfg = self.config
+        n = cfg.horizon
+        self._z = np.zeros((n + 1, 3))  # raw (x, y, compass) per epoch, oldest first
+        self._w_gnss_window = np.zeros(n + 1)  # [1/m²]
+        self._w_compass_window = np.zeros(n + 1)  # [1/rad²]
+        self._u = np.zeros((n, 2))  # mean commanded (v, ω) per interval
+        self._dt = np.zeros(n)  # [s] interval lengths; 0 pads a window still filling
+        self._epochs = 0  # epochs received since the start
+        self._states = np.zeros((n + 1, 3))  # the latest solution, θ unwrapped
+        self._m = np.array([cfg.mu_init, cfg.nu_init, cfg.offset_init])
+        self._m_prior = self._m.copy()
+        self._x_prior = np.zeros(3)
+        self._w_x_prior = self._w_x_init
+        self._sqp.args["lam_x0"][:] = 0.0
+        self._sqp.args["lam_g0"][:] = 0.0
+        self._initialised = False
+        self._course_checked = False
+        if x0 is not None:
+            # a known heading needs no course-over-ground seed
+            self._course_checked = True
+            self._w_x_prior = self._w_x_arrival
+            self._initialise(np.array([x0[0], x0[1], wrap_angle(float(x0[2]))]))
+
+    def _initialise(self, x0: np.ndarray) -> None:
+        self._x_prior = x0.copy()
+        self._states[:] = x0
+        self._initialised = True
+
+    @property
+    def initialised(self) -> bool:
+        """Whether the estimate has a position (a first fix or ``x0``)."""
+        return self._initialised
+
+    def update(
+        self,
+        z_gnss: tuple[float, float] | np.ndarray | None,
+        gnss_std: float,
+        z_compass: float | None,
+        u_mean: tuple[float, float] | np.ndarray,
+        dt: float,
+        gnss_fix: int = 3,
+    ) -> MheEstimate:
+        """Adds one epoch and solves Eq. (2).
+
+        Args:
+            z_gnss: The fix ``(east, north)`` [m], or None for a dropout.
+            gnss_std: The receiver's reported per-axis std [m].
+            z_compass: The compass heading [rad] (any wrap), or None.
+            u_mean: Mean commanded ``(v, ω)`` [m/s, rad/s] since the previous call.
+            dt: Time since the previous call [s], > 0 (ignored on the first call).
+            gnss_fix: Fix quality (0 none, 1 single, 2 float, 3 RTK).
+
+        Returns:
+            The estimate at this epoch. Before the first fix (when no ``x0`` was given) it is
+            not initialised: ``success=False``, ``solver="none"``.
+
+        Raises:
+            ValueError: If ``u_mean`` is not two finite numbers, or ``dt`` is not finite and
+                > 0 after the first epoch. Solver failures never raise.
+        """
+        cfg = self.config
+        v, omega = self._checked_input(u_mean)
+        first = self._epochs == 0
+        if not first and not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt: must be finite and > 0 s, got {dt!r}")
+        gnss_xy, w_gnss = self._gnss_residual(z_gnss, gnss_std, gnss_fix)
+        compass = self._compass_reading(z_compass)
+
+        if not self._initialised:
+            if gnss_xy is None:
+                return self._not_initialised()
+            heading = 0.0 if compass is None else compass
+            self._initialise(np.array([gnss_xy[0], gnss_xy[1], wrap_angle(heading + self._m[2])]))
+
+        m_previous = self._m
+        if first:
+            guess = self._states.copy()
+        else:
+            self._push_input(v, omega, dt)
+            guess = np.empty_like(self._states)
+            guess[:-1] = self._states[1:]
+            guess[-1] = self.model.step(
+                self._states[-1], (v, omega), m_previous[0], m_previous[1], dt
+            )
+            lam_g = self._sqp.args["lam_g0"]
+            if lam_g.size:
+                lam_g[:-3] = lam_g[3:]
+                lam_g[-3:] = 0.0
+        self._push_measurement(gnss_xy, w_gnss, compass)
+        self._epochs += 1
+
+        turns = round(guess[0, 2] / _TWO_PI)
+        if turns:
+            guess[:, 2] -= turns * _TWO_PI
+            self._x_prior[2] -= turns * _TWO_PI
+        # full once the first epoch of the window is one that an older solution also covered
+        if self._epochs > cfg.horizon + 1:
+            x_arrival, m_arrival = guess[0], m_previous
+            w_x, w_m = self._w_x_arrival, self._w_m_arrival
+        else:
+            x_arrival, m_arrival = self._x_prior, self._m_prior
+            w_x, w_m = self._w_x_prior, self._w_m_init
+        offset_prior = wrap_angle(float(m_arrival[2]))
+        m_guess = m_previous.copy()
+        if not self._course_checked:
+            self._course_warm_start(guess, m_guess)
+        m_guess[2] = offset_prior + wrap_angle(float(m_guess[2]) - offset_prior)
+
+        origin_x, origin_y = float(guess[0, 0]), float(guess[0, 1])
+        self._fill_parameters(guess, m_guess, origin_x, origin_y)
+        s, p = self._slices, self._p
+        p[s["x_arrival"]] = (x_arrival[0] - origin_x, x_arrival[1] - origin_y, x_arrival[2])
+        p[s["m_arrival"]] = (m_arrival[0], m_arrival[1], offset_prior)
+        p[s["w_x"]] = w_x
+        p[s["w_m"]] = w_m
+        args = self._sqp.args
+        # Δθ within π of its prior: the paper's [−π, π) without a bound at the ±π seam
+        args["lbx"][-1] = offset_prior - math.pi
+        args["ubx"][-1] = offset_prior + math.pi
+        guess[:, 0] -= origin_x
+        guess[:, 1] -= origin_y
+        x0 = args["x0"]
+        x0[:-3] = guess.reshape(-1)[: x0.size - 3]
+        x0[-3:] = m_guess
+
+        solver, solve_time = self._solve()
+        if solver == "prediction":
+            states, m = guess, m_guess
+        else:
+            call = self._sqp if solver == "sqp" else self._ipopt
+            states, m = self._window_states(call.res["x"]), call.res["x"][-3:].copy()
+        states[:, 0] += origin_x
+        states[:, 1] += origin_y
+        m[0:2] = np.clip(m[0:2], 0.0, 1.0)
+        m[2] = wrap_angle(float(m[2]))
+        self._states, self._m = states, m
+        epochs = min(self._epochs, cfg.horizon + 1)
+        newest = states[-1]
+        return MheEstimate(
+            state=np.array([newest[0], newest[1], wrap_angle(float(newest[2]))]),
+            mu=float(m[0]),
+            nu=float(m[1]),
+            heading_offset=float(m[2]),
+            solve_time=solve_time,
+            solver=solver,
+            success=solver != "prediction",
+            epochs=epochs,
+            window=states[-epochs:].copy(),
+        )
+
+    def _course_warm_start(self, guess: np.ndarray, m_guess: np.ndarray) -> None:
+        """Moves the warm start into the basin of the GNSS course, once, while the window fills.
+
+        With a compass offset far from ``offset_init`` (a compass mounted backwards), a local
+        solver started from ``Δθ = offset_init`` can settle in a spurious minimum (a robot that
+        "does not move", μ = 0). Once the window's fixes are ``course_init_distance`` apart while
+        commanded to drive, the course over ground minus the compass gives a Δθ guess; if it is
+        more than π/4 from the current one, the warm start's headings and Δθ take it, and so
+        does the first state's heading prior (compass + Δθ guess); the prior on Δθ stays.
+
+        Args:
+            guess: (N + 1, 3) warm-start states, headings updated in place.
+            m_guess: Warm-start m, Δθ updated in place.
+        """
+        valid = np.flatnonzero(self._w_gnss_window > 0.0)
+        if valid.size < 2 or self._epochs > self.config.horizon + 1:
+            self._course_checked = self._epochs > self.config.horizon + 1
+            return
+        first, last = valid[0], valid[-1]
+        dx, dy = self._z[last, :2] - self._z[first, :2]
+        v_mean = float(np.mean(self._u[first:last, 0])) if last > first else 0.0
+        compass = self._w_compass_window[first : last + 1] > 0.0
+        if math.hypot(dx, dy) < self.config.course_init_distance or abs(v_mean) < 0.05:
+            return
+        if not compass.any():
+            return
+        self._course_checked = True
+        course = math.atan2(dy, dx) + (0.0 if v_mean > 0.0 else math.pi)
+        readings = self._z[first : last + 1, 2][compass]
+        heading = math.atan2(float(np.mean(np.sin(readings))), float(np.mean(np.cos(readings))))
+        offset = wrap_angle(course - heading)
+        if abs(wrap_angle(offset - float(m_guess[2]))) <= math.pi / 4.0:
+            return
+        shift = offset - float(m_guess[2])
+        guess[:, 2] += shift
+        m_guess[2] = offset
+        # the first state's heading prior is the compass plus the Δθ guess: keep them together
+        self._x_prior[2] += shift
+
+    @staticmethod
+    def _checked_input(u_mean: tuple[float, float] | np.ndarray) -> tuple[float, float]:
+        try:
+            v, omega = (float(value) for value in np.asarray(u_mean, dtype=float).reshape(2))
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"u_mean: expected 2 numbers (v, ω), got {u_mean!r}") from err
+        if not (math.isfinite(v) and math.isfinite(omega)):
+            raise ValueError(f"u_mean: must be finite, got {u_mean!r}")
+        return v, omega
+
+    def _gnss_residual(
+        self, z_gnss: tuple[float, float] | np.ndarray | None, gnss_std: float, gnss_fix: int
+    ) -> tuple[tuple[float, float] | None, float]:
+        """The fix and its weight 1/σ² [1/m²]; ``(None, 0)`` for a missing or invalid fix."""
+        if z_gnss is None or not gnss_fix > 0:
+            return None, 0.0
+        try:
+            east, north = (float(value) for value in np.asarray(z_gnss, dtype=float).reshape(2))
+            std = float(gnss_std)
+        except (TypeError, ValueError):
+            return None, 0.0
+        if not (math.isfinite(east) and math.isfinite(north) and math.isfinite(std)):
+            return None, 0.0
+        cfg = self.config
+        std = max(std, cfg.gnss_std_min) * cfg.fix_std_scale(int(gnss_fix))
+        return (east, north), 1.0 / (std * std)
+
+    @staticmethod
+    def _compass_reading(z_compass: float | None) -> float | None:
+        """The compass reading [rad], or None if missing or not finite."""
+        if z_compass is None:
+            return None
+        try:
+            value = float(np.asarray(z_compass, dtype=float).reshape(-1)[0])
+        except (TypeError, ValueError, IndexError):
+            return None
+        return value if math.isfinite(value) else None
+
+    def _push_input(self, v: float, omega: float, dt: float) -> None:
+        self._u[:-1] = self._u[1:]
+        self._u[-1] = (v, omega)
+        self._dt[:-1] = self._dt[1:]
+        self._dt[-1] = dt
+
+    def _push_measurement(
+        self, gnss_xy: tuple[float, float] | None, w_gnss: float, compass: float | None
+    ) -> None:
+        z, w_gnss_window, w_compass_window = self._z, self._w_gnss_window, self._w_compass_window
+        z[:-1] = z[1:]
+        w_gnss_window[:-1] = w_gnss_window[1:]
+        w_compass_window[:-1] = w_compass_window[1:]
+        z[-1, :2] = z[-2, :2] if gnss_xy is None else gnss_xy
+        z[-1, 2] = 0.0 if compass is None else compass
+        w_gnss_window[-1] = w_gnss
+        w_compass_window[-1] = 0.0 if compass is None else self._w_compass
+
+    def _fill_parameters(
+        self, guess: np.ndarray, m_guess: np.ndarray, origin_x: float, origin_y: float
+    ) -> None:
+        """Writes the window's measurements and inputs into p, in the window-local frame."""
+        p, s = self._p, self._slices
+        p[s["zx"]] = self._z[:, 0] - origin_x
+        p[s["zy"]] = self._z[:, 1] - origin_y
+        # each compass reading unwrapped to within π of the warm start's θ_i − Δθ
+        raw = self._z[:, 2]
+        p[s["zth"]] = raw + _TWO_PI * np.round((guess[:, 2] - m_guess[2] - raw) / _TWO_PI)
+        p[s["w_gnss"]] = self._w_gnss_window
+        p[s["w_compass"]] = self._w_compass_window
+        p[s["v"]] = self._u[:, 0]
+        p[s["omega"]] = self._u[:, 1]
+        p[s["dt"]] = self._dt
+
+    def _solve(self) -> tuple[SolverName, float]:
+        """The primary SQP, then IPOPT from the same warm start.
+
+        Returns:
+            The solver whose result is accepted (``"prediction"`` if none) and the seconds spent.
+        """
+        start = time.perf_counter()
+        primary, fallback = self._sqp, self._ipopt
+        if self._accept(primary):
+            solver: SolverName = "sqp"
+        else:
+            for name, value in primary.args.items():
+                fallback.args[name][:] = value
+            solver = "ipopt" if self._accept(fallback) else "prediction"
+        if solver != "prediction":
+            result = primary if solver == "sqp" else fallback
+            lam_x, lam_g = result.res["lam_x"], result.res["lam_g"]
+            finite = np.isfinite(lam_x).all() and np.isfinite(lam_g).all()
+            primary.args["lam_x0"][:] = lam_x if finite else 0.0
+            primary.args["lam_g0"][:] = lam_g if finite else 0.0
+        return solver, time.perf_counter() - start
+
+    @staticmethod
+    def _accept(call: _BufferedCall) -> bool:
+        """Runs one solve; True only if it succeeded with a finite solution within its bounds
+        and, for multiple shooting, the dynamics."""
+        try:
+            call()
+            success = bool(call.stats().get("success", False))
+        except Exception:  # a solver that raises is a failed solve, never a crash
+            return False
+        if not success:
+            return False
+        w, g = call.res["x"], call.res["g"]
+        if not (np.isfinite(w).all() and np.isfinite(g).all()):
+            return False
+        if (w < call.args["lbx"] - _BOUND_TOL).any() or (w > call.args["ubx"] + _BOUND_TOL).any():
+            return False
+        return not (g.size and np.abs(g).max() > _DYNAMICS_TOL)
+
+    def _window_states(self, w: np.ndarray) -> np.ndarray:
+        """(N + 1, 3) window-local states of a decision vector."""
+        window = self._window
+        window.args["w"][:] = w
+        window.args["p"][:] = self._p
+        window()
+        return window.res["states"].reshape(-1, 3).copy()
+
+    def _not_initialised(self) -> MheEstimate:
+        m = self._m
+        return MheEstimate(
+            state=np.zeros(3),
+            mu=float(m[0]),
+            nu=float(m[1]),
+            heading_offset=float(m[2]),
+            solve_time=0.0,
+            solver="none",
+            success=False,
+            epochs=0,
+            window=np.zeros((0, 3)),
+        )
