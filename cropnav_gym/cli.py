@@ -3,9 +3,9 @@
 Subcommands live in :data:`COMMANDS` (name -> :class:`Command`); ``cropnav -h`` lists them:
 
 - ``serpentine``: the main job, one mission on ``CropNav-Serpentine-v0`` with its metrics
-  table, a plot ``<out>.png`` and the metrics as ``<out>.json``. The driver is, for now, the
-  ground-truth pure-pursuit oracle (:class:`cropnav_gym.oracle.OraclePursuit`), which reads the
-  true pose; the CropNav stack takes its place once it exists.
+  table, a plot ``<out>.png`` and the metrics as ``<out>.json``. The driver is the CropNav
+  stack (:class:`cropnav_gym.stack.agent.CropNavAgent`, observations only), its ablations
+  ``no-recovery`` and ``gnss-only``, or the ground-truth pure-pursuit ``oracle``.
 - ``envs``: the registered ids with their preset and step limit.
 - ``render``: one top-down ``rgb_array`` frame after a few oracle steps, as a PNG.
 
@@ -38,9 +38,71 @@ from cropnav_gym.oracle import OraclePursuit
 
 logger = logging.getLogger(__name__)
 
-#: Who drives in ``serpentine`` and ``render``, as the output and the plot say it.
+#: Who drives in ``render``, as the output says it.
 DRIVER = "ground-truth oracle (OraclePursuit, reads the true pose)"
-DRIVER_NOTE = "not the CropNav stack, which replaces this driver later"
+
+
+class Driver:
+    """One way of choosing actions; ``label`` is what the table and the plot say."""
+
+    label = ""
+
+    def reset(self, info: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        raise NotImplementedError
+
+    recoveries = 0  # recovery manoeuvres started so far
+    mode: str | None = None  # the navigation mode, for the rendering
+
+
+class OracleDriver(Driver):
+    label = DRIVER
+
+    def __init__(self) -> None:
+        self.oracle = OraclePursuit()
+
+    def reset(self, info: dict[str, Any]) -> None:
+        self.oracle.reset(info)
+
+    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        return self.oracle.act(info)
+
+
+class StackDriver(Driver):
+    """The CropNav stack, seeing only the observations (``info`` gives it the mission)."""
+
+    def __init__(self, ablation: str) -> None:
+        from cropnav_gym.stack.agent import load_agent
+
+        self.agent = load_agent(ablation=ablation)
+        names = {"full": "", "no_recovery": ", without recovery", "gnss_only": ", GNSS only"}
+        self.label = f"CropNav stack{names[ablation]} (observations only)"
+
+    def reset(self, info: dict[str, Any]) -> None:
+        self.agent.reset(info)
+
+    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        action, _ = self.agent.predict(observation)
+        return action
+
+    @property
+    def recoveries(self) -> int:  # type: ignore[override]
+        return self.agent.supervisor.recoveries
+
+    @property
+    def mode(self) -> str | None:  # type: ignore[override]
+        return None if self.agent.telemetry is None else self.agent.telemetry.mode
+
+
+#: ``--driver`` choices.
+DRIVERS: dict[str, Callable[[], Driver]] = {
+    "cropnav": lambda: StackDriver("full"),
+    "no-recovery": lambda: StackDriver("no_recovery"),
+    "gnss-only": lambda: StackDriver("gnss_only"),
+    "oracle": OracleDriver,
+}
 
 EXIT_USAGE = 2
 
@@ -66,6 +128,8 @@ class Rollout:
     info: dict[str, Any]  # the last step's
     trajectory: np.ndarray  # (k, 2) true x, y [m]; a NaN row where an intervention moved it
     interventions: list[dict[str, Any]]  # where each happened: x, y [m], time [s], reason
+    recoveries: list[dict[str, Any]]  # where each recovery started: x, y [m], time [s]
+    driver: str  # the driver's label
     steps: int
     terminated: bool
     truncated: bool
@@ -124,14 +188,14 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
     _write_atomic(path, write)
 
 
-def _rollout(env: gym.Env, seed: int, max_steps: int | None = None) -> Rollout:
-    """Drive one episode with the oracle (at most ``max_steps`` steps), recording the truth."""
-    oracle = OraclePursuit()
-    _, info = env.reset(seed=seed)
+def _rollout(env: gym.Env, seed: int, driver: Driver, max_steps: int | None = None) -> Rollout:
+    """Drive one episode (at most ``max_steps`` steps), recording the truth."""
+    observation, info = env.reset(seed=seed)
     info_at_reset = info
-    oracle.reset(info)
+    driver.reset(info)
     trajectory = [info["pose"][:2].copy()]
     interventions: list[dict[str, Any]] = []
+    recoveries: list[dict[str, Any]] = []
     steps = 0
     terminated = truncated = False
     bar = tqdm(
@@ -147,7 +211,14 @@ def _rollout(env: gym.Env, seed: int, max_steps: int | None = None) -> Rollout:
         shown = 0.0
         while not (terminated or truncated) and (max_steps is None or steps < max_steps):
             before = trajectory[-1]
-            _, _, terminated, truncated, info = env.step(oracle.act(info))
+            started_recoveries = driver.recoveries
+            action = driver.act(observation, info)
+            if driver.recoveries > started_recoveries:
+                recoveries.append(
+                    {"x": float(before[0]), "y": float(before[1]), "time": float(info["time"])}
+                )
+                logger.info("recovery %d at t = %.1f s", driver.recoveries, info["time"])
+            observation, _, terminated, truncated, info = env.step(action)
             steps += 1
             if info["intervention"] is not None:
                 # Marked where the robot was when the person stepped in; the line breaks
@@ -180,6 +251,8 @@ def _rollout(env: gym.Env, seed: int, max_steps: int | None = None) -> Rollout:
         info=info,
         trajectory=np.asarray(trajectory, dtype=np.float64),
         interventions=interventions,
+        recoveries=recoveries,
+        driver=driver.label,
         steps=steps,
         terminated=bool(terminated),
         truncated=bool(truncated),
@@ -197,7 +270,7 @@ def _metrics(env_id: str, seed: int, rollout: Rollout) -> dict[str, Any]:
     return {
         "env_id": env_id,
         "seed": seed,
-        "driver": DRIVER,
+        "driver": rollout.driver,
         "version": cropnav_gym.__version__,
         "distance_m": distance,
         "progress_m": float(info["progress"]),
@@ -205,6 +278,7 @@ def _metrics(env_id: str, seed: int, rollout: Rollout) -> dict[str, Any]:
         "sim_time_s": float(info["time"]),
         "contacts": int(info["contacts"]),
         "interventions": n_interventions,
+        "recoveries": len(rollout.recoveries),
         "m_per_intervention": per_intervention,
         "success": bool(info["is_success"]),
         "terminated": rollout.terminated,
@@ -213,6 +287,7 @@ def _metrics(env_id: str, seed: int, rollout: Rollout) -> dict[str, Any]:
         "wall_time_s": rollout.wall_time,
         "steps_per_s": rollout.steps / max(rollout.wall_time, 1e-9),
         "intervention_events": rollout.interventions,
+        "recovery_events": rollout.recoveries,
     }
 
 
@@ -220,7 +295,7 @@ def _metrics_table(metrics: dict[str, Any]) -> str:
     per = metrics["m_per_intervention"]
     progress, length = metrics["progress_m"], metrics["path_length_m"]
     rows = [
-        ("driver", f"{metrics['driver']}: {DRIVER_NOTE}"),
+        ("driver", metrics["driver"]),
         ("env / seed", f"{metrics['env_id']} / {metrics['seed']}"),
         ("distance driven", f"{metrics['distance_m']:.1f} m"),
         (
@@ -229,6 +304,7 @@ def _metrics_table(metrics: dict[str, Any]) -> str:
         ),
         ("time", f"{metrics['sim_time_s']:.1f} s simulated"),
         ("plant contacts", f"{metrics['contacts']}"),
+        ("recoveries", f"{metrics['recoveries']}"),
         ("interventions", f"{metrics['interventions']}"),
         ("m per intervention", per if isinstance(per, str) else f"{per:.1f}"),
         ("success", "yes" if metrics["success"] else "no"),
@@ -257,6 +333,13 @@ def _add_serpentine_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="stop after this many env steps (default: the env's own step limit)",
     )
+    parser.add_argument(
+        "--driver",
+        choices=list(DRIVERS),
+        default="cropnav",
+        help="cropnav (the stack, default), its ablations no-recovery and gnss-only, or the "
+        "ground-truth oracle",
+    )
 
 
 def _run_serpentine(args: argparse.Namespace) -> int:
@@ -265,8 +348,9 @@ def _run_serpentine(args: argparse.Namespace) -> int:
     _check_writable(out.parent)
     env = _make_env(args.env_id)
     try:
-        logger.info("%s seed %d, driven by the %s", args.env_id, args.seed, DRIVER)
-        rollout = _rollout(env, args.seed, args.max_steps)
+        driver = DRIVERS[args.driver]()
+        logger.info("%s seed %d, driven by the %s", args.env_id, args.seed, driver.label)
+        rollout = _rollout(env, args.seed, driver, args.max_steps)
         metrics = _metrics(args.env_id, args.seed, rollout)
         logger.info("writing %s and %s", png, json_path)
         _save_plot(env, rollout, metrics, png)
@@ -283,17 +367,19 @@ def _save_plot(env: gym.Env, rollout: Rollout, metrics: dict[str, Any], path: Pa
 
     per = metrics["m_per_intervention"]
     title = (
-        f"{metrics['env_id']} seed {metrics['seed']}: driven by the ground-truth oracle "
-        f"(not the CropNav stack)\n{metrics['distance_m']:.0f} m, "
+        f"{metrics['env_id']} seed {metrics['seed']}: {metrics['driver']}\n"
+        f"{metrics['distance_m']:.0f} m, {metrics['recoveries']} recoveries, "
         f"{metrics['interventions']} interventions, "
         f"{per if isinstance(per, str) else f'{per:.0f}'} m/intervention, "
         f"{metrics['contacts']} plant contacts, success: {'yes' if metrics['success'] else 'no'}"
     )
     points = np.array([[e["x"], e["y"]] for e in rollout.interventions]).reshape(-1, 2)
+    recovered = np.array([[e["x"], e["y"]] for e in rollout.recoveries]).reshape(-1, 2)
     ax = plot_field(
         env.unwrapped.field,
         mission=rollout.info_at_reset["mission_path"],
         trajectory=rollout.trajectory,
+        recoveries=recovered,
         interventions=points,
         title=title,
     )
@@ -386,7 +472,7 @@ def _non_negative_int(text: str) -> int:
 
 COMMANDS: dict[str, Command] = {
     "serpentine": Command(
-        "run one mission with the ground-truth oracle: metrics table, OUT.png and OUT.json",
+        "run one mission with the CropNav stack (or --driver): metrics table, OUT.png, OUT.json",
         _add_serpentine_arguments,
         _run_serpentine,
     ),

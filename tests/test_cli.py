@@ -46,7 +46,7 @@ def check_oracle_metrics(metrics: dict, env_id: str) -> None:
 
 
 def test_mission_writes_plot_json_and_table(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    metrics, out = run_mission(tmp_path, "CropNav-v0")
+    metrics, out = run_mission(tmp_path, "CropNav-v0", "--driver", "oracle")
     check_oracle_metrics(metrics, "CropNav-v0")
     assert metrics["seed"] == 0
     png = out.with_suffix(".png")
@@ -87,6 +87,15 @@ def test_out_with_a_png_suffix_names_both_files(tmp_path: Path) -> None:
     assert (tmp_path / "run.json").is_file()
 
 
+def test_the_default_driver_is_the_cropnav_stack(tmp_path: Path) -> None:
+    metrics, out = run_mission(tmp_path, "CropNav-v0")
+    assert metrics["driver"].startswith("CropNav stack")
+    assert metrics["success"] is True
+    assert metrics["interventions"] == 0
+    assert metrics["recoveries"] == len(metrics["recovery_events"])
+    assert out.with_suffix(".png").is_file()
+
+
 class StalledDriver:
     """Stands still, so that the simulated person steps in when the stuck window runs out."""
 
@@ -102,7 +111,7 @@ def test_interventions_are_counted_and_marked(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setattr("cropnav_gym.cli.OraclePursuit", StalledDriver)
-    metrics, out = run_mission(tmp_path, "CropNav-v0", "--max-steps", "350")
+    metrics, out = run_mission(tmp_path, "CropNav-v0", "--max-steps", "350", "--driver", "oracle")
     assert metrics["interventions"] == 1
     (event,) = metrics["intervention_events"]
     assert event["reason"] == "stuck"
@@ -114,7 +123,7 @@ def test_interventions_are_counted_and_marked(
 
 @pytest.mark.slow
 def test_serpentine_mission_with_the_oracle(tmp_path: Path) -> None:
-    metrics, out = run_mission(tmp_path, "CropNav-Serpentine-v0")
+    metrics, out = run_mission(tmp_path, "CropNav-Serpentine-v0", "--driver", "oracle")
     check_oracle_metrics(metrics, "CropNav-Serpentine-v0")
     assert metrics["path_length_m"] > 500.0  # the paper's run is ≈ 580 m
     assert out.with_suffix(".png").is_file()

@@ -1,0 +1,287 @@
+"""CropNavAgent: the whole stack of the paper's Fig. 2 as one policy over the env's observations.
+
+Every control step: the MHE (at the GNSS rate) and the EKF (at the IMU rate) estimate the pose
+and μ, ν, Δθ; the LiDAR gives the lane estimate and the in-row verdict; the failure detector
+watches μ̂; the supervisor picks the mode; the matching reference (perception, waypoint or
+recovery path) goes to the unified MPC, whose wheel commands are the action.
+
+It has the ``predict(observation, state=None, episode_start=None, deterministic=True)``
+signature of stable-baselines3 policies, so ``evaluate_policy`` and the experiment runner treat
+it like a trained agent. The mission comes from the observation's next two waypoints, so it
+needs nothing but observations; :meth:`reset` with the env's reset ``info`` gives it the whole
+mission at once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cropnav_gym.config import check_range, from_dict, load_yaml
+from cropnav_gym.sensors.lidar import Lidar, LidarSpec
+from cropnav_gym.stack.control.mpc import Mpc, MpcConfig
+from cropnav_gym.stack.estimation.ekf import Ekf, EkfConfig
+from cropnav_gym.stack.estimation.mhe import Mhe, MheConfig
+from cropnav_gym.stack.failure import FailureConfig, FailureDetector
+from cropnav_gym.stack.model import SkidSteer, wrap_angle
+from cropnav_gym.stack.perception.inrow import InRowClassifier, InRowConfig
+from cropnav_gym.stack.perception.rows import RowPerception, RowPerceptionConfig
+from cropnav_gym.stack.reference import (
+    RecoveryPath,
+    Reference,
+    ReferenceConfig,
+    WaypointPath,
+    perception_reference,
+)
+from cropnav_gym.stack.supervisor import Mode, Supervisor, SupervisorConfig
+
+GNSS_FRESH = 0.05  # [s] a GNSS reading younger than this arrived during the last step
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Every parameter of the stack (loadable from YAML, e.g. ``agents/cropnav.yaml``)."""
+
+    control_period: float = 0.1  # [s] the env's step
+    imu_period: float = 0.01  # [s] IMU sample period
+    wheel_speed_max: float = 1.2  # [m/s] the env's action scale
+    track_width: float = 0.27  # [m] L
+    mu_init: float = 0.95  # [-] μ̂ before the MHE has spoken
+    nu_init: float = 0.85  # [-] ν̂ before the MHE has spoken
+    lidar: LidarSpec = dataclasses.field(default_factory=LidarSpec)
+    mhe: MheConfig = dataclasses.field(default_factory=MheConfig)
+    ekf: EkfConfig = dataclasses.field(default_factory=EkfConfig)
+    rows: RowPerceptionConfig = dataclasses.field(default_factory=RowPerceptionConfig)
+    inrow: InRowConfig = dataclasses.field(default_factory=InRowConfig)
+    failure: FailureConfig = dataclasses.field(default_factory=FailureConfig)
+    supervisor: SupervisorConfig = dataclasses.field(default_factory=SupervisorConfig)
+    reference: ReferenceConfig = dataclasses.field(default_factory=ReferenceConfig)
+    mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
+
+    def __post_init__(self) -> None:
+        check_range("control_period", self.control_period, 0.01, 1.0)
+        check_range("imu_period", self.imu_period, 0.001, self.control_period)
+        check_range("wheel_speed_max", self.wheel_speed_max, 0.01, 10.0)
+        check_range("mu_init", self.mu_init, 0.05, 1.0)
+        check_range("nu_init", self.nu_init, 0.05, 1.0)
+        if self.reference.horizon != self.mpc.horizon:
+            raise ValueError("reference.horizon: must equal mpc.horizon")
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> AgentConfig:
+        return from_dict(cls, load_yaml(path), "agent")
+
+    def ablation(self, name: str) -> AgentConfig:
+        """The paper's ablations: ``"no_recovery"`` or ``"gnss_only"`` (with recovery)."""
+        switches = {
+            "full": {},
+            "no_recovery": {"recovery": False},
+            "gnss_only": {"row_following": False},
+        }
+        if name not in switches:
+            raise ValueError(f"ablation: unknown {name!r}; known: {', '.join(switches)}")
+        return dataclasses.replace(
+            self, supervisor=dataclasses.replace(self.supervisor, **switches[name])
+        )
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """What the stack thought and did in one step (for callers, logs and the renderer)."""
+
+    mode: str
+    pose: tuple[float, float, float]  # EKF estimate
+    mu: float
+    nu: float
+    heading_offset: float  # Δθ̂ [rad]
+    d_lane: float
+    phi: float
+    lane_valid: bool
+    in_row: bool
+    inrow_count: int
+    failure: bool
+    mhe_solver: str
+    mhe_time: float  # [s] this step's MHE solve, 0 when none ran
+    mpc_solver: str
+    mpc_time: float  # [s]
+    reference: np.ndarray  # (N + 1, 3) the reference the MPC tracked
+    wheels: tuple[float, float]  # [m/s]
+
+
+class CropNavAgent:
+    """The CropNav stack as a policy: ``action, _ = agent.predict(observation)``."""
+
+    def __init__(self, config: AgentConfig | None = None) -> None:
+        self.config = cfg = config or AgentConfig()
+        self.lidar = Lidar(cfg.lidar)
+        self.skid = SkidSteer(track_width=cfg.track_width)
+        self.mhe = Mhe(cfg.mhe)
+        self.ekf = Ekf(cfg.ekf)
+        self.rows = RowPerception(cfg.rows)
+        self.inrow = InRowClassifier(cfg.inrow)
+        self.failure = FailureDetector(cfg.failure)
+        self.supervisor = Supervisor(cfg.supervisor)
+        self.recovery = RecoveryPath(cfg.reference, rate=1.0 / cfg.control_period)
+        self.mpc = Mpc(cfg.mpc)
+        self.telemetry: Telemetry | None = None
+        self.history: list[Telemetry] = []
+        self.record_history = False
+        self.reset()
+
+    def reset(self, info: dict[str, Any] | None = None) -> None:
+        """Start an episode; ``info`` from ``env.reset`` gives the whole mission."""
+        self.mhe.reset()
+        self.rows.reset()
+        self.inrow.reset()
+        self.failure.reset()
+        self.supervisor.reset()
+        self.recovery.reset()
+        self.mpc.reset()
+        self.history = []
+        self._started = False
+        self._waypoints: list[np.ndarray] = []
+        self._path: WaypointPath | None = None
+        mission = None if info is None else info.get("mission")
+        if mission is not None:
+            for point in np.asarray(mission, dtype=float):
+                self._waypoints.append(point)
+        self._command = (0.0, 0.0)  # last commanded (v, ω) of Eq. (1)
+        self._commands_since_fix: list[tuple[float, float]] = []
+        self._mu = self.config.mu_init
+        self._nu = self.config.nu_init
+        self._offset = 0.0
+
+    def predict(
+        self,
+        observation: dict[str, np.ndarray],
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """The wheel-speed action for one observation (or a batch of one, as SB3 passes)."""
+        batched = np.ndim(observation["lidar"]) == 2
+        if batched:
+            if len(observation["lidar"]) != 1:
+                raise ValueError("CropNavAgent drives one robot: pass a batch of one")
+            if episode_start is not None and bool(np.asarray(episode_start).ravel()[0]):
+                self.reset()
+            observation = {key: value[0] for key, value in observation.items()}
+        action = self.act(observation)
+        return (action[None, :] if batched else action), state
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        cfg = self.config
+        dt = cfg.control_period
+        gnss = obs["gnss"]
+        compass = float(obs["compass"][0])
+        if not self._started:
+            self._start(gnss, compass)
+        self._learn_waypoints(obs["mission"])
+        v_cmd, omega_cmd = self._command
+        self._commands_since_fix.append(self._command)
+
+        mhe_solver, mhe_time = "", 0.0
+        if gnss[4] < GNSS_FRESH and gnss[3] > 0:
+            u_mean = np.mean(self._commands_since_fix, axis=0)
+            span = dt * len(self._commands_since_fix)
+            estimate = self.mhe.update(
+                (float(gnss[0]), float(gnss[1])),
+                float(gnss[2]),
+                compass,
+                u_mean,
+                span,
+                gnss_fix=int(gnss[3]),
+            )
+            self._commands_since_fix = []
+            mhe_solver, mhe_time = estimate.solver, estimate.solve_time
+            if estimate.success:
+                self._mu, self._nu = float(estimate.mu), float(estimate.nu)
+                self._offset = float(estimate.heading_offset)
+                self.ekf.correct(np.asarray(estimate.state, dtype=float))
+        self.ekf.predict_imu(v_cmd, obs["imu"][:, 2], self._mu, cfg.imu_period)
+        pose = tuple(float(v) for v in self.ekf.state)
+
+        points = self.lidar.points(obs["lidar"])
+        lane = self.rows.update(points, (v_cmd, omega_cmd), self._mu, self._nu, dt)
+        verdict = self.inrow.update(points)
+        failed = self.failure.update(self._mu, v_cmd, dt)
+        previous_mode = self.supervisor.mode
+        finished = self.recovery.active is False and previous_mode is Mode.RECOVERY
+        mode = self.supervisor.update(failed, verdict.in_row and lane.tracking, finished, dt)
+        if mode is Mode.RECOVERY and previous_mode is not Mode.RECOVERY:
+            self.recovery.start(pose)
+        if mode is not Mode.RECOVERY:
+            self.recovery.record(pose)
+        reference = self._reference(mode, pose, lane)
+        solution = self.mpc.solve(
+            np.array(pose), reference.states, reference.inputs, self._mu, self._nu
+        )
+        left, right = solution.wheels
+        self._command = self.skid.command(left, right)
+        action = np.clip(np.array([left, right]) / cfg.wheel_speed_max, -1.0, 1.0)
+        self.telemetry = Telemetry(
+            mode=mode.value,
+            pose=pose,
+            mu=self._mu,
+            nu=self._nu,
+            heading_offset=self._offset,
+            d_lane=float(lane.d_lane),
+            phi=float(lane.phi),
+            lane_valid=bool(lane.updated),
+            in_row=bool(verdict.in_row),
+            inrow_count=int(verdict.count),
+            failure=bool(failed),
+            mhe_solver=mhe_solver,
+            mhe_time=mhe_time,
+            mpc_solver=solution.solver,
+            mpc_time=solution.solve_time,
+            reference=reference.states,
+            wheels=(float(left), float(right)),
+        )
+        if self.record_history:
+            self.history.append(self.telemetry)
+        return action.astype(np.float32)
+
+    def _start(self, gnss: np.ndarray, compass: float) -> None:
+        heading = wrap_angle(compass + self._offset)
+        self.ekf.reset(np.array([float(gnss[0]), float(gnss[1]), heading]))
+        self._started = True
+
+    def _learn_waypoints(self, mission: np.ndarray) -> None:
+        """Extend the waypoint path with the observation's next two waypoints when new."""
+        changed = False
+        for point in (np.asarray(mission[:2], float), np.asarray(mission[2:4], float)):
+            # new unless among the last few waypoints (the observation repeats the last one)
+            if not any(np.hypot(*(point - w)) < 1e-3 for w in self._waypoints[-3:]):
+                self._waypoints.append(point)
+                changed = True
+        if changed or self._path is None:
+            # the path starts where the robot started and runs through every waypoint seen
+            if self._path is None:
+                start, progress = self.ekf.state[:2].copy(), 0.0
+            else:
+                start, progress = self._path.path.points[0], self._path.progress
+            self._path = WaypointPath(np.vstack([start, *self._waypoints]), self.config.reference)
+            self._path.progress = progress
+
+    def _reference(self, mode: Mode, pose: tuple[float, float, float], lane: Any) -> Reference:
+        path = self._path
+        path.update_progress(pose)
+        if mode is Mode.RECOVERY:
+            return self.recovery.reference(pose)
+        if mode is Mode.IN_ROW:
+            return perception_reference(pose, lane.d_lane, lane.phi, self.config.reference)
+        return path.reference(pose)
+
+
+def load_agent(path: str | Path | None = None, ablation: str = "full") -> CropNavAgent:
+    """A CropNavAgent from a YAML config (the defaults when None), with an ablation applied."""
+    config = AgentConfig() if path is None else AgentConfig.from_yaml(path)
+    return CropNavAgent(config.ablation(ablation))
+
+
+__all__ = ["AgentConfig", "CropNavAgent", "Telemetry", "load_agent"]

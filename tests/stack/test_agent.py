@@ -1,0 +1,100 @@
+"""CropNavAgent in closed loop on the env: it drives missions from observations alone."""
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cropnav_gym  # noqa: F401
+from cropnav_gym.config import ConfigError
+from cropnav_gym.stack.agent import AgentConfig, CropNavAgent, load_agent
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def run(agent: CropNavAgent, seed: int, env_id: str = "CropNav-v0") -> dict:
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=seed)
+    agent.reset(info)
+    agent.record_history = True
+    offsets = []
+    while True:
+        action, _ = agent.predict(obs)
+        assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
+        obs, _, terminated, truncated, info = env.step(action)
+        if info["in_row"] and 8.0 < info["pose"][0] < 32.0:
+            offsets.append(info["lane_offset"])
+        if terminated or truncated:
+            break
+    info["lateral_rms"] = float(np.sqrt(np.mean(np.square(offsets))))
+    return info
+
+
+@pytest.fixture(scope="module")
+def full_run() -> tuple[CropNavAgent, dict]:
+    agent = CropNavAgent()
+    return agent, run(agent, seed=1)
+
+
+def test_completes_a_mission_from_observations(full_run):
+    agent, info = full_run
+    assert info["is_success"]
+    assert info["interventions"] == 0 and info["contacts"] == 0
+    assert info["lateral_rms"] < 0.03  # row following keeps to the lane centre
+    modes = {t.mode for t in agent.history}
+    assert modes == {"in-row", "out-row"}
+    # the MHE found the compass offset and the traction
+    last = agent.history[-1]
+    assert abs(np.degrees(last.heading_offset - info["compass_offset"])) < 2.0
+    assert last.mu == pytest.approx(info["mu"], abs=0.1)
+
+
+def test_telemetry_reports_solvers_and_times(full_run):
+    agent, _ = full_run
+    history = agent.history
+    assert {t.mpc_solver for t in history} <= {"sqp", "ipopt", "previous", "stop"}
+    assert sum(t.mpc_solver == "sqp" for t in history) > 0.95 * len(history)
+    mhe_steps = [t for t in history if t.mhe_solver]
+    assert len(mhe_steps) == pytest.approx(len(history) / 2, rel=0.05)  # 5 Hz of 10 Hz
+    assert all(t.reference.shape == (21, 3) for t in history[:5])
+    assert all(abs(w) <= 1.2 + 1e-9 for t in history for w in t.wheels)
+
+
+def test_gnss_only_drifts_under_the_canopy_and_collides(full_run):
+    _, full = full_run
+    agent = load_agent(ablation="gnss_only")
+    info = run(agent, seed=1)
+    assert {t.mode for t in agent.history} <= {"out-row", "recovery"}
+    # the multipath bias pushes it off the lane centre and into the plants (paper Fig. 5)
+    assert info["lateral_rms"] > 5 * full["lateral_rms"]
+    assert info["contacts"] > 10
+    assert agent.supervisor.recoveries >= 1
+
+
+def test_sb3_evaluate_policy_accepts_the_agent():
+    evaluation = pytest.importorskip("stable_baselines3.common.evaluation")
+    vec_env = pytest.importorskip("stable_baselines3.common.vec_env")
+    env = vec_env.DummyVecEnv([lambda: gym.make("CropNav-v0")])
+    env.seed(2)
+    mean_reward, _ = evaluation.evaluate_policy(CropNavAgent(), env, n_eval_episodes=1)
+    # progress along the ≈ 95 m mission plus the completion bonus
+    assert mean_reward > 120.0
+
+
+def test_config_file_and_ablations():
+    config = AgentConfig.from_yaml(ROOT / "agents" / "cropnav.yaml")
+    assert config == AgentConfig()
+    assert not config.ablation("no_recovery").supervisor.recovery
+    assert not config.ablation("gnss_only").supervisor.row_following
+    with pytest.raises(ValueError, match="ablation"):
+        config.ablation("no_brakes")
+
+
+def test_bad_config_keys_are_named(tmp_path):
+    path = tmp_path / "agent.yaml"
+    path.write_text("failure:\n  mu_failur: 0.3\n")
+    with pytest.raises(ConfigError, match=r"agent\.failure\.mu_failur"):
+        AgentConfig.from_yaml(path)
+    with pytest.raises(ValueError, match="horizon"):
+        AgentConfig(reference=AgentConfig().reference.__class__(horizon=10))
