@@ -53,8 +53,26 @@ def main() -> int:
     print(f"cropnav_gym {cropnav_gym.__version__} from {package}")
     for env_id in cropnav_gym.ENV_IDS:
         print(check_env(env_id), flush=True)
-    print(f"wheel smoke: {len(cropnav_gym.ENV_IDS)} ids ok")
+    print(check_stack(), flush=True)
+    print(f"wheel smoke: {len(cropnav_gym.ENV_IDS)} ids ok, CropNav stack ok")
     return 0
+
+
+def check_stack() -> str:
+    """The installed CropNav stack drives a few steps of the default env."""
+    from cropnav_gym.stack.agent import CropNavAgent
+
+    env = gym.make("CropNav-v0")
+    try:
+        obs, info = env.reset(seed=0)
+        agent = CropNavAgent()
+        agent.reset(info)
+        for _ in range(20):
+            action, _ = agent.predict(obs)
+            obs, *_ = env.step(action)
+        return f"CropNavAgent             ok  mode={agent.telemetry.mode}"
+    finally:
+        env.close()
 
 
 if __name__ == "__main__":
