@@ -87,10 +87,15 @@ def test_primary_failure_falls_back_to_ipopt(monkeypatch):
     path = WaypointPath(LANE_AND_TURN, ReferenceConfig(horizon=10))
     ref = path.reference((0.0, 0.1, 0.0))
 
-    def failing(*args, **kwargs):
-        raise RuntimeError("qrqp: simulated failure")
+    real = controller._calls["sqp"]
 
-    monkeypatch.setattr(controller, "_sqp", failing)
+    class Failing:
+        args, res = real.args, real.res
+
+        def __call__(self) -> None:
+            raise RuntimeError("qrqp: simulated failure")
+
+    monkeypatch.setitem(controller._calls, "sqp", Failing())
     sol = controller.solve(np.array([0.0, 0.1, 0.0]), ref.states, ref.inputs, MU, NU)
     assert sol.solver == "ipopt"
     assert sol.wheels[0] > 0.0 and abs(sol.wheels[0]) <= 1.2

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from cropnav_gym.config import check_range
+from cropnav_gym.stack.casadi_call import BufferedCall
 from cropnav_gym.stack.model import KinodynamicModel, SkidSteer
 
 logger = logging.getLogger(__name__)
@@ -141,7 +142,13 @@ class Mpc:
             nlp,
             {**quiet, "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 100}},
         )
-        self._wheels_of = ca.Function("wheels", [variables, mu], [ca.vertcat(*wheels)])
+        self._calls = {"sqp": BufferedCall(self._sqp), "ipopt": BufferedCall(self._ipopt)}
+        for call in self._calls.values():
+            # the buffers start at zero: set the constant bounds once (no bounds on variables)
+            call.args["lbx"][:] = -np.inf
+            call.args["ubx"][:] = np.inf
+            call.args["lbg"][:] = self._lbg
+            call.args["ubg"][:] = self._ubg
         self.reset()
 
     def reset(self) -> None:
@@ -174,14 +181,18 @@ class Mpc:
         if not np.all(np.isfinite(params)):
             return self._fallback(began, "non-finite input")
         guess = self._warm_start(state, ref_states, ref_inputs)
-        for name, solver in (("sqp", self._sqp), ("ipopt", self._ipopt)):
+        for name, call in self._calls.items():
+            call.args["x0"][:] = guess
+            call.args["p"][:] = params
             try:
-                result = solver(x0=guess, p=params, lbg=self._lbg, ubg=self._ubg)
+                call()
             except RuntimeError as err:  # casadi raises on internal errors
                 logger.debug("MPC %s raised: %s", name, err)
+                if name == "sqp":
+                    self.failures += 1
                 continue
-            solution = np.asarray(result["x"]).ravel()
-            if solver.stats().get("success", False) and self._valid(solution, mu):
+            solution = call.res["x"].copy()
+            if call.stats().get("success", False) and self._valid(solution, mu):
                 return self._accept(solution, name, began, mu)
             if name == "sqp":
                 self.failures += 1
@@ -207,8 +218,10 @@ class Mpc:
     def _valid(self, solution: np.ndarray, mu: float) -> bool:
         if not np.all(np.isfinite(solution)):
             return False
-        wheels = np.asarray(self._wheels_of(solution, mu)).ravel()
-        return bool(np.all(np.abs(wheels) <= self.config.wheel_speed_max + 1e-6))
+        inputs = solution[self._n_x :].reshape(-1, 2)
+        half = 0.5 * self.config.track_width * inputs[:, 1]
+        wheels = np.abs(inputs[:, 0] / mu) + np.abs(half)  # the larger of |v/μ ∓ Lω/2|
+        return bool(np.all(wheels <= self.config.wheel_speed_max + 1e-6))
 
     def _accept(self, solution: np.ndarray, name: str, began: float, mu: float) -> MpcSolution:
         n = self.config.horizon

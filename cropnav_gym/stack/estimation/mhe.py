@@ -76,6 +76,7 @@ import casadi as ca
 import numpy as np
 
 from cropnav_gym.config import check_range
+from cropnav_gym.stack.casadi_call import BufferedCall
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
 
 __all__ = ["Mhe", "MheConfig", "MheEstimate"]
@@ -183,36 +184,6 @@ class MheEstimate:
     window: np.ndarray  # (epochs, 3) states over the window, oldest first, θ unwrapped
 
 
-class _BufferedCall:
-    """A casadi Function called through its copy-free buffer interface.
-
-    A plain call converts every numpy argument to a casadi matrix and back, ≈ 30 µs per call
-    here; the buffer reads and writes the numpy arrays ``args`` and ``res`` in place (update
-    them with ``[:] =``, never rebind them).
-    """
-
-    def __init__(self, function: ca.Function) -> None:
-        self.function = function
-        self.args = {
-            name: np.zeros(function.nnz_in(i)) for i, name in enumerate(function.name_in())
-        }
-        self.res = {
-            name: np.zeros(function.nnz_out(i)) for i, name in enumerate(function.name_out())
-        }
-        self._buffer, self._evaluate = function.buffer()
-        for i, name in enumerate(function.name_in()):
-            self._buffer.set_arg(i, memoryview(self.args[name]))
-        for i, name in enumerate(function.name_out()):
-            self._buffer.set_res(i, memoryview(self.res[name]))
-
-    def __call__(self) -> None:
-        self._evaluate()
-
-    def stats(self) -> dict:
-        """The solver statistics of the latest buffered call."""
-        return self._buffer.stats()
-
-
 class Mhe:
     """The paper's MHE (Eq. (2)): one casadi NLP built in the constructor, warm-started per call.
 
@@ -253,9 +224,9 @@ class Mhe:
             offset += size
         nlp, window = self._build_nlp(offset)
         self._n_g = nlp["g"].shape[0]
-        self._sqp = _BufferedCall(ca.nlpsol("mhe_sqp", "sqpmethod", nlp, self._sqp_options()))
-        self._ipopt = _BufferedCall(ca.nlpsol("mhe_ipopt", "ipopt", nlp, self._ipopt_options()))
-        self._window = _BufferedCall(window)
+        self._sqp = BufferedCall(ca.nlpsol("mhe_sqp", "sqpmethod", nlp, self._sqp_options()))
+        self._ipopt = BufferedCall(ca.nlpsol("mhe_ipopt", "ipopt", nlp, self._ipopt_options()))
+        self._window = BufferedCall(window)
         args = self._sqp.args
         self._p = args["p"]
         args["lbx"][:] = -np.inf
@@ -672,7 +643,7 @@ class Mhe:
         return solver, time.perf_counter() - start
 
     @staticmethod
-    def _accept(call: _BufferedCall) -> bool:
+    def _accept(call: BufferedCall) -> bool:
         """Runs one solve; True only if it succeeded with a finite solution within its bounds
         and, for multiple shooting, the dynamics."""
         try:
