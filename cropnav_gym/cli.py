@@ -7,7 +7,8 @@ Subcommands live in :data:`COMMANDS` (name -> :class:`Command`); ``cropnav -h`` 
   stack (:class:`cropnav_gym.stack.agent.CropNavAgent`, observations only), its ablations
   ``no-recovery`` and ``gnss-only``, or the ground-truth pure-pursuit ``oracle``.
 - ``envs``: the registered ids with their preset and step limit.
-- ``render``: one top-down ``rgb_array`` frame after a few oracle steps, as a PNG.
+- ``render``: one top-down ``rgb_array`` frame after a few steps, as a PNG (with the stack's
+  mode and reference path when it drives).
 
 Progress goes to stderr through :mod:`logging` (and a tqdm bar on a terminal); the final table
 goes to stdout. A mistake the user can fix (unknown env id, unwritable output path) is reported
@@ -417,7 +418,13 @@ def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
         "--steps",
         type=_non_negative_int,
         default=50,
-        help="oracle steps before the frame (default: 50; stops early at the episode's end)",
+        help="steps before the frame (default: 50; stops early at the episode's end)",
+    )
+    parser.add_argument(
+        "--driver",
+        choices=list(DRIVERS),
+        default="cropnav",
+        help="who drives (default: cropnav, whose mode and reference path are drawn)",
     )
 
 
@@ -426,13 +433,16 @@ def _run_render(args: argparse.Namespace) -> int:
     _check_writable(path.parent)
     env = _make_env(args.env_id, render_mode="rgb_array")
     try:
-        _, info = env.reset(seed=args.seed)
-        oracle = OraclePursuit()
-        oracle.reset(info)
+        observation, info = env.reset(seed=args.seed)
+        driver = DRIVERS[args.driver]()
+        driver.reset(info)
         for _ in range(args.steps):
-            _, _, terminated, truncated, info = env.step(oracle.act(info))
+            action = driver.act(observation, info)
+            observation, _, terminated, truncated, info = env.step(action)
             if terminated or truncated:
                 break
+        if isinstance(driver, StackDriver):
+            env.unwrapped.set_render_overlay(**driver.agent.render_overlay())
         frame = env.render()
     finally:
         env.close()
@@ -448,7 +458,7 @@ def _run_render(args: argparse.Namespace) -> int:
         args.env_id,
         args.seed,
         args.steps,
-        DRIVER,
+        driver.label,
         frame.shape[1],
         frame.shape[0],
         path,

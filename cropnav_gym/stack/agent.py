@@ -246,6 +246,15 @@ class CropNavAgent:
             self.history.append(self.telemetry)
         return action.astype(np.float32)
 
+    def render_overlay(self) -> dict[str, Any]:
+        """The mode and the reference path for the env's rendering::
+
+            env.unwrapped.set_render_overlay(**agent.render_overlay())
+        """
+        if self.telemetry is None:
+            return {"mode": None, "reference": None}
+        return {"mode": self.telemetry.mode, "reference": self.telemetry.reference[:, :2]}
+
     def _start(self, gnss: np.ndarray, compass: float) -> None:
         heading = wrap_angle(compass + self._offset)
         self.ekf.reset(np.array([float(gnss[0]), float(gnss[1]), heading]))

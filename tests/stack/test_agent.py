@@ -98,3 +98,49 @@ def test_bad_config_keys_are_named(tmp_path):
         AgentConfig.from_yaml(path)
     with pytest.raises(ValueError, match="horizon"):
         AgentConfig(reference=AgentConfig().reference.__class__(horizon=10))
+
+
+def test_render_overlay_shows_mode_and_reference(full_run):
+    agent, _ = full_run
+    overlay = agent.render_overlay()
+    assert overlay["mode"] in {"in-row", "out-row", "recovery"}
+    assert overlay["reference"].shape == (21, 2)
+    assert CropNavAgent().render_overlay() == {"mode": None, "reference": None}
+
+
+@pytest.mark.slow
+def test_completes_the_serpentine_mission():
+    info = run(CropNavAgent(), seed=0, env_id="CropNav-Serpentine-v0")
+    assert info["is_success"]
+    assert info["interventions"] == 0
+    assert info["distance"] == pytest.approx(580.0, abs=15.0)
+
+
+def test_the_stack_never_imports_the_env_or_gymnasium():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, importlib\n"
+        "for name in ['model', 'estimation.mhe', 'estimation.ekf', 'perception.rows',\n"
+        "             'perception.inrow', 'failure', 'supervisor', 'reference',\n"
+        "             'control.mpc', 'agent']:\n"
+        "    importlib.import_module('cropnav_gym.stack.' + name)\n"
+        "bad = [m for m in sys.modules if m.startswith(('cropnav_gym.envs', 'gymnasium'))]\n"
+        "print(bad)\n"
+    )
+    # importing cropnav_gym registers the ids (and so imports gymnasium): block that package
+    # __init__ by importing the stack through its own path only
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys, types; sys.modules['cropnav_gym'] = "
+            "types.ModuleType('cropnav_gym'); import importlib.util, pathlib; "
+            f"sys.modules['cropnav_gym'].__path__ = [{str(ROOT / 'cropnav_gym')!r}]\n" + code,
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert result.stdout.strip() == "[]", result.stdout
