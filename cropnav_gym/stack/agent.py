@@ -249,7 +249,7 @@ class CropNavAgent:
     def render_overlay(self) -> dict[str, Any]:
         """The mode and the reference path for the env's rendering::
 
-            env.unwrapped.set_render_overlay(**agent.render_overlay())
+        env.unwrapped.set_render_overlay(**agent.render_overlay())
         """
         if self.telemetry is None:
             return {"mode": None, "reference": None}
