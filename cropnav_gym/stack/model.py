@@ -204,55 +204,14 @@ class KinodynamicModel:
 
     @staticmethod
     def jacobian_state(x: np.ndarray, u: np.ndarray, mu: float, nu: float, dt: float) -> np.ndarray:
-        """``A = ∂x⁺/∂x`` of the exact step (the EKF's F).
-
-        Args:
-            x: State ``(p_x, p_y, θ)`` [m, m, rad].
-            u: Commanded input ``(v, ω)`` [m/s, rad/s].
-            mu: Linear traction coefficient μ [-].
-            nu: Angular traction coefficient ν [-].
-            dt: Step length [s].
-
-        Returns:
-            (3, 3) Jacobian.
-        """
-        half = 0.5 * nu * u[1] * dt
-        chord = mu * u[0] * dt * _sinc(half)
-        mid = x[2] + half
-        return np.array(
-            [[1.0, 0.0, -chord * math.sin(mid)], [0.0, 1.0, chord * math.cos(mid)], [0.0, 0.0, 1.0]]
-        )
+        """``A = ∂x⁺/∂x`` of the exact step (the EKF's F); see :meth:`linearise`."""
+        return KinodynamicModel.linearise(x, u, mu, nu, dt)[1]
 
     @staticmethod
     def jacobian_input(x: np.ndarray, u: np.ndarray, mu: float, nu: float, dt: float) -> np.ndarray:
-        """``B = ∂x⁺/∂u`` of the exact step (maps input noise into the EKF's Q).
-
-        Args:
-            x: State ``(p_x, p_y, θ)`` [m, m, rad].
-            u: Commanded input ``(v, ω)`` [m/s, rad/s].
-            mu: Linear traction coefficient μ [-].
-            nu: Angular traction coefficient ν [-].
-            dt: Step length [s].
-
-        Returns:
-            (3, 2) Jacobian, columns ``∂/∂v`` and ``∂/∂ω``.
-        """
-        half = 0.5 * nu * u[1] * dt
-        sinc = _sinc(half)
-        mid = x[2] + half
-        c, s = math.cos(mid), math.sin(mid)
-        d_half = 0.5 * nu * dt  # ∂(δ/2)/∂ω
-        base = mu * u[0] * dt
-        # ∂(chord·cos mid)/∂half = base·(sinc'·cos − sinc·sin), likewise for sin
-        dx_dhalf = base * (_sinc_derivative(half) * c - sinc * s)
-        dy_dhalf = base * (_sinc_derivative(half) * s + sinc * c)
-        return np.array(
-            [
-                [mu * dt * sinc * c, dx_dhalf * d_half],
-                [mu * dt * sinc * s, dy_dhalf * d_half],
-                [0.0, 2.0 * d_half],
-            ]
-        )
+        """``B = ∂x⁺/∂u`` of the exact step (maps input noise into the EKF's Q); see
+        :meth:`linearise`."""
+        return KinodynamicModel.linearise(x, u, mu, nu, dt)[2]
 
 
 def _sinc(a: float) -> float:
