@@ -279,12 +279,14 @@ class CropNavAgent:
 
     def _reference(self, mode: Mode, pose: tuple[float, float, float], lane: Any) -> Reference:
         path = self._path
+        if mode is Mode.OUT_ROW:
+            return path.reference(pose)  # which follows the progress itself
+        # in the rows and while recovering the mission's progress is still followed, so that
+        # the waypoint path picks up where the robot is when it leaves them
         path.update_progress(pose)
         if mode is Mode.RECOVERY:
             return self.recovery.reference(pose)
-        if mode is Mode.IN_ROW:
-            return perception_reference(pose, lane.d_lane, lane.phi, self.config.reference)
-        return path.reference(pose)
+        return perception_reference(pose, lane.d_lane, lane.phi, self.config.reference)
 
 
 def load_agent(path: str | Path | None = None, ablation: str = "full") -> CropNavAgent:
