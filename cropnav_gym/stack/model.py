@@ -29,25 +29,12 @@ import casadi as ca
 import numpy as np
 
 from cropnav_gym.config import check_range
+from cropnav_gym.sensors.compass import wrap_angle
 
 __all__ = ["KinodynamicModel", "SkidSteer", "wrap_angle"]
 
 _TWO_PI = 2.0 * math.pi
 _SINC_SERIES = 1.0e-4  # [-] below this |a| the sinc uses its Taylor series (error < 1e-18)
-
-
-def wrap_angle(angle: float) -> float:
-    """Wraps an angle to ``[-π, π)``.
-
-    Args:
-        angle: Angle [rad].
-
-    Returns:
-        The same direction in ``[-π, π)`` [rad].
-    """
-    wrapped = (angle + math.pi) % _TWO_PI - math.pi
-    # the modulo of a tiny negative number rounds to exactly 2π, which would land on +π
-    return wrapped - _TWO_PI if wrapped >= math.pi else wrapped
 
 
 class KinodynamicModel:

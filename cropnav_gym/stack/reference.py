@@ -18,13 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from cropnav_gym.config import check_range
+from cropnav_gym.sensors.compass import wrap_angle
 
 Pose = tuple[float, float, float]
-
-
-def wrap(angle: float) -> float:
-    """Angle wrapped to [-π, π)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -154,7 +150,7 @@ class WaypointPath:
         s0 = self.update_progress(pose)
         horizon = cfg.horizon * cfg.dt
         ahead = self.path.sample(np.linspace(s0, s0 + cfg.speed * horizon, cfg.horizon + 1))
-        turn = abs(wrap(float(ahead[-1, 2] - ahead[0, 2])))
+        turn = abs(wrap_angle(float(ahead[-1, 2] - ahead[0, 2])))
         speed = cfg.turn_speed if turn > cfg.sharp_turn else cfg.speed
         states = self.path.sample(s0 + speed * cfg.dt * np.arange(cfg.horizon + 1))
         states[:, 2] = _unwrap_from(pose[2], states[:, 2])
