@@ -33,7 +33,6 @@ from cropnav_gym.sensors.compass import wrap_angle
 
 __all__ = ["KinodynamicModel", "SkidSteer", "wrap_angle"]
 
-_TWO_PI = 2.0 * math.pi
 _SINC_SERIES = 1.0e-4  # [-] below this |a| the sinc uses its Taylor series (error < 1e-18)
 
 
