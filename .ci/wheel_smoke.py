@@ -1,7 +1,8 @@
 """Smoke test of an installed (non-editable) cropnav-gym wheel, run from outside the repo.
 
 Checks that ``cropnav_gym`` is imported from this interpreter's site-packages and that every
-registered id makes, resets and steps, with observations inside the observation space.
+registered id — the base env's and the learning tasks' (``cropnav_gym.rl``) — makes, resets and
+steps, with observations inside the observation space.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 import gymnasium as gym
 
 import cropnav_gym
+from cropnav_gym.envs.registration import RL_ENV_IDS
 
 RANDOM_STEPS = 5
 
@@ -40,9 +42,12 @@ def check_env(env_id: str) -> str:
             if terminated or truncated:
                 obs, _ = env.reset()
         spec = env.spec
+        detail = (
+            f"lidar={obs['lidar'].shape[0]} beams" if isinstance(obs, dict) else f"obs={obs.shape}"
+        )
         return (
             f"{env_id:<24} ok  max_episode_steps={spec.max_episode_steps}  "
-            f"lidar={obs['lidar'].shape[0]} beams  last reward={reward:+.3f}"
+            f"{detail}  last reward={reward:+.3f}"
         )
     finally:
         env.close()
@@ -51,10 +56,11 @@ def check_env(env_id: str) -> str:
 def main() -> int:
     package = check_installed_copy()
     print(f"cropnav_gym {cropnav_gym.__version__} from {package}")
-    for env_id in cropnav_gym.ENV_IDS:
+    env_ids = [*cropnav_gym.ENV_IDS, *RL_ENV_IDS]
+    for env_id in env_ids:
         print(check_env(env_id), flush=True)
     print(check_stack(), flush=True)
-    print(f"wheel smoke: {len(cropnav_gym.ENV_IDS)} ids ok, CropNav stack ok")
+    print(f"wheel smoke: {len(env_ids)} ids ok, CropNav stack ok")
     return 0
 
 

@@ -22,7 +22,6 @@ import json
 import logging
 import sys
 import tempfile
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,80 +29,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from tqdm import tqdm
-from tqdm.contrib.logging import logging_redirect_tqdm
 
 import cropnav_gym
+from cropnav_gym.experiments.drivers import DRIVERS
+from cropnav_gym.experiments.episode import Episode, episode_metrics, run_episode
 from cropnav_gym.fileio import write_atomic
-from cropnav_gym.oracle import OraclePursuit
 
 logger = logging.getLogger(__name__)
-
-#: Who drives in ``render``, as the output says it.
-DRIVER = "ground-truth oracle (OraclePursuit, reads the true pose)"
-
-
-class Driver:
-    """One way of choosing actions; ``label`` is what the table and the plot say."""
-
-    label = ""
-
-    def reset(self, info: dict[str, Any]) -> None:
-        raise NotImplementedError
-
-    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
-        raise NotImplementedError
-
-    recoveries = 0  # recovery manoeuvres started so far
-    mode: str | None = None  # the navigation mode, for the rendering
-
-
-class OracleDriver(Driver):
-    label = DRIVER
-
-    def __init__(self) -> None:
-        self.oracle = OraclePursuit()
-
-    def reset(self, info: dict[str, Any]) -> None:
-        self.oracle.reset(info)
-
-    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
-        return self.oracle.act(info)
-
-
-class StackDriver(Driver):
-    """The CropNav stack, seeing only the observations (``info`` gives it the mission)."""
-
-    def __init__(self, ablation: str) -> None:
-        from cropnav_gym.stack.agent import load_agent
-
-        self.agent = load_agent(ablation=ablation)
-        names = {"full": "", "no_recovery": ", without recovery", "gnss_only": ", GNSS only"}
-        self.label = f"CropNav stack{names[ablation]} (observations only)"
-
-    def reset(self, info: dict[str, Any]) -> None:
-        self.agent.reset(info)
-
-    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
-        action, _ = self.agent.predict(observation)
-        return action
-
-    @property
-    def recoveries(self) -> int:  # type: ignore[override]
-        return self.agent.supervisor.recoveries
-
-    @property
-    def mode(self) -> str | None:  # type: ignore[override]
-        return None if self.agent.telemetry is None else self.agent.telemetry.mode
-
-
-#: ``--driver`` choices.
-DRIVERS: dict[str, Callable[[], Driver]] = {
-    "cropnav": lambda: StackDriver("full"),
-    "no-recovery": lambda: StackDriver("no_recovery"),
-    "gnss-only": lambda: StackDriver("gnss_only"),
-    "oracle": OracleDriver,
-}
 
 EXIT_USAGE = 2
 
@@ -119,22 +51,6 @@ class Command:
     help: str
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int]
-
-
-@dataclass(frozen=True)
-class Rollout:
-    """What one episode with the oracle produced."""
-
-    info_at_reset: dict[str, Any]
-    info: dict[str, Any]  # the last step's
-    trajectory: np.ndarray  # (k, 2) true x, y [m]; a NaN row where an intervention moved it
-    interventions: list[dict[str, Any]]  # where each happened: x, y [m], time [s], reason
-    recoveries: list[dict[str, Any]]  # where each recovery started: x, y [m], time [s]
-    driver: str  # the driver's label
-    steps: int
-    terminated: bool
-    truncated: bool
-    wall_time: float  # [s] of the episode loop alone
 
 
 def _check_env_id(env_id: str) -> None:
@@ -187,109 +103,6 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
             handle.write("\n")
 
     _write_atomic(path, write)
-
-
-def _rollout(env: gym.Env, seed: int, driver: Driver, max_steps: int | None = None) -> Rollout:
-    """Drive one episode (at most ``max_steps`` steps), recording the truth."""
-    observation, info = env.reset(seed=seed)
-    info_at_reset = info
-    driver.reset(info)
-    trajectory = [info["pose"][:2].copy()]
-    interventions: list[dict[str, Any]] = []
-    recoveries: list[dict[str, Any]] = []
-    steps = 0
-    terminated = truncated = False
-    bar = tqdm(
-        total=round(float(info["path_length"]), 1),
-        unit="m",
-        desc="mission",
-        disable=None,  # only on a terminal
-        mininterval=0.5,
-        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} m [{elapsed}]",
-    )
-    started = time.perf_counter()
-    with bar, logging_redirect_tqdm():
-        shown = 0.0
-        while not (terminated or truncated) and (max_steps is None or steps < max_steps):
-            before = trajectory[-1]
-            started_recoveries = driver.recoveries
-            action = driver.act(observation, info)
-            if driver.recoveries > started_recoveries:
-                recoveries.append(
-                    {"x": float(before[0]), "y": float(before[1]), "time": float(info["time"])}
-                )
-                logger.info("recovery %d at t = %.1f s", driver.recoveries, info["time"])
-            observation, _, terminated, truncated, info = env.step(action)
-            steps += 1
-            if info["intervention"] is not None:
-                # Marked where the robot was when the person stepped in; the line breaks
-                # there because "place" carries the robot back onto the mission path.
-                interventions.append(
-                    {
-                        "x": float(before[0]),
-                        "y": float(before[1]),
-                        "time": float(info["time"]),
-                        "reason": str(info["intervention"]),
-                    }
-                )
-                trajectory.append(np.full(2, np.nan))
-                logger.info(
-                    "intervention %d (%s) at t = %.1f s",
-                    info["interventions"],
-                    info["intervention"],
-                    info["time"],
-                )
-            trajectory.append(info["pose"][:2].copy())
-            progress = float(info["progress"])
-            if progress - shown >= 0.5 or terminated or truncated:
-                bar.update(min(progress, bar.total) - shown)
-                shown = min(progress, bar.total)
-        if info["is_success"]:  # complete within the goal tolerance: show a full bar
-            bar.update(bar.total - shown)
-    wall_time = time.perf_counter() - started
-    return Rollout(
-        info_at_reset=info_at_reset,
-        info=info,
-        trajectory=np.asarray(trajectory, dtype=np.float64),
-        interventions=interventions,
-        recoveries=recoveries,
-        driver=driver.label,
-        steps=steps,
-        terminated=bool(terminated),
-        truncated=bool(truncated),
-        wall_time=wall_time,
-    )
-
-
-def _metrics(env_id: str, seed: int, rollout: Rollout) -> dict[str, Any]:
-    info = rollout.info
-    distance = float(info["distance"])
-    n_interventions = int(info["interventions"])
-    per_intervention: float | str = (
-        distance / n_interventions if n_interventions else "inf"  # JSON has no infinity
-    )
-    return {
-        "env_id": env_id,
-        "seed": seed,
-        "driver": rollout.driver,
-        "version": cropnav_gym.__version__,
-        "distance_m": distance,
-        "progress_m": float(info["progress"]),
-        "path_length_m": float(info["path_length"]),
-        "sim_time_s": float(info["time"]),
-        "contacts": int(info["contacts"]),
-        "interventions": n_interventions,
-        "recoveries": len(rollout.recoveries),
-        "m_per_intervention": per_intervention,
-        "success": bool(info["is_success"]),
-        "terminated": rollout.terminated,
-        "truncated": rollout.truncated,
-        "steps": rollout.steps,
-        "wall_time_s": rollout.wall_time,
-        "steps_per_s": rollout.steps / max(rollout.wall_time, 1e-9),
-        "intervention_events": rollout.interventions,
-        "recovery_events": rollout.recoveries,
-    }
 
 
 def _metrics_table(metrics: dict[str, Any]) -> str:
@@ -351,8 +164,8 @@ def _run_serpentine(args: argparse.Namespace) -> int:
     try:
         driver = DRIVERS[args.driver]()
         logger.info("%s seed %d, driven by the %s", args.env_id, args.seed, driver.label)
-        rollout = _rollout(env, args.seed, driver, args.max_steps)
-        metrics = _metrics(args.env_id, args.seed, rollout)
+        rollout = run_episode(env, args.seed, driver, args.max_steps)
+        metrics = episode_metrics(args.env_id, args.seed, rollout)
         logger.info("writing %s and %s", png, json_path)
         _save_plot(env, rollout, metrics, png)
         _write_json(json_path, metrics)
@@ -363,7 +176,7 @@ def _run_serpentine(args: argparse.Namespace) -> int:
     return 0
 
 
-def _save_plot(env: gym.Env, rollout: Rollout, metrics: dict[str, Any], path: Path) -> None:
+def _save_plot(env: gym.Env, rollout: Episode, metrics: dict[str, Any], path: Path) -> None:
     from cropnav_gym.plotting import plot_field, save_figure
 
     per = metrics["m_per_intervention"]
@@ -441,8 +254,7 @@ def _run_render(args: argparse.Namespace) -> int:
             observation, _, terminated, truncated, info = env.step(action)
             if terminated or truncated:
                 break
-        if isinstance(driver, StackDriver):
-            env.unwrapped.set_render_overlay(**driver.agent.render_overlay())
+        env.unwrapped.set_render_overlay(**driver.render_overlay())
         frame = env.render()
     finally:
         env.close()
@@ -466,6 +278,78 @@ def _run_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
+    from cropnav_gym.experiments.protocols import SUITES
+
+    parser.add_argument(
+        "suite",
+        choices=SUITES,
+        help="paper: Table I's four protocols; stress: the three serpentine protocols on every "
+        "scenario in --scenarios",
+    )
+    parser.add_argument(
+        "--seeds", type=_positive_int, default=10, help="seeds per protocol (default: 10)"
+    )
+    parser.add_argument(
+        "--first-seed", type=_non_negative_int, default=0, help="seeds start here (default: 0)"
+    )
+    parser.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="worker processes (default: one per CPU; 1 runs in this process)",
+    )
+    parser.add_argument(
+        "--out", default=None, help="results folder (default: results/SUITE, or results/quick)"
+    )
+    parser.add_argument(
+        "--max-steps",
+        type=_positive_int,
+        default=None,
+        help="cut every run at this many steps (default: whole missions)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="one seed, 300 steps per run, a short video: checks the pipeline in a minute",
+    )
+    parser.add_argument("--no-video", action="store_true", help="skip the episode video")
+    parser.add_argument(
+        "--scenarios", default="envs", help="the stress suite's YAML folder (default: envs)"
+    )
+
+
+def _run_experiment(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from cropnav_gym.experiments.experiment import Settings, run_experiment
+
+    if args.quick:
+        settings = Settings.quick(args.suite)
+    else:
+        seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
+        settings = Settings(suite=args.suite, seeds=seeds)
+    settings = dataclasses.replace(
+        settings,
+        workers=args.workers,
+        video=not args.no_video,
+        scenarios=args.scenarios,
+        max_steps=args.max_steps or settings.max_steps,
+    )
+    out = Path(args.out or f"results/{'quick' if args.quick else args.suite}")
+    _check_writable(out)
+    try:
+        results = run_experiment(settings, out)
+    except FileNotFoundError as error:
+        raise CliError(str(error)) from None
+    from cropnav_gym.experiments.report import markdown_table
+
+    sys.stdout.write(markdown_table(results.summaries))
+    sys.stdout.write(f"\nwritten to {out}/: table.md, table.csv, summary.json, runs.json, ")
+    sys.stdout.write("figures/" + (", video.mp4\n" if settings.video else "\n"))
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value <= 0:
@@ -486,9 +370,20 @@ COMMANDS: dict[str, Command] = {
         _add_serpentine_arguments,
         _run_serpentine,
     ),
+    "experiment": Command(
+        "run the paper's experiment (Table I, Figs. 3-6, a video) or the stress suite",
+        _add_experiment_arguments,
+        _run_experiment,
+    ),
     "envs": Command("list the registered environment ids", _add_envs_arguments, _run_envs),
     "render": Command(
         "save one top-down rgb_array frame as a PNG", _add_render_arguments, _run_render
+    ),
+    # Imported on use: the parser needs only the options, training needs stable-baselines3.
+    "train": Command(
+        "train a PPO agent from a recipe (training/, hyperparameters keyed by env id)",
+        lambda parser: __import__("cropnav_gym.rl.train").rl.train.add_train_arguments(parser),
+        lambda args: __import__("cropnav_gym.rl.train").rl.train.run_train(args),
     ),
 }
 

@@ -110,7 +110,7 @@ class StalledDriver:
 def test_interventions_are_counted_and_marked(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr("cropnav_gym.cli.OraclePursuit", StalledDriver)
+    monkeypatch.setattr("cropnav_gym.experiments.drivers.OraclePursuit", StalledDriver)
     metrics, out = run_mission(tmp_path, "CropNav-v0", "--max-steps", "350", "--driver", "oracle")
     assert metrics["interventions"] == 1
     (event,) = metrics["intervention_events"]

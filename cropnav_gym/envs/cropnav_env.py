@@ -298,10 +298,10 @@ class CropNavEnv(gym.Env):
         A sensor reads at multiples of its period; the newest reading is taken at the current
         pose (exact when the period divides the control period, as for the defaults).
         """
-        if now + 1e-9 < self._next_reading[sensor]:
-            return False
         period = 1.0 / rate
-        self._next_reading[sensor] = (math.floor(now / period + 1e-9) + 1) * period
+        if now < self._next_reading[sensor] - 1e-6 * period:
+            return False
+        self._next_reading[sensor] = (math.floor(now / period + 1e-6) + 1) * period
         return True
 
     def _observation(self) -> dict[str, np.ndarray]:

@@ -15,6 +15,15 @@ ENV_IDS: dict[str, tuple[str, int]] = {
     "CropNav-RandomField-v0": ("random_field", 8_000),
 }
 
+#: The learning tasks of :mod:`cropnav_gym.rl`: id -> (entry point, max_episode_steps). The
+#: Supervisor env's limit counts decisions of 5 control steps: 8000 control steps, as the
+#: RandomField env it runs on; the RowFollow env's lanes are at most 61 m long.
+RL_ENV_IDS: dict[str, tuple[str, int]] = {
+    "CropNav-Supervisor-v0": ("cropnav_gym.rl.supervisor_env:SupervisorEnv", 1_600),
+    "CropNav-RowFollow-v0": ("cropnav_gym.rl.row_follow_env:RowFollowEnv", 2_500),
+    "CropNav-Assist-v0": ("cropnav_gym.rl.assist_env:AssistEnv", 8_000),
+}
+
 
 def register_envs() -> None:
     """Register every id with Gymnasium; safe to call more than once."""
@@ -27,3 +36,6 @@ def register_envs() -> None:
             max_episode_steps=max_steps,
             kwargs={"preset": preset},
         )
+    for env_id, (entry_point, max_steps) in RL_ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=max_steps)

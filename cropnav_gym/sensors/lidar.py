@@ -31,6 +31,14 @@ class LidarSpec:
     mount_x: float = 0.20  # [m] sensor position ahead of the body centre, on the body x axis
     leaf_return_prob: float = 0.06  # [-] per-beam probability of a leaf hit when clutter == 1
     leaf_range_max: float = 2.0  # [m] leaf hits are uniform in [range_min, min(true, this)]
+    # A leaf lying on the sensor window: a sector of beams reads inside range_min, which the
+    # sensor reports as no return (range_max), until the moving robot brushes the leaf off.
+    # Leaves hang into the lane and the robot drives into them, so the sector's centre is
+    # drawn about the forward axis.
+    occlusion_rate: float = 0.05  # [1/s] occlusions begun per second when clutter == 1
+    occlusion_duration: tuple[float, float] = (0.5, 3.0)  # [s] drawn uniformly per occlusion
+    occlusion_width: tuple[float, float] = (0.7, 2.6)  # [rad] sector width (40°–150°), uniform
+    occlusion_bearing_std: float = 0.7  # [rad] std of the sector centre's bearing (≈ 40°)
 
     def __post_init__(self) -> None:
         if isinstance(self.n_beams, bool) or not isinstance(self.n_beams, int | np.integer):
@@ -59,6 +67,23 @@ class LidarSpec:
                 f"LidarSpec.leaf_range_max must be in (range_min={self.range_min}, inf) m, "
                 f"got {self.leaf_range_max}"
             )
+
+        if not 0.0 <= self.occlusion_rate < math.inf:
+            raise ValueError(
+                f"LidarSpec.occlusion_rate must be in [0, inf) 1/s, got {self.occlusion_rate}"
+            )
+        if not 0.0 <= self.occlusion_bearing_std < math.inf:
+            raise ValueError(
+                "LidarSpec.occlusion_bearing_std must be in [0, inf) rad, "
+                f"got {self.occlusion_bearing_std}"
+            )
+        for name, high in (("occlusion_duration", 60.0), ("occlusion_width", 2.0 * math.pi)):
+            low_value, high_value = getattr(self, name)
+            if not 0.0 < low_value <= high_value <= high:
+                raise ValueError(
+                    f"LidarSpec.{name} must be (low, high) with 0 < low <= high <= {high:g}, "
+                    f"got {getattr(self, name)}"
+                )
 
 
 class StalkSet:
@@ -288,6 +313,8 @@ class Lidar:
             rng: The generator all of this sensor's randomness is drawn from.
         """
         self._rng = rng
+        self._occluded = 0  # scans the current occlusion still lasts
+        self._occluded_beams = slice(0, 0)
 
     def true_ranges(
         self, pose: tuple[float, float, float], centres: np.ndarray, radii: np.ndarray
@@ -343,7 +370,9 @@ class Lidar:
         ``clutter * leaf_return_prob``, a leaf between the sensor and the first stalk replaces
         the reading with a value uniform in ``[range_min, min(true range, leaf_range_max)]``.
         Readings are clipped to ``[range_min, range_max]``; a beam with neither a stalk nor a
-        leaf return reads exactly ``range_max``.
+        leaf return reads exactly ``range_max``. Each call is one scan (``1 / rate`` s): with
+        probability ``1 − exp(−clutter · occlusion_rate / rate)`` a leaf settles on the window
+        and a sector of ``occlusion_width`` reads ``range_max`` for ``occlusion_duration``.
 
         Args:
             pose: ``(x, y, theta)`` of the body centre in the world [m, m, rad].
@@ -387,7 +416,25 @@ class Lidar:
             spec.leaf_range_max,
             ranges,
         )
+        self._occlude(ranges, clutter)
         return ranges
+
+    def _occlude(self, ranges: np.ndarray, clutter: float) -> None:
+        """Blank the sector a leaf on the window covers (one scan of 1/rate s per call)."""
+        spec = self.spec
+        if self._occluded == 0 and clutter > 0.0 and spec.occlusion_rate > 0.0:
+            rng = self._rng
+            if rng.random() < -math.expm1(-spec.occlusion_rate * clutter / spec.rate):
+                duration = rng.uniform(*spec.occlusion_duration)
+                width = rng.uniform(*spec.occlusion_width) * (spec.n_beams - 1) / spec.fov
+                bearing = rng.normal(0.0, spec.occlusion_bearing_std)
+                centre = (bearing + 0.5 * spec.fov) * (spec.n_beams - 1) / spec.fov
+                low = max(0, round(centre - 0.5 * width))
+                self._occluded_beams = slice(low, min(spec.n_beams, round(centre + 0.5 * width)))
+                self._occluded = max(1, round(duration * spec.rate))
+        if self._occluded:
+            ranges[self._occluded_beams] = spec.range_max
+            self._occluded -= 1
 
     def measure_set(
         self, pose: tuple[float, float, float], stalks: StalkSet, clutter: float

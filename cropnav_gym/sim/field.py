@@ -77,6 +77,7 @@ class FieldSpec:
     plot_gap: float = 12.0  # [m] open ground between neighbouring plots (along y)
     canopy_closure: float = 0.8  # [-] 0 = bare rows, 1 = closed canopy
     canopy_ramp: float = 6.0  # [m] depth into a row at which the canopy's effect saturates
+    canopy_height: float = 2.4  # [m] the crop's wall beside the headland hides part of the sky
     plot_terrain: str = "soil"  # ground between the rows
     headland_terrain: str = "grass"  # ground outside the rows
     terrain_patches: tuple[TerrainPatch, ...] = ()  # explicit patches, world frame
@@ -108,6 +109,7 @@ class FieldSpec:
         check_range("plot_gap", self.plot_gap, 2.0, 500.0)
         check_range("canopy_closure", self.canopy_closure, 0.0, 1.0)
         check_range("canopy_ramp", self.canopy_ramp, 0.1, 100.0)
+        check_range("canopy_height", self.canopy_height, 0.0, 10.0)
         for name in ("plot_terrain", "headland_terrain"):
             if getattr(self, name) not in TERRAINS:
                 raise ValueError(f"{name}: unknown terrain {getattr(self, name)!r}")
@@ -353,12 +355,17 @@ class Field:
         exposure = spec.canopy_closure * min(1.0, max(pos.depth, 0.0) / spec.canopy_ramp)
         if not between:
             exposure *= 0.5
+        elif pos.depth < 0.0:
+            # in the headland the crop stands as a wall of canopy_height beside the robot; it
+            # hides the fraction atan(h/d)/π of the sky at distance d (half of it at the wall)
+            exposure = spec.canopy_closure * math.atan2(spec.canopy_height, -pos.depth) / math.pi
         # leaves reach the LiDAR from half a metre before the row ends
         clutter = spec.canopy_closure * min(1.0, max(pos.depth + 0.5, 0.0) / 1.5)
         return Site(pos, terrain, exposure, clutter)
 
     def exposure(self, x: float, y: float) -> float:
-        """Canopy exposure in [0, 1] for GNSS: grows with depth into the rows and with closure."""
+        """Canopy exposure in [0, 1] for GNSS: grows with depth into the rows and with closure;
+        in the headlands, with nearness to the crop's wall."""
         return self.site(x, y).exposure
 
     def clutter(self, x: float, y: float) -> float:

@@ -53,6 +53,7 @@ class World:
         self.contacts = 0  # contacts begun since the world was built or reset
         self.touching = 0  # stalks touching the chassis right now
         self.time = 0.0  # [s]
+        self._ticks = 0  # physics substeps since the reset
         self.pose = (0.0, 0.0, 0.0)  # the robot's pose, refreshed every step
         self.site = field.site(0.0, 0.0)  # conditions at the robot, refreshed every step
         self._near_centre = (math.inf, math.inf)
@@ -64,6 +65,7 @@ class World:
         self.place(pose)
         self.contacts = 0
         self.time = 0.0
+        self._ticks = 0
 
     def place(self, pose: tuple[float, float, float]) -> None:
         """Teleport the robot (the simulated person carrying it)."""
@@ -74,16 +76,20 @@ class World:
     def step(
         self, left: float, right: float, duration: float, rng: np.random.Generator
     ) -> StepTruth:
-        """Drive with wheel-speed commands [m/s] for ``duration`` seconds of substeps."""
+        """Drive with wheel-speed commands [m/s] for ``duration`` seconds, rounded to a whole
+        number of physics substeps (at least one)."""
         robot = self.robot
         n = max(1, round(duration / self.physics_dt))
-        dt = duration / n
+        dt = self.physics_dt
         robot.set_terrain(self.site.terrain, duration, rng)
         robot.command(left, right)
         contacts_before = self.contacts
         trace = np.array(robot.run(self.space, n, dt))
         distance, yaw_rates, accels = _substep_kinematics(trace, dt)
-        self.time += n * dt
+        self._ticks += n
+        # a count of substeps, not a running sum: no drift over hour-long episodes, so that the
+        # sensors' schedules stay on their periods
+        self.time = self._ticks * dt
         self._update_site()
         return StepTruth(yaw_rates, accels, self.contacts - contacts_before, distance)
 

@@ -15,6 +15,7 @@ mission at once.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,6 +53,18 @@ class AgentConfig:
     track_width: float = 0.27  # [m] L
     mu_init: float = 0.95  # [-] μ̂ before the MHE has spoken
     nu_init: float = 0.85  # [-] ν̂ before the MHE has spoken
+    # The MPC plans with μ̂, ν̂ but no less than these: stuck, μ̂ ≈ 0 says the wheels move
+    # nothing, and a plan under that model is arbitrary (full power into the stalks).
+    control_mu_min: float = 0.5  # [-]
+    control_nu_min: float = 0.3  # [-]
+    # The perception path is followed only while the robot is roughly along the lane: at a
+    # larger φ̂ the two row lines are seen too obliquely to be trusted.
+    lane_phi_max: float = 0.6  # [rad] ≈ 34°
+    # A person who carries the robot restarts it. The stack notices the jump — a fix this far
+    # from the estimate, or a compass this far from the estimated heading — and starts its
+    # estimators, perception and supervisor afresh, keeping the learnt μ̂, ν̂, Δθ̂.
+    relocation_distance: float = 2.5  # [m]
+    relocation_heading: float = 0.8  # [rad] ≈ 45°
     lidar: LidarSpec = dataclasses.field(default_factory=LidarSpec)
     mhe: MheConfig = dataclasses.field(default_factory=MheConfig)
     ekf: EkfConfig = dataclasses.field(default_factory=EkfConfig)
@@ -68,6 +81,11 @@ class AgentConfig:
         check_range("wheel_speed_max", self.wheel_speed_max, 0.01, 10.0)
         check_range("mu_init", self.mu_init, 0.05, 1.0)
         check_range("nu_init", self.nu_init, 0.05, 1.0)
+        check_range("control_mu_min", self.control_mu_min, 0.0, 1.0)
+        check_range("control_nu_min", self.control_nu_min, 0.0, 1.0)
+        check_range("lane_phi_max", self.lane_phi_max, 0.0, math.pi / 2, low_open=True)
+        check_range("relocation_distance", self.relocation_distance, 0.1, 1e3)
+        check_range("relocation_heading", self.relocation_heading, 0.05, math.pi)
         if self.reference.horizon != self.mpc.horizon:
             raise ValueError("reference.horizon: must equal mpc.horizon")
 
@@ -141,6 +159,7 @@ class CropNavAgent:
         self.supervisor.reset()
         self.recovery.reset()
         self.mpc.reset()
+        self.telemetry = None
         self.history = []
         self._started = False
         self._waypoints: list[np.ndarray] = []
@@ -154,6 +173,8 @@ class CropNavAgent:
         self._mu = self.config.mu_init
         self._nu = self.config.nu_init
         self._offset = 0.0
+        self.restarts = 0  # relocations noticed (a person carried the robot)
+        self._requested: Mode | None = None  # the caller's mode in the last act()
 
     def predict(
         self,
@@ -173,7 +194,20 @@ class CropNavAgent:
         action = self.act(observation)
         return (action[None, :] if batched else action), state
 
-    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+    def act(self, obs: dict[str, np.ndarray], mode: Mode | None = None) -> np.ndarray:
+        """The wheel-speed action in [-1, 1]² for one (unbatched) observation.
+
+        Args:
+            obs: One observation of the env.
+            mode: The navigation mode for this step, chosen by the caller in place of the
+                supervisor (a learned supervisor); None lets the supervisor choose. Choosing
+                RECOVERY starts a recovery from this step's pose, as a detected failure does;
+                requested again on the following steps it lets that recovery run until its path
+                is driven back or ``supervisor.recovery_timeout`` passes, then the in-row
+                verdict picks the mode until RECOVERY is chosen anew. Choosing IN_ROW or OUT_ROW
+                abandons a running recovery. The supervisor's ablation switches do not restrict
+                the caller.
+        """
         cfg = self.config
         dt = cfg.control_period
         gnss = obs["gnss"]
@@ -185,7 +219,10 @@ class CropNavAgent:
         self._commands_since_fix.append(self._command)
 
         mhe_solver, mhe_time = "", 0.0
-        if gnss[4] < GNSS_FRESH and gnss[3] > 0:
+        fresh = gnss[4] < GNSS_FRESH and gnss[3] > 0
+        if fresh and self._relocated(gnss, compass):
+            self._restart(gnss, compass)
+        if fresh:
             u_mean = np.mean(self._commands_since_fix, axis=0)
             span = dt * len(self._commands_since_fix)
             estimate = self.mhe.update(
@@ -211,14 +248,23 @@ class CropNavAgent:
         failed = self.failure.update(self._mu, v_cmd, dt)
         previous_mode = self.supervisor.mode
         finished = self.recovery.active is False and previous_mode is Mode.RECOVERY
-        mode = self.supervisor.update(failed, verdict.in_row and lane.tracking, finished, dt)
+        in_row = verdict.in_row and lane.tracking and abs(lane.phi) < cfg.lane_phi_max
+        if mode is None:
+            self._requested = None
+            mode = self.supervisor.update(failed, in_row, finished, dt)
+        else:
+            mode = self._requested_mode(mode, in_row, finished, dt)
         if mode is Mode.RECOVERY and previous_mode is not Mode.RECOVERY:
             self.recovery.start(pose)
         if mode is not Mode.RECOVERY:
             self.recovery.record(pose)
         reference = self._reference(mode, pose, lane)
         solution = self.mpc.solve(
-            np.array(pose), reference.states, reference.inputs, self._mu, self._nu
+            np.array(pose),
+            reference.states,
+            reference.inputs,
+            max(self._mu, cfg.control_mu_min),
+            max(self._nu, cfg.control_nu_min),
         )
         left, right = solution.wheels
         self._command = self.skid.command(left, right)
@@ -246,6 +292,14 @@ class CropNavAgent:
             self.history.append(self.telemetry)
         return action.astype(np.float32)
 
+    def set_applied_action(self, action: np.ndarray) -> None:
+        """Tell the stack the robot was given ``action`` instead of what :meth:`act` returned
+        (a residual policy's correction): from the next step on the MHE, EKF and lane filter
+        integrate the command the robot actually received."""
+        fractions = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        left, right = fractions * self.config.wheel_speed_max
+        self._command = self.skid.command(float(left), float(right))
+
     def render_overlay(self) -> dict[str, Any]:
         """The mode and the reference path for the env's rendering::
 
@@ -259,6 +313,29 @@ class CropNavAgent:
         heading = wrap_angle(compass + self._offset)
         self.ekf.reset(np.array([float(gnss[0]), float(gnss[1]), heading]))
         self._started = True
+
+    def _relocated(self, gnss: np.ndarray, compass: float) -> bool:
+        """Whether a fresh fix or the compass has jumped away from the estimate."""
+        cfg = self.config
+        x, y, theta = self.ekf.state
+        moved = math.hypot(float(gnss[0]) - x, float(gnss[1]) - y)
+        turned = abs(wrap_angle(compass + self._offset - float(theta)))
+        return moved > cfg.relocation_distance or turned > cfg.relocation_heading
+
+    def _restart(self, gnss: np.ndarray, compass: float) -> None:
+        """Start estimation, perception and supervision afresh where the fix and compass say
+        the robot is, keeping μ̂, ν̂, Δθ̂, the mission and its progress."""
+        pose = (float(gnss[0]), float(gnss[1]), wrap_angle(compass + self._offset))
+        self.mhe.reset(pose, parameters=(self._mu, self._nu, self._offset))
+        self.ekf.reset(np.array(pose))
+        self.rows.reset()
+        self.inrow.reset()
+        self.failure.reset()
+        self.supervisor.restart()
+        self.recovery.reset()
+        self.mpc.reset()
+        self._requested = None
+        self.restarts += 1
 
     def _learn_waypoints(self, mission: np.ndarray) -> None:
         """Extend the waypoint path with the observation's next two waypoints when new."""
@@ -276,6 +353,31 @@ class CropNavAgent:
                 start, progress = self._path.path.points[0], self._path.progress
             self._path = WaypointPath(np.vstack([start, *self._waypoints]), self.config.reference)
             self._path.progress = progress
+
+    def _requested_mode(self, requested: Mode, in_row: bool, finished: bool, dt: float) -> Mode:
+        """The caller's mode in place of the supervisor's choice (see :meth:`act`), keeping the
+        supervisor's mode, time in mode and recovery count up to date."""
+        if not isinstance(requested, Mode):
+            raise ValueError(f"mode: expected a Mode or None, got {requested!r}")
+        supervisor = self.supervisor
+        held = requested is Mode.RECOVERY and self._requested is Mode.RECOVERY
+        self._requested = requested
+        supervisor.time_in_mode += dt
+        if held:
+            timeout = supervisor.config.recovery_timeout
+            ended = finished or supervisor.time_in_mode >= timeout - 1e-9
+            if supervisor.mode is Mode.RECOVERY and not ended:
+                return Mode.RECOVERY
+            # the recovery asked for is over: the in-row verdict picks the mode, as after the
+            # supervisor's own recoveries
+            row_following = supervisor.config.row_following
+            requested = Mode.IN_ROW if in_row and row_following else Mode.OUT_ROW
+        elif requested is Mode.RECOVERY and supervisor.mode is not Mode.RECOVERY:
+            supervisor.recoveries += 1
+        if requested is not supervisor.mode:
+            supervisor.mode = requested
+            supervisor.time_in_mode = 0.0
+        return requested
 
     def _reference(self, mode: Mode, pose: tuple[float, float, float], lane: Any) -> Reference:
         path = self._path

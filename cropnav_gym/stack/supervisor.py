@@ -46,9 +46,13 @@ class Supervisor:
         self.reset()
 
     def reset(self) -> None:
+        self.recoveries = 0  # recoveries started since reset
+        self.restart()
+
+    def restart(self) -> None:
+        """Back to OUT_ROW with no recovery pending; the recovery count is kept."""
         self.mode = Mode.OUT_ROW
         self.time_in_mode = 0.0  # [s]
-        self.recoveries = 0  # recoveries started since reset
         self._since_recovery = float("inf")  # [s]
 
     def update(self, failure: bool, in_row: bool, recovery_finished: bool, dt: float) -> Mode:

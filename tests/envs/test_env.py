@@ -292,7 +292,8 @@ def test_contacts_are_counted_and_penalised():
 
 
 def test_gnss_degrades_under_the_canopy():
-    env = gym.make("CropNav-Serpentine-v0")
+    # canopy_height 0: no wall of crop beside the headland, so the headland is open sky
+    env = gym.make("CropNav-Serpentine-v0", scenario={"field": {"canopy_height": 0.0}})
     obs, info = env.reset(seed=3)
     oracle = OraclePursuit()
     oracle.reset(info)
@@ -353,6 +354,23 @@ def test_each_sensor_reads_at_its_own_rate():
     ages = np.array([f[4] for f in fixes])
     assert ages.max() == pytest.approx(0.9, abs=1e-6)  # 1 Hz GNSS: ages 0, 0.1, …, 0.9
     np.testing.assert_allclose(ages[:11], np.arange(11) % 10 * 0.1, atol=1e-6)
+
+
+def test_sensor_schedules_hold_over_a_long_episode():
+    # 40 minutes of simulated time (the long path's): the clock counts substeps, so the GNSS
+    # still reads fresh every other step, as at the start (a summed clock drifted off its
+    # epochs after ≈ 1400 s and every fix then read 0.2 s old)
+    env = gym.make("CropNav-v0", scenario={"sensors": {"gnss": {"dropout_prob": 0.0}}})
+    env.reset(seed=0)
+    world = env.unwrapped.world
+    for _ in range(24_000):
+        world.step(0.0, 0.0, 0.1, env.unwrapped.np_random)
+    assert world.time == 2400.0
+    ages = []
+    for _ in range(10):
+        obs, *_ = env.step(np.zeros(2, np.float32))
+        ages.append(float(obs["gnss"][4]))
+    np.testing.assert_allclose(ages, [0.1, 0.0] * 5, atol=1e-6)
 
 
 def test_imu_rate_must_fit_the_physics():

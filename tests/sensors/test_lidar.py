@@ -201,7 +201,7 @@ def test_noise_std_matches_spec_without_clutter() -> None:
 
 @pytest.mark.parametrize("clutter", [0.0, 0.4, 1.0])
 def test_leaf_return_fraction_and_bounds(clutter: float) -> None:
-    spec = LidarSpec(noise_std=0.0)
+    spec = LidarSpec(noise_std=0.0, occlusion_rate=0.0)
     lidar = Lidar(spec)
     lidar.reset(np.random.default_rng(3))
     pose = (0.0, 0.0, 0.0)
@@ -222,6 +222,43 @@ def test_leaf_return_fraction_and_bounds(clutter: float) -> None:
         expected_mean = (spec.range_min + spec.leaf_range_max) / 2.0
         expected_std = (spec.leaf_range_max - spec.range_min) / math.sqrt(12.0)
         assert open_leaves.mean() == pytest.approx(expected_mean, abs=4 * expected_std / 30.0)
+
+
+def test_leaves_on_the_window_blank_one_forward_sector_at_a_time() -> None:
+    rate = 0.2  # [1/s] occlusions begun per second at clutter 1
+    spec = LidarSpec(noise_std=0.0, leaf_return_prob=0.0, occlusion_rate=rate)
+    lidar = Lidar(spec)
+    lidar.reset(np.random.default_rng(5))
+    # a ring of stalks 3 m around the sensor: every beam has a return
+    bearings = np.linspace(-math.pi, math.pi, 4000, endpoint=False)
+    centres = 3.0 * np.column_stack((np.cos(bearings), np.sin(bearings)))
+    radii = np.full(len(centres), 0.01)
+    pose = (-spec.mount_x, 0.0, 0.0)
+    assert np.all(lidar.true_ranges(pose, centres, radii) < 3.0)
+    scans = np.array([lidar.measure(pose, centres, radii, 1.0) for _ in range(40_000)])  # 1000 s
+    blank = scans == np.float32(spec.range_max)
+    occluded = blank.any(axis=1)
+    # one contiguous sector per occluded scan
+    for row in blank[occluded][::50]:
+        index = np.flatnonzero(row)
+        assert np.all(np.diff(index) == 1)
+    # occlusions start at `rate` while none is on: occluded fraction r·D / (1 + r·D)
+    mean_duration = sum(spec.occlusion_duration) / 2.0
+    expected = rate * mean_duration / (1.0 + rate * mean_duration)
+    assert occluded.mean() == pytest.approx(expected, rel=0.15)
+    starts = np.flatnonzero(occluded[1:] & ~occluded[:-1]) + 1
+    ends = np.flatnonzero(occluded[:-1] & ~occluded[1:]) + 1
+    durations = (ends - starts[: len(ends)]) / spec.rate
+    assert durations.min() >= spec.occlusion_duration[0] - 1.0 / spec.rate
+    assert durations.max() <= spec.occlusion_duration[1] + 1.0 / spec.rate
+    # the sectors gather about the forward axis (the robot drives into the leaves)
+    centre = np.array([lidar.angles[np.flatnonzero(blank[i])].mean() for i in starts])
+    assert abs(centre.mean()) < 0.15
+    assert np.mean(np.abs(centre) < 0.7) > 0.55
+    # no canopy, no leaves
+    lidar.reset(np.random.default_rng(5))
+    clear = np.array([lidar.measure(pose, centres, radii, 0.0) for _ in range(2000)])
+    assert not np.any(clear == np.float32(spec.range_max))
 
 
 def test_readings_are_clipped_to_the_range_limits() -> None:

@@ -93,7 +93,11 @@ def test_terrain_canopy_and_patches():
     assert field.terrain_at(40.0, 0.38) == TERRAINS["soil"]
     assert field.terrain_at(-6.0, 0.38) == TERRAINS["grass"]
     assert field.terrain_at(-4.0, 2.2) == TERRAINS["mud"]
-    assert field.exposure(-3.0, 0.38) == 0.0
+    # in the headland the crop's wall (2.4 m) hides atan(h/d)/π of the sky: half at the wall
+    assert field.exposure(-3.0, 0.38) == pytest.approx(0.8 * math.atan(2.4 / 3.0) / math.pi)
+    assert field.exposure(-1e-6, 0.38) == pytest.approx(0.8 * 0.5, rel=1e-5)
+    assert field.exposure(-7.9, 0.38) < 0.8 * 0.1
+    assert make(canopy_height=0.0).exposure(-1.0, 0.38) == 0.0
     assert field.exposure(3.0, 0.38) == pytest.approx(0.8 * 3.0 / 6.0)
     assert field.exposure(45.0, 0.38) == pytest.approx(0.8)
     assert field.clutter(45.0, 0.38) == pytest.approx(0.8)

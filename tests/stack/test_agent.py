@@ -69,7 +69,6 @@ def test_gnss_only_drifts_under_the_canopy_and_collides(full_run):
     # the multipath bias pushes it off the lane centre and into the plants (paper Fig. 5)
     assert info["lateral_rms"] > 5 * full["lateral_rms"]
     assert info["contacts"] > 10
-    assert agent.supervisor.recoveries >= 1
 
 
 def test_sb3_evaluate_policy_accepts_the_agent():

@@ -147,8 +147,9 @@ def test_synthetic_drive_beats_dead_reckoning() -> None:
 
 @pytest.mark.parametrize("seed", [0])
 def test_simulator_drive_tracks_truth(seed: int) -> None:
-    """MHE-corrected EKF vs dead reckoning from the true start pose, and vs holding the MHE."""
-    env = gym.make("CropNav-Serpentine-v0")
+    """MHE-corrected EKF vs dead reckoning from the true start pose, and vs holding the MHE
+    (no crop wall beside the headland: the open-sky figures are RTK's)."""
+    env = gym.make("CropNav-Serpentine-v0", scenario={"field": {"canopy_height": 0.0}})
     obs, info = env.reset(seed=seed)
     oracle = OraclePursuit()
     oracle.reset(info)

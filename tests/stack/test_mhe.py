@@ -261,7 +261,8 @@ class SimDriver:
     """Steps the env, feeds the MHE at each new GNSS epoch with the mean commanded input."""
 
     def __init__(self, seed: int) -> None:
-        self.env = gym.make("CropNav-Serpentine-v0")
+        # no crop wall beside the headland: these tests take the headland for open sky (RTK)
+        self.env = gym.make("CropNav-Serpentine-v0", scenario={"field": {"canopy_height": 0.0}})
         self.obs, self.info = self.env.reset(seed=seed)
         self.oracle = OraclePursuit()
         self.oracle.reset(self.info)

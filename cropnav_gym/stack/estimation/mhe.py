@@ -345,15 +345,21 @@ class Mhe:
             "error_on_fail": False,
         }
 
-    def reset(self, x0: np.ndarray | tuple[float, float, float] | None = None) -> None:
+    def reset(
+        self,
+        x0: np.ndarray | tuple[float, float, float] | None = None,
+        parameters: tuple[float, float, float] | None = None,
+    ) -> None:
         """Forgets every epoch and starts again.
 
         Args:
             x0: The pose ``(p_x, p_y, θ)`` [m, m, rad] if known; otherwise the first fix and the
                 compass (with ``Δθ = offset_init``) initialise the estimate.
+            parameters: The prior ``(μ, ν, Δθ)`` (e.g. what was learnt before a restart); the
+                configured ``mu_init``, ``nu_init``, ``offset_init`` if None.
 
         Raises:
-            ValueError: If ``x0`` is not three finite numbers.
+            ValueError: If ``x0`` or ``parameters`` is not three finite numbers.
         """
         if x0 is not None:
             x0 = np.asarray(x0, dtype=float)
@@ -368,7 +374,11 @@ class Mhe:
         self._dt = np.zeros(n)  # [s] interval lengths; 0 pads a window still filling
         self._epochs = 0  # epochs received since the start
         self._states = np.zeros((n + 1, 3))  # the latest solution, θ unwrapped
-        self._m = np.array([cfg.mu_init, cfg.nu_init, cfg.offset_init])
+        if parameters is None:
+            parameters = (cfg.mu_init, cfg.nu_init, cfg.offset_init)
+        self._m = np.array(parameters, dtype=float)
+        if self._m.shape != (3,) or not np.all(np.isfinite(self._m)):
+            raise ValueError(f"parameters: expected 3 finite values (μ, ν, Δθ), got {parameters!r}")
         self._m_prior = self._m.copy()
         self._x_prior = np.zeros(3)
         self._w_x_prior = self._w_x_init

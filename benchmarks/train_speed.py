@@ -1,0 +1,129 @@
+"""PPO training throughput (env steps per second), beside BipedalWalker-v3 trained alike.
+
+    python benchmarks/train_speed.py [--rounds 3] [--n-steps 256] [--n-envs 1 2] [--env-ids ID ...]
+
+Measures what ``cropnav train`` does: stable-baselines3 PPO learning on the vectorised envs of
+:func:`cropnav_gym.rl.train.make_vec_env` (DummyVecEnv for one env, SubprocVecEnv for more,
+under a VecMonitor), on CropNav-v0 and on each learned-agent env id that is registered
+(CropNav-Supervisor-v0, CropNav-RowFollow-v0, CropNav-Assist-v0), or on the ``--env-ids``
+given, for each ``--n-envs``. The reference is BipedalWalker-v3 (continuous actions too) with
+the same PPO settings and the same n_envs, in the same process.
+
+Every case is built and trained for one warm-up iteration, then all of them are trained in
+turn, one iteration (a rollout of ``n_steps`` per env and its update) each, for ``--rounds``
+rounds. Interleaving means that load from other processes on a shared machine hits all cases
+alike; each ratio is taken within a round before the median over rounds is printed. A case's
+rate is its rollout's env steps over the wall time of the whole iteration, update included.
+Target (issue 5): each learned agent trains within an hour on 2 CPU cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import torch
+from stable_baselines3 import PPO
+
+import cropnav_gym  # noqa: F401  (registers the ids)
+from cropnav_gym.rl.train import make_vec_env
+
+REFERENCE = "BipedalWalker-v3"
+CROPNAV_IDS = ("CropNav-v0", "CropNav-Supervisor-v0", "CropNav-RowFollow-v0", "CropNav-Assist-v0")
+
+
+@dataclass
+class Case:
+    env_id: str
+    n_envs: int
+    model: Any = None
+    rates: list[float] = field(default_factory=list)
+
+    @property
+    def label(self) -> str:
+        return f"{self.env_id} x{self.n_envs}"
+
+    def start(self, ppo_kwargs: dict[str, Any], seed: int) -> None:
+        env = make_vec_env(self.env_id, self.n_envs, {})
+        dict_obs = isinstance(env.observation_space, gym.spaces.Dict)
+        policy = "MultiInputPolicy" if dict_obs else "MlpPolicy"
+        self.model = PPO(policy, env, seed=seed, device="cpu", verbose=0, **ppo_kwargs)
+        self.run()  # warm-up: first resets, compiled kernels, torch's first passes
+        self.rates.clear()
+
+    def run(self) -> float:
+        """Env steps per second over one PPO iteration: rollout and update."""
+        model = self.model
+        before = model.num_timesteps
+        began = time.perf_counter()
+        model.learn(model.n_steps * model.n_envs, reset_num_timesteps=False)
+        rate = (model.num_timesteps - before) / (time.perf_counter() - began)
+        self.rates.append(rate)
+        return rate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds")
+    parser.add_argument("--n-steps", type=int, default=256, help="rollout length per env")
+    parser.add_argument("--n-envs", type=int, nargs="+", default=[1, 2], help="env counts")
+    parser.add_argument(
+        "--env-ids", nargs="+", default=list(CROPNAV_IDS), help="CropNav ids to measure"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    ppo_kwargs = {"n_steps": args.n_steps, "batch_size": 64, "n_epochs": 10}
+    env_ids = [env_id for env_id in args.env_ids if env_id in gym.registry]
+    missing = [env_id for env_id in args.env_ids if env_id not in gym.registry]
+    cases = [Case(env_id, n) for n in args.n_envs for env_id in (REFERENCE, *env_ids)]
+    for case in cases:
+        case.start(ppo_kwargs, args.seed)
+    for _ in range(args.rounds):
+        for case in cases:
+            case.run()
+
+    def find(env_id: str, n_envs: int) -> Case:
+        return next(c for c in cases if c.env_id == env_id and c.n_envs == n_envs)
+
+    def ratio(a: Case, b: Case) -> float:
+        return statistics.median(x / y for x, y in zip(a.rates, b.rates, strict=True))
+
+    print(
+        f"PPO env steps/s: {args.rounds} interleaved rounds of one iteration per case "
+        f"(n_steps {args.n_steps} per env, batch 64, 10 epochs, default networks; "
+        f"torch threads {torch.get_num_threads()}); median and range over rounds"
+    )
+    for case in cases:
+        rates = case.rates
+        print(
+            f"  {case.label:<26} {statistics.median(rates):7.0f}"
+            f"   ({min(rates):5.0f}-{max(rates):5.0f})"
+        )
+    if missing:
+        print(f"  not registered, not measured: {', '.join(missing)}")
+    print(f"ratios, median over rounds of the ratio within a round (reference {REFERENCE}):")
+    rows = [
+        (f"{env_id} / {REFERENCE} x{n}", ratio(find(env_id, n), find(REFERENCE, n)))
+        for n in args.n_envs
+        for env_id in env_ids
+    ]
+    low = min(args.n_envs)
+    rows += [
+        (f"{env_id} x{n} / x{low}", ratio(find(env_id, n), find(env_id, low)))
+        for n in args.n_envs
+        if n != low
+        for env_id in (REFERENCE, *env_ids)
+    ]
+    for name, value in rows:
+        print(f"  {name:<44} {value:5.2f}")
+    for case in cases:
+        case.model.get_env().close()
+
+
+if __name__ == "__main__":
+    main()

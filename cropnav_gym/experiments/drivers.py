@@ -1,0 +1,111 @@
+"""Drivers: who chooses the actions in an episode (the stack, its ablations, an oracle, a policy).
+
+A driver is built once and reset per episode, so the stack's casadi solvers are built once per
+process. :data:`DRIVERS` maps the names the CLI and the protocols use to factories.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from cropnav_gym.oracle import OraclePursuit
+
+
+class Driver:
+    """One way of choosing actions; ``label`` is what tables and plots call it."""
+
+    label = ""
+
+    def reset(self, info: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        raise NotImplementedError
+
+    @property
+    def recoveries(self) -> int:
+        """Recovery manoeuvres started since the reset (0 for drivers without any)."""
+        return 0
+
+    def render_overlay(self) -> dict[str, Any]:
+        """What the env's renderer should draw for this driver (its mode, its reference)."""
+        return {"mode": None, "reference": None}
+
+
+class OracleDriver(Driver):
+    """Pure pursuit on the true pose: an upper bound, not a navigation system."""
+
+    label = "ground-truth oracle (OraclePursuit, reads the true pose)"
+
+    def __init__(self) -> None:
+        self.oracle = OraclePursuit()
+
+    def reset(self, info: dict[str, Any]) -> None:
+        self.oracle.reset(info)
+
+    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        return self.oracle.act(info)
+
+
+#: Labels of the stack's ablations.
+ABLATION_LABELS = {"full": "", "no_recovery": ", without recovery", "gnss_only": ", GNSS only"}
+
+
+class StackDriver(Driver):
+    """The CropNav stack, seeing only the observations (the reset ``info`` gives the mission)."""
+
+    def __init__(self, ablation: str = "full", config: str | None = None) -> None:
+        from cropnav_gym.stack.agent import load_agent
+
+        self.agent = load_agent(config, ablation=ablation)
+        self.label = f"CropNav stack{ABLATION_LABELS[ablation]} (observations only)"
+
+    def reset(self, info: dict[str, Any]) -> None:
+        self.agent.reset(info)
+
+    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        action, _ = self.agent.predict(observation)
+        return action
+
+    @property
+    def recoveries(self) -> int:
+        return self.agent.supervisor.recoveries
+
+    def render_overlay(self) -> dict[str, Any]:
+        return self.agent.render_overlay()
+
+
+class PolicyDriver(Driver):
+    """Any policy with stable-baselines3's ``predict(observation, deterministic=True)``."""
+
+    def __init__(self, policy: Any, label: str) -> None:
+        self.policy = policy
+        self.label = label
+
+    def reset(self, info: dict[str, Any]) -> None:
+        reset = getattr(self.policy, "reset", None)
+        if callable(reset):
+            reset(info)
+
+    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        action, _ = self.policy.predict(observation, deterministic=True)
+        return np.asarray(action)
+
+
+#: Driver names (``--driver`` and :attr:`Protocol.driver`) -> factories.
+DRIVERS: dict[str, Callable[[], Driver]] = {
+    "cropnav": lambda: StackDriver("full"),
+    "no-recovery": lambda: StackDriver("no_recovery"),
+    "gnss-only": lambda: StackDriver("gnss_only"),
+    "oracle": OracleDriver,
+}
+
+
+def make_driver(name: str) -> Driver:
+    """The driver called ``name`` in :data:`DRIVERS`."""
+    if name not in DRIVERS:
+        raise ValueError(f"driver: unknown {name!r}; known: {', '.join(DRIVERS)}")
+    return DRIVERS[name]()

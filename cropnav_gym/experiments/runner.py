@@ -1,0 +1,122 @@
+"""Run protocols over seeds, in parallel worker processes, with a progress bar.
+
+Every run is one (protocol, seed) task. A worker process builds each env and driver once and
+reuses them for its later tasks (building the stack's casadi solvers takes a second; an episode
+is reset from its seed, so reuse changes nothing). Results come back in task order whatever the
+order they finish in, so the same seeds give the same table.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+from tqdm import tqdm
+
+from cropnav_gym.experiments.drivers import Driver, make_driver
+from cropnav_gym.experiments.episode import episode_metrics, run_episode
+from cropnav_gym.experiments.protocols import Protocol
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run."""
+
+    protocol: Protocol
+    seed: int
+    max_steps: int | None = None
+
+
+#: Per-process cache: (env id, scenario) -> env and driver name -> driver.
+_ENVS: dict[tuple[str, str | None], gym.Env] = {}
+_DRIVERS: dict[str, Driver] = {}
+
+
+def _env(protocol: Protocol) -> gym.Env:
+    key = (protocol.env_id, protocol.scenario)
+    if key not in _ENVS:
+        import cropnav_gym  # noqa: F401  (registers the ids in a fresh worker)
+
+        _ENVS[key] = gym.make(protocol.env_id, **protocol.env_kwargs)
+    return _ENVS[key]
+
+
+def _driver(name: str) -> Driver:
+    if name not in _DRIVERS:
+        _DRIVERS[name] = make_driver(name)
+    return _DRIVERS[name]
+
+
+def run_task(task: Task) -> dict[str, Any]:
+    """One run: the episode's metrics plus the protocol's name and the driven path."""
+    protocol = task.protocol
+    episode = run_episode(
+        _env(protocol), task.seed, _driver(protocol.driver), task.max_steps, progress=False
+    )
+    record = episode_metrics(protocol.env_id, task.seed, episode)
+    record["protocol"] = protocol.name
+    record["scenario"] = protocol.scenario
+    # JSON has no NaN: the breaks in the path (interventions) become None
+    record["trajectory"] = [
+        None if x != x else [round(float(x), 3), round(float(y), 3)] for x, y in episode.trajectory
+    ]
+    return record
+
+
+def default_workers() -> int:
+    """One worker per CPU this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_tasks(
+    tasks: list[Task], workers: int | None = None, progress: bool | None = None
+) -> list[dict[str, Any]]:
+    """Run every task (in ``workers`` processes; 1 = in this process), results in task order.
+
+    The workers are spawned: a script that calls this must guard its top level with
+    ``if __name__ == "__main__":``, as :mod:`multiprocessing` requires.
+    """
+    workers = default_workers() if workers is None else workers
+    if workers < 1:
+        raise ValueError(f"workers: must be >= 1, got {workers}")
+    results: list[dict[str, Any] | None] = [None] * len(tasks)
+    bar = tqdm(
+        total=len(tasks),
+        unit="run",
+        desc="runs",
+        disable=None if progress is None else not progress,
+    )
+    with bar:
+        if workers == 1 or len(tasks) == 1:
+            for index, task in enumerate(tasks):
+                results[index] = run_task(task)
+                _report(bar, results[index])
+        else:
+            # spawn: fresh interpreters, nothing of the parent's solvers or threads inherited
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=context) as pool:
+                futures = {pool.submit(run_task, task): i for i, task in enumerate(tasks)}
+                for future in as_completed(futures):
+                    index = futures[future]
+                    results[index] = future.result()
+                    _report(bar, results[index])
+    return [result for result in results if result is not None]
+
+
+def _report(bar: tqdm, record: dict[str, Any]) -> None:
+    bar.update(1)
+    bar.set_postfix_str(
+        f"{record['protocol']} seed {record['seed']}: {record['distance_m']:.0f} m, "
+        f"{record['interventions']} interventions",
+        refresh=False,
+    )

@@ -1,0 +1,1 @@
+"""Learned agents: RL environments around the CropNav stack, and PPO training."""

@@ -1,0 +1,188 @@
+"""CropNav-RowFollow-v0: end-to-end lane following from a down-sampled LiDAR scan."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from cropnav_gym.config import check_range, deep_merge
+from cropnav_gym.envs.cropnav_env import CropNavEnv
+from cropnav_gym.sim.mission import lane_table
+
+#: The lane-following mission laid over either field: the robot starts 1 m before the rows
+#: (0.5 m start distance + 0.5 m waypoint margin) with a random offset and heading error, and
+#: the mission ends where the lane's rows end.
+LANE_MISSION: dict[str, Any] = {
+    "waypoint_margin": 0.5,  # [m]
+    "start_distance": 0.5,  # [m]
+    "start_lateral_std": 0.1,  # [m]
+    "start_heading_std": 0.1,  # [rad]
+}
+
+#: Scenario overrides of the two field choices (``randomize`` True / False).
+ROW_FOLLOW_SCENARIOS: dict[bool, dict[str, Any]] = {
+    # CropNav-RandomField-v0's ranges (rows, spacing, plants, curvature, canopy, traction,
+    # GNSS) with one lane per episode and rows of 20–60 m, so that an episode is ≤ 2 min
+    True: {
+        "base": "random_field",
+        "randomize": {"mission_lanes": [1, 1], "row_length": [20.0, 60.0]},
+        "mission": LANE_MISSION,
+    },
+    # the default preset's field (6 straight rows of 40 m, 0.76 m apart), a random lane
+    False: {"base": "default", "mission": {**LANE_MISSION, "pattern": "random", "n_lanes": 1}},
+}
+
+
+class RowFollowEnv(gym.Env):
+    """Follow one lane of corn end to end: a down-sampled LiDAR scan and the wheel speeds in,
+    wheel commands out.
+
+    ## Description
+
+    The base env :class:`CropNavEnv` with a single-lane mission: the robot starts 1 m before
+    the rows, near the lane's centre line (σ 0.1 m) and heading along it (σ 0.1 rad), and must
+    drive the lane to its end without touching the plants. With ``randomize=True`` (default)
+    every episode draws a new field from ``CropNav-RandomField-v0``'s ranges — 4–8 rows
+    0.70–0.80 m apart, straight or sine-curved (amplitude up to 1.5 m), gaps, canopy closure,
+    traction — with rows of 20–60 m; with ``randomize=False`` the field is the default preset's
+    (six straight 40 m rows, 0.76 m apart) and only the lane and the start vary.
+
+    ## Action Space
+
+    The base env's ``Box(-1, 1, (2,), float32)``: left and right wheel-speed commands as
+    fractions of the wheel-speed limit (1.2 m/s); values outside are clipped, NaN or inf raise
+    ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(low, high, (n_beams + 2,), float32)``:
+
+    | index | content | scaling |
+    |---|---|---|
+    | 0 … n_beams − 1 | LiDAR scan, min-pooled in ``n_beams`` sectors, right to left | / 10 m |
+    | n_beams, n_beams + 1 | measured wheel speeds (left, right) | / 1.2 m/s, clipped to ±2 |
+
+    Min-pooling keeps the nearest return of each sector (a thin stalk is never averaged away),
+    and so also the leaves' short spurious returns under a closed canopy.
+
+    ## Rewards
+
+    The base env's terms — ``progress`` (+1 per metre along the lane), ``contact`` (−0.5 per
+    plant contact begun), ``intervention`` (−20), ``completion`` (+50 at the lane's end) — and
+    ``centring`` = −``centring_weight`` · min((2·offset / row spacing)², 1) per step, with the
+    true lateral offset from the lane centre (``info["lane_offset"]``): 0 on the centre line,
+    −``centring_weight`` at a row or anywhere outside the mission's lane. Each term is in
+    ``info["rewards"]``.
+
+    ## Starting State
+
+    1 m before the rows of a random lane, offset and heading errors as above (see
+    :data:`LANE_MISSION`); the field is drawn from the seed.
+
+    ## Episode End
+
+    Terminates when the lane is done (the robot reaches the end of its rows) or at the first
+    intervention: stuck (under 0.5 m of progress in 30 s) or lost (over 2 m from the lane's
+    line, or out of the field). Truncates at the registered ``max_episode_steps`` = 2500
+    (250 s, twice the time a 61 m lane takes at 0.5 m/s).
+
+    ## Arguments
+
+    - ``randomize``: domain-randomised fields (True) or the default preset's field (False).
+    - ``n_beams``: LiDAR sectors in the observation, an integer in [2, 1081] (default 90, 3°).
+    - ``centring_weight``: weight of the centring term per step, in [0, 10].
+    - ``scenario``: a dict merged over the chosen scenario (keys as in
+      :mod:`cropnav_gym.envs.scenario`), e.g. ``{"randomize": {"row_length": [40, 90]}}``.
+    - ``render_mode``: ``"rgb_array"`` or ``"human"``.
+
+    ## Info
+
+    The base env's info (ground truth, counters, per-term rewards, at reset the mission).
+    """
+
+    metadata = CropNavEnv.metadata
+
+    def __init__(
+        self,
+        randomize: bool = True,
+        n_beams: int = 90,
+        centring_weight: float = 0.05,
+        scenario: dict[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if not isinstance(randomize, bool):
+            raise ValueError(f"randomize: must be True or False, got {randomize!r}")
+        if scenario is not None and not isinstance(scenario, dict):
+            raise ValueError(f"scenario: expected a dict of overrides, got {scenario!r}")
+        check_range("centring_weight", centring_weight, 0.0, 10.0)
+        overrides = deep_merge(ROW_FOLLOW_SCENARIOS[randomize], scenario or {})
+        self.base = CropNavEnv(
+            scenario=overrides, intervention="terminate", render_mode=render_mode
+        )
+        lidar = self.base.lidar.spec
+        if (
+            isinstance(n_beams, bool)
+            or not isinstance(n_beams, int | np.integer)
+            or not 2 <= n_beams <= lidar.n_beams
+        ):
+            raise ValueError(
+                f"n_beams: must be an integer in [2, {lidar.n_beams}], got {n_beams!r}"
+            )
+        self.randomize = randomize
+        self.n_beams = int(n_beams)
+        self.centring_weight = float(centring_weight)
+        self.render_mode = render_mode
+        self._range_max = lidar.range_max
+        self._wheel_max = self.base.base_scenario.robot.wheel_speed_max
+        # sector boundaries over the full scan: sectors differ in size by at most one beam
+        self._sectors = np.linspace(0, lidar.n_beams, self.n_beams + 1).round().astype(int)[:-1]
+        low = np.r_[np.zeros(self.n_beams), -2.0, -2.0].astype(np.float32)
+        high = np.r_[np.ones(self.n_beams), 2.0, 2.0].astype(np.float32)
+        self.action_space = self.base.action_space
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.target_lane: tuple[int, int] = (-1, -1)  # (plot, lane) of the mission's lane
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        observation, info = self.base.reset(seed=seed, options=options)
+        base = self.base
+        self.target_lane = lane_table(base.field)[base.mission.lanes[0]]
+        return self._features(observation), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        observation, _, terminated, truncated, info = self.base.step(action)
+        rewards = {**info["rewards"], "centring": self.centring(info)}
+        reward = float(sum(rewards.values()))
+        return (
+            self._features(observation),
+            reward,
+            terminated,
+            truncated,
+            {**info, "rewards": rewards},
+        )
+
+    def centring(self, info: dict[str, Any]) -> float:
+        """The centring term of the step that gave ``info`` (see Rewards)."""
+        offset = info["lane_offset"]
+        in_lane = (info["plot"], info["lane"]) == self.target_lane and math.isfinite(offset)
+        spacing = self.base.scenario.field.row_spacing
+        error = min((2.0 * offset / spacing) ** 2, 1.0) if in_lane else 1.0
+        return -self.centring_weight * error
+
+    def render(self) -> np.ndarray | None:
+        return self.base.render()
+
+    def close(self) -> None:
+        self.base.close()
+
+    def _features(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        scan = np.minimum.reduceat(observation["lidar"], self._sectors) / self._range_max
+        wheels = observation["odometry"] / self._wheel_max
+        features = np.concatenate([np.clip(scan, 0.0, 1.0), np.clip(wheels, -2.0, 2.0)])
+        return features.astype(np.float32)

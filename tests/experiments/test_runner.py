@@ -1,0 +1,129 @@
+"""Episodes, the parallel runner and the whole experiment, on short runs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from cropnav_gym.cli import main
+from cropnav_gym.experiments import PAPER_PROTOCOLS, Settings, run_experiment
+from cropnav_gym.experiments.drivers import make_driver
+from cropnav_gym.experiments.episode import episode_metrics, run_episode
+from cropnav_gym.experiments.runner import Task, run_tasks
+
+GNSS_ONLY, NO_RECOVERY, CROPNAV, LONG_PATH = PAPER_PROTOCOLS
+
+
+def test_episode_metrics_match_the_envs_own_counters() -> None:
+    env = gym.make("CropNav-Serpentine-v0")
+    offsets = []
+    steps_seen = []
+    episode = run_episode(
+        env,
+        3,
+        make_driver("oracle"),
+        150,
+        progress=False,
+        on_step=lambda step, env, driver: steps_seen.append(step),
+    )
+    assert steps_seen == list(range(1, 151))
+    # replay with the same seed: the oracle is deterministic, so the same steps come back
+    observation, info = env.reset(seed=3)
+    oracle = make_driver("oracle")
+    oracle.reset(info)
+    for _ in range(150):
+        observation, _, _, _, info = env.step(oracle.act(observation, info))
+        if info["in_row"]:
+            offsets.append(info["lane_offset"])
+    env.close()
+    metrics = episode_metrics("CropNav-Serpentine-v0", 3, episode)
+    assert metrics["steps"] == episode.steps == 150
+    assert metrics["distance_m"] == pytest.approx(float(info["distance"]))
+    assert len(offsets) == episode.in_row_steps > 0
+    assert metrics["lateral_rms_m"] == pytest.approx(math.sqrt(np.mean(np.square(offsets))))
+    assert metrics["m_per_intervention"] == "inf"
+    assert episode.trajectory.shape == (151, 2)
+
+
+def test_runner_results_do_not_depend_on_the_workers() -> None:
+    tasks = [Task(GNSS_ONLY, 1, 40), Task(CROPNAV, 1, 40), Task(GNSS_ONLY, 2, 40)]
+    serial = run_tasks(tasks, workers=1, progress=False)
+    parallel = run_tasks(tasks, workers=2, progress=False)
+    assert [(r["protocol"], r["seed"]) for r in parallel] == [
+        ("gnss_only", 1),
+        ("cropnav", 1),
+        ("gnss_only", 2),
+    ]
+    for a, b in zip(serial, parallel, strict=True):
+        for key in ("distance_m", "contacts", "trajectory", "interventions", "recoveries"):
+            assert a[key] == b[key]
+    assert serial[0]["trajectory"] != serial[2]["trajectory"]  # seeds differ
+
+
+def test_runner_rejects_zero_workers() -> None:
+    with pytest.raises(ValueError, match="workers"):
+        run_tasks([Task(CROPNAV, 0, 5)], workers=0)
+
+
+def test_experiment_writes_every_output_and_repeats(tmp_path: Path) -> None:
+    settings = dataclasses.replace(
+        Settings.quick(), max_steps=60, workers=1, video_every=4, video_max_steps=40
+    )
+    first = run_experiment(settings, tmp_path / "a")
+    again = run_experiment(dataclasses.replace(settings, video=False), tmp_path / "b")
+    out = first.folder
+    for name in ("table.md", "table.csv", "summary.json", "runs.json", "video.mp4"):
+        assert (out / name).stat().st_size > 0, name
+    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert figures == sorted([f"{p.name}.png" for p in PAPER_PROTOCOLS] + ["comparison.png"])
+    assert (out / "video.mp4").read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    runs = json.loads((out / "runs.json").read_text())["runs"]
+    assert len(runs) == len(PAPER_PROTOCOLS)
+    assert all(r["steps"] == 60 for r in runs)
+    # same seeds, same table
+    assert (out / "table.md").read_text() == (tmp_path / "b" / "table.md").read_text()
+    assert first.summaries == again.summaries
+
+
+def test_cli_experiment_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(
+        [
+            "-q",
+            "experiment",
+            "paper",
+            "--quick",
+            "--max-steps",
+            "30",
+            "--workers",
+            "1",
+            "--no-video",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "| CropNav w/ recovery | 1 |" in printed
+    assert (tmp_path / "table.md").exists() and not (tmp_path / "video.mp4").exists()
+
+
+def test_cli_stress_needs_its_scenarios(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(
+        [
+            "experiment",
+            "stress",
+            "--quick",
+            "--scenarios",
+            str(tmp_path / "none"),
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
+    assert code == 2
+    assert "no scenario files" in capsys.readouterr().err

@@ -1,0 +1,162 @@
+"""The Gymnasium contract on every learning-task id: checkers, step limits, seeding, spaces,
+bad actions, pickling and vectorisation."""
+
+import math
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+
+import cropnav_gym
+from cropnav_gym.envs.registration import RL_ENV_IDS, register_envs
+
+ENV_IDS = list(RL_ENV_IDS)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_env_checker(env_id):
+    env = gym.make(env_id)
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sb3_env_checker(env_id):
+    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(env_id)
+    sb3_env_checker.check_env(env, warn=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_registered_with_a_step_limit_and_a_string_entry_point(env_id):
+    spec = gym.spec(env_id)
+    entry_point, max_steps = RL_ENV_IDS[env_id]
+    assert spec.max_episode_steps == max_steps
+    assert spec.entry_point == entry_point and isinstance(spec.entry_point, str)
+    assert isinstance(gym.make(env_id), gym.wrappers.TimeLimit)
+
+
+def test_registration_is_idempotent_and_keeps_the_base_table():
+    register_envs()
+    register_envs()
+    assert set(RL_ENV_IDS).isdisjoint(cropnav_gym.ENV_IDS)
+    assert all(env_id in gym.registry for env_id in [*RL_ENV_IDS, *cropnav_gym.ENV_IDS])
+
+
+def rollout(env_id, seed, steps=40):
+    env = gym.make(env_id)
+    env.action_space.seed(seed)
+    obs, info = env.reset(seed=seed)
+    record = [obs, info["pose"]]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        record += [obs, reward, info["pose"], info["contacts"]]
+        if terminated or truncated:
+            break
+    env.close()
+    return record
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_rollout_other_seed_other_episode(env_id):
+    first = rollout(env_id, 7)
+    again = rollout(env_id, 7)
+    assert len(first) == len(again)
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a, b)
+    other = rollout(env_id, 8, steps=1)
+    assert not np.array_equal(first[1], other[1])  # another field and start pose
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_observations_stay_in_their_space(env_id):
+    env = gym.make(env_id)
+    env.action_space.seed(1)
+    obs, _ = env.reset(seed=1)
+    space = env.observation_space
+    assert space.dtype == np.float32
+    for _ in range(100):
+        assert space.contains(obs), obs
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            obs, _ = env.reset()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_info_passes_the_base_env_through(env_id):
+    env = gym.make(env_id)
+    _, info = env.reset(seed=0)
+    assert {"mission", "mission_path", "pose", "lane_offset", "in_row"} <= set(info)
+    _, reward, _, _, info = env.step(env.action_space.sample())
+    assert {"pose", "contacts", "interventions", "progress", "distance", "time"} <= set(info)
+    assert reward == pytest.approx(sum(info["rewards"].values()))
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_non_finite_actions_raise(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    bad = math.nan if env_id == "CropNav-Supervisor-v0" else np.array([0.2, math.nan])
+    with pytest.raises(ValueError, match="action"):
+        env.step(bad)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_step_before_reset_raises(env_id):
+    env = gym.make(env_id).unwrapped
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(env.action_space.sample())
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_pickled_env_continues_the_episode(env_id):
+    env = gym.make(env_id)
+    env.action_space.seed(2)
+    env.reset(seed=2)
+    for _ in range(10):
+        env.step(env.action_space.sample())
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(5):
+        action = env.action_space.sample()
+        a = env.step(action)
+        b = clone.step(action)
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1] == b[1]
+        np.testing.assert_array_equal(a[4]["pose"], b[4]["pose"])
+    fresh = pickle.loads(pickle.dumps(gym.make(env_id)))
+    obs, _ = fresh.reset(seed=2)
+    assert obs in fresh.observation_space
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_async_vector_env_matches_sync(env_id):
+    async_env = gym.make_vec(env_id, num_envs=2, vectorization_mode="async")
+    sync_env = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync")
+    try:
+        obs_a, _ = async_env.reset(seed=[0, 1])
+        obs_s, _ = sync_env.reset(seed=[0, 1])
+        np.testing.assert_array_equal(obs_a, obs_s)
+        sync_env.action_space.seed(0)
+        for _ in range(5):
+            actions = sync_env.action_space.sample()
+            obs_a, rew_a, *_ = async_env.step(actions)
+            obs_s, rew_s, *_ = sync_env.step(actions)
+            np.testing.assert_array_equal(obs_a, obs_s)
+            np.testing.assert_array_equal(rew_a, rew_s)
+        assert obs_a.shape == (2, *sync_env.single_observation_space.shape)
+    finally:
+        async_env.close()
+        sync_env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_rgb_render_shows_the_field(env_id):
+    env = gym.make(env_id, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 0
+    env.close()

@@ -1,0 +1,144 @@
+"""CropNav-RowFollow-v0: one lane from a pooled scan; the centring term against the true lane
+offset; the episode ends at the lane's end or the first intervention."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cropnav_gym  # noqa: F401
+from cropnav_gym.oracle import OraclePursuit
+
+
+@pytest.fixture(scope="module")
+def oracle_run():
+    """The ground-truth pure-pursuit driver through one lane of a randomised field."""
+    env = gym.make("CropNav-RowFollow-v0")
+    _, info = env.reset(seed=2)
+    start = info
+    oracle = OraclePursuit()
+    oracle.reset(info)
+    steps = []
+    while True:
+        _, reward, terminated, truncated, info = env.step(oracle.act(info))
+        steps.append((reward, info))
+        if terminated or truncated:
+            return env.unwrapped, start, steps
+
+
+def test_the_robot_starts_before_the_rows_of_the_mission_lane(oracle_run):
+    env, start, _ = oracle_run
+    plot = env.base.field.plots[env.target_lane[0]]
+    assert (start["plot"], start["lane"]) == env.target_lane
+    assert not start["in_row"]
+    assert start["pose"][0] == pytest.approx(plot.x0 - 1.0, abs=0.05)
+    assert len(start["mission"]) == 2  # one lane: its entry and its exit
+    assert 20.0 <= plot.x1 - plot.x0 <= 60.0
+
+
+def test_the_episode_ends_at_the_end_of_the_lane(oracle_run):
+    env, _, steps = oracle_run
+    _, info = steps[-1]
+    assert info["is_success"] and info["interventions"] == 0
+    assert info["rewards"]["completion"] == pytest.approx(50.0)
+    plot = env.base.field.plots[env.target_lane[0]]
+    assert info["pose"][0] == pytest.approx(plot.x1, abs=0.6)
+
+
+def test_centring_is_the_squared_offset_from_the_lane_centre(oracle_run):
+    env, _, steps = oracle_run
+    spacing = env.base.scenario.field.row_spacing
+    in_lane = 0
+    for reward, info in steps:
+        assert reward == pytest.approx(sum(info["rewards"].values()))
+        centring = info["rewards"]["centring"]
+        if (info["plot"], info["lane"]) == env.target_lane:
+            in_lane += 1
+            error = min((info["lane_offset"] / (spacing / 2.0)) ** 2, 1.0)
+            assert centring == pytest.approx(-0.05 * error, abs=1e-12)
+        else:
+            assert centring == -0.05
+    assert in_lane == len(steps)  # the oracle keeps to the lane
+    # on the centre line (σ 0.1 m start offset, pure pursuit) the penalty is small
+    assert np.mean([info["rewards"]["centring"] for _, info in steps]) > -0.01
+
+
+def test_centring_is_worst_outside_the_mission_lane():
+    env = gym.make("CropNav-RowFollow-v0", centring_weight=0.2).unwrapped
+    env.reset(seed=0)
+    plot, lane = env.target_lane
+    half = env.base.scenario.field.row_spacing / 2.0
+    assert env.centring({"plot": plot, "lane": lane, "lane_offset": 0.0}) == 0.0
+    assert env.centring({"plot": plot, "lane": lane, "lane_offset": half / 2}) == pytest.approx(
+        -0.05
+    )
+    assert env.centring({"plot": plot, "lane": lane + 1, "lane_offset": 0.0}) == -0.2
+    assert env.centring({"plot": -1, "lane": -1, "lane_offset": math.nan}) == -0.2
+
+
+def test_the_observation_is_the_min_pooled_scan_and_the_wheel_speeds():
+    env = gym.make("CropNav-RowFollow-v0", n_beams=90).unwrapped
+    scan = np.full(1081, 10.0, np.float32)
+    scan[600] = 2.5
+    scan[595] = 3.0  # the same sector: the nearer return counts
+    features = env._features({"lidar": scan, "odometry": np.array([0.6, -3.0], np.float32)})
+    assert features.shape == (92,) and features.dtype == np.float32
+    sector = int(600 // (1081 / 90))  # sectors of 12 or 13 beams
+    expected = np.ones(90)
+    expected[sector] = 0.25
+    np.testing.assert_allclose(features[:90], expected, atol=1e-7)
+    np.testing.assert_allclose(features[90:], [0.5, -2.0])  # / 1.2 m/s, clipped to ±2
+
+
+def test_an_intervention_ends_the_episode():
+    env = gym.make("CropNav-RowFollow-v0")
+    env.reset(seed=1)
+    for _ in range(200):
+        *_, terminated, _, info = env.step(np.array([-1.0, -1.0], np.float32))
+        if terminated:
+            break
+    assert terminated and info["intervention"] == "lost"
+    assert info["rewards"]["intervention"] == pytest.approx(-20.0)
+
+
+def test_the_fixed_field_is_the_default_preset():
+    env = gym.make("CropNav-RowFollow-v0", randomize=False).unwrapped
+    fields = set()
+    for seed in range(3):
+        _, info = env.reset(seed=seed)
+        field = env.base.scenario.field
+        assert (field.rows_per_plot, field.row_length, field.curve) == ((6,), 40.0, "straight")
+        fields.add(field)
+        assert len(info["mission"]) == 2
+    assert len(fields) == 1
+    randomised = gym.make("CropNav-RowFollow-v0").unwrapped
+    randomised.reset(seed=0)
+    first = randomised.base.scenario.field
+    randomised.reset(seed=1)
+    assert randomised.base.scenario.field != first
+
+
+def test_scenario_overrides_merge_over_the_lane_task():
+    env = gym.make("CropNav-RowFollow-v0", scenario={"randomize": {"row_length": [30.0, 30.0]}})
+    env.reset(seed=0)
+    base = env.unwrapped.base
+    assert base.scenario.field.row_length == 30.0
+    assert base.scenario.mission.start_distance == 0.5  # the lane task's own settings stay
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"n_beams": 1}, "n_beams"),
+        ({"n_beams": 2000}, "n_beams"),
+        ({"n_beams": 9.5}, "n_beams"),
+        ({"randomize": "yes"}, "randomize"),
+        ({"centring_weight": -1.0}, "centring_weight"),
+        ({"scenario": "serpentine"}, "scenario"),
+        ({"scenario": {"mission": {"start_distanc": 1.0}}}, "start_distanc"),
+    ],
+)
+def test_bad_arguments_are_named(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("CropNav-RowFollow-v0", **kwargs)

@@ -1,0 +1,310 @@
+"""PPO training from recipes: artifacts, resume after an interruption, seeding, validation, CLI."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from stable_baselines3.common.callbacks import BaseCallback
+
+from cropnav_gym.cli import main
+from cropnav_gym.config import ConfigError
+from cropnav_gym.rl import train as train_module
+from cropnav_gym.rl.train import (
+    ACTIVATIONS,
+    Recipe,
+    load_recipe,
+    load_trained,
+    read_state,
+    recipe_hash,
+    segment_seed,
+    train,
+)
+
+ENV_ID = "CropNav-v0"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+#: One rollout is n_steps * n_envs = 128 env steps; episodes are cut at 100 steps.
+SMOKE: dict[str, Any] = {
+    "policy": "MultiInputPolicy",
+    "n_envs": 1,
+    "n_timesteps": 256,
+    "seed": 5,
+    "learning_rate": 1.0e-3,
+    "n_steps": 128,
+    "batch_size": 64,
+    "n_epochs": 2,
+    "policy_kwargs": {"net_arch": [32, 32]},
+    "env_kwargs": {"intervention": "terminate", "max_episode_steps": 100},
+    "eval_freq": 128,
+    "n_eval_episodes": 2,
+    "checkpoint_freq": 128,
+}
+
+
+class SimulatedCrashError(Exception):
+    """Stands for a crash or a Ctrl-C in the middle of a rollout."""
+
+
+class StopAt(BaseCallback):
+    """Raise :class:`SimulatedCrashError` once ``num_timesteps`` reaches ``timesteps``."""
+
+    def __init__(self, timesteps: int) -> None:
+        super().__init__()
+        self.timesteps = timesteps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.timesteps:
+            raise SimulatedCrashError
+        return True
+
+
+class StartedAt(BaseCallback):
+    """Record ``num_timesteps`` when ``learn`` starts."""
+
+    started: int | None = None
+
+    def _on_training_start(self) -> None:
+        self.started = self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def write_recipe(folder: Path, name: str = "smoke", **changes: Any) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.yaml"
+    path.write_text(yaml.safe_dump({ENV_ID: {**SMOKE, **changes}}))
+    return path
+
+
+def parameters(model: Any) -> dict[str, np.ndarray]:
+    return {name: p.detach().cpu().numpy() for name, p in model.policy.state_dict().items()}
+
+
+def no_temporary_files(run_dir: Path) -> bool:
+    return not [p for p in run_dir.rglob("*") if p.name.endswith(".tmp")]
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A complete two-rollout run of the smoke recipe, seed 5."""
+    root = tmp_path_factory.mktemp("finished")
+    return train(write_recipe(root), ENV_ID, root / "runs")
+
+
+def test_a_run_writes_model_config_evaluations_curve_checkpoints(finished_run: Path) -> None:
+    assert finished_run.name == f"{ENV_ID}_seed5" and finished_run.parent.name == "smoke"
+    state = read_state(finished_run)
+    assert state is not None and state.complete
+    assert state.num_timesteps == 256 and state.checkpoint == "model.zip"
+    assert [p.name for p in sorted((finished_run / "checkpoints").iterdir())] == [
+        "ppo_128_steps.zip"
+    ]
+    # config.yml is itself a recipe file: it loads back to the recipe that was trained.
+    config = load_recipe(finished_run / "config.yml", ENV_ID)
+    assert config == load_recipe(finished_run.parent.parent.parent / "smoke.yaml", ENV_ID)
+    assert state.recipe_hash == recipe_hash(ENV_ID, config)
+    evaluations = json.loads((finished_run / "evaluations.json").read_text())
+    assert [e["timesteps"] for e in evaluations["evaluations"]] == [128, 256]
+    for evaluation in evaluations["evaluations"]:
+        rewards = evaluation["episode_rewards"]
+        assert len(rewards) == 2 and evaluation["episode_lengths"] == [100, 100]
+        assert evaluation["mean_reward"] == pytest.approx(np.mean(rewards))
+        assert evaluation["std_reward"] == pytest.approx(np.std(rewards))
+    best = max(evaluations["evaluations"], key=lambda e: e["mean_reward"])
+    assert evaluations["best"]["timesteps"] == best["timesteps"]
+    episodes = json.loads((finished_run / "episodes.json").read_text())
+    assert episodes["lengths"] == [100, 100] and episodes["timesteps"] == [100, 200]
+    assert (finished_run / "training_curve.png").read_bytes()[:8] == PNG_SIGNATURE
+    assert list((finished_run / "tb" / "PPO_1").glob("events.out.tfevents.*"))
+    assert no_temporary_files(finished_run)
+    model = load_trained(finished_run)
+    assert model.num_timesteps == 256
+    assert (finished_run / "best_model.zip").is_file()
+    observation = model.observation_space.sample()
+    action, _ = model.predict(observation, deterministic=True)
+    assert model.action_space.contains(action)
+
+
+def test_an_interrupted_run_resumes_from_its_last_checkpoint(tmp_path: Path) -> None:
+    recipe = write_recipe(tmp_path, n_envs=2, n_timesteps=1280, eval_freq=256, checkpoint_freq=512)
+    out = tmp_path / "runs"
+    # A rollout is 256 steps here. The crash at 900 comes after the checkpoint at 512 and the
+    # evaluation at 768, which the resumed run must drop and redo.
+    with pytest.raises(SimulatedCrashError):
+        train(recipe, ENV_ID, out, callback=StopAt(900))
+    run_dir = out / "smoke" / f"{ENV_ID}_seed5"
+    state = read_state(run_dir)
+    assert state is not None and not state.complete
+    assert state.num_timesteps == 512 and state.checkpoint == "checkpoints/ppo_512_steps.zip"
+    assert not (run_dir / "model.zip").exists()
+    crashed = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
+    assert [e["timesteps"] for e in crashed] == [256, 512, 768]
+    started = StartedAt()
+    train(recipe, ENV_ID, out, callback=started)
+    assert started.started == 512  # continued, not restarted
+    state = read_state(run_dir)
+    assert state is not None and state.complete and state.num_timesteps == 1280
+    assert load_trained(run_dir / "model.zip").num_timesteps == 1280
+    checkpoints = sorted(p.name for p in (run_dir / "checkpoints").iterdir())
+    assert checkpoints == ["ppo_1024_steps.zip", "ppo_512_steps.zip"]
+    evaluations = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
+    assert [e["timesteps"] for e in evaluations] == [256, 512, 768, 1024, 1280]
+    assert evaluations[:2] == crashed[:2]
+    assert evaluations[2] != crashed[2]  # redone with the resumed model
+    episodes = json.loads((run_dir / "episodes.json").read_text())["timesteps"]
+    assert episodes == sorted(episodes) and 1000 < episodes[-1] <= 1280
+    assert len(list((run_dir / "tb").iterdir())) == 1  # one TensorBoard curve, continued
+    assert no_temporary_files(run_dir)
+
+
+def test_a_crash_while_finishing_resumes_from_the_last_checkpoint(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    recipe = write_recipe(tmp_path)
+    out = tmp_path / "runs"
+
+    def crash(*args: Any) -> None:
+        raise SimulatedCrashError
+
+    monkeypatch.setattr(train_module, "plot_training_curve", crash)
+    with pytest.raises(SimulatedCrashError):
+        train(recipe, ENV_ID, out)
+    monkeypatch.undo()
+    run_dir = out / "smoke" / f"{ENV_ID}_seed5"
+    state = read_state(run_dir)
+    assert state is not None and state.num_timesteps == 128 and not state.complete
+    assert json.loads((run_dir / "episodes.json").read_text())["timesteps"] == [100, 200]
+    train(recipe, ENV_ID, out)
+    # The episode that ended at 200 came after the checkpoint: it is dropped, and the resumed
+    # envs, reset at 128, end their first episode 100 steps later.
+    assert json.loads((run_dir / "episodes.json").read_text())["timesteps"] == [100, 228]
+    evaluations = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
+    assert [e["timesteps"] for e in evaluations] == [128, 256]
+    assert (run_dir / "training_curve.png").is_file()
+
+
+def test_same_seed_same_parameters_through_the_cli(finished_run: Path, tmp_path: Path) -> None:
+    recipe = finished_run.parent.parent.parent / "smoke.yaml"
+    out = tmp_path / "runs"
+    assert main(["-q", "train", str(recipe), "--env-id", ENV_ID, "--out", str(out)]) == 0
+    again = out / "smoke" / f"{ENV_ID}_seed5"
+    first, second = parameters(load_trained(finished_run)), parameters(load_trained(again))
+    assert first.keys() == second.keys()
+    for name in first:
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)
+
+    def evaluations(run: Path) -> list:
+        return json.loads((run / "evaluations.json").read_text())["evaluations"]
+
+    assert evaluations(again) == evaluations(finished_run)
+    other = train(recipe, ENV_ID, out, seed=6, timesteps=128)
+    assert other.name == f"{ENV_ID}_seed6"
+    changed = parameters(load_trained(other))
+    assert any(not np.array_equal(first[name], changed[name]) for name in first)
+
+
+def test_a_finished_run_is_left_alone_and_can_be_extended(
+    finished_run: Path, tmp_path: Path
+) -> None:
+    recipe = finished_run.parent.parent.parent / "smoke.yaml"
+    out = tmp_path / "runs"
+    shutil.copytree(finished_run.parent.parent, out)
+    run_dir = out / "smoke" / finished_run.name
+    model_zip = run_dir / "model.zip"
+    before = model_zip.stat().st_mtime_ns
+    assert train(recipe, ENV_ID, out) == run_dir
+    assert model_zip.stat().st_mtime_ns == before
+    started = StartedAt()
+    train(recipe, ENV_ID, out, timesteps=384, callback=started)
+    assert started.started == 256
+    assert load_trained(run_dir).num_timesteps == 384
+    evaluations = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
+    assert [e["timesteps"] for e in evaluations] == [128, 256, 384]
+
+
+def test_a_changed_recipe_is_refused_unless_not_resuming(
+    finished_run: Path, tmp_path: Path
+) -> None:
+    out = finished_run.parent.parent
+    changed = write_recipe(tmp_path, learning_rate=5.0e-4, n_epochs=3)
+    with pytest.raises(ConfigError, match=r"differs in: learning_rate, n_epochs.*--no-resume"):
+        train(changed, ENV_ID, out)
+    other_out = tmp_path / "runs"
+    first = train(write_recipe(tmp_path / "a"), ENV_ID, other_out)
+    assert (first / "checkpoints" / "ppo_128_steps.zip").is_file()
+    fresh = train(changed, ENV_ID, other_out, timesteps=128, resume=False)
+    assert fresh == first
+    assert load_recipe(fresh / "config.yml", ENV_ID).learning_rate == 5.0e-4
+    assert load_trained(fresh).num_timesteps == 128
+    assert not (fresh / "checkpoints").exists()  # the old run's checkpoints are gone
+
+
+def test_a_resumed_stretch_gets_its_own_reproducible_seed() -> None:
+    assert segment_seed(5, 0) == 5  # a fresh run: the recipe's seed
+    assert segment_seed(5, 128) == segment_seed(5, 128)
+    assert len({5, segment_seed(5, 128), segment_seed(5, 256), segment_seed(6, 128)}) == 4
+
+
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [
+        ({"learning_rat": 1e-3}, "CropNav-v0.learning_rat"),
+        ({"n_steps": "many"}, "CropNav-v0.n_steps"),
+        ({"n_steps": 1.5}, "CropNav-v0.n_steps"),
+        ({"gamma": 1.5}, "CropNav-v0.gamma"),
+        ({"learning_rate": "3e-4"}, "CropNav-v0.learning_rate"),  # YAML 1.1 reads it as text
+        ({"batch_size": 512}, "CropNav-v0.batch_size: must be at most a rollout"),
+        ({"policy": "CnnPolicy"}, "CropNav-v0.policy"),
+        ({"policy_kwargs": {"net_arch": [64, 0]}}, "CropNav-v0.policy_kwargs.net_arch"),
+        ({"policy_kwargs": {"activation_fn": "gelu"}}, "policy_kwargs.activation_fn"),
+        ({"policy_kwargs": {"net_arch": {"pi": [8]}, "width": 3}}, "policy_kwargs.width"),
+        ({"env_kwargs": []}, "CropNav-v0.env_kwargs"),
+    ],
+)
+def test_recipe_errors_name_the_key(tmp_path: Path, change: dict, key: str) -> None:
+    recipe = write_recipe(tmp_path, **change)
+    with pytest.raises(ConfigError) as error:
+        load_recipe(recipe, ENV_ID)
+    assert key in str(error.value) and str(recipe) in str(error.value)
+
+
+def test_recipe_lookup_and_env_errors(tmp_path: Path) -> None:
+    recipe = write_recipe(tmp_path)
+    with pytest.raises(ConfigError, match=r"no recipe for env id 'CropNav-Nope-v0'.*CropNav-v0"):
+        load_recipe(recipe, "CropNav-Nope-v0")
+    with pytest.raises(ConfigError, match=r"recipe 'nope' not found.*training/nope.yaml"):
+        load_recipe("nope", ENV_ID)
+    bad_kwargs = write_recipe(tmp_path / "b", env_kwargs={"intervention": "shout"})
+    with pytest.raises(ConfigError, match=r"CropNav-v0.env_kwargs: intervention"):
+        train(bad_kwargs, ENV_ID, tmp_path / "runs")
+    mlp = write_recipe(tmp_path / "c", policy="MlpPolicy")
+    with pytest.raises(ConfigError, match=r"policy: .*MultiInputPolicy"):
+        train(mlp, ENV_ID, tmp_path / "runs")
+
+
+@pytest.mark.parametrize(
+    "env_id", ["CropNav-Supervisor-v0", "CropNav-RowFollow-v0", "CropNav-Assist-v0", "CropNav-v0"]
+)
+def test_the_shipped_recipes_are_valid_and_named_by_stem(env_id: str) -> None:
+    recipe = load_recipe("ppo", env_id)
+    assert isinstance(recipe, Recipe)
+    assert recipe.policy_kwargs.activation_fn in ACTIVATIONS
+    assert recipe.eval_freq <= recipe.n_timesteps and recipe.checkpoint_freq <= recipe.n_timesteps
+
+
+def test_cli_reports_user_errors_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["train", "nope", "--env-id", ENV_ID, "--out", str(tmp_path)]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("cropnav train: error: recipe 'nope' not found")
+    assert error.count("\n") == 1
+    recipe = write_recipe(tmp_path)
+    args = ["train", str(recipe), "--env-id", ENV_ID, "--seed", "-1", "--out", str(tmp_path)]
+    assert main(args) == 2
+    assert "CropNav-v0.seed: must be in [0" in capsys.readouterr().err

@@ -1,0 +1,101 @@
+# PPO recipes keyed by env id (format: training/README.md). Train one with
+#     cropnav train ppo --env-id CropNav-Supervisor-v0
+# Unset PPO hyperparameters take stable-baselines3's defaults. Timestep budgets aim at about an
+# hour on 2 CPU cores, evaluations included, from `python benchmarks/train_speed.py` (PPO env
+# steps/s on a shared 2-core machine: Supervisor ≈ 25, Assist ≈ 160, RowFollow ≈ 1100, with one
+# env or two alike there); measure again when an env changes.
+
+# The stack drives; the agent picks its mode (in-row, out-row, recovery) from compact features.
+# Discrete actions: a little entropy bonus keeps it from locking onto one mode early. Each step
+# is a decision held for 5 control steps of the whole stack: the slowest env by far.
+CropNav-Supervisor-v0:
+  policy: MlpPolicy
+  n_envs: 2
+  n_timesteps: 80_000
+  seed: 0
+  learning_rate: 3.0e-4
+  n_steps: 1024
+  batch_size: 128
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.01
+  policy_kwargs:
+    net_arch: [64, 64]
+    activation_fn: tanh
+  env_kwargs: {}
+  eval_freq: 20_000
+  n_eval_episodes: 3
+  checkpoint_freq: 10_000
+
+# End to end: down-sampled LiDAR and odometry to wheel commands, in a lane.
+CropNav-RowFollow-v0:
+  policy: MlpPolicy
+  n_envs: 2
+  n_timesteps: 1_000_000
+  seed: 0
+  learning_rate: 3.0e-4
+  n_steps: 2048
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: {pi: [128, 128], vf: [128, 128]}
+    activation_fn: tanh
+    log_std_init: -0.5
+  env_kwargs: {}
+  eval_freq: 50_000
+  n_eval_episodes: 5
+  checkpoint_freq: 50_000
+
+# The stack drives; the agent adds a bounded residual to the MPC command (or triggers recovery).
+# A narrow initial action spread: the residual should start near zero, i.e. near the stack.
+CropNav-Assist-v0:
+  policy: MlpPolicy
+  n_envs: 2
+  n_timesteps: 300_000
+  seed: 0
+  learning_rate: 3.0e-4
+  n_steps: 1024
+  batch_size: 128
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    activation_fn: tanh
+    log_std_init: -1.0
+  env_kwargs: {}
+  eval_freq: 50_000
+  n_eval_episodes: 3
+  checkpoint_freq: 25_000
+
+# A smoke recipe, seconds long: the raw env (Dict observations), short episodes that end at the
+# first intervention. Proves the pipeline; it learns nothing worth keeping.
+CropNav-v0:
+  policy: MultiInputPolicy
+  n_envs: 1
+  n_timesteps: 2048
+  seed: 0
+  learning_rate: 3.0e-4
+  n_steps: 256
+  batch_size: 64
+  n_epochs: 2
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    intervention: terminate
+    max_episode_steps: 300
+  eval_freq: 1024
+  n_eval_episodes: 2
+  checkpoint_freq: 1024
