@@ -6,6 +6,12 @@ wheel_speed_max: 1.2
 track_width: 0.27
 mu_init: 0.95
 nu_init: 0.85
+control_mu_min: 0.5
+control_nu_min: 0.3
+lane_phi_max: 0.6
+relocation_distance: 2.5
+relocation_epochs: 2
+relocation_heading: 0.8
 lidar:
   n_beams: 1081
   fov: 4.71238898038469
@@ -16,6 +22,14 @@ lidar:
   mount_x: 0.2
   leaf_return_prob: 0.06
   leaf_range_max: 2.0
+  occlusion_rate: 0.1
+  occlusion_duration:
+  - 0.5
+  - 3.0
+  occlusion_width:
+  - 0.7
+  - 2.6
+  occlusion_bearing_std: 0.7
 mhe:
   horizon: 10
   transcription: single

@@ -1,7 +1,9 @@
 """cropnav-gym: a Gymnasium benchmark for under-canopy row-crop navigation.
 
-Importing the package registers the environment ids (``CropNav-v0``, ``CropNav-Serpentine-v0``,
-``CropNav-LongPath-v0``, ``CropNav-RandomField-v0``) with Gymnasium.
+Importing the package registers the environment ids with Gymnasium: the benchmark's
+(``CropNav-v0``, ``CropNav-Serpentine-v0``, ``CropNav-LongPath-v0``, ``CropNav-RandomField-v0``)
+and the learning tasks around the CropNav stack (``CropNav-Supervisor-v0``,
+``CropNav-RowFollow-v0``, ``CropNav-Assist-v0``).
 """
 
 from cropnav_gym.envs.registration import ENV_IDS, register_envs

@@ -285,7 +285,7 @@ def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
         "suite",
         choices=SUITES,
         help="paper: Table I's four protocols; stress: the three serpentine protocols on every "
-        "scenario in --scenarios",
+        "scenario in --scenarios; learned: the trained agents in --agents beside the stack",
     )
     parser.add_argument(
         "--seeds", type=_positive_int, default=10, help="seeds per protocol (default: 10)"
@@ -317,6 +317,11 @@ def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scenarios", default="envs", help="the stress suite's YAML folder (default: envs)"
     )
+    parser.add_argument(
+        "--agents",
+        default="agents",
+        help="the learned suite's folder of trained agents (default: agents)",
+    )
 
 
 def _run_experiment(args: argparse.Namespace) -> int:
@@ -334,6 +339,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
         workers=args.workers,
         video=not args.no_video,
         scenarios=args.scenarios,
+        agents=args.agents,
         max_steps=args.max_steps or settings.max_steps,
     )
     out = Path(args.out or f"results/{'quick' if args.quick else args.suite}")
@@ -348,6 +354,19 @@ def _run_experiment(args: argparse.Namespace) -> int:
     sys.stdout.write(f"\nwritten to {out}/: table.md, table.csv, summary.json, runs.json, ")
     sys.stdout.write("figures/" + (", video.mp4\n" if settings.video else "\n"))
     return 0
+
+
+def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    # cropnav_gym.rl.train imports stable-baselines3 and torch only when training starts
+    from cropnav_gym.rl.train import add_train_arguments
+
+    add_train_arguments(parser)
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    from cropnav_gym.rl.train import run_train
+
+    return run_train(args)
 
 
 def _positive_int(text: str) -> int:
@@ -379,11 +398,10 @@ COMMANDS: dict[str, Command] = {
     "render": Command(
         "save one top-down rgb_array frame as a PNG", _add_render_arguments, _run_render
     ),
-    # Imported on use: the parser needs only the options, training needs stable-baselines3.
     "train": Command(
         "train a PPO agent from a recipe (training/, hyperparameters keyed by env id)",
-        lambda parser: __import__("cropnav_gym.rl.train").rl.train.add_train_arguments(parser),
-        lambda args: __import__("cropnav_gym.rl.train").rl.train.run_train(args),
+        _add_train_arguments,
+        _run_train,
     ),
 }
 

@@ -7,6 +7,7 @@ process. :data:`DRIVERS` maps the names the CLI and the protocols use to factori
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -79,20 +80,39 @@ class StackDriver(Driver):
 
 
 class PolicyDriver(Driver):
-    """Any policy with stable-baselines3's ``predict(observation, deterministic=True)``."""
+    """Any policy with stable-baselines3's ``predict(observation, deterministic=True)``, e.g. a
+    trained PPO agent on the env it was trained on. Recoveries are the env's count
+    (``info["recoveries"]``, which the learning tasks around the stack report)."""
 
     def __init__(self, policy: Any, label: str) -> None:
         self.policy = policy
         self.label = label
+        self._recoveries = 0
 
     def reset(self, info: dict[str, Any]) -> None:
+        self._recoveries = int(info.get("recoveries", 0))
         reset = getattr(self.policy, "reset", None)
         if callable(reset):
             reset(info)
 
     def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        self._recoveries = int(info.get("recoveries", self._recoveries))
         action, _ = self.policy.predict(observation, deterministic=True)
         return np.asarray(action)
+
+    @property
+    def recoveries(self) -> int:
+        return self._recoveries
+
+
+PPO_PREFIX = "ppo:"
+
+
+def ppo_driver(path: str) -> PolicyDriver:
+    """A trained agent (its model zip, or the folder holding ``model.zip``) as a driver."""
+    from cropnav_gym.rl.train import load_trained
+
+    return PolicyDriver(load_trained(path), f"PPO agent {Path(path).name}")
 
 
 #: Driver names (``--driver`` and :attr:`Protocol.driver`) -> factories.
@@ -104,8 +124,20 @@ DRIVERS: dict[str, Callable[[], Driver]] = {
 }
 
 
-def make_driver(name: str) -> Driver:
-    """The driver called ``name`` in :data:`DRIVERS`."""
+def check_driver(name: str) -> None:
+    """Raise ValueError unless ``name`` is a key of :data:`DRIVERS` or ``ppo:<path>``."""
+    if name.startswith(PPO_PREFIX):
+        if not name[len(PPO_PREFIX) :]:
+            raise ValueError("driver: 'ppo:' needs the path of a trained agent")
+        return
     if name not in DRIVERS:
-        raise ValueError(f"driver: unknown {name!r}; known: {', '.join(DRIVERS)}")
+        known = ", ".join([*DRIVERS, PPO_PREFIX + "<path>"])
+        raise ValueError(f"driver: unknown {name!r}; known: {known}")
+
+
+def make_driver(name: str) -> Driver:
+    """The driver called ``name``: a key of :data:`DRIVERS`, or ``ppo:<path>``."""
+    check_driver(name)
+    if name.startswith(PPO_PREFIX):
+        return ppo_driver(name[len(PPO_PREFIX) :])
     return DRIVERS[name]()

@@ -55,6 +55,7 @@ class Settings:
     video_fps: float = 20.0
     video_max_steps: int | None = None  # None: the whole episode
     scenarios: str = "envs"  # the stress suite's folder
+    agents: str = "agents"  # the learned suite's folder of trained agents
 
     @classmethod
     def quick(cls, suite: str = "paper") -> Settings:
@@ -76,7 +77,7 @@ def _file_name(protocol: Protocol) -> str:
 def run_experiment(settings: Settings, out: str | Path) -> Results:
     """Run the suite and write every output into ``out``."""
     out = Path(out)
-    protocols = suite_protocols(settings.suite, settings.scenarios)
+    protocols = suite_protocols(settings.suite, settings.scenarios, settings.agents)
     if not settings.seeds:
         raise ValueError("seeds: need at least one seed")
     started = time.perf_counter()
@@ -131,7 +132,8 @@ def _field(protocol: Protocol, seed: int) -> tuple[Any, np.ndarray]:
     env = gym.make(protocol.env_id, **protocol.env_kwargs)
     try:
         _, info = env.reset(seed=seed)
-        return env.unwrapped.field, info["mission_path"]
+        base = getattr(env.unwrapped, "base", env.unwrapped)  # the learning tasks wrap CropNavEnv
+        return base.field, info["mission_path"]
     finally:
         env.close()
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from cropnav_gym.experiments.drivers import DRIVERS
+from cropnav_gym.experiments.drivers import check_driver
 
 
 @dataclass(frozen=True)
@@ -25,17 +26,20 @@ class Protocol:
     name: str  # key in tables and file names
     title: str  # what the table and the figure call it
     env_id: str
-    driver: str  # key of DRIVERS
+    driver: str  # a key of DRIVERS, or "ppo:<path>" for a trained agent's zip or folder
     scenario: str | None = None  # scenario override (preset name or YAML path) for the env
     paper: PaperResult | None = None  # the paper's figures, where it has them
+    options: tuple[tuple[str, Any], ...] = ()  # more gym.make keywords, e.g. ("preset", ...)
 
     def __post_init__(self) -> None:
-        if self.driver not in DRIVERS:
-            raise ValueError(f"driver: unknown {self.driver!r}; known: {', '.join(DRIVERS)}")
+        check_driver(self.driver)
 
     @property
-    def env_kwargs(self) -> dict[str, str]:
-        return {} if self.scenario is None else {"scenario": self.scenario}
+    def env_kwargs(self) -> dict[str, Any]:
+        kwargs = dict(self.options)
+        if self.scenario is not None:
+            kwargs["scenario"] = self.scenario
+        return kwargs
 
 
 SERPENTINE = "CropNav-Serpentine-v0"
@@ -97,14 +101,75 @@ def stress_protocols(folder: str | Path = "envs") -> tuple[Protocol, ...]:
     return tuple(protocols)
 
 
+#: The learning tasks whose agents drive the stack's missions, and the step limit that makes
+#: one of their episodes as long as the base env's (a decision is 5 control steps).
+STACK_TASKS = {"CropNav-Supervisor-v0": 5, "CropNav-Assist-v0": 1}
+#: The fields a learned agent is compared on: (name, preset, base env id).
+LEARNED_FIELDS = (
+    ("serpentine", "serpentine", SERPENTINE),
+    ("random", "random_field", "CropNav-RandomField-v0"),
+)
+
+
+def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
+    """Every trained agent in ``agents`` (a folder with ``model.zip`` and ``config.yml``) on
+    the paper's serpentine and on randomised fields, each beside the hand-built stack on the
+    same fields and seeds (an agent's env passes the seed to the base env it wraps)."""
+    import cropnav_gym
+
+    folder = Path(agents)
+    trained = sorted(p.parent for p in folder.glob("*/model.zip")) if folder.is_dir() else []
+    protocols: list[Protocol] = []
+    for name, preset, base_id in LEARNED_FIELDS:
+        protocols.append(Protocol(f"{name}/cropnav", f"{name}: CropNav stack", base_id, "cropnav"))
+        limit = cropnav_gym.ENV_IDS[base_id][1]
+        for path in trained:
+            env_id = _trained_env_id(path)
+            if env_id not in STACK_TASKS:
+                continue  # the row follower drives lanes, not missions
+            protocols.append(
+                Protocol(
+                    f"{name}/{path.name}",
+                    f"{name}: {path.name} (PPO)",
+                    env_id,
+                    f"ppo:{path}",
+                    options=(
+                        ("preset", preset),
+                        ("intervention", "place"),
+                        ("max_episode_steps", limit // STACK_TASKS[env_id]),
+                    ),
+                )
+            )
+    if len(protocols) == len(LEARNED_FIELDS):
+        raise FileNotFoundError(
+            f"no trained agent of {', '.join(STACK_TASKS)} in {str(folder)!r} "
+            "(a folder with model.zip and config.yml, as cropnav train writes)"
+        )
+    return tuple(protocols)
+
+
+def _trained_env_id(path: Path) -> str:
+    """The env id a trained agent's config.yml (a one-recipe file) was written for."""
+    from cropnav_gym.config import load_yaml
+
+    config = load_yaml(path / "config.yml")
+    if len(config) != 1:
+        raise ValueError(f"{path / 'config.yml'}: expected one recipe, got {list(config)}")
+    return next(iter(config))
+
+
 #: Suite names for ``cropnav experiment``.
-SUITES = ("paper", "stress")
+SUITES = ("paper", "stress", "learned")
 
 
-def suite_protocols(suite: str, scenarios: str | Path = "envs") -> tuple[Protocol, ...]:
-    """The protocols of ``suite`` ("paper" or "stress")."""
+def suite_protocols(
+    suite: str, scenarios: str | Path = "envs", agents: str | Path = "agents"
+) -> tuple[Protocol, ...]:
+    """The protocols of ``suite`` ("paper", "stress" or "learned")."""
     if suite == "paper":
         return PAPER_PROTOCOLS
     if suite == "stress":
         return stress_protocols(scenarios)
+    if suite == "learned":
+        return learned_protocols(agents)
     raise ValueError(f"suite: unknown {suite!r}; known: {', '.join(SUITES)}")

@@ -34,13 +34,13 @@ class Task:
     max_steps: int | None = None
 
 
-#: Per-process cache: (env id, scenario) -> env and driver name -> driver.
-_ENVS: dict[tuple[str, str | None], gym.Env] = {}
+#: Per-process cache: (env id, its keywords) -> env and driver name -> driver.
+_ENVS: dict[tuple[str, str], gym.Env] = {}
 _DRIVERS: dict[str, Driver] = {}
 
 
 def _env(protocol: Protocol) -> gym.Env:
-    key = (protocol.env_id, protocol.scenario)
+    key = (protocol.env_id, repr(sorted(protocol.env_kwargs.items())))
     if key not in _ENVS:
         import cropnav_gym  # noqa: F401  (registers the ids in a fresh worker)
 

@@ -35,7 +35,7 @@ class LidarSpec:
     # sensor reports as no return (range_max), until the moving robot brushes the leaf off.
     # Leaves hang into the lane and the robot drives into them, so the sector's centre is
     # drawn about the forward axis.
-    occlusion_rate: float = 0.05  # [1/s] occlusions begun per second when clutter == 1
+    occlusion_rate: float = 0.1  # [1/s] occlusions begun per second when clutter == 1
     occlusion_duration: tuple[float, float] = (0.5, 3.0)  # [s] drawn uniformly per occlusion
     occlusion_width: tuple[float, float] = (0.7, 2.6)  # [rad] sector width (40°–150°), uniform
     occlusion_bearing_std: float = 0.7  # [rad] std of the sector centre's bearing (≈ 40°)

@@ -42,7 +42,9 @@ class RobotSpec:
     traction_variation: float = 0.03  # [-] std of the slow relative variation of μ and ν
     traction_tau: float = 8.0  # [s] correlation time of that variation
     corner_radius: float = 0.06  # [m] rounding of the outline (tyres, bumpers): shallow hits slide
-    chassis_friction: float = 0.25  # [-] pymunk friction of the chassis against stalks
+    # [-] friction coefficient of the outline against a stalk: the tyres stand proud of the
+    # body at the corners, and rubber on the waxy rind of a corn stalk holds at about 0.3–0.4
+    chassis_friction: float = 0.35
 
     def __post_init__(self) -> None:
         check_range("length", self.length, 0.1, 3.0)

@@ -42,7 +42,7 @@ class World:
         shapes = []
         for (x, y), r in zip(field.centres, field.radii, strict=True):
             shape = pymunk.Circle(static, float(r), (float(x), float(y)))
-            shape.friction = 0.4
+            shape.friction = 1.0  # pymunk multiplies the two: the chassis's is the coefficient
             shape.collision_type = STALK_TYPE
             shapes.append(shape)
         self.space.add(*shapes)

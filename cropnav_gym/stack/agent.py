@@ -60,10 +60,12 @@ class AgentConfig:
     # The perception path is followed only while the robot is roughly along the lane: at a
     # larger φ̂ the two row lines are seen too obliquely to be trusted.
     lane_phi_max: float = 0.6  # [rad] ≈ 34°
-    # A person who carries the robot restarts it. The stack notices the jump — a fix this far
-    # from the estimate, or a compass this far from the estimated heading — and starts its
-    # estimators, perception and supervisor afresh, keeping the learnt μ̂, ν̂, Δθ̂.
+    # A person who carries the robot restarts it. The stack notices the jump — fixes this far
+    # from the estimate at consecutive epochs (one noisy single-point fix under the canopy can
+    # be), or a compass this far from the estimated heading — and starts its estimators,
+    # perception and supervisor afresh, keeping the learnt μ̂, ν̂, Δθ̂.
     relocation_distance: float = 2.5  # [m]
+    relocation_epochs: int = 2  # [-] consecutive fixes that must be that far
     relocation_heading: float = 0.8  # [rad] ≈ 45°
     lidar: LidarSpec = dataclasses.field(default_factory=LidarSpec)
     mhe: MheConfig = dataclasses.field(default_factory=MheConfig)
@@ -86,6 +88,11 @@ class AgentConfig:
         check_range("lane_phi_max", self.lane_phi_max, 0.0, math.pi / 2, low_open=True)
         check_range("relocation_distance", self.relocation_distance, 0.1, 1e3)
         check_range("relocation_heading", self.relocation_heading, 0.05, math.pi)
+        if isinstance(self.relocation_epochs, bool) or not isinstance(self.relocation_epochs, int):
+            raise ValueError(
+                f"relocation_epochs: must be an integer, got {self.relocation_epochs!r}"
+            )
+        check_range("relocation_epochs", self.relocation_epochs, 1, 100)
         if self.reference.horizon != self.mpc.horizon:
             raise ValueError("reference.horizon: must equal mpc.horizon")
 
@@ -174,6 +181,7 @@ class CropNavAgent:
         self._nu = self.config.nu_init
         self._offset = 0.0
         self.restarts = 0  # relocations noticed (a person carried the robot)
+        self._far_fixes = 0  # consecutive fixes beyond relocation_distance
         self._requested: Mode | None = None  # the caller's mode in the last act()
 
     def predict(
@@ -222,6 +230,8 @@ class CropNavAgent:
         fresh = gnss[4] < GNSS_FRESH and gnss[3] > 0
         if fresh and self._relocated(gnss, compass):
             self._restart(gnss, compass)
+        elif fresh and self._far_fixes:
+            fresh = False  # an outlier until the next fix confirms the jump: not fused
         if fresh:
             u_mean = np.mean(self._commands_since_fix, axis=0)
             span = dt * len(self._commands_since_fix)
@@ -319,8 +329,9 @@ class CropNavAgent:
         cfg = self.config
         x, y, theta = self.ekf.state
         moved = math.hypot(float(gnss[0]) - x, float(gnss[1]) - y)
+        self._far_fixes = self._far_fixes + 1 if moved > cfg.relocation_distance else 0
         turned = abs(wrap_angle(compass + self._offset - float(theta)))
-        return moved > cfg.relocation_distance or turned > cfg.relocation_heading
+        return self._far_fixes >= cfg.relocation_epochs or turned > cfg.relocation_heading
 
     def _restart(self, gnss: np.ndarray, compass: float) -> None:
         """Start estimation, perception and supervision afresh where the fix and compass say
@@ -335,6 +346,7 @@ class CropNavAgent:
         self.recovery.reset()
         self.mpc.reset()
         self._requested = None
+        self._far_fixes = 0
         self.restarts += 1
 
     def _learn_waypoints(self, mission: np.ndarray) -> None:

@@ -127,3 +127,36 @@ def test_cli_stress_needs_its_scenarios(tmp_path: Path, capsys: pytest.CaptureFi
     )
     assert code == 2
     assert "no scenario files" in capsys.readouterr().err
+
+
+def test_learned_suite_runs_a_trained_agent_beside_the_stack(tmp_path: Path) -> None:
+    ppo = pytest.importorskip("stable_baselines3").PPO
+    from cropnav_gym.experiments.protocols import learned_protocols
+
+    agent = tmp_path / "agents" / "ppo_supervisor"
+    agent.mkdir(parents=True)
+    env = gym.make("CropNav-Supervisor-v0", preset="default")
+    ppo("MlpPolicy", env, n_steps=64, seed=0).save(agent / "model.zip")  # untrained: any policy
+    env.close()
+    (agent / "config.yml").write_text("CropNav-Supervisor-v0:\n  n_timesteps: 64\n")
+    protocols = learned_protocols(tmp_path / "agents")
+    assert [p.name for p in protocols] == [
+        "serpentine/cropnav",
+        "serpentine/ppo_supervisor",
+        "random/cropnav",
+        "random/ppo_supervisor",
+    ]
+    learned = protocols[1]
+    assert learned.env_kwargs == {
+        "preset": "serpentine",
+        "intervention": "place",
+        "max_episode_steps": 4800,  # 24 000 control steps of 0.1 s, five per decision
+    }
+    runs = run_tasks([Task(protocols[0], 4, 50), Task(learned, 4, 10)], workers=1, progress=False)
+    stack, trained = runs
+    assert trained["steps"] == 10 and trained["sim_time_s"] == pytest.approx(5.0)
+    assert trained["driver"] == "PPO agent ppo_supervisor"
+    # paired: the same seed gives the agent's env the stack's field and start
+    assert trained["trajectory"][0] == stack["trajectory"][0]
+    with pytest.raises(FileNotFoundError, match="no trained agent"):
+        learned_protocols(tmp_path / "empty")

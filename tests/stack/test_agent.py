@@ -1,5 +1,6 @@
 """CropNavAgent in closed loop on the env: it drives missions from observations alone."""
 
+import math
 from pathlib import Path
 
 import gymnasium as gym
@@ -41,6 +42,7 @@ def test_completes_a_mission_from_observations(full_run):
     agent, info = full_run
     assert info["is_success"]
     assert info["interventions"] == 0 and info["contacts"] == 0
+    assert agent.restarts == 0  # no fix or compass reading was taken for a relocation
     assert info["lateral_rms"] < 0.03  # row following keeps to the lane centre
     modes = {t.mode for t in agent.history}
     assert modes == {"in-row", "out-row"}
@@ -77,8 +79,8 @@ def test_sb3_evaluate_policy_accepts_the_agent():
     env = vec_env.DummyVecEnv([lambda: gym.make("CropNav-v0")])
     env.seed(2)
     mean_reward, _ = evaluation.evaluate_policy(CropNavAgent(), env, n_eval_episodes=1)
-    # progress along the ≈ 95 m mission plus the completion bonus
-    assert mean_reward > 120.0
+    # progress along the ≈ 95 m mission (+50 on completion, −0.5 per plant contact)
+    assert mean_reward > 90.0
 
 
 def test_config_file_and_ablations():
@@ -143,3 +145,29 @@ def test_the_stack_never_imports_the_env_or_gymnasium():
         check=True,
     )
     assert result.stdout.strip() == "[]", result.stdout
+
+
+@pytest.mark.parametrize(("dx", "turn"), [(0.0, math.pi / 2), (3.0, 0.0)])
+def test_a_carried_robot_restarts_its_estimators(dx, turn):
+    # canopy_height 0: the headland is open sky, so the new fixes are RTK
+    env = gym.make("CropNav-v0", scenario={"field": {"canopy_height": 0.0}})
+    obs, info = env.reset(seed=0)
+    agent = CropNavAgent()
+    agent.reset(info)
+    for _ in range(15):  # 1.5 s of the approach, in the headland
+        obs, *_, info = env.step(agent.predict(obs)[0])
+    x, y, theta = info["pose"]
+    # the person carries it 3 m along the path (not off it: that would be "lost") or turns it
+    env.unwrapped.world.place((x + dx, y, theta + turn))
+    restarted_after = None
+    for step in range(30):
+        obs, *_, info = env.step(agent.predict(obs)[0])
+        if agent.restarts and restarted_after is None:
+            restarted_after = step
+    assert agent.restarts == 1
+    # the compass tells at once; a position jump waits for a second far fix (0.2 s later)
+    assert restarted_after <= (1 if turn else 4)
+    x, y, theta = info["pose"]
+    ex, ey, etheta = agent.telemetry.pose
+    assert math.hypot(ex - x, ey - y) < 0.3
+    assert abs(math.remainder(etheta - theta, 2 * math.pi)) < 0.1

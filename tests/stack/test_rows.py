@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -32,8 +31,6 @@ from cropnav_gym.oracle import OraclePursuit
 from cropnav_gym.sensors.lidar import Lidar
 from cropnav_gym.stack.perception import RowPerception, RowPerceptionConfig
 from cropnav_gym.stack.perception.rows import fit_line, lane_from_line
-
-ROOT = Path(__file__).resolve().parents[2]
 
 SPACING = 0.76  # [m]
 MU, NU = 0.97, 0.85  # nominal traction coefficients the stack assumes
@@ -265,7 +262,11 @@ def drive_lane(
             that row's stalks between x_start and x_end (the robot drives in its lane and
             never touches them).
     """
-    env = gym.make("CropNav-Serpentine-v0", scenario=scenario)
+    # leaves on the window (LidarSpec.occlusion_*) are a failure of their own, tested with the
+    # sensor and by the experiment: these scans are of the stand alone
+    overrides = load_yaml(scenario) if isinstance(scenario, str) else dict(scenario or {})
+    overrides["sensors"] = {"lidar": {"occlusion_rate": 0.0}}
+    env = gym.make("CropNav-Serpentine-v0", scenario=overrides)
     _, info = env.reset(seed=seed)
     field = env.unwrapped.field
     plot = field.plots[0]
@@ -369,10 +370,7 @@ def test_one_row_missing_over_a_stretch() -> None:
 
 
 def test_gappy_stand_one_sided_updates() -> None:
-    # leaves on the window (LidarSpec.occlusion_*) are a separate failure: off here
-    scenario = load_yaml(ROOT / "envs" / "gappy_stand.yaml")
-    scenario["sensors"] = {"lidar": {"occlusion_rate": 0.0}}
-    errors, estimates = run_perception(drive_lane(scenario))
+    errors, estimates = run_perception(drive_lane("envs/gappy_stand.yaml"))
     one_sided = np.array([e.valid_left != e.valid_right for _, e in estimates])
     assert one_sided.sum() > 30  # the long gaps leave one row in view
     assert rms(errors[:, 0]) < 0.015  # measured 5.8 mm
