@@ -110,11 +110,18 @@ def test_render_overlay_shows_mode_and_reference(full_run):
 
 
 @pytest.mark.slow
-def test_completes_the_serpentine_mission():
-    info = run(CropNavAgent(), seed=0, env_id="CropNav-Serpentine-v0")
+def test_completes_the_serpentine_mission_and_recovery_saves_interventions():
+    # the paper's claim on one field: leaves on the LiDAR and GNSS bias under the canopy send
+    # the stack into the rows now and then; backing off along its buffered path (recovery)
+    # leaves fewer of those collisions for the person than pushing on does
+    full = load_agent(ablation="full")
+    info = run(full, seed=0, env_id="CropNav-Serpentine-v0")
     assert info["is_success"]
-    assert info["interventions"] == 0
     assert info["distance"] == pytest.approx(580.0, abs=15.0)
+    assert full.supervisor.recoveries > 0
+    ablated = run(load_agent(ablation="no_recovery"), seed=0, env_id="CropNav-Serpentine-v0")
+    assert ablated["is_success"]
+    assert info["interventions"] < ablated["interventions"]  # measured 3 vs 8
 
 
 def test_the_stack_never_imports_the_env_or_gymnasium():

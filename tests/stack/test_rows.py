@@ -382,8 +382,11 @@ def test_gappy_stand_one_sided_updates() -> None:
 def test_whole_serpentine_reacquires_every_lane() -> None:
     """The mission oracle drives all six lanes; after each headland turn the filter has lost
     the lane and must re-acquire it. Heading is taken against the lane direction nearer the
-    robot's (the lane frame's convention), which flips d_lane's sign on the way back."""
-    env = gym.make("CropNav-Serpentine-v0")
+    robot's (the lane frame's convention), which flips d_lane's sign on the way back. (Leaves
+    on the window are off, as in drive_lane.)"""
+    env = gym.make(
+        "CropNav-Serpentine-v0", scenario={"sensors": {"lidar": {"occlusion_rate": 0.0}}}
+    )
     _, info = env.reset(seed=3)
     field = env.unwrapped.field
     driver = OraclePursuit()
