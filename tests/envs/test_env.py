@@ -11,19 +11,24 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import cropnav_gym
 from cropnav_gym.config import ConfigError
+from cropnav_gym.envs.registration import RL_ENV_IDS
 from cropnav_gym.oracle import OraclePursuit
 
 ENV_IDS = list(cropnav_gym.ENV_IDS)
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+#: The benchmark's ids and the learning tasks around the stack: both checkers run on all.
+CHECKED_IDS = [*ENV_IDS, *RL_ENV_IDS]
+
+
+@pytest.mark.parametrize("env_id", CHECKED_IDS)
 def test_gymnasium_env_checker(env_id):
     env = gym.make(env_id)
     gym_check_env(env.unwrapped, skip_render_check=True)
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CHECKED_IDS)
 def test_sb3_env_checker(env_id):
     sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     env = gym.make(env_id)

@@ -7,7 +7,6 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import cropnav_gym
 from cropnav_gym.envs.registration import RL_ENV_IDS, register_envs
@@ -15,19 +14,7 @@ from cropnav_gym.envs.registration import RL_ENV_IDS, register_envs
 ENV_IDS = list(RL_ENV_IDS)
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_gymnasium_env_checker(env_id):
-    env = gym.make(env_id)
-    gym_check_env(env.unwrapped, skip_render_check=True)
-    env.close()
-
-
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_sb3_env_checker(env_id):
-    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = gym.make(env_id)
-    sb3_env_checker.check_env(env, warn=True)
-    env.close()
+# Both env checkers run on these ids with the base ones: tests/envs/test_env.py.
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
