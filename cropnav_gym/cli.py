@@ -18,7 +18,6 @@ in one line with exit code 2.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 import tempfile
@@ -33,7 +32,7 @@ import numpy as np
 import cropnav_gym
 from cropnav_gym.experiments.drivers import DRIVERS
 from cropnav_gym.experiments.episode import Episode, episode_metrics, run_episode
-from cropnav_gym.fileio import write_atomic
+from cropnav_gym.fileio import write_atomic, write_json_atomic
 
 logger = logging.getLogger(__name__)
 
@@ -97,12 +96,11 @@ def _write_atomic(path: Path, write: Callable[[str], None]) -> None:
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
-    def write(temp_name: str) -> None:
-        with open(temp_name, "w", encoding="utf-8") as handle:
-            json.dump(data, handle, indent=2, allow_nan=False)
-            handle.write("\n")
-
-    _write_atomic(path, write)
+    """:func:`cropnav_gym.fileio.write_json_atomic`, with OS errors as one-line CLI errors."""
+    try:
+        write_json_atomic(path, data, indent=2)
+    except OSError as error:
+        raise CliError(f"cannot write {str(path)!r}: {error.strerror or error}") from None
 
 
 def _metrics_table(metrics: dict[str, Any]) -> str:

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def write_atomic(path: str | os.PathLike[str], write: Callable[[str], None]) -> Path:
@@ -31,6 +33,11 @@ def write_atomic(path: str | os.PathLike[str], write: Callable[[str], None]) -> 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     return write_atomic(path, lambda name: Path(name).write_text(text))
+
+
+def write_json_atomic(path: str | os.PathLike[str], data: Any, indent: int = 1) -> Path:
+    """``data`` as strict JSON (NaN or infinity raise ValueError), atomically."""
+    return write_text_atomic(path, json.dumps(data, indent=indent, allow_nan=False) + "\n")
 
 
 def _umask() -> int:

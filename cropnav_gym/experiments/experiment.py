@@ -12,7 +12,6 @@ and a video into one results folder.
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import asdict, dataclass
@@ -37,7 +36,7 @@ from cropnav_gym.experiments.report import (
 )
 from cropnav_gym.experiments.runner import Task, run_tasks
 from cropnav_gym.experiments.video import write_mp4
-from cropnav_gym.fileio import write_text_atomic
+from cropnav_gym.fileio import write_json_atomic, write_text_atomic
 
 logger = logging.getLogger(__name__)
 
@@ -107,8 +106,8 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
         "wall_time_s": time.perf_counter() - started,
         "summaries": [asdict(s) for s in summaries],
     }
-    _write_json(out / "summary.json", meta)
-    _write_json(out / "runs.json", {"runs": runs})
+    write_json_atomic(out / "summary.json", json_ready(meta))
+    write_json_atomic(out / "runs.json", json_ready({"runs": runs}))
 
     for protocol in protocols:
         field, mission = _field(protocol, settings.seeds[0])
@@ -121,11 +120,6 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
         _video(protocols, settings, out / "video.mp4")
     logger.info("wrote %s in %.0f s", out, time.perf_counter() - started)
     return Results(summaries, runs, out)
-
-
-def _write_json(path: Path, data: dict[str, Any]) -> None:
-    text = json.dumps(json_ready(data), indent=1, allow_nan=False)
-    write_text_atomic(path, text + "\n")
 
 
 def _field(protocol: Protocol, seed: int) -> tuple[Any, np.ndarray]:

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from cropnav_gym.experiments.report import COVERAGE, Summary
+from cropnav_gym.experiments.report import COVERAGE, Summary, format_metres
 from cropnav_gym.plotting import plot_field, save_figure
 from cropnav_gym.sim.field import Field
 
@@ -35,7 +35,7 @@ def paths_figure(
         f"{summary.title}: {summary.runs} runs (seeds {seeds})\n"
         f"{summary.distance_m:.0f} m, {summary.recoveries} recoveries, "
         f"{summary.interventions} interventions, "
-        f"{_metres(summary.m_per_intervention)} m/intervention"
+        f"{format_metres(summary.m_per_intervention)} m/intervention"
     )
     ax = plot_field(
         field,
@@ -46,10 +46,6 @@ def paths_figure(
         title=title,
     )
     return save_figure(ax.figure, path)
-
-
-def _metres(value: float) -> str:
-    return "∞" if math.isinf(value) else f"{value:.0f}"
 
 
 def comparison_figure(summaries: list[Summary], path: Path) -> Path:

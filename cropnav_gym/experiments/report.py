@@ -83,7 +83,8 @@ def summarise(protocol: Protocol, runs: list[dict[str, Any]], seed: int = 0) -> 
     )
 
 
-def _metres(value: float) -> str:
+def format_metres(value: float) -> str:
+    """Metres to the metre; "∞" for infinity (no intervention)."""
     return "∞" if math.isinf(value) else f"{value:.0f}"
 
 
@@ -104,8 +105,9 @@ def markdown_table(summaries: list[Summary]) -> str:
         lateral = "–" if math.isnan(s.lateral_rms_m) else f"{100 * s.lateral_rms_m:.1f}"
         lines.append(
             f"| {s.title} | {s.runs} | {s.distance_m:.0f} | {s.recoveries} | {s.interventions} "
-            f"| **{_metres(s.m_per_intervention)}** ({_metres(s.m_per_intervention_low)}–"
-            f"{_metres(s.m_per_intervention_high)}) | {paper} | {s.contacts_per_100m:.1f} "
+            f"| **{format_metres(s.m_per_intervention)}** "
+            f"({format_metres(s.m_per_intervention_low)}–"
+            f"{format_metres(s.m_per_intervention_high)}) | {paper} | {s.contacts_per_100m:.1f} "
             f"| {lateral} | {100 * s.success_rate:.0f} % |"
         )
     return "\n".join(lines) + "\n"

@@ -53,7 +53,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 
 import cropnav_gym
 from cropnav_gym.config import ConfigError, check_range, from_dict, load_yaml, to_dict
-from cropnav_gym.fileio import write_atomic, write_text_atomic
+from cropnav_gym.fileio import write_atomic, write_json_atomic, write_text_atomic
 
 if TYPE_CHECKING:
     from stable_baselines3 import PPO
@@ -558,14 +558,14 @@ class _Run:
         if best is None or mean > best["mean_reward"]:
             save_model(model, self.run_dir / "best_model.zip")
             self.history.best = {"timesteps": steps, "mean_reward": mean}
-        _write_json(self.run_dir / "evaluations.json", self._evaluations_json())
+        write_json_atomic(self.run_dir / "evaluations.json", self._evaluations_json())
         self.last_evaluation = steps
         logger.info("evaluation at %d steps: reward %.2f ± %.2f", steps, mean, std)
 
     def checkpoint(self, model: PPO) -> None:
         name = f"checkpoints/ppo_{model.num_timesteps}_steps.zip"
         save_model(model, self.run_dir / name)
-        _write_json(self.run_dir / "episodes.json", self.history.episodes_json())
+        write_json_atomic(self.run_dir / "episodes.json", self.history.episodes_json())
         self._write_state(model.num_timesteps, name, complete=False)
         self.last_checkpoint = model.num_timesteps
         logger.info("checkpoint %s", self.run_dir / name)
@@ -577,8 +577,8 @@ class _Run:
             self.evaluate(model)
             model.logger.dump(model.num_timesteps)
         save_model(model, self.run_dir / "model.zip")
-        _write_json(self.run_dir / "evaluations.json", self._evaluations_json())
-        _write_json(self.run_dir / "episodes.json", self.history.episodes_json())
+        write_json_atomic(self.run_dir / "evaluations.json", self._evaluations_json())
+        write_json_atomic(self.run_dir / "episodes.json", self.history.episodes_json())
         title = f"PPO on {self.env_id}, seed {self.config.seed}"
         plot_training_curve(self.history, title, self.run_dir / "training_curve.png")
         self._write_state(model.num_timesteps, "model.zip", complete=True)
@@ -605,7 +605,7 @@ class _Run:
             complete=complete,
             versions=_versions(),
         )
-        _write_json(self.run_dir / "state.json", to_dict(state))
+        write_json_atomic(self.run_dir / "state.json", to_dict(state))
 
 
 def _callback(run: _Run) -> BaseCallback:
@@ -643,10 +643,6 @@ def save_model(model: PPO, path: Path) -> None:
             model.save(handle)
 
     write_atomic(path, write)
-
-
-def _write_json(path: Path, data: dict[str, Any]) -> None:
-    write_text_atomic(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:

@@ -15,9 +15,8 @@ from cropnav_gym.envs.registration import RL_ENV_IDS
 from cropnav_gym.oracle import OraclePursuit
 
 ENV_IDS = list(cropnav_gym.ENV_IDS)
-
-
-#: The benchmark's ids and the learning tasks around the stack: both checkers run on all.
+#: The benchmark's ids and the learning tasks around the stack: the checkers and the
+#: determinism tests run on all.
 CHECKED_IDS = [*ENV_IDS, *RL_ENV_IDS]
 
 
@@ -69,14 +68,20 @@ def assert_same(a, b):
             np.testing.assert_array_equal(x, y)
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CHECKED_IDS)
 def test_same_seed_same_rollout(env_id):
-    assert_same(rollout(env_id, 7), rollout(env_id, 7))
+    steps = 40 if env_id in RL_ENV_IDS else 200  # a learning task's step can be 5 of the base's
+    assert_same(rollout(env_id, 7, steps), rollout(env_id, 7, steps))
 
 
 def test_other_seed_other_episode():
     a, b = rollout("CropNav-v0", 1, steps=5), rollout("CropNav-v0", 2, steps=5)
     assert not np.array_equal(a[0]["lidar"], b[0]["lidar"])
+
+
+@pytest.mark.parametrize("env_id", list(RL_ENV_IDS))
+def test_other_seed_other_start_for_the_learning_tasks(env_id):
+    assert not np.array_equal(rollout(env_id, 7, 1)[1], rollout(env_id, 8, 1)[1])
 
 
 def test_reset_without_seed_continues_the_generator():

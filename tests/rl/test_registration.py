@@ -33,29 +33,7 @@ def test_registration_is_idempotent_and_keeps_the_base_table():
     assert all(env_id in gym.registry for env_id in [*RL_ENV_IDS, *cropnav_gym.ENV_IDS])
 
 
-def rollout(env_id, seed, steps=40):
-    env = gym.make(env_id)
-    env.action_space.seed(seed)
-    obs, info = env.reset(seed=seed)
-    record = [obs, info["pose"]]
-    for _ in range(steps):
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        record += [obs, reward, info["pose"], info["contacts"]]
-        if terminated or truncated:
-            break
-    env.close()
-    return record
-
-
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_same_seed_same_rollout_other_seed_other_episode(env_id):
-    first = rollout(env_id, 7)
-    again = rollout(env_id, 7)
-    assert len(first) == len(again)
-    for a, b in zip(first, again, strict=True):
-        np.testing.assert_array_equal(a, b)
-    other = rollout(env_id, 8, steps=1)
-    assert not np.array_equal(first[1], other[1])  # another field and start pose
+# Same seed, same rollout (and another seed, another episode): tests/envs/test_env.py.
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
