@@ -3,8 +3,8 @@
 The scan is computed analytically against circles rather than by ray casting in the physics
 space: pymunk ray casts cost milliseconds per scan and grow with the whole field, while the
 stalks near the robot are a couple of thousand circles whose ray intersections are closed-form.
-The kernel is compiled with numba: every stalk's angular interval picks the few beams it can
-cut, and only those stalk–beam pairs are intersected.
+The kernel is compiled with numba in two passes: a vectorised one gives every stalk the few
+beams it can cut, then only those stalk–beam pairs are intersected, nearest stalks first.
 """
 
 from __future__ import annotations
@@ -111,45 +111,44 @@ class StalkSet:
 #: Bound on the error of :func:`_rough_bearing` [rad] (the approximation's is 0.0015 rad).
 ROUGH_BEARING_ERROR = 0.002
 
+#: [beams] Widening of every beam interval: keeps grazing hits that rounding would put outside.
+_MARGIN = 1e-9
+#: [beams] Intervals narrower than this are cut without branches (:func:`_cut_narrow`).
+_NARROW = 3
 
-@numba.njit(cache=True, nogil=True, inline="always")
+# The kernels use NumPy's error model: a float division by zero gives inf or nan instead of
+# raising, which spares a branch per division and lets the first pass vectorise.
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
+
+@_inline
 def _rough_bearing(y: float, x: float) -> float:
     """atan2(y, x) within ROUGH_BEARING_ERROR, without libm: octant reduction and the
-    approximation atan z ≈ πz/4 − z(z − 1)(0.2447 + 0.0663z) on [0, 1] (Rajan et al., 2006)."""
+    approximation atan z ≈ πz/4 − z(z − 1)(0.2447 + 0.0663z) on [0, 1] (Rajan et al., 2006).
+    Written with selects only, no branches, so that loops calling it vectorise."""
     ax, ay = abs(x), abs(y)
     big = max(ax, ay)
-    if big == 0.0:
-        return 0.0
-    z = min(ax, ay) / big
+    z = min(ax, ay) / big if big > 0.0 else 0.0
     angle = 0.25 * math.pi * z - z * (z - 1.0) * (0.2447 + 0.0663 * z)
-    if ay > ax:
-        angle = 0.5 * math.pi - angle
-    if x < 0.0:
-        angle = math.pi - angle
+    angle = 0.5 * math.pi - angle if ay > ax else angle
+    angle = math.pi - angle if x < 0.0 else angle
     return -angle if y < 0.0 else angle
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _hidden(
-    start: float, stop: float, per_radian: float, nearest: float, ranges: np.ndarray
-) -> bool:
-    """Whether every beam in [start, stop] (angles from the first beam) already reads no more
-    than ``nearest``; False when the interval runs off either end of the scan."""
-    lo = math.ceil(start * per_radian)
-    hi = math.floor(stop * per_radian)
-    if lo < 0 or hi >= ranges.shape[0]:
-        return False
+@_inline
+def _hidden(lo: int, hi: int, nearest: float, ranges: np.ndarray) -> bool:
+    """Whether beams ``lo..hi`` (inside the scan) all read no more than ``nearest`` already."""
     for k in range(lo, hi + 1):  # noqa: SIM110 (a plain loop compiles to a tight one)
         if ranges[k] > nearest:
             return False
     return True
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@_inline
 def _cut_beams(
-    start: float,
-    stop: float,
-    per_radian: float,
+    lo: int,
+    hi: int,
     cx: float,
     cy: float,
     clearance: float,
@@ -158,12 +157,9 @@ def _cut_beams(
     beam_sin: np.ndarray,
     ranges: np.ndarray,
 ) -> None:
-    """Intersect one circle with the beams whose angles (from the first beam) lie in
-    [start, stop], lowering their ranges."""
-    margin = 1e-9  # [beams] keeps grazing hits that rounding would put just outside
-    lo = max(math.ceil(start * per_radian - margin), 0)
-    hi = min(math.floor(stop * per_radian + margin), ranges.shape[0] - 1)
-    for k in range(lo, hi + 1):
+    """Intersect the circle at (cx, cy) in the sensor frame, with ``clearance`` = |c|² − r²,
+    with beams ``lo..hi`` (clipped to the scan here), lowering their ranges."""
+    for k in range(max(lo, 0), min(hi, ranges.shape[0] - 1) + 1):
         if ranges[k] <= nearest:
             continue  # a nearer stalk already hides this one on this beam
         along = beam_cos[k] * cx + beam_sin[k] * cy
@@ -177,7 +173,67 @@ def _cut_beams(
             ranges[k] = distance
 
 
-@numba.njit(cache=True, nogil=True)
+@_inline
+def _cut_narrow(
+    lo: int,
+    hi: int,
+    cx: float,
+    cy: float,
+    clearance: float,
+    beam_cos: np.ndarray,
+    beam_sin: np.ndarray,
+    ranges: np.ndarray,
+) -> None:
+    """:func:`_cut_beams` for an interval of fewer than ``_NARROW`` beams inside the scan,
+    always over ``_NARROW`` beams and with selects instead of branches: most stalks are far
+    and cut one to three beams, and whether a far stalk is hidden is a coin toss that a
+    branch predictor loses; a fixed, branch-free window is cheaper than testing first."""
+    top = ranges.shape[0] - 1
+    for j in range(_NARROW):
+        k = min(lo + j, top)
+        along = beam_cos[k] * cx + beam_sin[k] * cy
+        discriminant = along * along - clearance
+        distance = clearance / (along + math.sqrt(max(discriminant, 0.0)))
+        current = ranges[k]
+        hit = (lo + j <= hi) & (discriminant >= 0.0) & (distance < current)
+        ranges[k] = distance if hit else current
+
+
+@_jit  # not inlined: rare, and it would crowd the hot loop
+def _scan_stalk(
+    cx: float,
+    cy: float,
+    radius: float,
+    clearance: float,
+    fov: float,
+    beam_cos: np.ndarray,
+    beam_sin: np.ndarray,
+    ranges: np.ndarray,
+) -> None:
+    """The general case of one circle at (cx, cy) in the sensor frame: the exact angular
+    half-width, and an interval that may wrap round behind a wide field of view onto the
+    scan's other end. For the few stalks the vectorised bound does not cover."""
+    per_radian = (beam_cos.shape[0] - 1) / fov
+    distance = math.sqrt(cx * cx + cy * cy)
+    half_width = math.asin(min(radius / distance, 1.0)) + ROUGH_BEARING_ERROR
+    nearest = distance - radius
+    bearing = _rough_bearing(cy, cx) + 0.5 * fov
+    lo = math.ceil((bearing - half_width) * per_radian - _MARGIN)
+    hi = math.floor((bearing + half_width) * per_radian + _MARGIN)
+    top = ranges.shape[0] - 1
+    if lo >= 0 and hi <= top and _hidden(lo, hi, nearest, ranges):
+        return
+    turn = 2.0 * math.pi * per_radian  # [beams] one full turn
+    for shift in (0.0, turn, -turn):
+        shifted_lo = math.ceil((bearing - half_width) * per_radian + shift - _MARGIN)
+        shifted_hi = math.floor((bearing + half_width) * per_radian + shift + _MARGIN)
+        if shifted_hi >= 0 and shifted_lo <= top:
+            _cut_beams(
+                shifted_lo, shifted_hi, cx, cy, clearance, nearest, beam_cos, beam_sin, ranges
+            )
+
+
+@_jit
 def _scan_kernel(
     origin_x: float,
     origin_y: float,
@@ -194,67 +250,84 @@ def _scan_kernel(
 ) -> None:
     """Lower ``ranges`` to the first circle hit along each beam (sensor at the origin).
 
-    Stalks given nearest first let most far ones be skipped as already hidden.
+    Two passes. The first, over every stalk, is straight-line arithmetic that the compiler
+    vectorises: the sensor-frame centre, the nearest surface's distance and the beams the
+    circle can cut, from a rough bearing widened by its error bound and an upper bound of the
+    angular half-width (the bearing only picks the beams; the ranges are exact). Stalks out
+    of range, holding the sensor or in the blind cone behind it get no beams. The second
+    walks the stalks in the given order and intersects the beams that still read farther
+    than the stalk's nearest surface, skipping a stalk whose every beam already does: given
+    nearest first, most far stalks are skipped so.
     """
-    n_beams = beam_cos.shape[0]
-    per_radian = (n_beams - 1) / fov
+    n = xs.shape[0]
+    per_radian = (beam_cos.shape[0] - 1) / fov
     half_fov = 0.5 * fov
-    full_turn = 2.0 * math.pi
+    top = beam_cos.shape[0] - 1
     # the blind cone behind the sensor, of half-angle `blind`: circles wholly inside it are
-    # skipped before any trigonometry
+    # dropped (the test is off for fields of view of 180° or less, and all round)
     blind = math.pi - half_fov
-    sin_blind, cos_blind = math.sin(blind), math.cos(blind)
     cull_blind = 0.0 < blind < 0.5 * math.pi
-    for i in range(xs.shape[0]):
+    sin_blind, cos_blind = math.sin(blind), math.cos(blind)
+    # an interval at least as wide as the blind cone may wrap round onto the scan's other end
+    wrap_width = blind - 1e-6
+    frame_x = np.empty(n)
+    frame_y = np.empty(n)
+    clearance = np.empty(n)
+    nearest = np.empty(n)
+    first = np.empty(n)  # [beam] first beam it may cut, integral; +inf for an unseen stalk
+    last = np.empty(n)  # [beam] last beam it may cut, integral
+    # 1.0 where the general case applies: float, as a bool array would stop the vectorising
+    general = np.empty(n)
+    for i in range(n):
         ex = xs[i] - origin_x
         ey = ys[i] - origin_y
-        dist_sq = ex * ex + ey * ey
         radius = radii[i]
-        clearance = dist_sq - radius * radius
+        dist_sq = ex * ex + ey * ey
         reach = range_max + radius
-        if clearance <= 0.0 or dist_sq >= reach * reach:
-            continue  # holds the sensor, or out of range
         cx = cos_t * ex + sin_t * ey
         cy = cos_t * ey - sin_t * ex
-        if cull_blind and cx * sin_blind + abs(cy) * cos_blind < -radius:
-            continue
         distance = math.sqrt(dist_sq)
         ratio = radius / distance
-        # q(1 + q²/4) bounds asin(q) from above for q <= 1/2: the interval can only widen,
-        # and the exact test drops pairs that miss
-        half_width = ratio * (1.0 + 0.25 * ratio * ratio) if ratio <= 0.5 else math.asin(ratio)
-        nearest = distance - radius
-        # The bearing only picks the beams to intersect (the ranges are exact), so a rough
-        # one, its interval widened by its error bound, does: a few more pairs to test,
-        # no libm atan2. Most far stalks turn out hidden behind nearer ones already.
-        rough = _rough_bearing(cy, cx) + half_fov
-        start = rough - half_width - ROUGH_BEARING_ERROR
-        stop = rough + half_width + ROUGH_BEARING_ERROR
-        if _hidden(start, stop, per_radian, nearest, ranges):
-            continue
-        if stop >= 0.0 and start <= fov:
-            _cut_beams(
-                start, stop, per_radian, cx, cy, clearance, nearest, beam_cos, beam_sin, ranges
+        # q(1 + q²/4) bounds asin(q) from above for q <= 1/2; beyond, the general case
+        half_width = ratio * (1.0 + 0.25 * ratio * ratio) + ROUGH_BEARING_ERROR
+        bearing = _rough_bearing(cy, cx) + half_fov
+        behind = cull_blind & (cx * sin_blind + abs(cy) * cos_blind < -radius)
+        seen = (dist_sq > radius * radius) & (dist_sq < reach * reach) & ~behind
+        frame_x[i] = cx
+        frame_y[i] = cy
+        clearance[i] = dist_sq - radius * radius
+        nearest[i] = distance - radius
+        lo = math.ceil((bearing - half_width) * per_radian - _MARGIN)
+        first[i] = lo if seen else math.inf
+        last[i] = math.floor((bearing + half_width) * per_radian + _MARGIN)
+        general[i] = 1.0 if (ratio > 0.5) | (half_width > wrap_width) else 0.0
+    for i in range(n):
+        if not (first[i] <= top and last[i] >= 0.0):
+            continue  # unseen, or wholly outside the field of view
+        if general[i] != 0.0:
+            _scan_stalk(
+                frame_x[i], frame_y[i], radii[i], clearance[i], fov, beam_cos, beam_sin, ranges
             )
-        if fov + 2.0 * (half_width + ROUGH_BEARING_ERROR) > full_turn:
-            # a wide field of view: the interval may wrap round behind onto the other end
-            shift = full_turn if start < 0.0 else (-full_turn if stop > fov else 0.0)
-            if shift != 0.0:
-                _cut_beams(
-                    start + shift,
-                    stop + shift,
-                    per_radian,
-                    cx,
-                    cy,
-                    clearance,
-                    nearest,
-                    beam_cos,
-                    beam_sin,
-                    ranges,
-                )
+            continue
+        # no wrap-round here: clipping the interval to the scan is exact
+        lo, hi = max(int(first[i]), 0), min(int(last[i]), top)
+        if hi - lo < _NARROW:
+            _cut_narrow(lo, hi, frame_x[i], frame_y[i], clearance[i], beam_cos, beam_sin, ranges)
+        elif not _hidden(lo, hi, nearest[i], ranges):
+            _cut_beams(
+                lo,
+                hi,
+                frame_x[i],
+                frame_y[i],
+                clearance[i],
+                nearest[i],
+                beam_cos,
+                beam_sin,
+                ranges,
+            )
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def _apply_noise(
     truth: np.ndarray,
     noise: np.ndarray,

@@ -14,6 +14,8 @@ from cropnav_gym.sim.field import Field
 from cropnav_gym.sim.robot import Robot, RobotSpec
 
 ROBOT_TYPE = 1
+#: [m] Resolution of the nearest-first order of :meth:`World.stalks_near`.
+NEAR_ORDER_BIN = 0.05
 STALK_TYPE = 2
 
 
@@ -100,16 +102,20 @@ class World:
         self.site = self.field.site(x, y)
 
     def stalks_near(self, radius: float, refresh: float = 1.0) -> StalkSet:
-        """The stalks within ``radius`` of the robot, nearest first, prepared for LiDAR scans;
-        recomputed only when the robot has moved ``refresh`` m since the last query."""
+        """The stalks within ``radius`` of the robot, nearest first (to ``NEAR_ORDER_BIN``),
+        prepared for LiDAR scans; recomputed only when the robot has moved ``refresh`` m since
+        the last query."""
         x, y, _ = self.pose
         cx, cy = self._near_centre
         if (x - cx) ** 2 + (y - cy) ** 2 > refresh * refresh or radius > self._near_radius:
             field = self.field
             idx = field.stalks_near(x, y, radius + refresh)
             offsets = field.centres[idx] - (x, y)
-            # nearest first: the LiDAR kernel then skips far stalks already hidden
-            idx = idx[np.argsort(np.einsum("ij,ij->i", offsets, offsets))]
+            # nearest first, to NEAR_ORDER_BIN: the LiDAR kernel then skips far stalks already
+            # hidden. Binned distances sort as small integers (a radix sort, 6x a float sort).
+            bins = np.sqrt(np.einsum("ij,ij->i", offsets, offsets)) / NEAR_ORDER_BIN
+            keys = np.minimum(bins, np.iinfo(np.int16).max).astype(np.int16)
+            idx = idx[np.argsort(keys, kind="stable")]
             centres = field.centres[idx]
             self._near = StalkSet(centres[:, 0], centres[:, 1], field.radii[idx])
             self._near_centre = (x, y)

@@ -119,6 +119,30 @@ def test_dense_near_cluster_agrees_with_pymunk() -> None:
     np.testing.assert_allclose(ranges, expected, rtol=0.0, atol=1e-9)
 
 
+@pytest.mark.parametrize("spec", [LidarSpec(), LidarSpec(n_beams=361, fov=2.0 * math.pi)])
+@pytest.mark.parametrize(
+    ("bearing_deg", "distance", "radius"),
+    [
+        (135.0, 1.0, 0.05),  # across the scan's left edge
+        (-134.0, 2.0, 0.03),  # across the right edge
+        (179.0, 0.5, 0.05),  # behind: nothing for the UST-10LX, across the wrap for 360°
+        (130.0, 0.45, 0.3),  # within two radii of the sensor: the exact half-width
+        (10.0, 0.12, 0.1),  # a stalk almost touching the sensor
+    ],
+)
+def test_stalks_at_the_scans_edges_and_close_by_agree_with_pymunk(
+    spec: LidarSpec, bearing_deg: float, distance: float, radius: float
+) -> None:
+    lidar = Lidar(spec)
+    pose = (1.0, -2.0, 0.7)
+    heading = pose[2] + math.radians(bearing_deg)
+    centre = sensor_origin(pose, spec) + distance * np.array((math.cos(heading), math.sin(heading)))
+    ranges = lidar.true_ranges(pose, centre[None, :], np.array([radius]))
+    expected = pymunk_scan(lidar, pose, centre[None, :], np.array([radius]))
+    np.testing.assert_allclose(ranges, expected, rtol=0.0, atol=1e-9)
+    assert np.any(expected < spec.range_max) == (spec.fov > math.pi * 1.9 or bearing_deg != 179.0)
+
+
 @pytest.mark.parametrize(
     ("bearing_deg", "seen"), [(180.0, False), (-140.0, False), (140.0, False), (130.0, True)]
 )

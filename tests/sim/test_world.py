@@ -7,7 +7,7 @@ import pytest
 
 from cropnav_gym.sim.field import TERRAINS, Field, FieldSpec, TerrainPatch
 from cropnav_gym.sim.robot import RobotSpec
-from cropnav_gym.sim.world import World
+from cropnav_gym.sim.world import NEAR_ORDER_BIN, World
 
 STEADY = RobotSpec(traction_variation=0.0)
 
@@ -165,5 +165,6 @@ def test_lidar_neighbourhood_holds_every_stalk_in_range():
         got = set(zip(near.x.tolist(), near.y.tolist(), strict=True))
         want = set(map(tuple, world.field.centres[inside].tolist()))
         assert want <= got
-        # nearest first
-        assert np.all(np.diff(np.hypot(near.x - pose[0], near.y - pose[1])) >= 0.0)
+        # nearest first, to the order's resolution
+        distance = np.hypot(near.x - pose[0], near.y - pose[1])
+        assert np.all(np.diff(distance) > -NEAR_ORDER_BIN)
