@@ -29,11 +29,15 @@ CropNav-Supervisor-v0:
   n_eval_episodes: 3
   checkpoint_freq: 10_000
 
-# End to end: down-sampled LiDAR and odometry to wheel commands, in a lane.
+# End to end: down-sampled LiDAR and odometry to wheel commands, in a lane. Trained with a
+# 5 s stuck window instead of 30 s: a row follower has no recovery manoeuvre to wait for, and
+# 25 s of a robot pressed into the stalks teach nothing (with 30 s, 200k steps learned no
+# steering: most episodes were 300 steps spent stuck). The periodic evaluations use the same
+# window; `cropnav experiment learned` runs the env as registered.
 CropNav-RowFollow-v0:
   policy: MlpPolicy
   n_envs: 2
-  n_timesteps: 1_000_000
+  n_timesteps: 2_000_000
   seed: 0
   learning_rate: 3.0e-4
   n_steps: 2048
@@ -47,7 +51,9 @@ CropNav-RowFollow-v0:
     net_arch: {pi: [128, 128], vf: [128, 128]}
     activation_fn: tanh
     log_std_init: -0.5
-  env_kwargs: {}
+  env_kwargs:
+    scenario:
+      intervention: {stuck_window: 5.0}
   eval_freq: 50_000
   n_eval_episodes: 5
   checkpoint_freq: 50_000

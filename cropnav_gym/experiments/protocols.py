@@ -104,6 +104,8 @@ def stress_protocols(folder: str | Path = "envs") -> tuple[Protocol, ...]:
 #: The learning tasks whose agents drive the stack's missions, and the step limit that makes
 #: one of their episodes as long as the base env's (a decision is 5 control steps).
 STACK_TASKS = {"CropNav-Supervisor-v0": 5, "CropNav-Assist-v0": 1}
+#: The end-to-end learning task, compared with the stack on single lanes.
+ROW_FOLLOW = "CropNav-RowFollow-v0"
 #: The fields a learned agent is compared on: (name, preset, base env id).
 LEARNED_FIELDS = (
     ("serpentine", "serpentine", SERPENTINE),
@@ -126,7 +128,7 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
         for path in trained:
             env_id = _trained_env_id(path)
             if env_id not in STACK_TASKS:
-                continue  # the row follower drives lanes, not missions
+                continue  # the row follower drives lanes, not missions: below
             protocols.append(
                 Protocol(
                     f"{name}/{path.name}",
@@ -140,12 +142,42 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
                     ),
                 )
             )
+    followers = [path for path in trained if _trained_env_id(path) == ROW_FOLLOW]
+    if followers:
+        protocols.extend(lane_protocols(followers))
     if len(protocols) == len(LEARNED_FIELDS):
         raise FileNotFoundError(
-            f"no trained agent of {', '.join(STACK_TASKS)} in {str(folder)!r} "
+            f"no trained agent of {', '.join([*STACK_TASKS, ROW_FOLLOW])} in {str(folder)!r} "
             "(a folder with model.zip and config.yml, as cropnav train writes)"
         )
     return tuple(protocols)
+
+
+def lane_protocols(followers: list[Path]) -> list[Protocol]:
+    """Single lanes of randomised fields (``CropNav-RowFollow-v0``'s episodes): the stack,
+    whose LiDAR row follower drives between the rows, beside each trained row follower. Both
+    run the same base env (the row-following scenario, an episode ending at the first
+    intervention), so a seed gives both the same field, lane and start."""
+    from cropnav_gym.envs.registration import RL_ENV_IDS
+    from cropnav_gym.rl.row_follow_env import ROW_FOLLOW_SCENARIOS
+
+    limit = RL_ENV_IDS[ROW_FOLLOW][1]
+    stack = Protocol(
+        "lanes/cropnav",
+        "lanes: CropNav stack (LiDAR row follower)",
+        "CropNav-v0",
+        "cropnav",
+        options=(
+            ("scenario", ROW_FOLLOW_SCENARIOS[True]),
+            ("intervention", "terminate"),
+            ("max_episode_steps", limit),
+        ),
+    )
+    learned = [
+        Protocol(f"lanes/{path.name}", f"lanes: {path.name} (PPO)", ROW_FOLLOW, f"ppo:{path}")
+        for path in followers
+    ]
+    return [stack, *learned]
 
 
 def _trained_env_id(path: Path) -> str:

@@ -129,16 +129,20 @@ def test_cli_stress_needs_its_scenarios(tmp_path: Path, capsys: pytest.CaptureFi
     assert "no scenario files" in capsys.readouterr().err
 
 
-def test_learned_suite_runs_a_trained_agent_beside_the_stack(tmp_path: Path) -> None:
+def untrained_agent(folder: Path, env_id: str) -> None:
+    """An agent folder as `cropnav train` writes it, with an untrained policy (any will do)."""
     ppo = pytest.importorskip("stable_baselines3").PPO
+    folder.mkdir(parents=True)
+    env = gym.make(env_id)
+    ppo("MlpPolicy", env, n_steps=64, seed=0).save(folder / "model.zip")
+    env.close()
+    (folder / "config.yml").write_text(f"{env_id}:\n  n_timesteps: 64\n")
+
+
+def test_learned_suite_runs_a_trained_agent_beside_the_stack(tmp_path: Path) -> None:
     from cropnav_gym.experiments.protocols import learned_protocols
 
-    agent = tmp_path / "agents" / "ppo_supervisor"
-    agent.mkdir(parents=True)
-    env = gym.make("CropNav-Supervisor-v0", preset="default")
-    ppo("MlpPolicy", env, n_steps=64, seed=0).save(agent / "model.zip")  # untrained: any policy
-    env.close()
-    (agent / "config.yml").write_text("CropNav-Supervisor-v0:\n  n_timesteps: 64\n")
+    untrained_agent(tmp_path / "agents" / "ppo_supervisor", "CropNav-Supervisor-v0")
     protocols = learned_protocols(tmp_path / "agents")
     assert [p.name for p in protocols] == [
         "serpentine/cropnav",
@@ -160,3 +164,30 @@ def test_learned_suite_runs_a_trained_agent_beside_the_stack(tmp_path: Path) -> 
     assert trained["trajectory"][0] == stack["trajectory"][0]
     with pytest.raises(FileNotFoundError, match="no trained agent"):
         learned_protocols(tmp_path / "empty")
+
+
+def test_learned_suite_runs_a_row_follower_beside_the_stack_on_the_same_lanes(
+    tmp_path: Path,
+) -> None:
+    from cropnav_gym.experiments.protocols import learned_protocols
+
+    untrained_agent(tmp_path / "agents" / "ppo_row_follow", "CropNav-RowFollow-v0")
+    protocols = learned_protocols(tmp_path / "agents")
+    assert [p.name for p in protocols] == [
+        "serpentine/cropnav",
+        "random/cropnav",
+        "lanes/cropnav",
+        "lanes/ppo_row_follow",
+    ]
+    stack_lane, learned_lane = protocols[2:]
+    assert stack_lane.env_kwargs["intervention"] == "terminate"
+    assert stack_lane.env_kwargs["max_episode_steps"] == 2500  # the RowFollow env's limit
+    runs = run_tasks(
+        [Task(stack_lane, 3, 20), Task(learned_lane, 3, 20)], workers=1, progress=False
+    )
+    stack, trained = runs
+    assert trained["driver"] == "PPO agent ppo_row_follow"
+    assert stack["steps"] == trained["steps"] == 20
+    # paired: the same seed gives both the same randomised field, lane and start
+    assert trained["trajectory"][0] == stack["trajectory"][0]
+    assert trained["path_length_m"] == pytest.approx(stack["path_length_m"])
