@@ -14,7 +14,8 @@ turn, one iteration (a rollout of ``n_steps`` per env and its update) each, for 
 rounds. Interleaving means that load from other processes on a shared machine hits all cases
 alike; each ratio is taken within a round before the median over rounds is printed. A case's
 rate is its rollout's env steps over the wall time of the whole iteration, update included.
-Target (issue 5): each learned agent trains within an hour on 2 CPU cores.
+Target: each learned agent trains within an hour on 2 CPU cores. torch runs one thread, as in
+``cropnav train`` (``--torch-threads`` to compare).
 """
 
 from __future__ import annotations
@@ -75,7 +76,11 @@ def main() -> None:
         "--env-ids", nargs="+", default=list(CROPNAV_IDS), help="CropNav ids to measure"
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--torch-threads", type=int, default=1, help="torch threads (cropnav train's default: 1)"
+    )
     args = parser.parse_args()
+    torch.set_num_threads(args.torch_threads)
 
     ppo_kwargs = {"n_steps": args.n_steps, "batch_size": 64, "n_epochs": 10}
     env_ids = [env_id for env_id in args.env_ids if env_id in gym.registry]

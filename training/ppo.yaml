@@ -1,9 +1,9 @@
 # PPO recipes keyed by env id (format: training/README.md). Train one with
 #     cropnav train ppo --env-id CropNav-Supervisor-v0
-# Unset PPO hyperparameters take stable-baselines3's defaults. Timestep budgets aim at about an
+# Unset PPO hyperparameters take stable-baselines3's defaults. Timestep budgets aim at under an
 # hour on 2 CPU cores, evaluations included, from `python benchmarks/train_speed.py` (PPO env
-# steps/s on a shared 2-core machine: Supervisor ≈ 25, Assist ≈ 160, RowFollow ≈ 1100, with one
-# env or two alike there); measure again when an env changes.
+# steps/s on the shared 2-core machine, one torch thread: Supervisor ≈ 50, Assist ≈ 450,
+# RowFollow ≈ 1200 with one env; two envs alike); measure again when an env changes.
 
 # The stack drives; the agent picks its mode (in-row, out-row, recovery) from compact features.
 # Discrete actions: a little entropy bonus keeps it from locking onto one mode early. Each step

@@ -109,8 +109,17 @@ PPO_PREFIX = "ppo:"
 
 
 def ppo_driver(path: str) -> PolicyDriver:
-    """A trained agent (its model zip, or the folder holding ``model.zip``) as a driver."""
+    """A trained agent (its model zip, or the folder holding ``model.zip``) as a driver.
+
+    Sets torch to one thread in this process: the policy sees one observation at a time, where
+    more threads only add overhead, and the runner's workers, one per core, would otherwise
+    each spin a thread per core against the others.
+    """
+    import torch
+
     from cropnav_gym.rl.train import load_trained
+
+    torch.set_num_threads(1)
 
     return PolicyDriver(load_trained(path), f"PPO agent {Path(path).name}")
 

@@ -324,6 +324,7 @@ def train(
     resume: bool = True,
     n_envs: int | None = None,
     callback: BaseCallback | None = None,
+    torch_threads: int = 1,
 ) -> Path:
     """Train ``env_id``'s recipe from ``recipe`` (a file, or a name in ``training/``).
 
@@ -337,6 +338,10 @@ def train(
             ``False`` deletes the previous run's files first.
         n_envs: overrides ``n_envs``.
         callback: an extra stable-baselines3 callback for ``learn``.
+        torch_threads: torch's intra-op threads in this process (``torch.set_num_threads``).
+            One by default: the policies are small MLPs, the env workers want the other
+            cores, and two trainings side by side with torch's default (a thread per core,
+            spinning while they wait) ran at a tenth of their speed.
 
     Returns:
         The run folder.
@@ -346,6 +351,8 @@ def train(
     """
     path = resolve_recipe(recipe)
     config = load_recipe(path, env_id, n_timesteps=timesteps, seed=seed, n_envs=n_envs)
+    if isinstance(torch_threads, bool) or not isinstance(torch_threads, int) or torch_threads < 1:
+        raise ConfigError(f"torch_threads: must be an integer >= 1, got {torch_threads!r}")
     if env_id not in gym.registry:
         raise ConfigError(f"unknown env id {env_id!r}; CropNav ids: {', '.join(_cropnav_ids())}")
     run_dir = run_folder(out_dir, path.stem, env_id, config.seed)
@@ -359,6 +366,9 @@ def train(
         if state.complete and state.num_timesteps >= config.n_timesteps:
             logger.info("%s: already trained for %d steps", run_dir, state.num_timesteps)
             return run_dir
+    import torch
+
+    torch.set_num_threads(torch_threads)
     try:  # in-process, before the training envs: a bad env_kwargs fails here, readably
         eval_env = make_vec_env(env_id, 1, config.env_kwargs)
     except (TypeError, ValueError) as error:
@@ -768,6 +778,12 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         "--n-envs", type=_positive_int, help="parallel envs, instead of the recipe's"
     )
     parser.add_argument(
+        "--torch-threads",
+        type=_positive_int,
+        default=1,
+        help="torch threads of the learner (default: 1; small MLPs, the envs want the cores)",
+    )
+    parser.add_argument(
         "--no-resume",
         action="store_true",
         help="delete the run folder's previous run and start over (default: resume from its "
@@ -792,6 +808,7 @@ def run_train(args: argparse.Namespace) -> int:
             seed=args.seed,
             resume=not args.no_resume,
             n_envs=args.n_envs,
+            torch_threads=args.torch_threads,
         )
     except ConfigError as error:
         raise CliError(str(error)) from None

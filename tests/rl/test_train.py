@@ -287,6 +287,8 @@ def test_recipe_lookup_and_env_errors(tmp_path: Path) -> None:
     mlp = write_recipe(tmp_path / "c", policy="MlpPolicy")
     with pytest.raises(ConfigError, match=r"policy: .*MultiInputPolicy"):
         train(mlp, ENV_ID, tmp_path / "runs")
+    with pytest.raises(ConfigError, match=r"torch_threads: must be an integer >= 1, got 0"):
+        train(recipe, ENV_ID, tmp_path / "runs", torch_threads=0)
 
 
 @pytest.mark.parametrize(
