@@ -174,10 +174,30 @@ def lane_protocols(followers: list[Path]) -> list[Protocol]:
         ),
     )
     learned = [
-        Protocol(f"lanes/{path.name}", f"lanes: {path.name} (PPO)", ROW_FOLLOW, f"ppo:{path}")
+        Protocol(
+            f"lanes/{path.name}",
+            f"lanes: {path.name} (PPO)",
+            ROW_FOLLOW,
+            f"ppo:{path}",
+            options=_observation_kwargs(path),
+        )
         for path in followers
     ]
     return [stack, *learned]
+
+
+#: The row-following env's arguments that shape its observation: a trained agent is run with
+#: the values it was trained with. Its other env_kwargs (a training scenario) are left out, so
+#: that every agent meets the same task.
+OBSERVATION_KWARGS = ("n_beams", "history")
+
+
+def _observation_kwargs(path: Path) -> tuple[tuple[str, Any], ...]:
+    from cropnav_gym.config import load_yaml
+
+    recipe = load_yaml(path / "config.yml")[ROW_FOLLOW]
+    env_kwargs = recipe.get("env_kwargs") or {}
+    return tuple((key, env_kwargs[key]) for key in OBSERVATION_KWARGS if key in env_kwargs)
 
 
 def _trained_env_id(path: Path) -> str:

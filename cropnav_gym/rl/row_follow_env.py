@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any
 
 import gymnasium as gym
@@ -59,7 +60,8 @@ class RowFollowEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(low, high, (n_beams + 2,), float32)``:
+    ``Box(low, high, (history · (n_beams + 2),), float32)``: the last ``history`` frames,
+    oldest first (at reset, copies of the first), each
 
     | index | content | scaling |
     |---|---|---|
@@ -67,7 +69,8 @@ class RowFollowEnv(gym.Env):
     | n_beams, n_beams + 1 | measured wheel speeds (left, right) | / 1.2 m/s, clipped to ±2 |
 
     Min-pooling keeps the nearest return of each sector (a thin stalk is never averaged away),
-    and so also the leaves' short spurious returns under a closed canopy.
+    and so also the leaves' short spurious returns under a closed canopy. Earlier frames give
+    a policy some memory of the row through a leaf on the window or a gap.
 
     ## Rewards
 
@@ -94,6 +97,7 @@ class RowFollowEnv(gym.Env):
 
     - ``randomize``: domain-randomised fields (True) or the default preset's field (False).
     - ``n_beams``: LiDAR sectors in the observation, an integer in [2, 1081] (default 90, 3°).
+    - ``history``: frames in the observation, an integer in [1, 8] (default 1).
     - ``centring_weight``: weight of the centring term per step, in [0, 10].
     - ``scenario``: a dict merged over the chosen scenario (keys as in
       :mod:`cropnav_gym.envs.scenario`), e.g. ``{"randomize": {"row_length": [40, 90]}}``.
@@ -110,6 +114,7 @@ class RowFollowEnv(gym.Env):
         self,
         randomize: bool = True,
         n_beams: int = 90,
+        history: int = 1,
         centring_weight: float = 0.05,
         scenario: dict[str, Any] | None = None,
         render_mode: str | None = None,
@@ -132,16 +137,22 @@ class RowFollowEnv(gym.Env):
             raise ValueError(
                 f"n_beams: must be an integer in [2, {lidar.n_beams}], got {n_beams!r}"
             )
+        if isinstance(history, bool) or not isinstance(history, int | np.integer):
+            raise ValueError(f"history: must be an integer in [1, 8], got {history!r}")
+        if not 1 <= history <= 8:
+            raise ValueError(f"history: must be an integer in [1, 8], got {history!r}")
         self.randomize = randomize
         self.n_beams = int(n_beams)
+        self.history = int(history)
+        self._frames: deque[np.ndarray] = deque(maxlen=self.history)
         self.centring_weight = float(centring_weight)
         self.render_mode = render_mode
         self._range_max = lidar.range_max
         self._wheel_max = self.base.base_scenario.robot.wheel_speed_max
         # sector boundaries over the full scan: sectors differ in size by at most one beam
         self._sectors = np.linspace(0, lidar.n_beams, self.n_beams + 1).round().astype(int)[:-1]
-        low = np.r_[np.zeros(self.n_beams), -2.0, -2.0].astype(np.float32)
-        high = np.r_[np.ones(self.n_beams), 2.0, 2.0].astype(np.float32)
+        low = np.tile(np.r_[np.zeros(self.n_beams), -2.0, -2.0], self.history).astype(np.float32)
+        high = np.tile(np.r_[np.ones(self.n_beams), 2.0, 2.0], self.history).astype(np.float32)
         self.action_space = self.base.action_space
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.target_lane: tuple[int, int] = (-1, -1)  # (plot, lane) of the mission's lane
@@ -153,14 +164,17 @@ class RowFollowEnv(gym.Env):
         observation, info = self.base.reset(seed=seed, options=options)
         base = self.base
         self.target_lane = lane_table(base.field)[base.mission.lanes[0]]
-        return self._features(observation), info
+        frame = self._features(observation)
+        self._frames.extend([frame] * self.history)
+        return self._stacked(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         observation, _, terminated, truncated, info = self.base.step(action)
         rewards = {**info["rewards"], "centring": self.centring(info)}
         reward = float(sum(rewards.values()))
+        self._frames.append(self._features(observation))
         return (
-            self._features(observation),
+            self._stacked(),
             reward,
             terminated,
             truncated,
@@ -180,6 +194,9 @@ class RowFollowEnv(gym.Env):
 
     def close(self) -> None:
         self.base.close()
+
+    def _stacked(self) -> np.ndarray:
+        return np.concatenate(self._frames) if self.history > 1 else self._frames[-1]
 
     def _features(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         scan = np.minimum.reduceat(observation["lidar"], self._sectors) / self._range_max

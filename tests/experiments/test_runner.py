@@ -6,10 +6,12 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
+import yaml
 
 from cropnav_gym.cli import main
 from cropnav_gym.experiments import PAPER_PROTOCOLS, Settings, run_experiment
@@ -129,14 +131,15 @@ def test_cli_stress_needs_its_scenarios(tmp_path: Path, capsys: pytest.CaptureFi
     assert "no scenario files" in capsys.readouterr().err
 
 
-def untrained_agent(folder: Path, env_id: str) -> None:
+def untrained_agent(folder: Path, env_id: str, **env_kwargs: Any) -> None:
     """An agent folder as `cropnav train` writes it, with an untrained policy (any will do)."""
     ppo = pytest.importorskip("stable_baselines3").PPO
     folder.mkdir(parents=True)
-    env = gym.make(env_id)
+    env = gym.make(env_id, **env_kwargs)
     ppo("MlpPolicy", env, n_steps=64, seed=0).save(folder / "model.zip")
     env.close()
-    (folder / "config.yml").write_text(f"{env_id}:\n  n_timesteps: 64\n")
+    recipe = {env_id: {"n_timesteps": 64, "env_kwargs": env_kwargs}}
+    (folder / "config.yml").write_text(yaml.safe_dump(recipe))
 
 
 def test_learned_suite_runs_a_trained_agent_beside_the_stack(tmp_path: Path) -> None:
@@ -171,7 +174,13 @@ def test_learned_suite_runs_a_row_follower_beside_the_stack_on_the_same_lanes(
 ) -> None:
     from cropnav_gym.experiments.protocols import learned_protocols
 
-    untrained_agent(tmp_path / "agents" / "ppo_row_follow", "CropNav-RowFollow-v0")
+    # trained with a history of 2 frames and a training-only stuck window
+    untrained_agent(
+        tmp_path / "agents" / "ppo_row_follow",
+        "CropNav-RowFollow-v0",
+        history=2,
+        scenario={"intervention": {"stuck_window": 5.0}},
+    )
     protocols = learned_protocols(tmp_path / "agents")
     assert [p.name for p in protocols] == [
         "serpentine/cropnav",
@@ -182,6 +191,7 @@ def test_learned_suite_runs_a_row_follower_beside_the_stack_on_the_same_lanes(
     stack_lane, learned_lane = protocols[2:]
     assert stack_lane.env_kwargs["intervention"] == "terminate"
     assert stack_lane.env_kwargs["max_episode_steps"] == 2500  # the RowFollow env's limit
+    assert learned_lane.env_kwargs == {"history": 2}  # its observation, not its training rules
     runs = run_tasks(
         [Task(stack_lane, 3, 20), Task(learned_lane, 3, 20)], workers=1, progress=False
     )

@@ -133,6 +133,9 @@ def test_scenario_overrides_merge_over_the_lane_task():
         ({"n_beams": 1}, "n_beams"),
         ({"n_beams": 2000}, "n_beams"),
         ({"n_beams": 9.5}, "n_beams"),
+        ({"history": 0}, "history"),
+        ({"history": 9}, "history"),
+        ({"history": 2.0}, "history"),
         ({"randomize": "yes"}, "randomize"),
         ({"centring_weight": -1.0}, "centring_weight"),
         ({"scenario": "serpentine"}, "scenario"),
@@ -142,3 +145,20 @@ def test_scenario_overrides_merge_over_the_lane_task():
 def test_bad_arguments_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make("CropNav-RowFollow-v0", **kwargs)
+
+
+def test_history_stacks_the_last_frames_oldest_first():
+    single = gym.make("CropNav-RowFollow-v0")
+    stacked = gym.make("CropNav-RowFollow-v0", history=3)
+    frame = single.observation_space.shape[0]
+    assert stacked.observation_space.shape == (3 * frame,)
+    first, _ = single.reset(seed=4)
+    observation, _ = stacked.reset(seed=4)
+    np.testing.assert_array_equal(observation, np.tile(first, 3))  # the first frame, thrice
+    frames = [first]
+    for action in ([0.3, 0.3], [0.2, 0.4]):
+        frames.append(single.step(np.array(action, np.float32))[0])
+        observation = stacked.step(np.array(action, np.float32))[0]
+        assert stacked.observation_space.contains(observation)
+    # the same seed drives both alike: the stack is the single env's last three frames
+    np.testing.assert_array_equal(observation, np.concatenate(frames[-3:]))
