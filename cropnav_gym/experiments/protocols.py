@@ -121,12 +121,13 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
 
     folder = Path(agents)
     trained = sorted(p.parent for p in folder.glob("*/model.zip")) if folder.is_dir() else []
+    env_ids = {path: _trained_env_id(path) for path in trained}
     protocols: list[Protocol] = []
     for name, preset, base_id in LEARNED_FIELDS:
         protocols.append(Protocol(f"{name}/cropnav", f"{name}: CropNav stack", base_id, "cropnav"))
         limit = cropnav_gym.ENV_IDS[base_id][1]
         for path in trained:
-            env_id = _trained_env_id(path)
+            env_id = env_ids[path]
             if env_id not in STACK_TASKS:
                 continue  # the row follower drives lanes, not missions: below
             protocols.append(
@@ -142,7 +143,7 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
                     ),
                 )
             )
-    followers = [path for path in trained if _trained_env_id(path) == ROW_FOLLOW]
+    followers = [path for path in trained if env_ids[path] == ROW_FOLLOW]
     if followers:
         protocols.extend(lane_protocols(followers))
     if len(protocols) == len(LEARNED_FIELDS):

@@ -137,9 +137,11 @@ class RowFollowEnv(gym.Env):
             raise ValueError(
                 f"n_beams: must be an integer in [2, {lidar.n_beams}], got {n_beams!r}"
             )
-        if isinstance(history, bool) or not isinstance(history, int | np.integer):
-            raise ValueError(f"history: must be an integer in [1, 8], got {history!r}")
-        if not 1 <= history <= 8:
+        if (
+            isinstance(history, bool)
+            or not isinstance(history, int | np.integer)
+            or not 1 <= history <= 8
+        ):
             raise ValueError(f"history: must be an integer in [1, 8], got {history!r}")
         self.randomize = randomize
         self.n_beams = int(n_beams)

@@ -218,19 +218,17 @@ def _scan_stalk(
     half_width = math.asin(min(radius / distance, 1.0)) + ROUGH_BEARING_ERROR
     nearest = distance - radius
     bearing = _rough_bearing(cy, cx) + 0.5 * fov
-    lo = math.ceil((bearing - half_width) * per_radian - _MARGIN)
-    hi = math.floor((bearing + half_width) * per_radian + _MARGIN)
+    start = (bearing - half_width) * per_radian - _MARGIN  # [beams]
+    stop = (bearing + half_width) * per_radian + _MARGIN
     top = ranges.shape[0] - 1
+    lo, hi = math.ceil(start), math.floor(stop)
     if lo >= 0 and hi <= top and _hidden(lo, hi, nearest, ranges):
         return
     turn = 2.0 * math.pi * per_radian  # [beams] one full turn
     for shift in (0.0, turn, -turn):
-        shifted_lo = math.ceil((bearing - half_width) * per_radian + shift - _MARGIN)
-        shifted_hi = math.floor((bearing + half_width) * per_radian + shift + _MARGIN)
-        if shifted_hi >= 0 and shifted_lo <= top:
-            _cut_beams(
-                shifted_lo, shifted_hi, cx, cy, clearance, nearest, beam_cos, beam_sin, ranges
-            )
+        lo, hi = math.ceil(start + shift), math.floor(stop + shift)
+        if hi >= 0 and lo <= top:
+            _cut_beams(lo, hi, cx, cy, clearance, nearest, beam_cos, beam_sin, ranges)
 
 
 @_jit
