@@ -65,7 +65,7 @@ class RowFollowEnv(gym.Env):
 
     | index | content | scaling |
     |---|---|---|
-    | 0 … n_beams − 1 | LiDAR scan, min-pooled in ``n_beams`` sectors, right to left | / 10 m |
+    | 0 … n_beams − 1 | LiDAR, min-pooled in ``n_beams`` sectors, right to left | / scan_range ≤ 1 |
     | n_beams, n_beams + 1 | measured wheel speeds (left, right) | / 1.2 m/s, clipped to ±2 |
 
     Min-pooling keeps the nearest return of each sector (a thin stalk is never averaged away),
@@ -98,6 +98,9 @@ class RowFollowEnv(gym.Env):
     - ``randomize``: domain-randomised fields (True) or the default preset's field (False).
     - ``n_beams``: LiDAR sectors in the observation, an integer in [2, 1081] (default 90, 3°).
     - ``history``: frames in the observation, an integer in [1, 8] (default 1).
+    - ``scan_range``: the range [m] that reads 1 in the scan's features, nearer returns in
+      proportion, farther ones clipped to 1; in [0.1, the LiDAR's range] (default the LiDAR's
+      10 m). A short range spends the features' resolution on the rows beside the robot.
     - ``centring_weight``: weight of the centring term per step, in [0, 10].
     - ``scenario``: a dict merged over the chosen scenario (keys as in
       :mod:`cropnav_gym.envs.scenario`), e.g. ``{"randomize": {"row_length": [40, 90]}}``.
@@ -105,7 +108,8 @@ class RowFollowEnv(gym.Env):
 
     ## Info
 
-    The base env's info (ground truth, counters, per-term rewards, at reset the mission).
+    The base env's info (ground truth, counters, per-term rewards, at reset the mission). The
+    base env's own last observation, every sensor, is ``env.unwrapped.raw_observation``.
     """
 
     metadata = CropNavEnv.metadata
@@ -115,6 +119,7 @@ class RowFollowEnv(gym.Env):
         randomize: bool = True,
         n_beams: int = 90,
         history: int = 1,
+        scan_range: float | None = None,
         centring_weight: float = 0.05,
         scenario: dict[str, Any] | None = None,
         render_mode: str | None = None,
@@ -149,7 +154,10 @@ class RowFollowEnv(gym.Env):
         self._frames: deque[np.ndarray] = deque(maxlen=self.history)
         self.centring_weight = float(centring_weight)
         self.render_mode = render_mode
-        self._range_max = lidar.range_max
+        if scan_range is None:
+            scan_range = lidar.range_max
+        check_range("scan_range", scan_range, 0.1, lidar.range_max)
+        self.scan_range = float(scan_range)
         self._wheel_max = self.base.base_scenario.robot.wheel_speed_max
         # sector boundaries over the full scan: sectors differ in size by at most one beam
         self._sectors = np.linspace(0, lidar.n_beams, self.n_beams + 1).round().astype(int)[:-1]
@@ -158,12 +166,16 @@ class RowFollowEnv(gym.Env):
         self.action_space = self.base.action_space
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.target_lane: tuple[int, int] = (-1, -1)  # (plot, lane) of the mission's lane
+        #: The base env's last observation, every sensor: what the CropNav stack reads when it
+        #: labels this task's steps (:mod:`cropnav_gym.rl.imitation`).
+        self.raw_observation: dict[str, np.ndarray] = {}
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         observation, info = self.base.reset(seed=seed, options=options)
+        self.raw_observation = observation
         base = self.base
         self.target_lane = lane_table(base.field)[base.mission.lanes[0]]
         frame = self._features(observation)
@@ -172,6 +184,7 @@ class RowFollowEnv(gym.Env):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         observation, _, terminated, truncated, info = self.base.step(action)
+        self.raw_observation = observation
         rewards = {**info["rewards"], "centring": self.centring(info)}
         reward = float(sum(rewards.values()))
         self._frames.append(self._features(observation))
@@ -201,7 +214,7 @@ class RowFollowEnv(gym.Env):
         return np.concatenate(self._frames) if self.history > 1 else self._frames[-1]
 
     def _features(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        scan = np.minimum.reduceat(observation["lidar"], self._sectors) / self._range_max
+        scan = np.minimum.reduceat(observation["lidar"], self._sectors) / self.scan_range
         wheels = observation["odometry"] / self._wheel_max
         features = np.concatenate([np.clip(scan, 0.0, 1.0), np.clip(wheels, -2.0, 2.0)])
         return features.astype(np.float32)

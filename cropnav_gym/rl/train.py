@@ -54,6 +54,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 import cropnav_gym
 from cropnav_gym.config import ConfigError, check_range, from_dict, load_yaml, to_dict
 from cropnav_gym.fileio import write_atomic, write_json_atomic, write_text_atomic
+from cropnav_gym.rl.imitation import Imitation, imitate
 
 if TYPE_CHECKING:
     from stable_baselines3 import PPO
@@ -93,6 +94,7 @@ RUN_FILES = (
     "config.yml",
     "evaluations.json",
     "episodes.json",
+    "imitation.json",
     "best_model.zip",
     "model.zip",
     "training_curve.png",
@@ -175,6 +177,7 @@ class Recipe:
     eval_freq: int = 10_000  # [env steps] between evaluations
     n_eval_episodes: int = 5  # episodes per evaluation, deterministic actions
     checkpoint_freq: int = 10_000  # [env steps] between checkpoints
+    imitation: Imitation | None = None  # imitate the CropNav stack before PPO (rl.imitation)
 
     def __post_init__(self) -> None:
         for name in ("n_timesteps", "n_envs", "n_epochs", "eval_freq", "n_eval_episodes"):
@@ -400,6 +403,9 @@ def _train(
         if state is None:
             model = _new_model(run_dir, config, env)
             history = History()
+            if config.imitation is not None:
+                report = imitate(model, env_id, config.env_kwargs, config.imitation, config.seed)
+                write_json_atomic(run_dir / "imitation.json", {"env_id": env_id, **report})
         else:
             model = _load_checkpoint(run_dir, state, config, env)
             history = History.read(run_dir, model.num_timesteps)
@@ -421,6 +427,8 @@ def _train(
             mininterval=0.5,
         )
         run = _Run(run_dir, env_id, config, digest, eval_env, history, model.num_timesteps, bar)
+        # the imitation's policy is evaluated at 0 steps, and a resume goes on from it
+        run.start_checkpoint = state is None and config.imitation is not None
         callbacks = [_callback(run)] + ([callback] if callback is not None else [])
         # learn(0), on a resume that has no steps left, still sets up the logger for finish().
         remaining = max(config.n_timesteps - model.num_timesteps, 0)
@@ -522,6 +530,13 @@ class _Run:
         evaluations = history.evaluations
         self.last_evaluation = evaluations[-1]["timesteps"] if evaluations else 0  # [env steps]
         self.last_checkpoint = start  # [env steps]
+        self.start_checkpoint = False  # evaluate and checkpoint as training starts
+
+    def at_start(self, model: PPO) -> None:
+        """As ``learn`` starts (its logger set up): the start's evaluation and checkpoint."""
+        if self.start_checkpoint:
+            self.evaluate(model)
+            self.checkpoint(model)
 
     def after_update(self, model: PPO) -> None:
         """At the start of a rollout: evaluate and checkpoint when they are due."""
@@ -623,6 +638,9 @@ def _callback(run: _Run) -> BaseCallback:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class RunCallback(BaseCallback):
+        def _on_training_start(self) -> None:
+            run.at_start(self.model)
+
         def _on_rollout_start(self) -> None:
             run.after_update(self.model)
 

@@ -91,6 +91,17 @@ def test_the_observation_is_the_min_pooled_scan_and_the_wheel_speeds():
     np.testing.assert_allclose(features[90:], [0.5, -2.0])  # / 1.2 m/s, clipped to ±2
 
 
+def test_a_short_scan_range_rescales_near_returns_and_clips_far_ones():
+    env = gym.make("CropNav-RowFollow-v0", n_beams=1081, scan_range=2.0).unwrapped
+    scan = np.array([0.38, 1.0, 2.0, 2.5, 10.0] * 216 + [0.5], np.float32)
+    features = env._features({"lidar": scan, "odometry": np.zeros(2, np.float32)})
+    # one beam per sector: each range over 2 m, clipped to 1
+    np.testing.assert_allclose(features[:1081], np.minimum(scan / 2.0, 1.0), rtol=1e-6)
+    default = gym.make("CropNav-RowFollow-v0", n_beams=1081).unwrapped
+    plain = default._features({"lidar": scan, "odometry": np.zeros(2, np.float32)})
+    np.testing.assert_allclose(plain[:1081], scan / 10.0, rtol=1e-6)  # the LiDAR's 10 m
+
+
 def test_an_intervention_ends_the_episode():
     env = gym.make("CropNav-RowFollow-v0")
     env.reset(seed=1)
@@ -136,6 +147,9 @@ def test_scenario_overrides_merge_over_the_lane_task():
         ({"history": 0}, "history"),
         ({"history": 9}, "history"),
         ({"history": 2.0}, "history"),
+        ({"scan_range": 0.0}, "scan_range"),
+        ({"scan_range": 11.0}, "scan_range"),
+        ({"scan_range": math.nan}, "scan_range"),
         ({"randomize": "yes"}, "randomize"),
         ({"centring_weight": -1.0}, "centring_weight"),
         ({"scenario": "serpentine"}, "scenario"),

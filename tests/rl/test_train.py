@@ -266,6 +266,8 @@ def test_a_resumed_stretch_gets_its_own_reproducible_seed() -> None:
         ({"policy_kwargs": {"activation_fn": "gelu"}}, "policy_kwargs.activation_fn"),
         ({"policy_kwargs": {"net_arch": {"pi": [8]}, "width": 3}}, "policy_kwargs.width"),
         ({"env_kwargs": []}, "CropNav-v0.env_kwargs"),
+        ({"imitation": {"action_noise": 2.0}}, "CropNav-v0.imitation.action_noise"),
+        ({"imitation": {"dagger": 3}}, "CropNav-v0.imitation.dagger"),
     ],
 )
 def test_recipe_errors_name_the_key(tmp_path: Path, change: dict, key: str) -> None:
@@ -310,3 +312,42 @@ def test_cli_reports_user_errors_in_one_line(tmp_path: Path, capsys: pytest.Capt
     args = ["train", str(recipe), "--env-id", ENV_ID, "--seed", "-1", "--out", str(tmp_path)]
     assert main(args) == 2
     assert "CropNav-v0.seed: must be in [0" in capsys.readouterr().err
+
+
+def test_an_imitation_recipe_imitates_once_then_trains_from_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The imitation's policy is evaluated and checkpointed at 0 steps; a crash after it
+    resumes from that checkpoint without imitating again."""
+    recipe = tmp_path / "imitate.yaml"
+    entry = {
+        **SMOKE,
+        "policy": "MlpPolicy",
+        "n_timesteps": 256,
+        "env_kwargs": {"max_episode_steps": 40},
+        "eval_freq": 10_000,
+        "n_eval_episodes": 1,
+        "checkpoint_freq": 10_000,
+        "imitation": {"episodes": 2, "rounds": [1.0], "round_episodes": 1, "epochs": 2},
+    }
+    recipe.write_text(yaml.safe_dump({"CropNav-RowFollow-v0": entry}))
+    out = tmp_path / "runs"
+    with pytest.raises(SimulatedCrashError):
+        train(recipe, "CropNav-RowFollow-v0", out, callback=StopAt(200))
+    run_dir = out / "imitate" / "CropNav-RowFollow-v0_seed5"
+    state = read_state(run_dir)
+    assert state is not None and state.checkpoint == "checkpoints/ppo_0_steps.zip"
+    report = json.loads((run_dir / "imitation.json").read_text())
+    assert [p["phase"] for p in report["phases"]] == ["expert", "dagger 1"]
+    assert report["samples"] == 3 * 40
+
+    def imitate_again(*args: Any) -> None:
+        raise AssertionError("a resumed run imitated again")
+
+    monkeypatch.setattr(train_module, "imitate", imitate_again)
+    started = StartedAt()
+    train(recipe, "CropNav-RowFollow-v0", out, callback=started)
+    assert started.started == 0
+    evaluations = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
+    assert [e["timesteps"] for e in evaluations] == [0, 256]
+    assert json.loads((run_dir / "imitation.json").read_text()) == report

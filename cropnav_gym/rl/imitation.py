@@ -1,0 +1,301 @@
+"""Imitation of the CropNav stack before PPO: a policy that starts from the stack's driving.
+
+PPO from scratch on ``CropNav-RowFollow-v0`` learns to drive along a lane, not to hold its
+centre: 2 M steps ended at 14 cm lateral RMS, the stack's LiDAR row follower holds 6 cm. A
+recipe's ``imitation`` section (:class:`Imitation`) first teaches the PPO policy what the stack
+does, then PPO goes on from there:
+
+1. **Expert episodes with noise** (DART, Laskey et al. 2017): the stack drives the task's env;
+   the robot is given the stack's action plus Gaussian noise, and the stack is told so
+   (:meth:`CropNavAgent.set_applied_action`), so that the data shows how the stack corrects
+   errors it would otherwise never make. The label is the stack's own action.
+2. **DAgger rounds** (Ross et al. 2011): in each round the current policy drives an episode with
+   probability ``rounds[k]`` (else the noisy stack does); the stack, running alongside on the
+   same observations, labels every step.
+3. After the expert episodes and after each round, the policy's mean action is fitted to every
+   label so far (mean squared error, Adam); at the end the value function is fitted to the
+   episodes' discounted returns, so that PPO's first advantages are not noise.
+
+The env must expose the base env's observation (``env.unwrapped.raw_observation``, as
+:class:`cropnav_gym.rl.row_follow_env.RowFollowEnv` does): the stack reads the full sensor
+set, the policy the task's observation. Episodes are seeded ``seed + IMITATION_SEED_OFFSET + i``
+and the noise, the drivers and the minibatches draw from generators seeded by ``seed``: the
+same recipe gives the same policy.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+from cropnav_gym.config import ConfigError, check_range
+
+if TYPE_CHECKING:
+    from stable_baselines3 import PPO
+
+logger = logging.getLogger(__name__)
+
+#: Imitation episodes are seeded from ``seed + IMITATION_SEED_OFFSET``: apart from the training
+#: envs' ``seed + i`` and the evaluation's ``seed + 1000000``.
+IMITATION_SEED_OFFSET = 2_000_000
+
+
+@dataclass(frozen=True)
+class Imitation:
+    """A recipe's ``imitation`` section: DART expert episodes, then DAgger rounds."""
+
+    episodes: int = 80  # expert episodes, the stack driving with noise
+    action_noise: float = 0.15  # std of the noise on the stack's action [fraction of v_max]
+    rounds: tuple[float, ...] = (0.5, 0.75, 1.0)  # per round: P(the policy drives an episode)
+    round_episodes: int = 40  # episodes per DAgger round
+    epochs: int = 30  # passes over the data after the expert episodes
+    round_epochs: int = 15  # passes over all the data after each round
+    value_epochs: int = 20  # passes fitting the value function to the returns
+    learning_rate: float = 1.0e-3  # Adam step size
+    batch_size: int = 256  # [samples] minibatch size
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "epochs", "batch_size"):
+            check_range(name, getattr(self, name), 1, math.inf)
+        for name in ("round_episodes", "round_epochs", "value_epochs"):
+            check_range(name, getattr(self, name), 0, math.inf)
+        check_range("action_noise", self.action_noise, 0.0, 1.0)
+        check_range("learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
+        for k, beta in enumerate(self.rounds):
+            check_range(f"rounds[{k}]", beta, 0.0, 1.0)
+
+
+@dataclass
+class _Data:
+    """Observations, the stack's labels and the discounted returns, episode by episode."""
+
+    observations: list[np.ndarray]
+    labels: list[np.ndarray]
+    returns: list[np.ndarray]
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return (
+            np.concatenate(self.observations).astype(np.float32),
+            np.concatenate(self.labels).astype(np.float32),
+            np.concatenate(self.returns).astype(np.float32),
+        )
+
+
+def imitate(
+    model: PPO,
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    imitation: Imitation,
+    seed: int,
+) -> dict[str, Any]:
+    """Fit ``model``'s policy to the stack on ``env_id`` (see the module's description).
+
+    Returns:
+        A JSON-ready report: each phase's episodes, steps, share of lanes completed, who drove,
+        and the loss after each fit.
+
+    Raises:
+        ConfigError: the env does not expose the base env's observation for the stack.
+    """
+    import torch
+
+    from cropnav_gym.stack.agent import load_agent
+
+    env = gym.make(env_id, **env_kwargs)
+    if not hasattr(env.unwrapped, "raw_observation"):
+        env.close()
+        raise ConfigError(
+            f"imitation: {env_id} does not expose the base env's observation "
+            "(env.unwrapped.raw_observation), which the stack needs; CropNav-RowFollow-v0 does"
+        )
+    expert = load_agent()
+    rng = np.random.default_rng([seed, IMITATION_SEED_OFFSET])
+    generator = torch.Generator().manual_seed(seed)
+    data = _Data([], [], [])
+    phases = [("expert", 0.0, imitation.episodes, imitation.epochs)] + [
+        (f"dagger {k + 1}", beta, imitation.round_episodes, imitation.round_epochs)
+        for k, beta in enumerate(imitation.rounds)
+    ]
+    report: dict[str, Any] = {"phases": []}
+    started = time.perf_counter()
+    next_seed = seed + IMITATION_SEED_OFFSET
+    try:
+        for name, beta, n_episodes, epochs in phases:
+            if n_episodes == 0:
+                continue
+            stats = []
+            for _ in tqdm(range(n_episodes), desc=f"imitation, {name}", unit="ep", disable=None):
+                policy_drives = bool(rng.random() < beta)
+                stats.append(
+                    _episode(env, next_seed, expert, model, policy_drives, imitation, rng, data)
+                )
+                next_seed += 1
+            before = _policy_loss(model, data)
+            loss = _fit_policy(model, data, imitation, epochs, generator)
+            phase = _phase_report(name, beta, stats, before, loss)
+            report["phases"].append(phase)
+            logger.info(
+                "imitation, %s: %d episodes (%d by the policy), %.0f %% completed, "
+                "loss %.4f → %.4f",
+                name,
+                phase["episodes"],
+                phase["policy_episodes"],
+                100 * phase["completed"],
+                before,
+                loss,
+            )
+        report["value_loss_before"], report["value_loss"] = _fit_value(
+            model, data, imitation, generator
+        )
+    finally:
+        env.close()
+    report["samples"] = int(sum(len(x) for x in data.observations))
+    report["wall_time_s"] = time.perf_counter() - started
+    return report
+
+
+def _episode(
+    env: gym.Env,
+    seed: int,
+    expert: Any,
+    model: PPO,
+    policy_drives: bool,
+    imitation: Imitation,
+    rng: np.random.Generator,
+    data: _Data,
+) -> dict[str, Any]:
+    """One episode; the stack labels every step, the policy or the noisy stack drives."""
+    observation, info = env.reset(seed=seed)
+    expert.reset(info)
+    gamma = float(model.gamma)
+    observations, labels, rewards = [], [], []
+    done = False
+    while not done:
+        label = expert.act(env.unwrapped.raw_observation)
+        if policy_drives:
+            action, _ = model.predict(observation, deterministic=True)
+        else:
+            noise = imitation.action_noise * rng.standard_normal(label.shape)
+            action = label + noise
+        action = np.clip(action, -1.0, 1.0).astype(np.float32)
+        expert.set_applied_action(action)
+        observations.append(observation)
+        labels.append(label)
+        observation, reward, terminated, truncated, info = env.step(action)
+        rewards.append(float(reward))
+        done = terminated or truncated
+    returns = np.empty(len(rewards))
+    running = 0.0
+    for i in range(len(rewards) - 1, -1, -1):
+        running = rewards[i] + gamma * running
+        returns[i] = running
+    data.observations.append(np.asarray(observations))
+    data.labels.append(np.asarray(labels))
+    data.returns.append(returns)
+    return {"steps": len(rewards), "completed": bool(info["is_success"]), "policy": policy_drives}
+
+
+def _phase_report(
+    name: str, beta: float, stats: list[dict[str, Any]], before: float, loss: float
+) -> dict[str, Any]:
+    return {
+        "phase": name,
+        "policy_share": beta,
+        "episodes": len(stats),
+        "policy_episodes": sum(s["policy"] for s in stats),
+        "steps": sum(s["steps"] for s in stats),
+        "completed": float(np.mean([s["completed"] for s in stats])),
+        "policy_completed": (
+            float(np.mean([s["completed"] for s in stats if s["policy"]]))
+            if any(s["policy"] for s in stats)
+            else None
+        ),
+        "policy_loss_before": before,  # on all the data so far, before this phase's fit
+        "policy_loss": loss,  # after it
+    }
+
+
+def _minibatches(n: int, batch_size: int, generator: Any) -> list[Any]:
+    import torch
+
+    return list(torch.randperm(n, generator=generator).split(batch_size))
+
+
+def _policy_loss(model: PPO, data: _Data) -> float:
+    """Mean squared error of the policy's mean action against every label so far."""
+    import torch
+
+    observations, labels, _ = (torch.as_tensor(a) for a in data.arrays())
+    policy = model.policy
+    with torch.no_grad():
+        latent, _ = policy.mlp_extractor(policy.extract_features(observations))
+        return float(((policy.action_net(latent) - labels) ** 2).sum(dim=1).mean())
+
+
+def _fit_policy(
+    model: PPO, data: _Data, imitation: Imitation, epochs: int, generator: Any
+) -> float:
+    """Fit the policy's mean action to the labels; the mean squared error after the fit."""
+    import torch
+
+    policy = model.policy
+    observations, labels, _ = (torch.as_tensor(a) for a in data.arrays())
+    parameters = [
+        *policy.features_extractor.parameters(),
+        *policy.mlp_extractor.policy_net.parameters(),
+        *policy.action_net.parameters(),
+    ]
+    optimizer = torch.optim.Adam(parameters, lr=imitation.learning_rate)
+    for _ in range(epochs):
+        for batch in _minibatches(len(observations), imitation.batch_size, generator):
+            features = policy.extract_features(observations[batch])
+            latent, _ = policy.mlp_extractor(features)
+            error = policy.action_net(latent) - labels[batch]
+            loss = (error**2).sum(dim=1).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    return _policy_loss(model, data)
+
+
+def _value_loss(model: PPO, data: _Data) -> float:
+    """Mean squared error of the value function against every discounted return so far."""
+    import torch
+
+    observations, _, returns = (torch.as_tensor(a) for a in data.arrays())
+    policy = model.policy
+    with torch.no_grad():
+        _, latent = policy.mlp_extractor(policy.extract_features(observations))
+        return float(((policy.value_net(latent).squeeze(1) - returns) ** 2).mean())
+
+
+def _fit_value(
+    model: PPO, data: _Data, imitation: Imitation, generator: Any
+) -> tuple[float, float]:
+    """Fit the value function to the discounted returns; its error before and after."""
+    import torch
+
+    before = _value_loss(model, data)
+    policy = model.policy
+    observations, _, returns = (torch.as_tensor(a) for a in data.arrays())
+    parameters = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+    optimizer = torch.optim.Adam(parameters, lr=imitation.learning_rate)
+    for _ in range(imitation.value_epochs):
+        for batch in _minibatches(len(observations), imitation.batch_size, generator):
+            features = policy.extract_features(observations[batch])
+            _, latent = policy.mlp_extractor(features)
+            loss = ((policy.value_net(latent).squeeze(1) - returns[batch]) ** 2).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    return before, _value_loss(model, data)
+
+
+__all__ = ["IMITATION_SEED_OFFSET", "Imitation", "imitate"]

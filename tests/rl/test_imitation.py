@@ -1,0 +1,107 @@
+"""Imitation of the CropNav stack before PPO: the fit, DAgger's drivers, seeding, errors."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+
+from cropnav_gym.config import ConfigError
+from cropnav_gym.rl.imitation import Imitation, imitate
+from cropnav_gym.stack.agent import load_agent
+
+ENV_ID = "CropNav-RowFollow-v0"
+#: 4 s episodes: the robot drives from 1 m before the rows into them.
+ENV_KWARGS: dict[str, Any] = {"max_episode_steps": 40, "scan_range": 3.0}
+TINY = Imitation(
+    episodes=3,
+    action_noise=0.1,
+    rounds=(1.0,),
+    round_episodes=1,
+    epochs=40,
+    round_epochs=10,
+    value_epochs=40,
+    learning_rate=3.0e-3,
+    batch_size=32,
+)
+
+
+def fresh_model(seed: int = 0) -> PPO:
+    env = gym.make(ENV_ID, **ENV_KWARGS)
+    return PPO("MlpPolicy", env, policy_kwargs={"net_arch": [32, 32]}, seed=seed, device="cpu")
+
+
+def disagreement(model: PPO, seed: int) -> float:
+    """Mean squared difference of the policy's and the stack's actions along an episode that
+    the stack drives (a seed the imitation never saw)."""
+    env = gym.make(ENV_ID, **ENV_KWARGS)
+    stack = load_agent()
+    observation, info = env.reset(seed=seed)
+    stack.reset(info)
+    errors, done = [], False
+    while not done:
+        label = stack.act(env.unwrapped.raw_observation)
+        action, _ = model.predict(observation, deterministic=True)
+        errors.append(float(np.sum((action - label) ** 2)))
+        observation, _, terminated, truncated, _ = env.step(label)
+        done = terminated or truncated
+    return float(np.mean(errors))
+
+
+@pytest.fixture(scope="module")
+def imitated() -> tuple[PPO, dict[str, Any]]:
+    model = fresh_model()
+    return model, imitate(model, ENV_ID, ENV_KWARGS, TINY, seed=0)
+
+
+def test_the_fit_brings_the_policy_to_the_stack(imitated):
+    model, report = imitated
+    expert, dagger = report["phases"]
+    assert expert["policy_loss"] < 0.5 * expert["policy_loss_before"]
+    # on states it has not seen, the imitation acts far more like the stack than before it
+    assert disagreement(model, seed=7) < 0.5 * disagreement(fresh_model(), seed=7)
+    assert report["value_loss"] < 0.5 * report["value_loss_before"]
+    assert report["samples"] == expert["steps"] + dagger["steps"] == 4 * 40
+
+
+def test_the_stack_drives_the_expert_phase_and_the_policy_its_rounds(imitated):
+    _, report = imitated
+    expert, dagger = report["phases"]
+    assert (expert["phase"], expert["episodes"], expert["policy_episodes"]) == ("expert", 3, 0)
+    assert expert["policy_completed"] is None
+    assert (dagger["phase"], dagger["episodes"], dagger["policy_episodes"]) == ("dagger 1", 1, 1)
+
+
+def test_same_seed_same_policy():
+    tiny = Imitation(episodes=1, rounds=(1.0,), round_episodes=1, epochs=2, round_epochs=1)
+    models = [fresh_model(seed) for seed in (3, 3, 4)]
+    for model, seed in zip(models, (3, 3, 4), strict=True):
+        imitate(model, ENV_ID, ENV_KWARGS, tiny, seed=seed)
+    first, again, other = ([p.detach().clone() for p in m.policy.parameters()] for m in models)
+    assert all(torch.equal(a, b) for a, b in zip(first, again, strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(first, other, strict=True))
+
+
+def test_an_env_without_the_base_observation_is_refused():
+    model = fresh_model()
+    with pytest.raises(ConfigError, match="raw_observation"):
+        imitate(model, "CropNav-Assist-v0", {}, TINY, seed=0)
+
+
+@pytest.mark.parametrize(
+    ("changes", "name"),
+    [
+        ({"episodes": 0}, "episodes"),
+        ({"action_noise": 1.5}, "action_noise"),
+        ({"rounds": (0.5, 1.2)}, r"rounds\[1\]"),
+        ({"round_epochs": -1}, "round_epochs"),
+        ({"learning_rate": 0.0}, "learning_rate"),
+    ],
+)
+def test_bad_settings_are_named(changes, name):
+    with pytest.raises(ValueError, match=name):
+        Imitation(**changes)
