@@ -190,7 +190,7 @@ def lane_protocols(followers: list[Path]) -> list[Protocol]:
 #: The row-following env's arguments that shape its observation: a trained agent is run with
 #: the values it was trained with. Its other env_kwargs (a training scenario) are left out, so
 #: that every agent meets the same task.
-OBSERVATION_KWARGS = ("n_beams", "history", "scan_range")
+OBSERVATION_KWARGS = ("n_beams", "history", "scan_range", "observation")
 
 
 def _observation_kwargs(path: Path) -> tuple[tuple[str, Any], ...]:

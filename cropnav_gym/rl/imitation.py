@@ -29,7 +29,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -49,8 +49,14 @@ IMITATION_SEED_OFFSET = 2_000_000
 
 @dataclass(frozen=True)
 class Imitation:
-    """A recipe's ``imitation`` section: DART expert episodes, then DAgger rounds."""
+    """A recipe's ``imitation`` section: DART expert episodes, then DAgger rounds.
 
+    ``expert`` is the stack's ablation that drives and labels: ``"no_recovery"`` by default,
+    since a recovery reverses along the path driven, a hidden state that the task's
+    observation cannot tell from row following (its labels would contradict the others').
+    """
+
+    expert: Literal["full", "no_recovery"] = "no_recovery"  # the stack's ablation
     episodes: int = 80  # expert episodes, the stack driving with noise
     action_noise: float = 0.15  # std of the noise on the stack's action [fraction of v_max]
     rounds: tuple[float, ...] = (0.5, 0.75, 1.0)  # per round: P(the policy drives an episode)
@@ -62,6 +68,8 @@ class Imitation:
     batch_size: int = 256  # [samples] minibatch size
 
     def __post_init__(self) -> None:
+        if self.expert not in ("full", "no_recovery"):
+            raise ValueError(f"expert: must be 'full' or 'no_recovery', got {self.expert!r}")
         for name in ("episodes", "epochs", "batch_size"):
             check_range(name, getattr(self, name), 1, math.inf)
         for name in ("round_episodes", "round_epochs", "value_epochs"):
@@ -115,7 +123,7 @@ def imitate(
             f"imitation: {env_id} does not expose the base env's observation "
             "(env.unwrapped.raw_observation), which the stack needs; CropNav-RowFollow-v0 does"
         )
-    expert = load_agent()
+    expert = load_agent(ablation=imitation.expert)
     rng = np.random.default_rng([seed, IMITATION_SEED_OFFSET])
     generator = torch.Generator().manual_seed(seed)
     data = _Data([], [], [])

@@ -38,6 +38,15 @@ ROW_FOLLOW_SCENARIOS: dict[bool, dict[str, Any]] = {
 }
 
 
+#: The bird's-eye grid of ``observation="grid"``, in the sensor's frame (x ahead, y left):
+#: (low, high, cell) [m] along x and across y. 18 × 48 cells: the lane and a row beyond each
+#: of its rows, from 0.6 m behind the sensor to 3 m ahead, 5 cm across.
+GRID_X = (-0.6, 3.0, 0.2)
+GRID_Y = (-1.2, 1.2, 0.05)
+#: Returns in a cell that read 1 (a 2 cm stalk at 1 m spans about 5 beams of 0.25°).
+GRID_FULL = 4.0
+
+
 class RowFollowEnv(gym.Env):
     """Follow one lane of corn end to end: a down-sampled LiDAR scan and the wheel speeds in,
     wheel commands out.
@@ -60,17 +69,28 @@ class RowFollowEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(low, high, (history · (n_beams + 2),), float32)``: the last ``history`` frames,
-    oldest first (at reset, copies of the first), each
+    ``Box(low, high, (history · (n + 2),), float32)``: the last ``history`` frames, oldest
+    first (at reset, copies of the first), each the scan's ``n`` features and the wheels:
 
     | index | content | scaling |
     |---|---|---|
-    | 0 … n_beams − 1 | LiDAR, min-pooled in ``n_beams`` sectors, right to left | / scan_range ≤ 1 |
-    | n_beams, n_beams + 1 | measured wheel speeds (left, right) | / 1.2 m/s, clipped to ±2 |
+    | 0 … n − 1 | the scan: ``n_beams`` sectors, or the 18 × 48 grid's cells | in [0, 1] |
+    | n, n + 1 | measured wheel speeds (left, right) | / 1.2 m/s, clipped to ±2 |
 
-    Min-pooling keeps the nearest return of each sector (a thin stalk is never averaged away),
-    and so also the leaves' short spurious returns under a closed canopy. Earlier frames give
-    a policy some memory of the row through a leaf on the window or a gap.
+    ``observation="sectors"`` (default): the scan min-pooled in ``n_beams`` sectors, right to
+    left, each range / ``scan_range``, at most 1. Min-pooling keeps the nearest return of each
+    sector (a thin stalk is never averaged away), and so also the leaves' short spurious
+    returns under a closed canopy. A sector beside the robot holds a stalk or the gap between
+    two (a 2 cm stalk every 17 cm), so its range jumps as the robot moves a few centimetres.
+
+    ``observation="grid"``: a bird's-eye occupancy grid of the scan's returns in the sensor's
+    frame, :data:`GRID_X` × :data:`GRID_Y` (0.6 m behind to 3 m ahead in 0.2 m cells, ±1.2 m
+    across in 5 cm cells), each cell the returns in it / :data:`GRID_FULL`, at most 1; row
+    by row from behind, each row from right to left (:meth:`grid`). A row of plants is a
+    column of cells whichever stalks the beams happen to hit, so the grid moves smoothly with
+    the robot; imitating the stack from it reached the stack's accuracy, from sectors not.
+
+    Earlier frames give a policy some memory of the row through a leaf on the window or a gap.
 
     ## Rewards
 
@@ -78,7 +98,8 @@ class RowFollowEnv(gym.Env):
     plant contact begun), ``intervention`` (−20), ``completion`` (+50 at the lane's end) — and
     ``centring`` = −``centring_weight`` · min((2·offset / row spacing)², 1) per step, with the
     true lateral offset from the lane centre (``info["lane_offset"]``): 0 on the centre line,
-    −``centring_weight`` at a row or anywhere outside the mission's lane. Each term is in
+    −``centring_weight`` at a row or anywhere outside the mission's lane. With ``speed_cap``
+    set, progress earns at most ``speed_cap`` m/s: driving faster gains nothing. Each term is in
     ``info["rewards"]``.
 
     ## Starting State
@@ -98,10 +119,14 @@ class RowFollowEnv(gym.Env):
     - ``randomize``: domain-randomised fields (True) or the default preset's field (False).
     - ``n_beams``: LiDAR sectors in the observation, an integer in [2, 1081] (default 90, 3°).
     - ``history``: frames in the observation, an integer in [1, 8] (default 1).
+    - ``observation``: the scan's features, ``"sectors"`` (default) or ``"grid"``; ``n_beams``
+      and ``scan_range`` shape the sectors only.
     - ``scan_range``: the range [m] that reads 1 in the scan's features, nearer returns in
       proportion, farther ones clipped to 1; in [0.1, the LiDAR's range] (default the LiDAR's
       10 m). A short range spends the features' resolution on the rows beside the robot.
     - ``centring_weight``: weight of the centring term per step, in [0, 10].
+    - ``speed_cap``: the speed [m/s] in (0, 10] above which progress earns no more reward, or
+      None (default) for none.
     - ``scenario``: a dict merged over the chosen scenario (keys as in
       :mod:`cropnav_gym.envs.scenario`), e.g. ``{"randomize": {"row_length": [40, 90]}}``.
     - ``render_mode``: ``"rgb_array"`` or ``"human"``.
@@ -119,8 +144,10 @@ class RowFollowEnv(gym.Env):
         randomize: bool = True,
         n_beams: int = 90,
         history: int = 1,
+        observation: str = "sectors",
         scan_range: float | None = None,
         centring_weight: float = 0.05,
+        speed_cap: float | None = None,
         scenario: dict[str, Any] | None = None,
         render_mode: str | None = None,
     ) -> None:
@@ -129,6 +156,8 @@ class RowFollowEnv(gym.Env):
         if scenario is not None and not isinstance(scenario, dict):
             raise ValueError(f"scenario: expected a dict of overrides, got {scenario!r}")
         check_range("centring_weight", centring_weight, 0.0, 10.0)
+        if speed_cap is not None:
+            check_range("speed_cap", speed_cap, 0.0, 10.0, low_open=True)
         overrides = deep_merge(ROW_FOLLOW_SCENARIOS[randomize], scenario or {})
         self.base = CropNavEnv(
             scenario=overrides, intervention="terminate", render_mode=render_mode
@@ -148,11 +177,15 @@ class RowFollowEnv(gym.Env):
             or not 1 <= history <= 8
         ):
             raise ValueError(f"history: must be an integer in [1, 8], got {history!r}")
+        if observation not in ("sectors", "grid"):
+            raise ValueError(f"observation: must be 'sectors' or 'grid', got {observation!r}")
         self.randomize = randomize
+        self.observation = observation
         self.n_beams = int(n_beams)
         self.history = int(history)
         self._frames: deque[np.ndarray] = deque(maxlen=self.history)
         self.centring_weight = float(centring_weight)
+        self.speed_cap = None if speed_cap is None else float(speed_cap)
         self.render_mode = render_mode
         if scan_range is None:
             scan_range = lidar.range_max
@@ -161,8 +194,13 @@ class RowFollowEnv(gym.Env):
         self._wheel_max = self.base.base_scenario.robot.wheel_speed_max
         # sector boundaries over the full scan: sectors differ in size by at most one beam
         self._sectors = np.linspace(0, lidar.n_beams, self.n_beams + 1).round().astype(int)[:-1]
-        low = np.tile(np.r_[np.zeros(self.n_beams), -2.0, -2.0], self.history).astype(np.float32)
-        high = np.tile(np.r_[np.ones(self.n_beams), 2.0, 2.0], self.history).astype(np.float32)
+        angles = self.base.lidar.angles
+        self._beam_cos, self._beam_sin = np.cos(angles), np.sin(angles)
+        self._grid_shape = tuple(round((hi - lo) / cell) for lo, hi, cell in (GRID_X, GRID_Y))
+        self._range_max = lidar.range_max
+        n_scan = self.n_beams if observation == "sectors" else math.prod(self._grid_shape)
+        low = np.tile(np.r_[np.zeros(n_scan), -2.0, -2.0], self.history).astype(np.float32)
+        high = np.tile(np.r_[np.ones(n_scan), 2.0, 2.0], self.history).astype(np.float32)
         self.action_space = self.base.action_space
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.target_lane: tuple[int, int] = (-1, -1)  # (plot, lane) of the mission's lane
@@ -186,6 +224,9 @@ class RowFollowEnv(gym.Env):
         observation, _, terminated, truncated, info = self.base.step(action)
         self.raw_observation = observation
         rewards = {**info["rewards"], "centring": self.centring(info)}
+        if self.speed_cap is not None:
+            step = self.speed_cap * self.base.base_scenario.control_period
+            rewards["progress"] = min(rewards["progress"], step)
         reward = float(sum(rewards.values()))
         self._frames.append(self._features(observation))
         return (
@@ -204,6 +245,19 @@ class RowFollowEnv(gym.Env):
         error = min((2.0 * offset / spacing) ** 2, 1.0) if in_lane else 1.0
         return -self.centring_weight * error
 
+    def grid(self, ranges: np.ndarray) -> np.ndarray:
+        """The bird's-eye grid of a scan: returns per cell / :data:`GRID_FULL`, at most 1, as
+        an (18, 48) array, x ahead (rows) and y from right to left (columns)."""
+        hit = ranges < self._range_max
+        r = ranges[hit].astype(np.float64)
+        (x0, _, dx), (y0, _, dy) = GRID_X, GRID_Y
+        nx, ny = self._grid_shape
+        ix = np.floor((r * self._beam_cos[hit] - x0) / dx).astype(np.int64)
+        iy = np.floor((r * self._beam_sin[hit] - y0) / dy).astype(np.int64)
+        inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+        counts = np.bincount(ix[inside] * ny + iy[inside], minlength=nx * ny)
+        return np.minimum(counts / GRID_FULL, 1.0).reshape(nx, ny)
+
     def render(self) -> np.ndarray | None:
         return self.base.render()
 
@@ -214,7 +268,10 @@ class RowFollowEnv(gym.Env):
         return np.concatenate(self._frames) if self.history > 1 else self._frames[-1]
 
     def _features(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        scan = np.minimum.reduceat(observation["lidar"], self._sectors) / self.scan_range
+        if self.observation == "grid":
+            scan = self.grid(observation["lidar"]).ravel()
+        else:
+            scan = np.minimum.reduceat(observation["lidar"], self._sectors) / self.scan_range
         wheels = observation["odometry"] / self._wheel_max
         features = np.concatenate([np.clip(scan, 0.0, 1.0), np.clip(wheels, -2.0, 2.0)])
         return features.astype(np.float32)

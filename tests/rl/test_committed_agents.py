@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from cropnav_gym.config import load_yaml
+from cropnav_gym.experiments.protocols import OBSERVATION_KWARGS
 from cropnav_gym.rl.train import load_recipe, load_trained, read_state, recipe_hash
 
 AGENTS = Path(__file__).resolve().parents[2] / "agents"
@@ -33,7 +34,9 @@ def test_a_committed_agent_loads_and_acts_in_its_env(folder: Path) -> None:
     assert folder.joinpath("model.zip").stat().st_size < 5_000_000  # small enough for the repo
 
     model = load_trained(folder)
-    env = gym.make(env_id)
+    env_kwargs = load_yaml(folder / "config.yml")[env_id].get("env_kwargs") or {}
+    # the observation it was trained with (a row follower's beams, frames, scan range)
+    env = gym.make(env_id, **{k: v for k, v in env_kwargs.items() if k in OBSERVATION_KWARGS})
     try:
         assert model.observation_space == env.observation_space
         assert model.action_space == env.action_space

@@ -102,6 +102,56 @@ def test_a_short_scan_range_rescales_near_returns_and_clips_far_ones():
     np.testing.assert_allclose(plain[:1081], scan / 10.0, rtol=1e-6)  # the LiDAR's 10 m
 
 
+def test_the_grid_counts_returns_per_cell_in_the_sensor_frame():
+    env = gym.make("CropNav-RowFollow-v0", observation="grid").unwrapped
+    angles = env.base.lidar.angles
+    ranges = np.full(angles.shape, 10.0, np.float32)  # no return
+    # the two beams nearest 80° at 0.42 m: x = 0.073 (row (0.073 + 0.6) / 0.2 → 3),
+    # y = 0.414 (column (0.414 + 1.2) / 0.05 → 32)
+    ranges[np.argsort(np.abs(angles - np.radians(80.0)))[:2]] = 0.42
+    # one beam at 0.01 rad, 2.05 m: x = 2.05 (row 13), y = 0.0205 (column 24)
+    ranges[np.argmin(np.abs(angles - 0.01))] = 2.05
+    ranges[np.argmin(np.abs(angles + 0.3))] = 4.0  # beyond the grid
+    grid = env.grid(ranges)
+    expected = np.zeros((18, 48))
+    expected[3, 32] = 0.5  # two returns of GRID_FULL = 4
+    expected[13, 24] = 0.25
+    np.testing.assert_allclose(grid, expected)
+    features = env._features({"lidar": ranges, "odometry": np.array([0.6, 0.0], np.float32)})
+    assert features.shape == (18 * 48 + 2,) == env.observation_space.shape
+    np.testing.assert_allclose(features[:-2], expected.ravel(), atol=1e-7)
+
+
+def test_the_grid_shows_both_rows_of_the_lane():
+    env = gym.make("CropNav-RowFollow-v0", observation="grid", randomize=False)
+    env.reset(seed=0)
+    for _ in range(25):  # 2.5 s at 0.48 m/s: into the rows
+        observation, *_ = env.step(np.array([0.4, 0.4], np.float32))
+    columns = observation[:-2].reshape(18, 48)[3:].sum(axis=0)  # ahead of the sensor
+    y = -1.2 + 0.05 * (np.arange(48) + 0.5)  # cell centres
+    spacing = env.unwrapped.base.scenario.field.row_spacing
+    # the heaviest column on each side within a row spacing: the lane's rows
+    right = y[y < 0][np.argmax(np.where(y[y < 0] > -spacing, columns[y < 0], 0))]
+    left = y[y > 0][np.argmax(np.where(y[y > 0] < spacing, columns[y > 0], 0))]
+    assert left - right == pytest.approx(spacing, abs=0.1)
+
+
+def test_the_speed_cap_limits_the_progress_reward_only():
+    capped = gym.make("CropNav-RowFollow-v0", speed_cap=0.3)
+    free = gym.make("CropNav-RowFollow-v0")
+    capped.reset(seed=2)
+    free.reset(seed=2)
+    full = np.array([0.8, 0.8], np.float32)  # 0.96 m/s
+    for _ in range(15):
+        *_, info_capped = capped.step(full)
+        *_, info_free = free.step(full)
+    # the same drive; only the progress term is cut, to 0.3 m/s over the 0.1 s step
+    np.testing.assert_array_equal(info_capped["pose"], info_free["pose"])
+    assert info_free["rewards"]["progress"] > 0.08  # near 0.96 m/s, less slip
+    assert info_capped["rewards"]["progress"] == pytest.approx(0.03)
+    assert info_capped["rewards"]["centring"] == info_free["rewards"]["centring"]
+
+
 def test_an_intervention_ends_the_episode():
     env = gym.make("CropNav-RowFollow-v0")
     env.reset(seed=1)
@@ -150,6 +200,8 @@ def test_scenario_overrides_merge_over_the_lane_task():
         ({"scan_range": 0.0}, "scan_range"),
         ({"scan_range": 11.0}, "scan_range"),
         ({"scan_range": math.nan}, "scan_range"),
+        ({"speed_cap": 0.0}, "speed_cap"),
+        ({"observation": "image"}, "observation"),
         ({"randomize": "yes"}, "randomize"),
         ({"centring_weight": -1.0}, "centring_weight"),
         ({"scenario": "serpentine"}, "scenario"),
