@@ -306,9 +306,13 @@ def recipe_hash(env_id: str, recipe: Recipe) -> str:
 
 
 def _identity(recipe: Recipe) -> dict[str, Any]:
-    """The recipe's fields that define a run: all but ``n_timesteps``."""
+    """The recipe's fields that define a run: all but ``n_timesteps``, and an unset
+    ``imitation`` left out, so that the recipes written before it existed keep their hash (and
+    their runs stay resumable)."""
     data = to_dict(recipe)
     del data["n_timesteps"]
+    if data["imitation"] is None:
+        del data["imitation"]
     return data
 
 
