@@ -5,7 +5,8 @@
 Measures what ``cropnav train`` does: stable-baselines3 PPO learning on the vectorised envs of
 :func:`cropnav_gym.rl.train.make_vec_env` (DummyVecEnv for one env, SubprocVecEnv for more,
 under a VecMonitor), on CropNav-v0 and on each learned-agent env id that is registered
-(CropNav-Supervisor-v0, CropNav-RowFollow-v0, CropNav-Assist-v0), or on the ``--env-ids``
+(CropNav-Supervisor-v0, CropNav-RowFollow-v0, CropNav-Assist-v0) and their VARIANTS (the
+row follower with the bird's-eye grid it was trained on), or on the ``--env-ids``
 given, for each ``--n-envs``. The reference is BipedalWalker-v3 (continuous actions too) with
 the same PPO settings and the same n_envs, in the same process.
 
@@ -35,21 +36,30 @@ from cropnav_gym.rl.train import make_vec_env
 
 REFERENCE = "BipedalWalker-v3"
 CROPNAV_IDS = ("CropNav-v0", "CropNav-Supervisor-v0", "CropNav-RowFollow-v0", "CropNav-Assist-v0")
+#: Measured beside their env id: env_kwargs that change the cost of a step or of the network,
+#: as the committed row follower's (a 1 732-wide bird's-eye input instead of 92 sectors).
+VARIANTS = {"CropNav-RowFollow-v0": {"grid": {"observation": "grid", "history": 2}}}
 
 
 @dataclass
 class Case:
     env_id: str
     n_envs: int
+    variant: str = ""  # a key of VARIANTS[env_id], or "" for the env as registered
     model: Any = None
     rates: list[float] = field(default_factory=list)
 
     @property
+    def name(self) -> str:
+        return f"{self.env_id}[{self.variant}]" if self.variant else self.env_id
+
+    @property
     def label(self) -> str:
-        return f"{self.env_id} x{self.n_envs}"
+        return f"{self.name} x{self.n_envs}"
 
     def start(self, ppo_kwargs: dict[str, Any], seed: int) -> None:
-        env = make_vec_env(self.env_id, self.n_envs, {})
+        env_kwargs = VARIANTS[self.env_id][self.variant] if self.variant else {}
+        env = make_vec_env(self.env_id, self.n_envs, env_kwargs)
         dict_obs = isinstance(env.observation_space, gym.spaces.Dict)
         policy = "MultiInputPolicy" if dict_obs else "MlpPolicy"
         self.model = PPO(policy, env, seed=seed, device="cpu", verbose=0, **ppo_kwargs)
@@ -85,15 +95,18 @@ def main() -> None:
     ppo_kwargs = {"n_steps": args.n_steps, "batch_size": 64, "n_epochs": 10}
     env_ids = [env_id for env_id in args.env_ids if env_id in gym.registry]
     missing = [env_id for env_id in args.env_ids if env_id not in gym.registry]
-    cases = [Case(env_id, n) for n in args.n_envs for env_id in (REFERENCE, *env_ids)]
+    names = [(env_id, "") for env_id in env_ids] + [
+        (env_id, variant) for env_id in env_ids for variant in VARIANTS.get(env_id, {})
+    ]
+    cases = [Case(env_id, n, v) for n in args.n_envs for env_id, v in [(REFERENCE, ""), *names]]
     for case in cases:
         case.start(ppo_kwargs, args.seed)
     for _ in range(args.rounds):
         for case in cases:
             case.run()
 
-    def find(env_id: str, n_envs: int) -> Case:
-        return next(c for c in cases if c.env_id == env_id and c.n_envs == n_envs)
+    def find(name: str, n_envs: int) -> Case:
+        return next(c for c in cases if c.name == name and c.n_envs == n_envs)
 
     def ratio(a: Case, b: Case) -> float:
         return statistics.median(x / y for x, y in zip(a.rates, b.rates, strict=True))
@@ -106,26 +119,27 @@ def main() -> None:
     for case in cases:
         rates = case.rates
         print(
-            f"  {case.label:<26} {statistics.median(rates):7.0f}"
+            f"  {case.label:<32} {statistics.median(rates):7.0f}"
             f"   ({min(rates):5.0f}-{max(rates):5.0f})"
         )
     if missing:
         print(f"  not registered, not measured: {', '.join(missing)}")
     print(f"ratios, median over rounds of the ratio within a round (reference {REFERENCE}):")
+    measured = [Case(env_id, 1, variant).name for env_id, variant in names]
     rows = [
-        (f"{env_id} / {REFERENCE} x{n}", ratio(find(env_id, n), find(REFERENCE, n)))
+        (f"{name} / {REFERENCE} x{n}", ratio(find(name, n), find(REFERENCE, n)))
         for n in args.n_envs
-        for env_id in env_ids
+        for name in measured
     ]
     low = min(args.n_envs)
     rows += [
-        (f"{env_id} x{n} / x{low}", ratio(find(env_id, n), find(env_id, low)))
+        (f"{name} x{n} / x{low}", ratio(find(name, n), find(name, low)))
         for n in args.n_envs
         if n != low
-        for env_id in (REFERENCE, *env_ids)
+        for name in (REFERENCE, *measured)
     ]
     for name, value in rows:
-        print(f"  {name:<44} {value:5.2f}")
+        print(f"  {name:<50} {value:5.2f}")
     for case in cases:
         case.model.get_env().close()
 

@@ -4,6 +4,7 @@
 # hour on 2 CPU cores, evaluations included, from `python benchmarks/train_speed.py` (PPO env
 # steps/s on the shared 2-core machine, one torch thread: Supervisor ≈ 50, Assist ≈ 450,
 # RowFollow ≈ 1200 with one env; two envs alike); measure again when an env changes.
+# An `imitation` section (training/README.md) adds the stack's episodes before PPO.
 
 # The stack drives; the agent picks its mode (in-row, out-row, recovery) from compact features.
 # Discrete actions: a little entropy bonus keeps it from locking onto one mode early. Each step
@@ -29,17 +30,22 @@ CropNav-Supervisor-v0:
   n_eval_episodes: 3
   checkpoint_freq: 10_000
 
-# End to end: down-sampled LiDAR and odometry to wheel commands, in a lane. Trained with a
-# 5 s stuck window instead of 30 s: a row follower has no recovery manoeuvre to wait for, and
-# 25 s of a robot pressed into the stalks teach nothing (with 30 s, 200k steps learned no
-# steering: most episodes were 300 steps spent stuck). The periodic evaluations use the same
-# window; `cropnav experiment learned` runs the env as registered.
+# End to end: the scan's returns as a bird's-eye grid (18 x 48 cells of 0.6 m behind to 3 m
+# ahead, 5 cm across; the last 2 frames) and odometry to wheel commands, in a lane. First it
+# imitates the stack's LiDAR row follower (the stack without recovery drives 100 lanes with
+# noise on its commands, then three DAgger rounds of 40 lanes where the policy drives more and
+# more and the stack labels each step), then PPO goes on from there at a smaller step size and
+# with a narrow action spread, so as not to wreck what it was taught. From scratch, 2 M PPO
+# steps on 90 min-pooled sectors had reached 14 cm lateral RMS (the stack: 6 cm). A 5 s stuck
+# window instead of 30 s: 25 s of a robot pressed into the stalks teach nothing. The periodic
+# evaluations use the same window; `cropnav experiment learned` runs the env as registered,
+# with this recipe's observation arguments.
 CropNav-RowFollow-v0:
   policy: MlpPolicy
   n_envs: 2
-  n_timesteps: 2_000_000
+  n_timesteps: 500_000
   seed: 0
-  learning_rate: 3.0e-4
+  learning_rate: 1.0e-4
   n_steps: 2048
   batch_size: 256
   n_epochs: 10
@@ -50,13 +56,22 @@ CropNav-RowFollow-v0:
   policy_kwargs:
     net_arch: {pi: [128, 128], vf: [128, 128]}
     activation_fn: tanh
-    log_std_init: -0.5
+    log_std_init: -2.0
   env_kwargs:
+    observation: grid
+    history: 2
+    centring_weight: 0.5
     scenario:
       intervention: {stuck_window: 5.0}
   eval_freq: 50_000
   n_eval_episodes: 5
   checkpoint_freq: 50_000
+  imitation:
+    expert: no_recovery
+    episodes: 100
+    action_noise: 0.15
+    rounds: [0.5, 1.0, 1.0]
+    round_episodes: 40
 
 # The stack drives; the agent adds a bounded residual to the MPC command (or triggers recovery).
 # A narrow initial action spread: the residual should start near zero, i.e. near the stack.

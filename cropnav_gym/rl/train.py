@@ -609,6 +609,8 @@ class _Run:
         write_json_atomic(self.run_dir / "evaluations.json", self._evaluations_json())
         write_json_atomic(self.run_dir / "episodes.json", self.history.episodes_json())
         title = f"PPO on {self.env_id}, seed {self.config.seed}"
+        if self.config.imitation is not None:
+            title += " (at 0 steps: the imitation of the stack)"
         plot_training_curve(self.history, title, self.run_dir / "training_curve.png")
         self._write_state(model.num_timesteps, "model.zip", complete=True)
 

@@ -31,10 +31,15 @@ def test_a_committed_agent_loads_and_acts_in_its_env(folder: Path) -> None:
     evaluations = json.loads((folder / "evaluations.json").read_text())
     assert evaluations["evaluations"][-1]["timesteps"] == state.num_timesteps
     assert (folder / "training_curve.png").read_bytes().startswith(b"\x89PNG")
-    assert folder.joinpath("model.zip").stat().st_size < 5_000_000  # small enough for the repo
+    # small enough for the repo: the row follower, 1 732 inputs wide, is 5.8 MB with its Adam state
+    assert folder.joinpath("model.zip").stat().st_size < 8_000_000
+    recipe = load_yaml(folder / "config.yml")[env_id]
+    if recipe.get("imitation"):  # it imitated the stack first: the report is kept beside it
+        report = json.loads((folder / "imitation.json").read_text())
+        assert report["env_id"] == env_id and report["phases"][0]["phase"] == "expert"
 
     model = load_trained(folder)
-    env_kwargs = load_yaml(folder / "config.yml")[env_id].get("env_kwargs") or {}
+    env_kwargs = recipe.get("env_kwargs") or {}
     # the observation it was trained with (a row follower's beams, frames, scan range)
     env = gym.make(env_id, **{k: v for k, v in env_kwargs.items() if k in OBSERVATION_KWARGS})
     try:
