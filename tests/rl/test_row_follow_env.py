@@ -228,3 +228,15 @@ def test_history_stacks_the_last_frames_oldest_first():
         assert stacked.observation_space.contains(observation)
     # the same seed drives both alike: the stack is the single env's last three frames
     np.testing.assert_array_equal(observation, np.concatenate(frames[-3:]))
+
+
+def test_the_grid_variant_passes_both_env_checkers():
+    """The committed row follower's observation (grid, 2 frames), checked as the defaults are
+    in tests/envs/test_env.py."""
+    from gymnasium.utils.env_checker import check_env as gym_check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make("CropNav-RowFollow-v0", observation="grid", history=2)
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env, warn=True)
+    env.close()
