@@ -309,12 +309,14 @@ class CropNavEnv(gym.Env):
         wps = self.mission.waypoints
         first = wps[min(k, len(wps) - 1)]
         second = wps[min(k + 1, len(wps) - 1)]
+        # copies: a sensor not due this step holds its last reading, and a caller that edits
+        # an observation in place must not edit the env's reading nor the next observation
         return {
-            "lidar": self._scan,
+            "lidar": self._scan.copy(),
             "gnss": self._gnss_obs.copy(),
             "compass": np.array([self._compass], np.float32),
-            "imu": self._imu,
-            "odometry": self._odometry,
+            "imu": self._imu.copy(),
+            "odometry": self._odometry.copy(),
             "mission": np.array([first[0], first[1], second[0], second[1]], np.float32),
         }
 

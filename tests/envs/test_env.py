@@ -366,6 +366,18 @@ def test_each_sensor_reads_at_its_own_rate():
     np.testing.assert_allclose(ages[:11], np.arange(11) % 10 * 0.1, atol=1e-6)
 
 
+def test_an_observation_edited_in_place_leaves_the_env_alone():
+    # a 5 Hz LiDAR holds its scan over a 0.1 s step: the held scan must not be the array given
+    env = gym.make("CropNav-v0", scenario={"sensors": {"lidar": {"rate": 5.0}}})
+    obs, _ = env.reset(seed=0)
+    held = obs["lidar"].copy()
+    for key in obs:
+        obs[key][...] = -7.0
+    again, *_ = env.step(np.zeros(2, np.float32))
+    np.testing.assert_array_equal(again["lidar"], held)
+    assert all((again[key] != -7.0).any() for key in again)
+
+
 def test_sensor_schedules_hold_over_a_long_episode():
     # 40 minutes of simulated time (the long path's): the clock counts substeps, so the GNSS
     # still reads fresh every other step, as at the start (a summed clock drifted off its
