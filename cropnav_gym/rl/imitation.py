@@ -89,11 +89,13 @@ class _Data:
     labels: list[np.ndarray]
     returns: list[np.ndarray]
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return (
-            np.concatenate(self.observations).astype(np.float32),
-            np.concatenate(self.labels).astype(np.float32),
-            np.concatenate(self.returns).astype(np.float32),
+    def tensors(self) -> tuple[Any, Any, Any]:
+        """Everything so far as float32 torch tensors (one copy, shared by a phase's fits)."""
+        import torch
+
+        return tuple(
+            torch.as_tensor(np.concatenate(parts).astype(np.float32))
+            for parts in (self.observations, self.labels, self.returns)
         )
 
 
@@ -147,8 +149,9 @@ def imitate(
                     _episode(env, next_seed, expert, model, policy_drives, imitation, rng, data)
                 )
                 next_seed += 1
-            before = _policy_loss(model, data)
-            loss = _fit_policy(model, data, imitation, epochs, generator)
+            observations, labels, returns = data.tensors()
+            before = _policy_loss(model, observations, labels)
+            loss = _fit_policy(model, observations, labels, imitation, epochs, generator)
             phase = _phase_report(name, beta, stats, before, loss)
             report["phases"].append(phase)
             logger.info(
@@ -161,8 +164,9 @@ def imitate(
                 before,
                 loss,
             )
+        # the last phase's tensors hold all the data
         report["value_loss_before"], report["value_loss"] = _fit_value(
-            model, data, imitation, generator
+            model, observations, returns, imitation, generator
         )
     finally:
         env.close()
@@ -238,11 +242,10 @@ def _minibatches(n: int, batch_size: int, generator: Any) -> list[Any]:
     return list(torch.randperm(n, generator=generator).split(batch_size))
 
 
-def _policy_loss(model: PPO, data: _Data) -> float:
-    """Mean squared error of the policy's mean action against every label so far."""
+def _policy_loss(model: PPO, observations: Any, labels: Any) -> float:
+    """Mean squared error of the policy's mean action against the labels."""
     import torch
 
-    observations, labels, _ = (torch.as_tensor(a) for a in data.arrays())
     policy = model.policy
     with torch.no_grad():
         latent, _ = policy.mlp_extractor(policy.extract_features(observations))
@@ -250,13 +253,12 @@ def _policy_loss(model: PPO, data: _Data) -> float:
 
 
 def _fit_policy(
-    model: PPO, data: _Data, imitation: Imitation, epochs: int, generator: Any
+    model: PPO, observations: Any, labels: Any, imitation: Imitation, epochs: int, generator: Any
 ) -> float:
     """Fit the policy's mean action to the labels; the mean squared error after the fit."""
     import torch
 
     policy = model.policy
-    observations, labels, _ = (torch.as_tensor(a) for a in data.arrays())
     parameters = [
         *policy.features_extractor.parameters(),
         *policy.mlp_extractor.policy_net.parameters(),
@@ -272,14 +274,13 @@ def _fit_policy(
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-    return _policy_loss(model, data)
+    return _policy_loss(model, observations, labels)
 
 
-def _value_loss(model: PPO, data: _Data) -> float:
-    """Mean squared error of the value function against every discounted return so far."""
+def _value_loss(model: PPO, observations: Any, returns: Any) -> float:
+    """Mean squared error of the value function against the discounted returns."""
     import torch
 
-    observations, _, returns = (torch.as_tensor(a) for a in data.arrays())
     policy = model.policy
     with torch.no_grad():
         _, latent = policy.mlp_extractor(policy.extract_features(observations))
@@ -287,14 +288,13 @@ def _value_loss(model: PPO, data: _Data) -> float:
 
 
 def _fit_value(
-    model: PPO, data: _Data, imitation: Imitation, generator: Any
+    model: PPO, observations: Any, returns: Any, imitation: Imitation, generator: Any
 ) -> tuple[float, float]:
     """Fit the value function to the discounted returns; its error before and after."""
     import torch
 
-    before = _value_loss(model, data)
+    before = _value_loss(model, observations, returns)
     policy = model.policy
-    observations, _, returns = (torch.as_tensor(a) for a in data.arrays())
     parameters = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
     optimizer = torch.optim.Adam(parameters, lr=imitation.learning_rate)
     for _ in range(imitation.value_epochs):
@@ -305,7 +305,7 @@ def _fit_value(
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-    return before, _value_loss(model, data)
+    return before, _value_loss(model, observations, returns)
 
 
 __all__ = ["IMITATION_SEED_OFFSET", "Imitation", "imitate"]
