@@ -567,6 +567,48 @@ def _run_train(args: argparse.Namespace) -> int:
     return run_train(args)
 
 
+def _add_tune_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--seeds",
+        type=positive_int,
+        default=4,
+        help="tuning seeds per learned field (train split, from 750000; default: 4)",
+    )
+    parser.add_argument(
+        "--factors",
+        type=float,
+        nargs="+",
+        default=(0.5, 2.0),
+        help="the factors each gain is scaled by, one gain at a time (default: 0.5 2)",
+    )
+    parser.add_argument(
+        "--out",
+        type=_out_path,
+        default="agents/cropnav_tuned.yaml",
+        help="the tuned stack's YAML; the search goes beside it as .json (default: "
+        "agents/cropnav_tuned.yaml, the learned suite's assist baseline)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive_int,
+        default=None,
+        help="worker processes (default: one per CPU; 1 runs in this process)",
+    )
+
+
+def _run_tune(args: argparse.Namespace) -> int:
+    from cropnav_gym.experiments.tuning import describe, tune, write_tuned
+
+    try:
+        result = tune(seeds=args.seeds, factors=args.factors, workers=args.workers)
+    except ValueError as error:
+        raise UsageError(str(error)) from error
+    path = write_tuned(result, args.out)
+    print(describe(result))
+    logger.info("tuned stack: %s (the search: %s)", path, path.with_suffix(".json"))
+    return 0
+
+
 def _add_dataset_arguments(parser: argparse.ArgumentParser) -> None:
     from cropnav_gym.datasets import add_dataset_arguments
 
@@ -623,6 +665,11 @@ COMMANDS: dict[str, Command] = {
         "the rl extra",
         _add_train_arguments,
         _run_train,
+    ),
+    "tune": Command(
+        "tune the stack's MPC gains on training seeds (the assist agent's second baseline)",
+        _add_tune_arguments,
+        _run_tune,
     ),
     "dataset": Command(
         "collect expert episodes as a Minari dataset, or list and check the local ones; needs "

@@ -5,7 +5,9 @@ a seed it was trained on is graded on a field it has seen. The seeds are split o
 
 - **train** ``[0, 1 000 000)``: training and validation — a PPO run's envs, its periodic
   evaluation episodes (``seed + VALIDATION_SEED_OFFSET``), the imitation's episodes
-  (``seed + IMITATION_SEED_OFFSET + i``), and the episodes the learning tasks draw themselves.
+  (``seed + IMITATION_SEED_OFFSET + i``), the episodes the learning tasks draw themselves, and
+  the tuning of the stack's gains (``TUNING_SEED_OFFSET + i``,
+  :mod:`cropnav_gym.experiments.tuning`).
 - **eval** ``[1 000 000, 2**31)``: the experiments' headline rows (``cropnav experiment``
   starts there by default).
 
@@ -44,6 +46,8 @@ SPLITS = {split.name: split for split in (TRAIN, EVAL)}
 VALIDATION_SEED_OFFSET = 250_000
 #: The imitation's episodes are seeded ``seed + IMITATION_SEED_OFFSET + i``, apart from both.
 IMITATION_SEED_OFFSET = 500_000
+#: The tuning of the stack's gains (``cropnav tune``) drives episodes ``TUNING_SEED_OFFSET + i``.
+TUNING_SEED_OFFSET = 750_000
 
 
 def split_named(name: str) -> SeedSplit:
@@ -126,6 +130,7 @@ __all__ = [
     "IMITATION_SEED_OFFSET",
     "SPLITS",
     "TRAIN",
+    "TUNING_SEED_OFFSET",
     "VALIDATION_SEED_OFFSET",
     "SeedSplit",
     "check_seeds",

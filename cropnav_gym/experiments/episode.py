@@ -53,6 +53,7 @@ class Episode:
     lateral_rms: float  # [m] NaN when the robot never was between two rows
     in_row_steps: int
     wall_time: float  # [s] of the episode loop alone
+    episode_return: float = 0.0  # the sum of the env's rewards
 
 
 def run_episode(
@@ -81,7 +82,7 @@ def run_episode(
     interventions: list[dict[str, Any]] = []
     recoveries: list[dict[str, Any]] = []
     steps = in_row_steps = 0
-    squared_offset = 0.0
+    squared_offset = episode_return = 0.0
     terminated = truncated = False
     bar = tqdm(
         total=round(float(info["path_length"]), 1),
@@ -103,8 +104,9 @@ def run_episode(
                     {"x": float(before[0]), "y": float(before[1]), "time": float(info["time"])}
                 )
                 logger.debug("recovery %d at t = %.1f s", driver.recoveries, info["time"])
-            observation, _, terminated, truncated, info = env.step(action)
+            observation, reward, terminated, truncated, info = env.step(action)
             steps += 1
+            episode_return += float(reward)
             if info["in_row"]:
                 in_row_steps += 1
                 squared_offset += float(info["lane_offset"]) ** 2
@@ -150,6 +152,7 @@ def run_episode(
         lateral_rms=math.sqrt(squared_offset / in_row_steps) if in_row_steps else math.nan,
         in_row_steps=in_row_steps,
         wall_time=wall_time,
+        episode_return=episode_return,
     )
 
 
@@ -179,6 +182,7 @@ def episode_metrics(env_id: str, seed: int, episode: Episode) -> dict[str, Any]:
         "terminated": episode.terminated,
         "truncated": episode.truncated,
         "steps": episode.steps,
+        "return": episode.episode_return,
         "wall_time_s": episode.wall_time,
         "steps_per_s": episode.steps / max(episode.wall_time, 1e-9),
         "intervention_events": episode.interventions,

@@ -42,12 +42,15 @@ def test_episode_metrics_match_the_envs_own_counters() -> None:
     observation, info = env.reset(seed=3)
     oracle = make_driver("oracle")
     oracle.reset(info)
+    total = 0.0
     for _ in range(150):
-        observation, _, _, _, info = env.step(oracle.act(observation, info))
+        observation, reward, _, _, info = env.step(oracle.act(observation, info))
+        total += reward
         if info["in_row"]:
             offsets.append(info["lane_offset"])
     env.close()
     metrics = episode_metrics("CropNav-Serpentine-v0", 3, episode)
+    assert metrics["return"] == pytest.approx(total) and total > 5.0  # ≈ 1 per metre
     assert metrics["steps"] == episode.steps == 150
     assert metrics["distance_m"] == pytest.approx(float(info["distance"]))
     assert len(offsets) == episode.in_row_steps > 0
