@@ -1,6 +1,7 @@
 """The layers point one way: shared geometry and config below the simulator and the sensors,
-and the stack on geometry and config alone — but for one known arrow still to remove (the stack
-reads the simulator's LiDAR spec for its beam geometry; issue 15)."""
+the stack on geometry and config alone, the learning tasks' table below registration, and the
+learning layer below the experiments and the command line — but for one known arrow still to
+remove (the stack reads the simulator's LiDAR spec for its beam geometry; issue 15)."""
 
 import ast
 from pathlib import Path
@@ -13,6 +14,24 @@ ALLOWED = {
     "sim": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.geo", "cropnav_gym.sim"),
     "sensors": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.sensors"),
     "stack": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.stack"),
+    # the learning tasks' table, read by registration: entry points are strings, not imports
+    "envs/tasks.py": (),
+    "envs/registration.py": ("cropnav_gym.envs",),
+    # the learning layer: everything below it, never the experiments or the command line
+    "rl": (
+        "cropnav_gym.config",
+        "cropnav_gym.errors",
+        "cropnav_gym.fileio",
+        "cropnav_gym.geometry",
+        "cropnav_gym.plotting",
+        "cropnav_gym.seeds",
+        "cropnav_gym.shipped",
+        "cropnav_gym.sim",
+        "cropnav_gym.sensors",
+        "cropnav_gym.stack",
+        "cropnav_gym.envs",
+        "cropnav_gym.rl",
+    ),
 }
 #: Arrows against the order that remain, each named: (file, module).
 KNOWN = {("stack/agent.py", "cropnav_gym.sensors.lidar")}
@@ -23,9 +42,13 @@ def imports(path: Path) -> set[str]:
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module == "cropnav_gym":
+            # ``from cropnav_gym import shipped`` imports the module cropnav_gym.shipped
+            names.update(f"cropnav_gym.{alias.name}" for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             names.add(node.module)
-    return {name for name in names if name.startswith("cropnav_gym")}
+    # ``import cropnav_gym`` (its version) is the package itself, which every layer sits in
+    return {name for name in names if name.startswith("cropnav_gym.")}
 
 
 def test_each_layer_imports_only_what_lies_below_it():

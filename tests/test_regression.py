@@ -43,10 +43,10 @@ def cases() -> dict[str, object]:
 
 
 def measure(name: str, protocol: object) -> list[dict[str, float]]:
-    from cropnav_gym.experiments.protocols import STACK_TASKS
+    from cropnav_gym.envs.tasks import decision_steps
     from cropnav_gym.experiments.runner import Task, run_task
 
-    steps = MAX_STEPS // STACK_TASKS.get(protocol.env_id, 1)  # a supervisor step is 5 of them
+    steps = MAX_STEPS // decision_steps(protocol.env_id)  # a supervisor step is 5 of them
     runs = []
     for seed in SEEDS:
         record = run_task(Task(protocol, seed, steps))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from cropnav_gym.envs.tasks import LEARNING_TASKS, LearningTask
+
 ENTRY_POINT = "cropnav_gym.envs.cropnav_env:CropNavEnv"
 
 #: id -> (preset, max_episode_steps). Step limits allow about twice the time a robot at
@@ -15,14 +17,9 @@ ENV_IDS: dict[str, tuple[str, int]] = {
     "CropNav-RandomField-v0": ("random_field", 8_000),
 }
 
-#: The learning tasks of :mod:`cropnav_gym.rl`: id -> (entry point, max_episode_steps). The
-#: Supervisor env's limit counts decisions of 5 control steps: 8000 control steps, as the
-#: RandomField env it runs on; the RowFollow env's lanes are at most 61 m long.
-RL_ENV_IDS: dict[str, tuple[str, int]] = {
-    "CropNav-Supervisor-v0": ("cropnav_gym.rl.supervisor_env:SupervisorEnv", 1_600),
-    "CropNav-RowFollow-v0": ("cropnav_gym.rl.row_follow_env:RowFollowEnv", 2_500),
-    "CropNav-Assist-v0": ("cropnav_gym.rl.assist_env:AssistEnv", 8_000),
-}
+#: The learning tasks of :mod:`cropnav_gym.rl`, id -> declaration: their table,
+#: :data:`cropnav_gym.envs.tasks.LEARNING_TASKS`, under the name the CLI and tests use.
+RL_ENV_IDS: dict[str, LearningTask] = LEARNING_TASKS
 
 
 def register_envs() -> None:
@@ -36,6 +33,8 @@ def register_envs() -> None:
             max_episode_steps=max_steps,
             kwargs={"preset": preset},
         )
-    for env_id, (entry_point, max_steps) in RL_ENV_IDS.items():
+    for env_id, task in RL_ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=max_steps)
+            gym.register(
+                id=env_id, entry_point=task.entry_point, max_episode_steps=task.max_episode_steps
+            )

@@ -3,12 +3,14 @@ learned suite: each trained agent beside its baselines on the same seeds."""
 
 from __future__ import annotations
 
+import importlib
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cropnav_gym.envs.tasks import EPISODE_KINDS, LEARNING_TASKS, LearningTask, tasks_of
 from cropnav_gym.experiments.drivers import INROW_HOLD, check_driver
 
 logger = logging.getLogger(__name__)
@@ -124,11 +126,6 @@ def stress_protocols(folder: str | Path = "envs") -> tuple[Protocol, ...]:
     return tuple(protocols)
 
 
-#: The learning tasks whose agents drive the stack's missions, and the step limit that makes
-#: one of their episodes as long as the base env's (a decision is 5 control steps).
-STACK_TASKS = {"CropNav-Supervisor-v0": 5, "CropNav-Assist-v0": 1}
-#: The end-to-end learning task, compared with the stack on single lanes.
-ROW_FOLLOW = "CropNav-RowFollow-v0"
 #: The fields a learned agent is compared on: (name, preset, base env id).
 LEARNED_FIELDS = (
     ("serpentine", "serpentine", SERPENTINE),
@@ -152,14 +149,14 @@ class Baseline:
 PAPER_STACK = Baseline("cropnav", "CropNav stack (the paper's)", "cropnav")
 
 
-def _supervisor_baselines(agents: Path) -> tuple[Baseline, ...]:
+def supervisor_baselines(agents: Path) -> tuple[Baseline, ...]:
     """Which mode: the stack that holds in-row through a short loss of row points (driver
     ``cropnav-hold``, ``supervisor.inrow_hold`` fixed a priori)."""
     title = f"CropNav stack, in-row held {INROW_HOLD:g} s"
     return (PAPER_STACK, Baseline("cropnav-hold", title, "cropnav-hold"))
 
 
-def _assist_baselines(agents: Path) -> tuple[Baseline, ...]:
+def assist_baselines(agents: Path) -> tuple[Baseline, ...]:
     """A correction of the wheel commands: the stack with tuned gains, :data:`TUNED_STACK` in
     the agents folder; without that file the paper's stack alone (and a warning)."""
     tuned = agents / TUNED_STACK
@@ -171,29 +168,33 @@ def _assist_baselines(agents: Path) -> tuple[Baseline, ...]:
     return (PAPER_STACK,)
 
 
-#: Per learning task around the stack, its agents' baselines from the agents folder: the
-#: paper's stack, and the strongest simple hand-built rule for the same decision.
-TASK_BASELINES: dict[str, Callable[[Path], tuple[Baseline, ...]]] = {
-    "CropNav-Supervisor-v0": _supervisor_baselines,
-    "CropNav-Assist-v0": _assist_baselines,
-}
+def task_baselines(task: LearningTask, agents: Path) -> tuple[Baseline, ...]:
+    """A mission task's baselines: its declared hook (``LearningTask.baselines``, e.g.
+    :func:`supervisor_baselines`) called with the agents folder — the paper's stack first, then
+    the strongest simple hand-built rule for the same decision — or the paper's stack alone."""
+    if task.baselines is None:
+        return (PAPER_STACK,)
+    module, _, name = task.baselines.partition(":")
+    hook: Callable[[Path], tuple[Baseline, ...]] = getattr(importlib.import_module(module), name)
+    return hook(agents)
 
 
 def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
     """Every trained agent in ``agents`` (a folder with ``model.zip`` and ``config.yml``) on
     the paper's serpentine and on randomised fields, each beside its baselines
-    (:data:`TASK_BASELINES`) on the same fields and seeds (an agent's env passes the seed to the
+    (:func:`task_baselines`) on the same fields and seeds (an agent's env passes the seed to the
     base env it wraps), and the row followers on single lanes (:func:`lane_protocols`)."""
     import cropnav_gym
 
     folder = Path(agents)
     trained = sorted(p.parent for p in folder.glob("*/model.zip")) if folder.is_dir() else []
     env_ids = {path: _trained_env_id(path) for path in trained}
-    on_missions = [path for path in trained if env_ids[path] in STACK_TASKS]
+    missions = {task.id: task for task in tasks_of("missions")}
+    on_missions = [path for path in trained if env_ids[path] in missions]
     baselines = {
-        env_id: TASK_BASELINES[env_id](folder)
+        env_id: task_baselines(missions[env_id], folder)
         for env_id in sorted(set(env_ids.values()))
-        if env_id in STACK_TASKS
+        if env_id in missions
     }
     protocols: list[Protocol] = []
     for name, preset, base_id in LEARNED_FIELDS:
@@ -208,27 +209,31 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
             )
         limit = cropnav_gym.ENV_IDS[base_id][1]
         for path in on_missions:
-            env_id = env_ids[path]
+            task = missions[env_ids[path]]
             protocols.append(
                 Protocol(
                     f"{name}/{path.name}",
                     f"{name}: {path.name} (PPO)",
-                    env_id,
+                    task.id,
                     f"ppo:{path}",
                     options=(
                         ("preset", preset),
                         ("intervention", "place"),
-                        ("max_episode_steps", limit // STACK_TASKS[env_id]),
+                        # as long as the field's own episodes: a task step is decision_steps
+                        ("max_episode_steps", limit // task.decision_steps),
+                        *_carried_kwargs(task, path),
                     ),
-                    baselines=tuple(f"{name}/{b.key}" for b in baselines[env_id]),
+                    baselines=tuple(f"{name}/{b.key}" for b in baselines[task.id]),
                 )
             )
-    followers = [path for path in trained if env_ids[path] == ROW_FOLLOW]
+    lane_ids = {task.id for task in tasks_of("lanes")}
+    followers = [path for path in trained if env_ids[path] in lane_ids]
     if followers:
         protocols.extend(lane_protocols(followers))
     if not on_missions and not followers:
+        known = [task.id for kind in EPISODE_KINDS for task in tasks_of(kind)]
         raise FileNotFoundError(
-            f"no trained agent of {', '.join([*STACK_TASKS, ROW_FOLLOW])} in {str(folder)!r} "
+            f"no trained agent of {', '.join(known)} in {str(folder)!r} "
             "(a folder with model.zip and config.yml, as cropnav train writes)"
         )
     return tuple(protocols)
@@ -236,6 +241,9 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
 
 #: The lanes' baseline: the stack as a row follower only.
 ROW_FOLLOWER = "lanes/row-follower"
+#: The learning task whose episodes are the lanes of episode kind "lanes": the row-following
+#: scenario's single lanes, on which the agents of every "lanes" task are compared.
+ROW_FOLLOW = "CropNav-RowFollow-v0"
 
 
 def lane_protocols(followers: list[Path]) -> list[Protocol]:
@@ -243,50 +251,49 @@ def lane_protocols(followers: list[Path]) -> list[Protocol]:
     row follower only (driver ``row-follower``: in-row mode throughout, the perception path and
     the MPC, no GNSS approach, no recovery) beside each trained row follower. Both run the same
     base env (the row-following scenario, an episode ending at the first intervention) from the
-    same start, so a seed gives both the same field, lane and start."""
-    from cropnav_gym.envs.registration import RL_ENV_IDS
+    same start, so a seed gives both the same field, lane and start. ``followers`` are trained
+    agents of tasks whose episodes are "lanes", each run with its carried env kwargs."""
     from cropnav_gym.rl.row_follow_env import ROW_FOLLOW_SCENARIOS
 
-    limit = RL_ENV_IDS[ROW_FOLLOW][1]
+    lanes = LEARNING_TASKS[ROW_FOLLOW]
     stack = Protocol(
         ROW_FOLLOWER,
         "lanes: CropNav stack as a row follower (in-row mode throughout)",
-        "CropNav-v0",
+        lanes.base_id,
         "row-follower",
         options=(
             ("scenario", ROW_FOLLOW_SCENARIOS[True]),
             ("intervention", "terminate"),
-            ("max_episode_steps", limit),
+            ("max_episode_steps", lanes.max_episode_steps),
         ),
         lane=True,
     )
+    tasks = [LEARNING_TASKS[_trained_env_id(path)] for path in followers]
     learned = [
         Protocol(
             f"lanes/{path.name}",
             f"lanes: {path.name} (PPO)",
-            ROW_FOLLOW,
+            task.id,
             f"ppo:{path}",
-            options=_observation_kwargs(path),
+            options=_carried_kwargs(task, path),
             baselines=(ROW_FOLLOWER,),
             lane=True,
         )
-        for path in followers
+        for path, task in zip(followers, tasks, strict=True)
     ]
     return [stack, *learned]
 
 
-#: The row-following env's arguments that shape its observation: a trained agent is run with
-#: the values it was trained with. Its other env_kwargs (a training scenario) are left out, so
-#: that every agent meets the same task.
-OBSERVATION_KWARGS = ("n_beams", "history", "scan_range", "observation")
-
-
-def _observation_kwargs(path: Path) -> tuple[tuple[str, Any], ...]:
+def _carried_kwargs(task: LearningTask, path: Path) -> tuple[tuple[str, Any], ...]:
+    """The env kwargs of the agent in ``path`` that its evaluation keeps
+    (``task.carried_kwargs``, in their order): those it was trained with."""
+    if not task.carried_kwargs:
+        return ()
     from cropnav_gym.config import load_yaml
 
-    recipe = load_yaml(path / "config.yml")[ROW_FOLLOW]
+    recipe = load_yaml(path / "config.yml")[task.id]
     env_kwargs = recipe.get("env_kwargs") or {}
-    return tuple((key, env_kwargs[key]) for key in OBSERVATION_KWARGS if key in env_kwargs)
+    return tuple((key, env_kwargs[key]) for key in task.carried_kwargs if key in env_kwargs)
 
 
 def _trained_env_id(path: Path) -> str:

@@ -10,11 +10,14 @@ from gymnasium import spaces
 
 from cropnav_gym.envs.cropnav_env import INTERVENTION_NONE, real_action
 from cropnav_gym.envs.scenario import Scenario
+from cropnav_gym.envs.tasks import LEARNING_TASKS
 from cropnav_gym.rl.features import FEATURE_NAMES, MODES, stack_features
 from cropnav_gym.rl.stack_task import StackTaskEnv
 from cropnav_gym.stack.agent import AgentConfig
 
 MAX_DECISION_PERIOD = 100  # [control steps] 10 s at the default 0.1 s step
+#: [control steps] per decision by default: the task's declaration owns it (envs.tasks).
+DECISION_PERIOD = LEARNING_TASKS["CropNav-Supervisor-v0"].decision_steps
 
 
 class SupervisorEnv(StackTaskEnv):
@@ -99,7 +102,7 @@ class SupervisorEnv(StackTaskEnv):
         scenario: str | Path | dict[str, Any] | Scenario | None = None,
         intervention: str | None = "terminate",
         agent: AgentConfig | str | Path | None = None,
-        decision_period: int = 5,
+        decision_period: int = DECISION_PERIOD,
         render_mode: str | None = None,
     ) -> None:
         if (

@@ -8,15 +8,16 @@ import pytest
 import yaml
 
 import cropnav_gym
+from cropnav_gym.envs.tasks import tasks_of
 from cropnav_gym.experiments.protocols import (
     PAPER_PROTOCOLS,
-    STACK_TASKS,
-    TASK_BASELINES,
+    PAPER_STACK,
     TUNED_STACK,
     Protocol,
     learned_protocols,
     stress_protocols,
     suite_protocols,
+    task_baselines,
 )
 
 REPO = Path(__file__).resolve().parents[2]
@@ -67,7 +68,9 @@ def test_every_learned_agent_has_the_papers_stack_and_a_hand_built_rule(tmp_path
         assert protocols[f"{field}/cropnav-hold"].driver == "cropnav-hold"
         assert protocols[f"{field}/cropnav-hold"].env_id == protocols[f"{field}/cropnav"].env_id
     assert not any(p.baselines for p in protocols.values() if p.driver.startswith("cropnav"))
-    assert set(TASK_BASELINES) == set(STACK_TASKS)  # every task around the stack has its rule
+    for task in tasks_of("missions"):  # every task around the stack has its hand-built rule
+        rules = task_baselines(task, agents)
+        assert rules[0] == PAPER_STACK and (len(rules) > 1 or task.id == "CropNav-Assist-v0")
 
 
 def test_the_assist_is_compared_with_a_tuned_stack_when_there_is_one(tmp_path: Path) -> None:

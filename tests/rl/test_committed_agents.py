@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cropnav_gym.config import load_yaml
-from cropnav_gym.experiments.protocols import OBSERVATION_KWARGS
+from cropnav_gym.envs.tasks import LEARNING_TASKS
 from cropnav_gym.rl.train import load_recipe, load_trained, read_state, recipe_hash
 
 AGENTS = Path(__file__).resolve().parents[2] / "agents"
@@ -41,7 +41,8 @@ def test_a_committed_agent_loads_and_acts_in_its_env(folder: Path) -> None:
     model = load_trained(folder)
     env_kwargs = recipe.get("env_kwargs") or {}
     # the observation it was trained with (a row follower's beams, frames, scan range)
-    env = gym.make(env_id, **{k: v for k, v in env_kwargs.items() if k in OBSERVATION_KWARGS})
+    carried = LEARNING_TASKS[env_id].carried_kwargs
+    env = gym.make(env_id, **{k: v for k, v in env_kwargs.items() if k in carried})
     try:
         assert model.observation_space == env.observation_space
         assert model.action_space == env.action_space

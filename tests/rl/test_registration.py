@@ -1,6 +1,8 @@
 """The Gymnasium contract on every learning-task id: checkers, step limits, seeding, spaces,
 bad actions, pickling and vectorisation."""
 
+import dataclasses
+import inspect
 import math
 import pickle
 
@@ -20,9 +22,9 @@ ENV_IDS = list(RL_ENV_IDS)
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_registered_with_a_step_limit_and_a_string_entry_point(env_id):
     spec = gym.spec(env_id)
-    entry_point, max_steps = RL_ENV_IDS[env_id]
-    assert spec.max_episode_steps == max_steps
-    assert spec.entry_point == entry_point and isinstance(spec.entry_point, str)
+    task = RL_ENV_IDS[env_id]
+    assert spec.max_episode_steps == task.max_episode_steps
+    assert spec.entry_point == task.entry_point and isinstance(spec.entry_point, str)
     assert isinstance(gym.make(env_id), gym.wrappers.TimeLimit)
 
 
@@ -125,3 +127,52 @@ def test_rgb_render_shows_the_field(env_id):
     frame = env.render()
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 0
     env.close()
+
+
+# The task registry (cropnav_gym.envs.tasks): one declaration per task, read by registration,
+# the learned suite and the tasks' defaults.
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_each_task_declaration_resolves_and_matches_its_env(env_id):
+    from cropnav_gym.envs.tasks import LEARNING_TASKS
+
+    task = LEARNING_TASKS[env_id]
+    assert task.base_id in cropnav_gym.ENV_IDS
+    env_class = gym.envs.registration.load_env_creator(task.entry_point)
+    parameters = inspect.signature(env_class.__init__).parameters
+    # what an evaluation carries over must be an argument of the env
+    assert set(task.carried_kwargs) <= set(parameters), task.carried_kwargs
+    if task.episodes == "missions":
+        # as long as the base env's episode, counted in the task's steps
+        base_limit = cropnav_gym.ENV_IDS[task.base_id][1]
+        assert task.max_episode_steps * task.decision_steps == base_limit
+        assert parameters["preset"].default == cropnav_gym.ENV_IDS[task.base_id][0]
+    if "decision_period" in parameters:
+        assert parameters["decision_period"].default == task.decision_steps
+    else:
+        assert task.decision_steps == 1
+
+
+def test_task_baselines_resolve_and_begin_with_the_papers_stack(tmp_path):
+    from cropnav_gym.envs.tasks import tasks_of
+    from cropnav_gym.experiments.protocols import PAPER_STACK, task_baselines
+
+    for task in tasks_of("missions"):
+        assert task_baselines(task, tmp_path)[0] == PAPER_STACK
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"episodes": "laps"}, "episodes"),
+        ({"decision_steps": 0}, "decision_steps"),
+        ({"max_episode_steps": 2.5}, "max_episode_steps"),
+        ({"entry_point": "cropnav_gym.rl.supervisor_env.SupervisorEnv"}, "entry_point"),
+    ],
+)
+def test_a_bad_task_declaration_is_refused(change, message):
+    from cropnav_gym.envs.tasks import LEARNING_TASKS
+
+    with pytest.raises(ValueError, match=message):
+        dataclasses.replace(LEARNING_TASKS["CropNav-Supervisor-v0"], **change)
