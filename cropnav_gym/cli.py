@@ -547,14 +547,61 @@ def _check_protocol_envs(settings: Any) -> None:
             raise ConfigError(message if named else f"{where}: {message}") from None
 
 
-def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
-    # cropnav_gym.rl.train imports stable-baselines3 and torch only when training starts
-    from cropnav_gym.rl.train import add_train_arguments
+def _folder_path(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must be a folder path, got an empty one")
+    return text
 
-    add_train_arguments(parser)
+
+def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``cropnav train`` options."""
+    # cropnav_gym.rl.train imports stable-baselines3 and torch only when training starts
+    from cropnav_gym.rl.train import cropnav_ids
+
+    parser.add_argument(
+        "recipe", help="recipe file (YAML keyed by env id), or its name in training/, e.g. ppo"
+    )
+    parser.add_argument(
+        "--env-id",
+        required=True,
+        help=f"the env id to train, the recipe's key: any of {', '.join(cropnav_ids())} "
+        "(cropnav envs describes them)",
+    )
+    parser.add_argument(
+        "--out",
+        type=_folder_path,
+        default="runs",
+        help="the run folder is OUT/<recipe>/<env id>_seed<seed> (default: runs)",
+    )
+    parser.add_argument(
+        "--timesteps", type=positive_int, help="total env steps, instead of the recipe's"
+    )
+    parser.add_argument("--seed", type=int, help="seed, instead of the recipe's")
+    parser.add_argument(
+        "--n-envs", type=positive_int, help="parallel envs, instead of the recipe's"
+    )
+    parser.add_argument(
+        "--torch-threads",
+        type=positive_int,
+        default=1,
+        help="torch threads of the learner (default: 1; small MLPs, the envs want the cores)",
+    )
+    parser.add_argument(
+        "--no-resume",
+        action="store_true",
+        help="delete the run folder's previous run and start over (default: resume from its "
+        "checkpoint)",
+    )
 
 
 def _run_train(args: argparse.Namespace) -> int:
+    """``cropnav train``: train, then print the run folder and the last evaluation.
+
+    Raises:
+        UsageError: the rl extra missing, an unwritable ``--out``, or no usable checkpoint to
+            resume from.
+        ConfigError: a bad recipe or run folder (see :func:`cropnav_gym.rl.train.train`).
+    """
     missing = [name for name in ("torch", "stable_baselines3") if not _installed(name)]
     if missing:
         raise UsageError(
@@ -562,9 +609,47 @@ def _run_train(args: argparse.Namespace) -> int:
             f"{sys.prefix}): run {RL_INSTALL} from the repository root, or bash scripts/test.sh, "
             "which sets up .venv with the rl and dev extras"
         )
-    from cropnav_gym.rl.train import run_train
+    from cropnav_gym.rl.train import train
 
-    return run_train(args)
+    try:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UsageError(f"cannot write to {args.out!r}: {error.strerror or error}") from None
+    run_dir = train(
+        args.recipe,
+        args.env_id,
+        args.out,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        resume=not args.no_resume,
+        n_envs=args.n_envs,
+        torch_threads=args.torch_threads,
+    )
+    sys.stdout.write(_train_summary(run_dir) + "\n")
+    return 0
+
+
+def _train_summary(run_dir: Path) -> str:
+    """The run folder, its timesteps, its last and best evaluations and its model, one a line."""
+    from cropnav_gym.rl.artifacts import read_json, read_state
+
+    state = read_state(run_dir)
+    evaluations = read_json(run_dir / "evaluations.json")
+    assert state is not None and evaluations is not None  # train() wrote them
+    last, best = evaluations["evaluations"][-1], evaluations["best"]
+    rows = [
+        ("run folder", str(run_dir)),
+        ("timesteps", f"{state.num_timesteps} (target {state.n_timesteps})"),
+        (
+            "last evaluation",
+            f"{last['mean_reward']:.2f} ± {last['std_reward']:.2f} "
+            f"over {len(last['episode_rewards'])} episodes",
+        ),
+        ("best evaluation", f"{best['mean_reward']:.2f} at {best['timesteps']} steps"),
+        ("model", str(run_dir / "model.zip")),
+    ]
+    width = max(len(name) for name, _ in rows)
+    return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
 
 
 def _add_tune_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,4 +1,5 @@
-"""Top-down overview of a whole field with matplotlib: ground, stalks, mission, driven path.
+"""Figures with matplotlib: the top-down overview of a whole field (ground, stalks, mission,
+driven path) and a training run's curve.
 
 Figures are built as :class:`matplotlib.figure.Figure` objects on an Agg canvas, never through
 pyplot, so plotting needs no display and leaves no global state behind. matplotlib is imported
@@ -9,7 +10,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -20,6 +21,17 @@ if TYPE_CHECKING:
     import matplotlib.figure
 
     from cropnav_gym.sim.field import Field
+
+
+class TrainingHistory(Protocol):
+    """What :func:`plot_training_curve` reads of a run's history
+    (:class:`cropnav_gym.rl.artifacts.History`, which this module, below the learning layer,
+    does not import)."""
+
+    evaluations: list[dict[str, Any]]  # timesteps, mean_reward, std_reward, episode_rewards
+    episode_timesteps: list[int]  # [env steps] at each training episode's end
+    episode_rewards: list[float]
+
 
 #: Ground colours, the same as the top-down renderer's.
 TERRAIN_COLOURS: dict[str, str] = {
@@ -232,3 +244,37 @@ def save_figure(fig: matplotlib.figure.Figure, path: str | os.PathLike[str]) -> 
     path = Path(path)
     fmt = path.suffix[1:].lower() or "png"
     return write_atomic(path, lambda name: fig.savefig(name, format=fmt, bbox_inches="tight"))
+
+
+def plot_training_curve(history: TrainingHistory, title: str, path: Path) -> None:
+    """Evaluation mean reward ± std and the training episodes' rewards vs timesteps, as a PNG
+    (a training run's ``training_curve.png``)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 4.0), dpi=120, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    if history.episode_timesteps:
+        ax.plot(
+            history.episode_timesteps,
+            history.episode_rewards,
+            ".",
+            markersize=4,
+            alpha=0.4,
+            color="0.45",
+            label="training episodes (stochastic actions)",
+        )
+    evaluations = history.evaluations
+    steps = np.array([e["timesteps"] for e in evaluations], dtype=float)
+    mean = np.array([e["mean_reward"] for e in evaluations])
+    std = np.array([e["std_reward"] for e in evaluations])
+    n_episodes = len(evaluations[-1]["episode_rewards"]) if evaluations else 0
+    ax.plot(steps, mean, "o-", color="C0", label=f"evaluation mean, {n_episodes} episodes")
+    ax.fill_between(steps, mean - std, mean + std, color="C0", alpha=0.25, label="± std")
+    ax.set_xlabel("timesteps [env steps]")
+    ax.set_ylabel("episode reward")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    save_figure(fig, path)

@@ -435,7 +435,7 @@ def test_a_damaged_checkpoint_is_passed_over_for_the_intact_one_before_it(
     recipe, run_dir = copy_of(crashed_run, tmp_path)
     damage(run_dir / "checkpoints" / "ppo_256_steps.zip", how)
     started = StartedAt()
-    with caplog.at_level("WARNING", logger="cropnav_gym.rl.train"):
+    with caplog.at_level("WARNING", logger="cropnav_gym.rl.artifacts"):
         train(recipe, ENV_ID, run_dir.parents[1], callback=started)
     assert started.started == 128  # the intact checkpoint before the damaged one
     warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
@@ -482,7 +482,7 @@ def test_an_inconsistent_episodes_file_is_left_out_with_a_warning(
     recipe, run_dir = copy_of(crashed_run, tmp_path)
     (run_dir / "episodes.json").write_text(content)
     started = StartedAt()
-    with caplog.at_level("WARNING", logger="cropnav_gym.rl.train"):
+    with caplog.at_level("WARNING", logger="cropnav_gym.rl.artifacts"):
         train(recipe, ENV_ID, run_dir.parents[1], callback=started)
     assert started.started == 256
     assert any("episodes.json" in r.getMessage() for r in caplog.records)
@@ -498,7 +498,7 @@ def test_a_damaged_evaluations_file_is_left_out_and_rewritten(
     recipe, run_dir = copy_of(crashed_run, tmp_path)
     (run_dir / "evaluations.json").write_bytes(b"\xff\xfe garbage")
     damage(run_dir / "best_model.zip", "truncated")
-    with caplog.at_level("WARNING", logger="cropnav_gym.rl.train"):
+    with caplog.at_level("WARNING", logger="cropnav_gym.rl.artifacts"):
         train(recipe, ENV_ID, run_dir.parents[1])
     assert any("evaluations.json" in r.getMessage() for r in caplog.records)
     evaluations = json.loads((run_dir / "evaluations.json").read_text())
@@ -514,7 +514,7 @@ def test_a_damaged_state_file_is_rebuilt_from_the_newest_checkpoint(
     recipe, run_dir = copy_of(crashed_run, tmp_path)
     (run_dir / "state.json").write_bytes(content)
     started = StartedAt()
-    with caplog.at_level("WARNING", logger="cropnav_gym.rl.train"):
+    with caplog.at_level("WARNING", logger="cropnav_gym.rl.artifacts"):
         train(recipe, ENV_ID, run_dir.parents[1], callback=started)
     assert started.started == 256
     assert any("state.json" in r.getMessage() for r in caplog.records)
