@@ -2,8 +2,8 @@
 
 Gymnasium registration (:mod:`cropnav_gym.envs.registration`), the learned experiment suite
 (:mod:`cropnav_gym.experiments.protocols`) and the tasks' own defaults read this table, so that
-adding a task is one :class:`LearningTask` here plus its env class (docs/experiments.md,
-"Adding a learning task").
+adding a task is its env class, one :class:`LearningTask` here, its purpose line for
+``cropnav envs`` and a recipe (docs/architecture.md, "Adding a learning task").
 
 The table lives in ``envs``, below ``rl``, because registration needs it and must not import
 the learning layer: entry points and baseline hooks are ``"module:attribute"`` strings,
