@@ -24,3 +24,4 @@ CropNav-Supervisor-v0:
   eval_freq: 20000
   n_eval_episodes: 3
   checkpoint_freq: 10000
+  imitation: null
