@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -16,20 +16,34 @@ from cropnav_gym.envs.scenario import Scenario, load_scenario
 from cropnav_gym.sensors import (
     FIX_NONE,
     Compass,
+    CompassSensor,
     Gnss,
-    GnssReading,
+    GnssSensor,
     Imu,
+    ImuSensor,
     Lidar,
+    LidarSensor,
     Odometry,
+    OdometrySensor,
+    SenseContext,
+    Sensor,
+    SensorSetup,
 )
 from cropnav_gym.sim.field import Field
 from cropnav_gym.sim.mission import MAX_WAYPOINTS, Mission
-from cropnav_gym.sim.world import World
+from cropnav_gym.sim.world import StepTruth, World
 
 #: [m] The least bound of world coordinates in the observation space; a field that reaches
 #: farther widens it (:func:`coordinate_range`).
 COORD_RANGE = 1.0e4
-GNSS_AGE_MAX = 1.0e5  # [s] the age of a GNSS fix saturates here (no fix yet reads this)
+
+#: The order in which the sensors read within a step. Every sensor draws from the episode's
+#: one generator, so this order is part of every seed's episode: the IMU first (its samples
+#: are the step's physics substeps), then the others as they always have. A sensor not named
+#: here reads after these, in the order of the scenario's ``sensors``.
+READ_ORDER: tuple[str, ...] = ("imu", "gnss", "lidar", "compass", "odometry")
+#: The observation's key that is not a sensor's: the next two waypoints.
+MISSION_KEY = "mission"
 
 #: The reward terms of ``info["rewards"]``, in order.
 REWARD_TERMS: tuple[str, ...] = ("progress", "contact", "intervention", "completion")
@@ -92,6 +106,21 @@ def real_action(action: Any, shape: tuple[int, ...] | None = None) -> np.ndarray
     if not finite:
         raise ValueError(f"action: must be finite, got {value.tolist()}")
     return value
+
+
+def _box(sensor: Sensor) -> spaces.Box:
+    """The observation space of ``sensor``: the float32 range its readings saturate at."""
+    reading_range = sensor.reading_range()
+    return spaces.Box(reading_range.low, reading_range.high, dtype=np.float32)
+
+
+def _read_order(sensors: dict[str, Sensor]) -> list[Sensor]:
+    """``sensors`` in the order they read within a step (:data:`READ_ORDER`)."""
+    named = [sensors[name] for name in READ_ORDER if name in sensors]
+    return named + [sensor for name, sensor in sensors.items() if name not in READ_ORDER]
+
+
+_S = TypeVar("_S")
 
 
 def _padded(points: np.ndarray, rows: int) -> np.ndarray:
@@ -230,31 +259,24 @@ class CropNavEnv(gym.Env):
         self.render_mode = render_mode
         self._wheel_max = base.robot.wheel_speed_max
         self.coord_range = coord = coordinate_range(base)
-        wheel_high = 2.0 * self._wheel_max
-        self.lidar = Lidar(base.sensors.lidar)
-        self.gnss = Gnss(base.sensors.gnss, coord)
-        self.compass = Compass(base.sensors.compass)
-        self.imu = Imu(base.sensors.imu)
-        self.odometry = Odometry(base.sensors.odometry, full_scale=wheel_high)
-        self._substeps = round(base.control_period * base.physics_rate)
-        # the IMU reads every `_imu_every`-th physics substep
-        self._imu_every = round(base.physics_rate / base.sensors.imu.rate)
-        self._imu_samples = self._substeps // self._imu_every
-        lidar = base.sensors.lidar
-        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        gnss_low = np.array([-coord, -coord, 0.0, 0.0, 0.0], np.float32)
-        gnss_high = np.array([coord, coord, Gnss.STD_MAX, 3.0, GNSS_AGE_MAX], np.float32)
-        imu_high = np.tile(self.imu.full_scale, (self._imu_samples, 1))
-        self.observation_space = spaces.Dict(
-            {
-                "lidar": spaces.Box(0.0, lidar.range_max, (lidar.n_beams,), np.float32),
-                "gnss": spaces.Box(gnss_low, gnss_high, dtype=np.float32),
-                "compass": spaces.Box(-math.pi, math.pi, (1,), np.float32),
-                "imu": spaces.Box(-imu_high, imu_high, dtype=np.float32),
-                "odometry": spaces.Box(-wheel_high, wheel_high, (2,), np.float32),
-                "mission": spaces.Box(-coord, coord, (4,), np.float32),
-            }
+        self._setup = SensorSetup(
+            control_period=base.control_period,
+            physics_rate=base.physics_rate,
+            coord_range=coord,
+            wheel_speed_max=self._wheel_max,
         )
+        #: Every sensor by its field name in the scenario's ``sensors``, in that order: the
+        #: order of the observation's keys and of the resets' draws.
+        self.sensors: dict[str, Sensor] = {}
+        for field in dataclasses.fields(base.sensors):
+            if field.name == MISSION_KEY:
+                raise ConfigError(f"scenario.sensors.{MISSION_KEY}: the observation's own key")
+            self.sensors[field.name] = getattr(base.sensors, field.name).build(self._setup)
+        self._read_order = _read_order(self.sensors)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        observed = {name: _box(sensor) for name, sensor in self.sensors.items()}
+        observed[MISSION_KEY] = spaces.Box(-coord, coord, (4,), np.float32)
+        self.observation_space = spaces.Dict(observed)
         self.field: Field | None = None
         self.world: World | None = None
         self.mission: Mission | None = None
@@ -269,7 +291,7 @@ class CropNavEnv(gym.Env):
         scenario = self.base_scenario
         if scenario.randomize is not None:
             scenario = scenario.randomize.draw(scenario, rng)
-            self.gnss = Gnss(scenario.sensors.gnss, self.coord_range)
+            self._rebuild_sensors(scenario)
         self.scenario = scenario
         self.field = Field(scenario.field, rng)
         self.world = World(self.field, scenario.robot, scenario.physics_rate)
@@ -293,21 +315,14 @@ class CropNavEnv(gym.Env):
         following = np.minimum(np.arange(1, len(bounded) + 1), len(bounded) - 1)
         self._mission_obs = np.hstack([bounded, bounded[following]]).astype(np.float32)
         self.world.reset(self.mission.start, rng)
-        self.lidar.reset(rng)
-        self.gnss.reset(rng, time=0.0)
-        self.compass.reset(rng)
-        self.imu.reset(rng)
-        self.odometry.reset(rng)
+        for sensor in self.sensors.values():
+            sensor.reset(rng)
         self._progress = 0.0
         self._stuck_since = (0.0, 0.0)
         self._distance = 0.0
         self._interventions = 0
         self._overlay = {}
-        self._gnss_reading = GnssReading(0.0, 0.0, Gnss.STD_MAX, FIX_NONE, -math.inf)
-        self._gnss_obs = np.zeros(5, np.float32)
-        self._next_reading = dict.fromkeys(("gnss", "lidar", "compass", "odometry"), 0.0)
-        self._imu = self.imu.at_rest(self._imu_samples)
-        self._sense()
+        self._sense(None)
         obs = self._observation()
         info = self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
         if self.render_mode == "human":
@@ -325,14 +340,7 @@ class CropNavEnv(gym.Env):
         scenario = self.scenario
         truth = self.world.step(left, right, scenario.control_period, self.np_random)
         self._distance += truth.distance
-        every = self._imu_every
-        if every == 1:
-            self._imu = self.imu.measure(truth.yaw_rates, truth.accels)
-        else:
-            self._imu = self.imu.measure(
-                truth.yaw_rates[every - 1 :: every], truth.accels[every - 1 :: every]
-            )
-        self._sense()
+        self._sense(truth)
 
         weights = scenario.reward
         rules = scenario.intervention
@@ -385,73 +393,51 @@ class CropNavEnv(gym.Env):
         self._progress = max(self._progress, s)
         self._stuck_since = (self.world.time, self._progress)
 
-    def _sense(self) -> None:
-        """Newest reading of every sensor at the current simulated time."""
+    def _rebuild_sensors(self, scenario: Scenario) -> None:
+        """Build afresh each sensor whose spec the episode's draw changed (domain
+        randomisation); its observation space, fixed at construction, must hold."""
+        for name, sensor in self.sensors.items():
+            spec = getattr(scenario.sensors, name)
+            if spec == sensor.spec:
+                continue
+            rebuilt = spec.build(self._setup)
+            box, space = _box(rebuilt), self.observation_space[name]
+            if not (np.array_equal(box.low, space.low) and np.array_equal(box.high, space.high)):
+                raise ConfigError(
+                    f"scenario.randomize: the drawn sensors.{name} changes the range of its "
+                    "readings, which the observation space fixes when the env is made"
+                )
+            self.sensors[name] = rebuilt
+        self._read_order = _read_order(self.sensors)
+
+    def _sense(self, truth: StepTruth | None) -> None:
+        """Every sensor's newest readings at the current simulated time, after the step whose
+        physics ``truth`` is given (None at the reset)."""
         world = self.world
-        x, y, theta = world.pose
-        now = world.time
-        # every receiver epoch since the last step runs, so that the bias process and the fix
-        # states advance epoch by epoch whatever the step; the observation shows the newest
-        for epoch in self._epochs("gnss", self.gnss.spec.rate, now):
-            reading = self.gnss.measure(epoch, (x, y), world.site.exposure)
-            obs = self._gnss_obs
-            if reading is None:
-                obs[3] = FIX_NONE
-            else:
-                self._gnss_reading = reading
-                obs[:4] = (reading.east, reading.north, reading.std, reading.fix)
-        age = now - self._gnss_reading.time
-        self._gnss_obs[4] = min(max(age, 0.0), GNSS_AGE_MAX)
-        if self._due("lidar", self.lidar.spec.rate, now):
-            stalks = world.stalks_near(self.lidar.spec.range_max + 0.5, refresh=2.0)
-            # only the newest scan is observed; the leaf process runs in simulated time
-            scan_time = self._next_reading["lidar"] - 1.0 / self.lidar.spec.rate
-            self._scan = self.lidar.measure_set(
-                (x, y, theta), stalks, world.site.clutter, scan_time
-            )
-        if self._due("compass", self.compass.spec.rate, now):
-            self._compass = self.compass.measure(theta)
-        if self._due("odometry", self.odometry.spec.rate, now):
-            robot = world.robot
-            self._odometry = self.odometry.measure(robot.wheel_left, robot.wheel_right)
-
-    def _due(self, sensor: str, rate: float, now: float) -> bool:
-        """Whether ``sensor`` has a new reading by ``now``; if so, schedule the next one.
-
-        A sensor reads at multiples of its period; the newest reading is taken at the current
-        pose (exact when the period divides the control period, as for the defaults).
-        """
-        period = 1.0 / rate
-        if now < self._next_reading[sensor] - 1e-6 * period:
-            return False
-        self._next_reading[sensor] = (math.floor(now / period + 1e-6) + 1) * period
-        return True
-
-    def _epochs(self, sensor: str, rate: float, now: float) -> list[float]:
-        """The times of every reading of ``sensor`` due by ``now`` since the last call,
-        oldest first (none when it is not due); schedules the next one."""
-        period = 1.0 / rate
-        first = self._next_reading[sensor]
-        if now < first - 1e-6 * period:
-            return []
-        # whole multiples of the period: no drift over hour-long episodes
-        low, high = round(first / period), math.floor(now / period + 1e-6)
-        self._next_reading[sensor] = (high + 1) * period
-        return [k * period for k in range(low, high + 1)]
+        robot = world.robot
+        site = world.site
+        context = SenseContext(
+            time=world.time,
+            pose=world.pose,
+            exposure=site.exposure,
+            clutter=site.clutter,
+            wheel_speeds=(robot.wheel_left, robot.wheel_right),
+            yaw_rates=None if truth is None else truth.yaw_rates,
+            accels=None if truth is None else truth.accels,
+            stalks_near=world.stalks_near,
+        )
+        for sensor in self._read_order:
+            sensor.measure(context)
 
     def _observation(self) -> dict[str, np.ndarray]:
         k = int(np.searchsorted(self.mission.waypoint_s, self._progress + 1e-6))
         pairs = self._mission_obs
-        # copies: a sensor not due this step holds its last reading, and a caller that edits
-        # an observation in place must not edit the env's reading nor the next observation
-        return {
-            "lidar": self._scan.copy(),
-            "gnss": self._gnss_obs.copy(),
-            "compass": np.array([self._compass], np.float32),
-            "imu": self._imu.copy(),
-            "odometry": self._odometry.copy(),
-            "mission": pairs[min(k, len(pairs) - 1)].copy(),
-        }
+        # copies (each sensor's observation() is one): a sensor not due this step holds its
+        # last reading, and a caller that edits an observation in place must not edit the
+        # env's reading nor the next observation
+        observation = {name: sensor.observation() for name, sensor in self.sensors.items()}
+        observation[MISSION_KEY] = pairs[min(k, len(pairs) - 1)].copy()
+        return observation
 
     def _info(self, rewards: dict[str, float], reason: int) -> dict[str, Any]:
         """The info of the Info section; ``rewards`` has every term, ``reason`` is a code."""
@@ -492,6 +478,38 @@ class CropNavEnv(gym.Env):
             "mission_path_count": mission["mission_path_count"],
         }
 
+    def _sensor(self, name: str, kind: type[_S]) -> _S:
+        """The sensor ``name``, which the caller needs to be a ``kind``."""
+        sensor = self.sensors.get(name)
+        if not isinstance(sensor, kind):
+            raise TypeError(f"sensors.{name}: expected a {kind.__name__}, got {sensor!r}")
+        return sensor
+
+    @property
+    def lidar(self) -> Lidar:
+        """The LiDAR's model: its beam geometry, and its leaf occlusions as ground truth."""
+        return self._sensor("lidar", LidarSensor).model
+
+    @property
+    def gnss(self) -> Gnss:
+        """The GNSS receiver's model: its multipath bias as ground truth."""
+        return self._sensor("gnss", GnssSensor).model
+
+    @property
+    def compass(self) -> Compass:
+        """The compass's model: its offset Δθ as ground truth."""
+        return self._sensor("compass", CompassSensor).model
+
+    @property
+    def imu(self) -> Imu:
+        """The IMU's model: its biases as ground truth."""
+        return self._sensor("imu", ImuSensor).model
+
+    @property
+    def odometry(self) -> Odometry:
+        """The encoders' model: their scale errors as ground truth."""
+        return self._sensor("odometry", OdometrySensor).model
+
     def set_render_overlay(
         self, mode: str | None = None, reference: np.ndarray | None = None
     ) -> None:
@@ -510,16 +528,17 @@ class CropNavEnv(gym.Env):
             self._renderer = Renderer(self.render_mode)
         x, y, theta = self.world.pose
         c, s = math.cos(theta), math.sin(theta)
-        mount = self.lidar.spec.mount_x
+        lidar = self._sensor("lidar", LidarSensor)
+        mount = lidar.spec.mount_x
         origin = (x + mount * c, y + mount * s)
-        body_points = self.lidar.points(self._scan)
+        body_points = lidar.model.points(lidar.observation())
         world_points = np.column_stack(
             [
                 x + c * body_points[:, 0] - s * body_points[:, 1],
                 y + s * body_points[:, 0] + c * body_points[:, 1],
             ]
         )
-        reading = self._gnss_reading
+        reading = self._sensor("gnss", GnssSensor).reading
         px, py, _ = self.mission.path.point_at(self._progress)
         spec = self.scenario.robot
         frame = RenderFrame(

@@ -13,8 +13,9 @@ import numpy as np
 
 from cropnav_gym.config import bounded, check_limits
 from cropnav_gym.geometry import wrap_angle
+from cropnav_gym.sensors.base import ReadingClock, ReadingRange, SenseContext, SensorSetup
 
-__all__ = ["Compass", "CompassSpec", "wrap_angle"]
+__all__ = ["Compass", "CompassSensor", "CompassSpec", "wrap_angle"]
 
 #: [rad] Noise beyond this std is drawn at this std: a wrapped normal of std σ ≥ 10 rad is
 #: uniform on the circle to within exp(−σ²/2) < 1e-21, so a larger σ changes no reading's
@@ -34,6 +35,10 @@ class CompassSpec:
 
     def __post_init__(self) -> None:
         check_limits(self)
+
+    def build(self, setup: SensorSetup) -> CompassSensor:
+        """The env's compass (:class:`~cropnav_gym.sensors.base.SensorSpec`)."""
+        return CompassSensor(self)
 
 
 class Compass:
@@ -80,3 +85,35 @@ class Compass:
             raise RuntimeError("Compass.measure called before Compass.reset")
         noise = self._noise_std * self._rng.standard_normal()
         return wrap_angle(float(heading) - self.offset + noise)
+
+
+class CompassSensor:
+    """The :class:`Compass` as the env's sensor: the observation is the newest heading
+    reading, ``(1,)`` float32 [rad] in ``[-pi, pi]``.
+
+    Attributes:
+        spec: The compass parameters.
+        rate: Readings per second [Hz].
+        model: The compass model (its offset Δθ as ground truth).
+    """
+
+    def __init__(self, spec: CompassSpec) -> None:
+        self.spec = spec
+        self.rate = spec.rate
+        self.model = Compass(spec)
+        self._clock = ReadingClock(spec.rate)
+        self._heading = 0.0
+
+    def reading_range(self) -> ReadingRange:
+        return ReadingRange.uniform(-math.pi, math.pi, (1,))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.model.reset(rng)
+        self._clock.reset()
+
+    def measure(self, context: SenseContext) -> None:
+        if self._clock.newest(context.time) is not None:
+            self._heading = self.model.measure(context.pose[2])
+
+    def observation(self) -> np.ndarray:
+        return np.array([self._heading], np.float32)

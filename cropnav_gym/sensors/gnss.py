@@ -13,10 +13,23 @@ from typing import NamedTuple
 import numpy as np
 
 from cropnav_gym.config import Ref, bounded, check_limits
+from cropnav_gym.readings import GNSS_SIZE, GnssField
+from cropnav_gym.sensors.base import ReadingClock, ReadingRange, SenseContext, SensorSetup
 
-__all__ = ["FIX_FLOAT", "FIX_NONE", "FIX_RTK", "FIX_SINGLE", "Gnss", "GnssReading", "GnssSpec"]
+__all__ = [
+    "FIX_FLOAT",
+    "FIX_NONE",
+    "FIX_RTK",
+    "FIX_SINGLE",
+    "GNSS_AGE_MAX",
+    "Gnss",
+    "GnssReading",
+    "GnssSensor",
+    "GnssSpec",
+]
 
 FIX_NONE, FIX_SINGLE, FIX_FLOAT, FIX_RTK = 0, 1, 2, 3
+GNSS_AGE_MAX = 1.0e5  # [s] the age of a GNSS fix saturates here (no fix yet reads this)
 
 
 @dataclass(frozen=True)
@@ -40,6 +53,10 @@ class GnssSpec:
 
     def __post_init__(self) -> None:
         check_limits(self)
+
+    def build(self, setup: SensorSetup) -> GnssSensor:
+        """The env's receiver, reporting within the observation's coordinate range."""
+        return GnssSensor(self, setup.coord_range)
 
 
 class GnssReading(NamedTuple):
@@ -216,3 +233,69 @@ class Gnss:
         if fix == FIX_FLOAT and noisy_exposure < self._RTK_RECOVERY:
             return FIX_RTK
         return fix
+
+
+class GnssSensor:
+    """The :class:`Gnss` receiver as the env's sensor: every epoch since the last step runs,
+    so that the bias process and the fix states advance epoch by epoch whatever the step; the
+    observation shows the newest.
+
+    The observation is ``(5,)`` float32 in the order of
+    :class:`~cropnav_gym.readings.GnssField`: the newest solution's east, north, reported std
+    and fix, its fix ``FIX_NONE`` after a dropout epoch (the rest held), and the age of the
+    newest solution, ``GNSS_AGE_MAX`` before the first.
+
+    Attributes:
+        spec: The receiver parameters.
+        rate: Epochs per second [Hz].
+        model: The receiver model (its bias as ground truth).
+        reading: The newest solution (a placeholder of age infinity before the first).
+    """
+
+    def __init__(self, spec: GnssSpec, coord_range: float) -> None:
+        self.spec = spec
+        self.rate = spec.rate
+        self.model = Gnss(spec, coord_range)
+        self._clock = ReadingClock(spec.rate)
+        self.reading = self._no_solution()
+        self._observation = np.zeros(GNSS_SIZE, np.float32)
+
+    @staticmethod
+    def _no_solution() -> GnssReading:
+        return GnssReading(0.0, 0.0, Gnss.STD_MAX, FIX_NONE, -math.inf)
+
+    def reading_range(self) -> ReadingRange:
+        top = self.model.coord_range
+        low = np.zeros(GNSS_SIZE, np.float32)
+        high = np.zeros(GNSS_SIZE, np.float32)
+        low[GnssField.EAST] = low[GnssField.NORTH] = -top
+        high[GnssField.EAST] = high[GnssField.NORTH] = top
+        high[GnssField.STD] = Gnss.STD_MAX
+        high[GnssField.FIX] = FIX_RTK
+        high[GnssField.AGE] = GNSS_AGE_MAX
+        return ReadingRange(low, high)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.model.reset(rng, time=0.0)
+        self._clock.reset()
+        self.reading = self._no_solution()
+        self._observation = np.zeros(GNSS_SIZE, np.float32)
+
+    def measure(self, context: SenseContext) -> None:
+        obs = self._observation
+        x, y, _ = context.pose
+        for epoch in self._clock.since_last(context.time):
+            reading = self.model.measure(epoch, (x, y), context.exposure)
+            if reading is None:
+                obs[GnssField.FIX] = FIX_NONE
+            else:
+                self.reading = reading
+                obs[GnssField.EAST] = reading.east
+                obs[GnssField.NORTH] = reading.north
+                obs[GnssField.STD] = reading.std
+                obs[GnssField.FIX] = reading.fix
+        age = context.time - self.reading.time
+        obs[GnssField.AGE] = min(max(age, 0.0), GNSS_AGE_MAX)
+
+    def observation(self) -> np.ndarray:
+        return self._observation.copy()

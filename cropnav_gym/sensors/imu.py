@@ -13,8 +13,9 @@ import numba
 import numpy as np
 
 from cropnav_gym.config import bounded, check_limits
+from cropnav_gym.sensors.base import ReadingRange, SenseContext, SensorSetup
 
-__all__ = ["Imu", "ImuSpec"]
+__all__ = ["Imu", "ImuSensor", "ImuSpec"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -58,6 +59,10 @@ class ImuSpec:
 
     def __post_init__(self) -> None:
         check_limits(self)
+
+    def build(self, setup: SensorSetup) -> ImuSensor:
+        """The env's IMU, sampling the physics substeps (:class:`ImuSensor`)."""
+        return ImuSensor(self, setup)
 
 
 class Imu:
@@ -138,3 +143,46 @@ class Imu:
         samples = self._rng.standard_normal((k, 6), dtype=np.float32)
         _add_truth(samples, self._noise_std32, self._offset, yaw_rates, accels, self.full_scale)
         return samples
+
+
+class ImuSensor:
+    """The :class:`Imu` as the env's sensor: it samples every ``physics_rate / rate``-th
+    physics substep, and the observation is the ``(k, 6)`` float32 samples of the last step
+    (gyro xyz [rad/s], accel xyz [m/s²]); at the reset, ``k`` samples of a level IMU at rest.
+
+    Attributes:
+        spec: The IMU parameters.
+        rate: Samples per second [Hz].
+        model: The IMU model (its biases as ground truth).
+        every: The IMU samples every ``every``-th physics substep.
+        samples: The samples per step, ``k``.
+    """
+
+    def __init__(self, spec: ImuSpec, setup: SensorSetup) -> None:
+        self.spec = spec
+        self.rate = spec.rate
+        self.model = Imu(spec)
+        self.every = round(setup.physics_rate / spec.rate)
+        self.samples = round(setup.control_period * setup.physics_rate) // self.every
+        self._batch = self.model.at_rest(self.samples)
+
+    def reading_range(self) -> ReadingRange:
+        high = np.tile(self.model.full_scale, (self.samples, 1))
+        return ReadingRange(-high, high)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.model.reset(rng)
+
+    def measure(self, context: SenseContext) -> None:
+        yaw_rates, accels, every = context.yaw_rates, context.accels, self.every
+        if yaw_rates is None or accels is None:
+            self._batch = self.model.at_rest(self.samples)
+        elif every == 1:
+            self._batch = self.model.measure(yaw_rates, accels)
+        else:
+            self._batch = self.model.measure(
+                yaw_rates[every - 1 :: every], accels[every - 1 :: every]
+            )
+
+    def observation(self) -> np.ndarray:
+        return self._batch.copy()

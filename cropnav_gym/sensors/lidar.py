@@ -17,8 +17,9 @@ import numpy as np
 
 from cropnav_gym.config import Ref, bounded, check_limits
 from cropnav_gym.geometry import StalkSet
+from cropnav_gym.sensors.base import ReadingClock, ReadingRange, SenseContext, SensorSetup
 
-__all__ = ["Lidar", "LidarSpec", "StalkSet"]
+__all__ = ["Lidar", "LidarSensor", "LidarSpec", "StalkSet"]
 
 #: Most beams a scan may have (the UST-10LX has 1081).
 MAX_BEAMS = 10_000
@@ -64,6 +65,10 @@ class LidarSpec:
 
     def __post_init__(self) -> None:
         check_limits(self)
+
+    def build(self, setup: SensorSetup) -> LidarSensor:
+        """The env's LiDAR (:class:`~cropnav_gym.sensors.base.SensorSpec`)."""
+        return LidarSensor(self)
 
 
 #: Bound on the error of :func:`_rough_bearing` [rad] (the approximation's is 0.0015 rad).
@@ -523,3 +528,49 @@ class Lidar:
         return np.column_stack(
             (self.spec.mount_x + r * self._cos[returned], r * self._sin[returned])
         )
+
+
+class LidarSensor:
+    """The :class:`Lidar` as the env's sensor: a scan at each multiple of its period, of the
+    stalks near the robot; the observation is the newest scan (``(n_beams,)`` ranges [m],
+    no return reading ``range_max``).
+
+    Attributes:
+        spec: The sensor parameters.
+        rate: Scans per second [Hz].
+        model: The LiDAR model (its beam geometry; the leaf occlusions as ground truth).
+        scan: The newest scan, float32 [m] (None before the first).
+    """
+
+    #: [m] Stalks this far beyond the longest range are prepared for the scans ...
+    _STALK_MARGIN = 0.5
+    #: [m] ... and prepared afresh when the robot has moved this far.
+    _STALK_REFRESH = 2.0
+
+    def __init__(self, spec: LidarSpec) -> None:
+        self.spec = spec
+        self.rate = spec.rate
+        self.model = Lidar(spec)
+        self._clock = ReadingClock(spec.rate)
+        self.scan: np.ndarray | None = None
+
+    def reading_range(self) -> ReadingRange:
+        return ReadingRange.uniform(0.0, self.spec.range_max, (self.spec.n_beams,))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.model.reset(rng)
+        self._clock.reset()
+        self.scan = None
+
+    def measure(self, context: SenseContext) -> None:
+        # only the newest scan is observed; the leaf process runs in simulated time
+        time = self._clock.newest(context.time)
+        if time is None:
+            return
+        stalks = context.stalks_near(self.spec.range_max + self._STALK_MARGIN, self._STALK_REFRESH)
+        self.scan = self.model.measure_set(context.pose, stalks, context.clutter, time)
+
+    def observation(self) -> np.ndarray:
+        if self.scan is None:
+            raise RuntimeError("LidarSensor.observation called before LidarSensor.measure")
+        return self.scan.copy()

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from cropnav_gym.config import bounded, check_limits
+from cropnav_gym.sensors.base import ReadingClock, ReadingRange, SenseContext, SensorSetup
 
-__all__ = ["Odometry", "OdometrySpec"]
+__all__ = ["Odometry", "OdometrySensor", "OdometrySpec"]
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,11 @@ class OdometrySpec:
 
     def __post_init__(self) -> None:
         check_limits(self)
+
+    def build(self, setup: SensorSetup) -> OdometrySensor:
+        """The env's encoders, whose full scale is twice the wheel-speed limit (room for a
+        scale error and the motors' overshoot)."""
+        return OdometrySensor(self, full_scale=2.0 * setup.wheel_speed_max)
 
 
 class Odometry:
@@ -87,3 +93,36 @@ class Odometry:
         left = min(max(scale_left * wheel_left + std * noise_left, -top), top)
         right = min(max(scale_right * wheel_right + std * noise_right, -top), top)
         return np.array((left, right), np.float32)
+
+
+class OdometrySensor:
+    """The :class:`Odometry` encoders as the env's sensor: the observation is the newest
+    reading, ``(2,)`` float32 wheel surface speeds ``[left, right]`` [m/s].
+
+    Attributes:
+        spec: The encoder parameters.
+        rate: Readings per second [Hz].
+        model: The encoder model (its scale errors as ground truth).
+    """
+
+    def __init__(self, spec: OdometrySpec, full_scale: float) -> None:
+        self.spec = spec
+        self.rate = spec.rate
+        self.model = Odometry(spec, full_scale=full_scale)
+        self._clock = ReadingClock(spec.rate)
+        self._speeds = np.zeros(2, np.float32)
+
+    def reading_range(self) -> ReadingRange:
+        top = self.model.full_scale
+        return ReadingRange.uniform(-top, top, (2,))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.model.reset(rng)
+        self._clock.reset()
+
+    def measure(self, context: SenseContext) -> None:
+        if self._clock.newest(context.time) is not None:
+            self._speeds = self.model.measure(*context.wheel_speeds)
+
+    def observation(self) -> np.ndarray:
+        return self._speeds.copy()
