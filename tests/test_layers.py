@@ -10,9 +10,21 @@ PACKAGE = Path(__file__).resolve().parents[1] / "cropnav_gym"
 #: Layer -> the project modules (prefixes) its files may import.
 ALLOWED = {
     "geometry.py": ("cropnav_gym.config",),
+    # the layout of the readings, which the sensors produce and the stack reads
+    "readings.py": (),
     "sim": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.geo", "cropnav_gym.sim"),
-    "sensors": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.sensors"),
-    "stack": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.stack"),
+    "sensors": (
+        "cropnav_gym.config",
+        "cropnav_gym.geometry",
+        "cropnav_gym.readings",
+        "cropnav_gym.sensors",
+    ),
+    "stack": (
+        "cropnav_gym.config",
+        "cropnav_gym.geometry",
+        "cropnav_gym.readings",
+        "cropnav_gym.stack",
+    ),
 }
 #: Arrows against the order that remain, each named: (file, module).
 KNOWN = {("stack/agent.py", "cropnav_gym.sensors.lidar")}

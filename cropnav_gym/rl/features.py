@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cropnav_gym.readings import GnssField
+from cropnav_gym.sensors.gnss import FIX_RTK
 from cropnav_gym.stack.agent import CropNavAgent
 from cropnav_gym.stack.supervisor import Mode
 
@@ -89,7 +91,8 @@ def stack_features(
     telemetry = agent.telemetry
     if telemetry is None:
         config = agent.config
-        x, y, theta = float(gnss[0]), float(gnss[1]), float(observation["compass"][0])
+        x, y = float(gnss[GnssField.EAST]), float(gnss[GnssField.NORTH])
+        theta = float(observation["compass"][0])
         count, in_row, lane_valid, d_lane, phi, failure = 0, False, False, 0.0, 0.0, False
         mu, nu, mode = config.mu_init, config.nu_init, Mode.OUT_ROW
     else:
@@ -100,7 +103,7 @@ def stack_features(
     waypoint = observation["mission"]
     dx, dy = float(waypoint[0]) - x, float(waypoint[1]) - y
     bearing = math.atan2(dy, dx) - theta
-    std = max(float(gnss[2]), 1e-6)
+    std = max(float(gnss[GnssField.STD]), 1e-6)
     features = np.array(
         [
             count / scales.inrow_count,
@@ -112,7 +115,7 @@ def stack_features(
             nu,
             float(failure),
             math.log10(std) / scales.gnss_std_decades,
-            float(gnss[3]) / 3.0,
+            float(gnss[GnssField.FIX]) / FIX_RTK,
             math.tanh(math.hypot(dx, dy) / scales.waypoint_distance),
             math.sin(bearing),
             math.cos(bearing),

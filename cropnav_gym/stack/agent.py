@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from cropnav_gym.config import check_range, from_dict, load_yaml
+from cropnav_gym.readings import GNSS_POSITION, GNSS_SIZE, GnssField
 from cropnav_gym.sensors.lidar import Lidar, LidarSpec
 from cropnav_gym.stack.control.mpc import Mpc, MpcConfig
 from cropnav_gym.stack.estimation.ekf import Ekf, EkfConfig
@@ -178,7 +179,8 @@ class Telemetry:
 class Readings:
     """One observation's readings after the validity gate: what may reach the estimators."""
 
-    fix: np.ndarray | None  # (east, north, std, fix quality) of a valid fix, None without one
+    # (east, north, std, fix quality) of a valid fix, indexed by GnssField; None without one
+    fix: np.ndarray | None
     fresh: bool  # the fix arrived during the last step
     compass: float | None  # [rad] a valid heading reading, None if dropped
     yaw_rates: np.ndarray  # (k,) gyro yaw rates, dropped samples predicted through
@@ -394,13 +396,13 @@ class CropNavAgent:
         gnss = np.asarray(obs["gnss"], dtype=np.float64).reshape(-1)
         fix = None
         if (
-            gnss.shape == (5,)
-            and check.admit("gnss", gnss[:2], gate.coordinate_max)
+            gnss.shape == (GNSS_SIZE,)
+            and check.admit("gnss", gnss[GNSS_POSITION], gate.coordinate_max)
             and self._admit_gnss_status(gnss)
-            and gnss[3] > 0
+            and gnss[GnssField.FIX] > 0
         ):
-            fix = gnss[:4].copy()
-        fresh = fix is not None and gnss[4] < GNSS_FRESH
+            fix = gnss[: GnssField.AGE].copy()
+        fresh = fix is not None and gnss[GnssField.AGE] < GNSS_FRESH
         heading = np.asarray(obs["compass"], dtype=np.float64).reshape(-1)[:1]
         valid = heading.size == 1 and check.admit("compass", heading, math.pi * _RANGE_SLACK)
         compass = float(heading[0]) if valid else None
@@ -416,7 +418,7 @@ class CropNavAgent:
 
     def _admit_gnss_status(self, gnss: np.ndarray) -> bool:
         """Whether the fix's reported std, quality and age are ones a receiver can report."""
-        std, quality, age = (float(v) for v in gnss[2:5])
+        std, quality, age = (float(gnss[f]) for f in (GnssField.STD, GnssField.FIX, GnssField.AGE))
         valid = (
             0.0 <= std <= self.config.gates.gnss_std_max
             and quality in _FIX_QUALITIES
@@ -507,12 +509,12 @@ class CropNavAgent:
         u_mean = np.mean(self._commands_since_fix, axis=0)
         span = cfg.control_period * len(self._commands_since_fix)
         estimate = self.mhe.update(
-            (float(fix[0]), float(fix[1])) if gnss_ok else None,
-            float(fix[2]),
+            (float(fix[GnssField.EAST]), float(fix[GnssField.NORTH])) if gnss_ok else None,
+            float(fix[GnssField.STD]),
             compass,
             u_mean,
             span,
-            gnss_fix=int(fix[3]) if gnss_ok else 0,
+            gnss_fix=int(fix[GnssField.FIX]) if gnss_ok else 0,
         )
         self._commands_since_fix = []
         if estimate.success:
@@ -527,9 +529,9 @@ class CropNavAgent:
         x, y, theta = self.ekf.state
         covariance = self.ekf.covariance
         variance = max(float(covariance[0, 0]), float(covariance[1, 1]))
-        innovation = np.array([fix[0] - x, fix[1] - y])
+        innovation = np.array([fix[GnssField.EAST] - x, fix[GnssField.NORTH] - y])
         gnss_ok = not self.gate.outlier(
-            "gnss", self.gate.gnss_distance(innovation, float(fix[2]), variance)
+            "gnss", self.gate.gnss_distance(innovation, float(fix[GnssField.STD]), variance)
         )
         if compass is not None:
             turned = wrap_angle(compass + self._offset - float(theta))
@@ -540,7 +542,7 @@ class CropNavAgent:
 
     def _start(self, fix: np.ndarray, compass: float) -> None:
         heading = wrap_angle(compass + self._offset)
-        self.ekf.reset(np.array([float(fix[0]), float(fix[1]), heading]))
+        self.ekf.reset(np.array([float(fix[GnssField.EAST]), float(fix[GnssField.NORTH]), heading]))
         self._last_good = (self.ekf.state.copy(), self.ekf.covariance.copy())
         if self._waypoints and self._known is None:
             self._known = np.array(self._waypoints)  # the mission the reset info gave
@@ -551,7 +553,10 @@ class CropNavAgent:
         ``relocation_epochs`` consecutive epochs."""
         cfg = self.config
         x, y, theta = self.ekf.state
-        moved = math.hypot(float(fix[0]) - x, float(fix[1]) - y) > cfg.relocation_distance
+        moved = (
+            math.hypot(float(fix[GnssField.EAST]) - x, float(fix[GnssField.NORTH]) - y)
+            > cfg.relocation_distance
+        )
         turned = compass is not None and (
             abs(wrap_angle(compass + self._offset - float(theta))) > cfg.relocation_heading
         )
@@ -561,7 +566,11 @@ class CropNavAgent:
     def _restart(self, fix: np.ndarray, compass: float) -> None:
         """Start estimation, perception and supervision afresh where the fix and compass say
         the robot is, keeping μ̂, ν̂, Δθ̂, the mission and its progress."""
-        pose = (float(fix[0]), float(fix[1]), wrap_angle(compass + self._offset))
+        pose = (
+            float(fix[GnssField.EAST]),
+            float(fix[GnssField.NORTH]),
+            wrap_angle(compass + self._offset),
+        )
         self.mhe.reset(pose, parameters=(self._mu, self._nu, self._offset))
         self.ekf.reset(np.array(pose))
         self._last_good = (self.ekf.state.copy(), self.ekf.covariance.copy())

@@ -20,6 +20,8 @@ from cropnav_gym.envs.cropnav_env import (
 from cropnav_gym.envs.registration import RL_ENV_IDS
 from cropnav_gym.envs.scenario import load_scenario
 from cropnav_gym.oracle import OraclePursuit
+from cropnav_gym.readings import GNSS_POSITION, GnssField
+from cropnav_gym.sensors import FIX_NONE, FIX_RTK
 
 ENV_IDS = list(cropnav_gym.ENV_IDS)
 #: The benchmark's ids and the learning tasks around the stack: the checkers and the
@@ -177,8 +179,9 @@ def test_the_saturated_readings_are_the_ranges():
     env = gym.make("CropNav-v0", scenario=SATURATING["GNSS RTK std 10 m, reported 10x"])
     env.reset(seed=0)
     obs, *_ = env.step(np.zeros(2, np.float32))
-    assert obs["gnss"][2] == 100.0  # the most the receiver reports (its std is never below rtk_std)
-    assert obs["gnss"][3] == 3
+    # the most the receiver reports (its std is never below rtk_std)
+    assert obs["gnss"][GnssField.STD] == 100.0
+    assert obs["gnss"][GnssField.FIX] == FIX_RTK
 
 
 def test_the_coordinate_bound_holds_the_field():
@@ -202,8 +205,8 @@ def test_observation_contents():
     assert obs["imu"].shape == (10, 6)
     # the robot starts in the headland: an RTK fix, off the truth by the multipath bias that
     # the crop's wall beside it causes, and by centimetres of noise besides
-    assert obs["gnss"][3] == 3
-    assert np.hypot(*(obs["gnss"][:2] - info["pose"][:2] - info["gnss_bias"])) < 0.1
+    assert obs["gnss"][GnssField.FIX] == FIX_RTK
+    assert np.hypot(*(obs["gnss"][GNSS_POSITION] - info["pose"][:2] - info["gnss_bias"])) < 0.1
     heading = obs["compass"][0] + info["compass_offset"]
     assert math.remainder(heading - info["pose"][2], 2 * math.pi) == pytest.approx(0, abs=0.1)
     np.testing.assert_allclose(obs["mission"], info["mission"][:2].ravel(), rtol=1e-6)
@@ -442,14 +445,14 @@ def test_gnss_degrades_under_the_canopy():
     for _ in range(1000):  # the approach and 55 m into the first lane
         obs, *_, info = env.step(oracle.act(info))
         gnss = obs["gnss"]
-        if gnss[4] > 0.01 or gnss[3] == 0:
+        if gnss[GnssField.AGE] > 0.01 or gnss[GnssField.FIX] == FIX_NONE:
             continue  # not a fresh fix
-        error = float(np.hypot(*(gnss[:2] - info["pose"][:2])))
+        error = float(np.hypot(*(gnss[GNSS_POSITION] - info["pose"][:2])))
         x = info["pose"][0]
         if x < -0.5:
-            open_sky.append((error, gnss[3], gnss[2]))
+            open_sky.append((error, gnss[GnssField.FIX], gnss[GnssField.STD]))
         elif x > 20.0:
-            deep.append((error, gnss[3], gnss[2]))
+            deep.append((error, gnss[GnssField.FIX], gnss[GnssField.STD]))
     open_sky, deep = np.array(open_sky), np.array(deep)
     assert len(open_sky) >= 5 and len(deep) >= 100
     assert np.sqrt(np.mean(open_sky[:, 0] ** 2)) < 0.05  # RTK: 2 cm per axis
@@ -492,7 +495,7 @@ def test_each_sensor_reads_at_its_own_rate():
         assert obs["imu"].shape == (5, 6)
     new_scan = [not np.array_equal(a, b) for a, b in itertools.pairwise(scans)]
     assert new_scan == [k % 2 == 1 for k in range(20)]  # 5 Hz: every other 0.1 s step
-    ages = np.array([f[4] for f in fixes])
+    ages = np.array([f[GnssField.AGE] for f in fixes])
     assert ages.max() == pytest.approx(0.9, abs=1e-6)  # 1 Hz GNSS: ages 0, 0.1, …, 0.9
     np.testing.assert_allclose(ages[:11], np.arange(11) % 10 * 0.1, atol=1e-6)
 
@@ -522,7 +525,7 @@ def test_sensor_schedules_hold_over_a_long_episode():
     ages = []
     for _ in range(10):
         obs, *_ = env.step(np.zeros(2, np.float32))
-        ages.append(float(obs["gnss"][4]))
+        ages.append(float(obs["gnss"][GnssField.AGE]))
     np.testing.assert_allclose(ages, [0.1, 0.0] * 5, atol=1e-6)
 
 
