@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -60,13 +60,13 @@ class ReadingRange:
         return cls(np.full(shape, low, np.float32), np.full(shape, high, np.float32))
 
 
-@dataclass(frozen=True, slots=True)
-class SenseContext:
+class SenseContext(NamedTuple):
     """The world as the sensors see it at the end of a step (or at the reset).
 
     Ground truth: each sensor takes what it measures and adds its own errors. A reading due
     since the previous step is taken at this pose, at its own time (exact when a sensor's
-    period divides the control period, as for the defaults).
+    period divides the control period, as for the defaults). A tuple, not a frozen
+    dataclass: one is built every step, and a tuple builds several times faster.
     """
 
     time: float  # [s] simulated time now

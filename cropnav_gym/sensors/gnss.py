@@ -30,6 +30,10 @@ __all__ = [
 
 FIX_NONE, FIX_SINGLE, FIX_FLOAT, FIX_RTK = 0, 1, 2, 3
 GNSS_AGE_MAX = 1.0e5  # [s] the age of a GNSS fix saturates here (no fix yet reads this)
+# GnssField's indices as plain ints for the env's every step: numpy indexes with an IntEnum
+# member at twice an int's cost
+_EAST, _NORTH, _STD = int(GnssField.EAST), int(GnssField.NORTH), int(GnssField.STD)
+_FIX, _AGE = int(GnssField.FIX), int(GnssField.AGE)
 
 
 @dataclass(frozen=True)
@@ -287,15 +291,15 @@ class GnssSensor:
         for epoch in self._clock.since_last(context.time):
             reading = self.model.measure(epoch, (x, y), context.exposure)
             if reading is None:
-                obs[GnssField.FIX] = FIX_NONE
+                obs[_FIX] = FIX_NONE
             else:
                 self.reading = reading
-                obs[GnssField.EAST] = reading.east
-                obs[GnssField.NORTH] = reading.north
-                obs[GnssField.STD] = reading.std
-                obs[GnssField.FIX] = reading.fix
+                obs[_EAST] = reading.east
+                obs[_NORTH] = reading.north
+                obs[_STD] = reading.std
+                obs[_FIX] = reading.fix
         age = context.time - self.reading.time
-        obs[GnssField.AGE] = min(max(age, 0.0), GNSS_AGE_MAX)
+        obs[_AGE] = min(max(age, 0.0), GNSS_AGE_MAX)
 
     def observation(self) -> np.ndarray:
         return self._observation.copy()
