@@ -173,6 +173,10 @@ class CropNavEnv(gym.Env):
     compass [−π, π]; IMU ±gyro_range, ±accel_range; odometry ±2 × the wheel-speed limit;
     mission ±R. R is :func:`coordinate_range`: 10 km, or twice the field's reach if more.
 
+    Each key but ``mission`` is a sensor of ``scenario.sensors``
+    (:class:`~cropnav_gym.sensors.base.Sensor`; :attr:`sensors`), its space the range it
+    declares; the ``gnss`` fields' indices are :class:`~cropnav_gym.readings.GnssField`.
+
     ## Rewards
 
     A sum of named terms, each reported in ``info["rewards"]`` (weights in ``scenario.reward``):
