@@ -115,7 +115,7 @@ def test_the_default_sensors_are_the_scenarios_fields_in_order():
     env = gym.make("CropNav-v0").unwrapped
     names = [field.name for field in dataclasses.fields(SensorsSpec)]
     assert list(env.sensors) == names
-    assert sorted(READ_ORDER) == sorted(names)
+    assert set(READ_ORDER) <= set(names)  # a sensor it does not name reads after these
     for name, sensor in env.sensors.items():
         assert sensor.spec == getattr(env.scenario.sensors, name)
         assert sensor.rate == sensor.spec.rate
