@@ -11,9 +11,21 @@ PACKAGE = Path(__file__).resolve().parents[1] / "cropnav_gym"
 #: Layer -> the project modules (prefixes) its files may import.
 ALLOWED = {
     "geometry.py": ("cropnav_gym.config",),
+    # the layout of the readings, which the sensors produce and the stack reads
+    "readings.py": (),
     "sim": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.geo", "cropnav_gym.sim"),
-    "sensors": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.sensors"),
-    "stack": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.stack"),
+    "sensors": (
+        "cropnav_gym.config",
+        "cropnav_gym.geometry",
+        "cropnav_gym.readings",
+        "cropnav_gym.sensors",
+    ),
+    "stack": (
+        "cropnav_gym.config",
+        "cropnav_gym.geometry",
+        "cropnav_gym.readings",
+        "cropnav_gym.stack",
+    ),
     # the learning tasks' table, read by registration: entry points are strings, not imports
     "envs/tasks.py": (),
     "envs/registration.py": ("cropnav_gym.envs",),
@@ -24,6 +36,7 @@ ALLOWED = {
         "cropnav_gym.fileio",
         "cropnav_gym.geometry",
         "cropnav_gym.plotting",
+        "cropnav_gym.readings",
         "cropnav_gym.seeds",
         "cropnav_gym.shipped",
         "cropnav_gym.sim",
