@@ -1,4 +1,5 @@
-"""Shared geometry below the simulator, the sensors and the stack: angles and stalk sets.
+"""Shared geometry below the simulator, the sensors and the stack: angles, stalk sets and the
+LiDAR's beam geometry.
 
 Nothing here knows of Gymnasium, pymunk or the stack, so that every layer above may use it
 (the stack, which must run on a real robot, included).
@@ -6,12 +7,21 @@ Nothing here knows of Gymnasium, pymunk or the stack, so that every layer above 
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import dataclass
 from typing import overload
 
 import numpy as np
 
-__all__ = ["StalkSet", "wrap_angle"]
+from cropnav_gym.config import Ref, bounded, check_limits
+
+__all__ = ["MAX_BEAMS", "MAX_RANGE", "LidarGeometry", "StalkSet", "wrap_angle"]
+
+#: Most beams a scan may have (the UST-10LX has 1081).
+MAX_BEAMS = 10_000
+#: [m] Longest range a scan may read (the UST-10LX reads 10 m, long-range 2-D LiDARs 80–100 m).
+MAX_RANGE = 100.0
 
 _TWO_PI = 2.0 * math.pi
 
@@ -57,3 +67,65 @@ class StalkSet:
 
     def __len__(self) -> int:
         return int(self.x.size)
+
+
+@dataclass(frozen=True)
+class LidarGeometry:
+    """Where a planar scanning LiDAR's beams point and what they can read; defaults are a
+    Hokuyo UST-10LX.
+
+    What the stack needs to turn a scan into points, and all it may know of the sensor: the
+    simulator's :class:`~cropnav_gym.sensors.lidar.LidarSpec` adds the noise, leaf and rate
+    parameters to these fields (it is a ``LidarGeometry``), and a real robot gives its own.
+    """
+
+    n_beams: int = bounded(1081, 2, MAX_BEAMS)  # [-] beams per scan
+    # [rad] total field of view, centred on the forward axis
+    fov: float = bounded(math.radians(270.0), 0.01, 2.0 * math.pi)
+    range_min: float = bounded(0.06, 0.0, MAX_RANGE, high_open=True)  # [m] shortest reading
+    # [m] longest reading; also what a beam with no return reads
+    range_max: float = bounded(10.0, (Ref("range_min"), 0.1), MAX_RANGE, low_open=True)
+    # [m] sensor position ahead of the body centre, on the body x axis
+    mount_x: float = bounded(0.20, -5.0, 5.0)
+
+    def __post_init__(self) -> None:
+        check_limits(self)
+
+    @property
+    def geometry(self) -> LidarGeometry:
+        """The beam geometry alone (a subclass's other parameters dropped)."""
+        if type(self) is LidarGeometry:
+            return self
+        return LidarGeometry(
+            n_beams=self.n_beams,
+            fov=self.fov,
+            range_min=self.range_min,
+            range_max=self.range_max,
+            mount_x=self.mount_x,
+        )
+
+    @functools.cached_property
+    def angles(self) -> np.ndarray:
+        """``(n_beams,)`` beam angles in the sensor frame [rad], from ``-fov/2`` to ``+fov/2``,
+        counter-clockwise, float64."""
+        return np.linspace(-self.fov / 2.0, self.fov / 2.0, self.n_beams)
+
+    @functools.cached_property
+    def _directions(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.cos(self.angles), np.sin(self.angles)
+
+    def points(self, ranges: np.ndarray) -> np.ndarray:
+        """Returns of a scan as points in the body frame.
+
+        Args:
+            ranges: ``(n_beams,)`` ranges [m].
+
+        Returns:
+            ``(k, 2)`` float64 points [m] in the body frame (x forward, y left), one per beam
+            with a range below ``range_max``, in beam order.
+        """
+        ranges = np.asarray(ranges, dtype=np.float64)
+        returned = ranges < self.range_max
+        r = ranges[returned]
+        cos, sin = self._directions
+        return np.column_stack((self.mount_x + r * cos[returned], r * sin[returned]))

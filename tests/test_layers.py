@@ -1,7 +1,7 @@
 """The layers point one way: shared geometry and config below the simulator and the sensors,
-the stack on geometry and config alone, the learning tasks' table below registration, and the
-learning layer below the experiments and the command line — but for one known arrow still to
-remove (the stack reads the simulator's LiDAR spec for its beam geometry; issue 15)."""
+the stack on geometry and config alone (it takes the LiDAR's beam geometry,
+``cropnav_gym.geometry.LidarGeometry``, not the simulator's sensor spec), the learning tasks'
+table below registration, and the learning layer below the experiments and the command line."""
 
 import ast
 from pathlib import Path
@@ -33,8 +33,9 @@ ALLOWED = {
         "cropnav_gym.rl",
     ),
 }
-#: Arrows against the order that remain, each named: (file, module).
-KNOWN = {("stack/agent.py", "cropnav_gym.sensors.lidar")}
+#: Arrows against the order that remain, each named: (file, module). None now; one added here
+#: must name its file and module, and the test below fails once it is gone.
+KNOWN: set[tuple[str, str]] = set()
 
 
 def imports(path: Path) -> set[str]:
@@ -70,3 +71,12 @@ def test_the_known_arrows_still_exist():
     # an arrow removed must leave KNOWN too, so that it cannot come back unnoticed
     for relative, module in KNOWN:
         assert module in imports(PACKAGE / relative), (relative, module)
+
+
+def test_a_back_arrow_is_caught(tmp_path):
+    # the check above sees an arrow like the one the stack once had (the simulator's LiDAR)
+    module = tmp_path / "agent.py"
+    module.write_text("from cropnav_gym.sensors.lidar import LidarSpec\n")
+    (found,) = imports(module)
+    assert found == "cropnav_gym.sensors.lidar"
+    assert not found.startswith(ALLOWED["stack"])

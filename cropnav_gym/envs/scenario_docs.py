@@ -32,7 +32,17 @@ _UNIT = re.compile(r"^\[([^\]]*)\]\s*(.*)$")
 
 
 def field_comments(cls: type) -> dict[str, str]:
-    """The comment that documents each field of the dataclass ``cls``, by field name."""
+    """The comment that documents each field of the dataclass ``cls``, by field name; a field
+    it inherits has its base class's comment."""
+    found: dict[str, str] = {}
+    for base in reversed(cls.__mro__):
+        if dataclasses.is_dataclass(base):
+            found.update(_own_field_comments(base))
+    return found
+
+
+def _own_field_comments(cls: type) -> dict[str, str]:
+    """The comments of the fields declared in the body of ``cls`` itself."""
     source = textwrap.dedent(inspect.getsource(cls))
     comments: dict[int, str] = {}
     code_lines: set[int] = set()

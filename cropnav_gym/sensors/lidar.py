@@ -16,31 +16,23 @@ import numba
 import numpy as np
 
 from cropnav_gym.config import Ref, bounded, check_limits
-from cropnav_gym.geometry import StalkSet
+from cropnav_gym.geometry import MAX_BEAMS, MAX_RANGE, LidarGeometry, StalkSet
 
-__all__ = ["Lidar", "LidarSpec", "StalkSet"]
-
-#: Most beams a scan may have (the UST-10LX has 1081).
-MAX_BEAMS = 10_000
-#: [m] Longest range a scan may read (the UST-10LX reads 10 m, long-range 2-D LiDARs 80–100 m).
-MAX_RANGE = 100.0
+__all__ = ["MAX_BEAMS", "MAX_RANGE", "Lidar", "LidarGeometry", "LidarSpec", "StalkSet"]
 
 
 @dataclass(frozen=True)
-class LidarSpec:
-    """Parameters of the scanning LiDAR; defaults are a Hokuyo UST-10LX."""
+class LidarSpec(LidarGeometry):
+    """Parameters of the scanning LiDAR; defaults are a Hokuyo UST-10LX.
 
-    n_beams: int = bounded(1081, 2, MAX_BEAMS)  # [-] beams per scan
-    # [rad] total field of view, centred on the forward axis
-    fov: float = bounded(math.radians(270.0), 0.01, 2.0 * math.pi)
-    range_min: float = bounded(0.06, 0.0, MAX_RANGE, high_open=True)  # [m] shortest reading
-    # [m] longest reading; also what a beam with no return reads
-    range_max: float = bounded(10.0, (Ref("range_min"), 0.1), MAX_RANGE, low_open=True)
+    The beam geometry (``n_beams``, ``fov``, ``range_min``, ``range_max``, ``mount_x``) is the
+    inherited :class:`~cropnav_gym.geometry.LidarGeometry`, what the stack is given; the fields
+    here are the simulated sensor's own.
+    """
+
     noise_std: float = bounded(0.01, 0.0, 10.0)  # [m] white range noise on real returns
     # [Hz] scan rate (the caller schedules scans)
     rate: float = bounded(40.0, 0.01, 1000.0)
-    # [m] sensor position ahead of the body centre, on the body x axis
-    mount_x: float = bounded(0.20, -5.0, 5.0)
     # [-] per-beam probability of a leaf hit when clutter == 1
     leaf_return_prob: float = bounded(0.06, 0.0, 1.0)
     # [m] leaf hits are uniform in [range_min, min(true, this)]
@@ -517,9 +509,4 @@ class Lidar:
             ``(k, 2)`` float64 points [m] in the body frame (x forward, y left), one per beam
             with a range below ``range_max``, in beam order.
         """
-        ranges = np.asarray(ranges, dtype=np.float64)
-        returned = ranges < self.spec.range_max
-        r = ranges[returned]
-        return np.column_stack(
-            (self.spec.mount_x + r * self._cos[returned], r * self._sin[returned])
-        )
+        return self.spec.points(ranges)

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from cropnav_gym.config import check_range, from_dict, load_yaml
-from cropnav_gym.sensors.lidar import Lidar, LidarSpec
+from cropnav_gym.config import ConfigError, check_range, from_dict, load_yaml
+from cropnav_gym.geometry import LidarGeometry
 from cropnav_gym.stack.control.mpc import Mpc, MpcConfig
 from cropnav_gym.stack.estimation.ekf import Ekf, EkfConfig
 from cropnav_gym.stack.estimation.mhe import Mhe, MheConfig
@@ -49,20 +49,47 @@ _FIX_QUALITIES = (0.0, 1.0, 2.0, 3.0)  # none, single, float, RTK
 _RANGE_SLACK = 1.0 + 1e-6
 
 
+#: Keys a stack config once had, by dotted path -> where the value lives now, or why it is gone.
+#: A YAML that sets one gets a ConfigError saying so, not the bare "unknown key".
+MOVED_KEYS = {
+    "control_mu_min": "moved to mpc.mu_floor (one μ̂ floor, the MPC's)",
+    "control_nu_min": "moved to mpc.nu_floor (one ν̂ floor, the MPC's)",
+    "mpc.track_width": "moved to track_width (the robot's facts are the stack's, given to the MPC)",
+    "mpc.wheel_speed_max": "moved to wheel_speed_max (the robot's facts are the stack's)",
+    "reference.horizon": "moved to mpc.horizon (the references are sampled on the MPC's horizon)",
+    "reference.dt": "moved to mpc.dt (the references are sampled on the MPC's horizon)",
+    **{
+        f"lidar.{name}": "the simulator's LiDAR parameter, set in the scenario's sensors.lidar; "
+        "the stack takes only the beam geometry (n_beams, fov, range_min, range_max, mount_x)"
+        for name in (
+            "noise_std",
+            "rate",
+            "leaf_return_prob",
+            "leaf_range_max",
+            "occlusion_rate",
+            "occlusion_duration",
+            "occlusion_width",
+            "occlusion_bearing_std",
+        )
+    },
+}
+
+
 @dataclass(frozen=True)
 class AgentConfig:
-    """Every parameter of the stack (loadable from YAML, e.g. ``agents/cropnav.yaml``)."""
+    """Every parameter of the stack (loadable from YAML, e.g. ``agents/cropnav.yaml``).
+
+    Each parameter has one owner: the robot's facts (``track_width``, ``wheel_speed_max``) and
+    the control period are here and are given to the MPC, the recovery buffer and the EKF;
+    the MPC's config owns the horizon the references are sampled on and the μ̂, ν̂ floors.
+    """
 
     control_period: float = 0.1  # [s] the env's step
     imu_period: float = 0.01  # [s] IMU sample period
-    wheel_speed_max: float = 1.2  # [m/s] the env's action scale
+    wheel_speed_max: float = 1.2  # [m/s] the env's action scale, and the MPC's v_max
     track_width: float = 0.27  # [m] L
     mu_init: float = 0.95  # [-] μ̂ before the MHE has spoken
     nu_init: float = 0.85  # [-] ν̂ before the MHE has spoken
-    # The MPC plans with μ̂, ν̂ but no less than these: stuck, μ̂ ≈ 0 says the wheels move
-    # nothing, and a plan under that model is arbitrary (full power into the stalks).
-    control_mu_min: float = 0.5  # [-]
-    control_nu_min: float = 0.3  # [-]
     # The paper decides in-row from the classifier's point count alone (§II.C–D), the lane
     # filter predicting through missing row lines. The options below are not in the paper: each
     # is off by default, named, and its measured effect is in docs/stack.md.
@@ -82,7 +109,8 @@ class AgentConfig:
     relocation_heading: float = 0.8  # [rad] ≈ 45°
     # The validity gate on every reading (README "Bad data"): ranges and outlier thresholds.
     gates: GateConfig = dataclasses.field(default_factory=GateConfig)
-    lidar: LidarSpec = dataclasses.field(default_factory=LidarSpec)
+    # The LiDAR's beams (the simulator's LidarSpec.geometry, or a real sensor's), not its noise.
+    lidar: LidarGeometry = dataclasses.field(default_factory=LidarGeometry)
     mhe: MheConfig = dataclasses.field(default_factory=MheConfig)
     ekf: EkfConfig = dataclasses.field(default_factory=EkfConfig)
     rows: RowPerceptionConfig = dataclasses.field(default_factory=RowPerceptionConfig)
@@ -96,10 +124,15 @@ class AgentConfig:
         check_range("control_period", self.control_period, 0.01, 1.0)
         check_range("imu_period", self.imu_period, 0.001, self.control_period)
         check_range("wheel_speed_max", self.wheel_speed_max, 0.01, 10.0)
+        check_range("track_width", self.track_width, 0.01, 5.0)
         check_range("mu_init", self.mu_init, 0.05, 1.0)
         check_range("nu_init", self.nu_init, 0.05, 1.0)
-        check_range("control_mu_min", self.control_mu_min, 0.0, 1.0)
-        check_range("control_nu_min", self.control_nu_min, 0.0, 1.0)
+        if type(self.lidar) is not LidarGeometry:
+            # a sensor spec would carry its noise into the stack's config (and its hash)
+            raise ValueError(
+                f"lidar: expected a LidarGeometry (a sensor spec's .geometry), got "
+                f"{type(self.lidar).__name__}"
+            )
         if self.lane_phi_max is not None:
             check_range("lane_phi_max", self.lane_phi_max, 0.0, math.pi / 2, low_open=True)
         check_range("relocation_distance", self.relocation_distance, 0.1, 1e3)
@@ -109,12 +142,20 @@ class AgentConfig:
                 f"relocation_epochs: must be an integer, got {self.relocation_epochs!r}"
             )
         check_range("relocation_epochs", self.relocation_epochs, 1, 100)
-        if self.reference.horizon != self.mpc.horizon:
-            raise ValueError("reference.horizon: must equal mpc.horizon")
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> AgentConfig:
-        return from_dict(cls, load_yaml(path), "agent")
+        """The config a YAML file overrides the defaults with (any subset of the keys)."""
+        return cls.from_mapping(load_yaml(path))
+
+    @classmethod
+    def from_mapping(cls, data: dict[str, Any] | None) -> AgentConfig:
+        """The config from nested plain data; a key of :data:`MOVED_KEYS` is a ConfigError
+        that says where it went."""
+        for key in _dotted_keys(data):
+            if key in MOVED_KEYS:
+                raise ConfigError(f"agent.{key}: {MOVED_KEYS[key]}")
+        return from_dict(cls, data, "agent")
 
     def ablation(self, name: str) -> AgentConfig:
         """The paper's ablations: ``"no_recovery"`` or ``"gnss_only"`` (with recovery)."""
@@ -191,16 +232,17 @@ class CropNavAgent:
 
     def __init__(self, config: AgentConfig | None = None) -> None:
         self.config = cfg = config or AgentConfig()
-        self.lidar = Lidar(cfg.lidar)
+        self.lidar = cfg.lidar
         self.skid = SkidSteer(track_width=cfg.track_width)
+        self.horizon = cfg.mpc.prediction
         self.mhe = Mhe(cfg.mhe)
         self.ekf = Ekf(cfg.ekf)
         self.rows = RowPerception(cfg.rows)
         self.inrow = InRowClassifier(cfg.inrow)
         self.failure = FailureDetector(cfg.failure)
         self.supervisor = Supervisor(cfg.supervisor)
-        self.recovery = RecoveryPath(cfg.reference, rate=1.0 / cfg.control_period)
-        self.mpc = Mpc(cfg.mpc)
+        self.recovery = RecoveryPath(self.horizon, 1.0 / cfg.control_period, cfg.reference)
+        self.mpc = Mpc(cfg.mpc, skid=self.skid, wheel_speed_max=cfg.wheel_speed_max)
         self.gate = ReadingGate(cfg.gates)
         self.telemetry: Telemetry | None = None
         self.history: list[Telemetry] = []
@@ -322,8 +364,8 @@ class CropNavAgent:
             np.array(pose),
             reference.states,
             reference.inputs,
-            max(self._mu, cfg.control_mu_min),
-            max(self._nu, cfg.control_nu_min),
+            self._mu,  # the MPC floors μ̂ and ν̂ (mpc.mu_floor, mpc.nu_floor)
+            self._nu,
         )
         left, right = solution.wheels
         limit = cfg.wheel_speed_max * _RANGE_SLACK
@@ -597,7 +639,7 @@ class CropNavAgent:
             points = np.vstack([start, *self._waypoints])
             if not np.any(np.hypot(*np.diff(points, axis=0).T) > 1e-9):
                 return  # every waypoint seen is where the robot is: no path yet, it holds
-            self._path = WaypointPath(points, self.config.reference)
+            self._path = WaypointPath(points, self.horizon, self.config.reference)
             self._path.progress = progress
 
     def _requested_mode(self, requested: Mode, in_row: bool, finished: bool, dt: float) -> Mode:
@@ -628,7 +670,7 @@ class CropNavAgent:
     def _reference(self, mode: Mode, pose: tuple[float, float, float], lane: Any) -> Reference:
         path = self._path
         if path is None and mode is Mode.OUT_ROW:
-            return hold_reference(pose, self.config.reference)  # no mission yet: stay put
+            return hold_reference(pose, self.horizon)  # no mission yet: stay put
         if mode is Mode.OUT_ROW:
             return path.reference(pose)  # which follows the progress itself
         # in the rows and while recovering the mission's progress is still followed, so that
@@ -637,7 +679,20 @@ class CropNavAgent:
             path.update_progress(pose)
         if mode is Mode.RECOVERY:
             return self.recovery.reference(pose)
-        return perception_reference(pose, lane.d_lane, lane.phi, self.config.reference)
+        return perception_reference(
+            pose, lane.d_lane, lane.phi, self.horizon, self.config.reference
+        )
+
+
+def _dotted_keys(data: Any, prefix: str = "") -> list[str]:
+    """Every key of nested mappings, by dotted path (``mpc.track_width``)."""
+    if not isinstance(data, dict):
+        return []
+    keys = []
+    for key, value in data.items():
+        dotted = f"{prefix}{key}"
+        keys += [dotted, *_dotted_keys(value, f"{dotted}.")]
+    return keys
 
 
 def load_agent(path: str | Path | None = None, ablation: str = "full") -> CropNavAgent:
@@ -646,4 +701,4 @@ def load_agent(path: str | Path | None = None, ablation: str = "full") -> CropNa
     return CropNavAgent(config.ablation(ablation))
 
 
-__all__ = ["AgentConfig", "CropNavAgent", "Telemetry", "load_agent"]
+__all__ = ["MOVED_KEYS", "AgentConfig", "CropNavAgent", "Telemetry", "load_agent"]

@@ -31,7 +31,7 @@ import numpy as np
 from cropnav_gym.config import check_range
 from cropnav_gym.geometry import wrap_angle
 
-__all__ = ["KinodynamicModel", "SkidSteer", "wrap_angle"]
+__all__ = ["Horizon", "KinodynamicModel", "SkidSteer", "wrap_angle"]
 
 _SINC_SERIES = 1.0e-4  # [-] below this |a| the sinc uses its Taylor series (error < 1e-18)
 
@@ -211,6 +211,23 @@ def _sinc_derivative(a: float) -> float:
 
 
 @dataclass(frozen=True)
+class Horizon:
+    """The MPC's prediction horizon, ``steps`` (N) of ``dt`` each, on which every reference is
+    sampled. No defaults: :class:`~cropnav_gym.stack.control.mpc.MpcConfig` owns the values
+    (``horizon``, ``dt``) and hands them out as ``MpcConfig.prediction``."""
+
+    steps: int  # [-] N
+    dt: float  # [s] step
+
+    def __post_init__(self) -> None:
+        if isinstance(self.steps, bool) or not isinstance(self.steps, int):
+            raise ValueError(f"horizon: must be an integer, got {self.steps!r}")
+        if not 1 <= self.steps <= 200:
+            raise ValueError(f"horizon: must be in [1, 200], got {self.steps}")
+        check_range("dt", self.dt, 0.01, 1.0)
+
+
+@dataclass(frozen=True)
 class SkidSteer:
     """Conversion between the model input ``(v, ω)`` and the wheel-speed commands (§II.F).
 
@@ -221,7 +238,9 @@ class SkidSteer:
     ``(v/μ, ω)``.
     """
 
-    track_width: float = 0.27  # [m] L, the distance between the left and right tracks
+    # [m] L, the distance between the left and right tracks; no default here: the robot's
+    # facts have one owner (the stack's AgentConfig.track_width)
+    track_width: float
 
     def __post_init__(self) -> None:
         check_range("track_width", self.track_width, 0.0, 10.0, low_open=True)

@@ -1,7 +1,8 @@
 """Reference generation (paper §II.E): the state trajectories the unified MPC tracks.
 
 Three sources, all in the world frame of the estimated pose, each sampled over the MPC's
-horizon as ``N + 1`` states (p_x, p_y, θ) and ``N`` feed-forward inputs (v, ω):
+horizon (a :class:`~cropnav_gym.stack.model.Horizon`, which the MPC's config owns) as ``N + 1``
+states (p_x, p_y, θ) and ``N`` feed-forward inputs (v, ω):
 
 - the **waypoint path**: straight lines through the mission's waypoints (paper Fig. 7),
 - the **perception path**: the lane's centre line, from the LiDAR estimate (d_lane, φ),
@@ -19,16 +20,15 @@ import numpy as np
 
 from cropnav_gym.config import check_range
 from cropnav_gym.geometry import wrap_angle
+from cropnav_gym.stack.model import Horizon
 
 Pose = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
 class ReferenceConfig:
-    """Speeds, horizon and recovery buffer."""
+    """Speeds and recovery buffer (the horizon they are sampled on is the MPC's)."""
 
-    horizon: int = 20  # [-] MPC steps N
-    dt: float = 0.1  # [s] MPC step
     speed: float = 0.6  # [m/s] cruise speed along the waypoint and perception paths
     turn_speed: float = 0.25  # [m/s] speed where the path turns sharply ahead (headlands)
     sharp_turn: float = math.radians(30.0)  # [rad] heading change within the horizon that slows
@@ -40,9 +40,6 @@ class ReferenceConfig:
     goal_tolerance: float = 0.1  # [m] the recovery ends this close to its path's end
 
     def __post_init__(self) -> None:
-        if not 1 <= self.horizon <= 200:
-            raise ValueError(f"horizon: must be in [1, 200], got {self.horizon}")
-        check_range("dt", self.dt, 0.01, 1.0)
         check_range("speed", self.speed, 0.05, 5.0)
         check_range("turn_speed", self.turn_speed, 0.05, self.speed)
         check_range("sharp_turn", self.sharp_turn, 0.0, math.pi)
@@ -131,7 +128,10 @@ def _feed_forward(
 class WaypointPath:
     """The mission's waypoint path, followed by its arc length (progress only moves forward)."""
 
-    def __init__(self, points: np.ndarray, config: ReferenceConfig | None = None) -> None:
+    def __init__(
+        self, points: np.ndarray, horizon: Horizon, config: ReferenceConfig | None = None
+    ) -> None:
+        self.horizon = horizon
         self.config = config or ReferenceConfig()
         self.path = Polyline(points)
         self.progress = 0.0  # [m] arc length reached
@@ -146,15 +146,15 @@ class WaypointPath:
         return self.progress
 
     def reference(self, pose: Pose) -> Reference:
-        cfg = self.config
+        cfg, n, dt = self.config, self.horizon.steps, self.horizon.dt
         s0 = self.update_progress(pose)
-        horizon = cfg.horizon * cfg.dt
-        ahead = self.path.sample(np.linspace(s0, s0 + cfg.speed * horizon, cfg.horizon + 1))
+        horizon = n * dt
+        ahead = self.path.sample(np.linspace(s0, s0 + cfg.speed * horizon, n + 1))
         turn = abs(wrap_angle(float(ahead[-1, 2] - ahead[0, 2])))
         speed = cfg.turn_speed if turn > cfg.sharp_turn else cfg.speed
-        states = self.path.sample(s0 + speed * cfg.dt * np.arange(cfg.horizon + 1))
+        states = self.path.sample(s0 + speed * dt * np.arange(n + 1))
         states[:, 2] = _unwrap_from(pose[2], states[:, 2])
-        return Reference(states, _feed_forward(states, cfg.dt, cfg.yaw_rate_max))
+        return Reference(states, _feed_forward(states, dt, cfg.yaw_rate_max))
 
     @property
     def finished(self) -> bool:
@@ -162,7 +162,11 @@ class WaypointPath:
 
 
 def perception_reference(
-    pose: Pose, d_lane: float, phi: float, config: ReferenceConfig | None = None
+    pose: Pose,
+    d_lane: float,
+    phi: float,
+    horizon: Horizon,
+    config: ReferenceConfig | None = None,
 ) -> Reference:
     """The lane's centre line ahead of the robot, from the LiDAR's (d_lane, φ).
 
@@ -174,24 +178,28 @@ def perception_reference(
     psi = theta - phi
     cx = x + d_lane * math.sin(psi)
     cy = y - d_lane * math.cos(psi)
-    s = cfg.speed * cfg.dt * np.arange(cfg.horizon + 1)
+    s = cfg.speed * horizon.dt * np.arange(horizon.steps + 1)
     states = np.column_stack([cx + s * math.cos(psi), cy + s * math.sin(psi), np.full(s.size, psi)])
     states[:, 2] = _unwrap_from(theta, states[:, 2])
-    return Reference(states, _feed_forward(states, cfg.dt, cfg.yaw_rate_max))
+    return Reference(states, _feed_forward(states, horizon.dt, cfg.yaw_rate_max))
 
 
-def hold_reference(pose: Pose, config: ReferenceConfig | None = None) -> Reference:
+def hold_reference(pose: Pose, horizon: Horizon) -> Reference:
     """Stay where the robot is: the pose over the whole horizon, no feed-forward (no mission to
     follow yet)."""
-    cfg = config or ReferenceConfig()
-    states = np.tile(np.asarray(pose, dtype=np.float64), (cfg.horizon + 1, 1))
-    return Reference(states, np.zeros((cfg.horizon, 2)))
+    states = np.tile(np.asarray(pose, dtype=np.float64), (horizon.steps + 1, 1))
+    return Reference(states, np.zeros((horizon.steps, 2)))
 
 
 class RecoveryPath:
     """The buffer of recent estimated poses, and the reverse drive along it after a failure."""
 
-    def __init__(self, config: ReferenceConfig | None = None, rate: float = 10.0) -> None:
+    def __init__(
+        self, horizon: Horizon, rate: float, config: ReferenceConfig | None = None
+    ) -> None:
+        """Args: the MPC's horizon, the rate [Hz] of :meth:`record` (the control rate), and
+        the speeds and buffer."""
+        self.horizon = horizon
         self.config = config or ReferenceConfig()
         self._buffer: deque[Pose] = deque(maxlen=max(2, round(self.config.buffer_time * rate)))
         self._path: Polyline | None = None
@@ -240,17 +248,17 @@ class RecoveryPath:
         """The next stretch of the reverse drive, and whether it is done (then it stops)."""
         if self._path is None:
             raise RuntimeError("start() the recovery before asking for its reference")
-        cfg = self.config
+        cfg, dt = self.config, self.horizon.dt
         path = self._path
         s = path.project(pose[0], pose[1], self._progress - 0.5, self._progress + 1.0)
         self._progress = max(self._progress, s)
         finished = self._progress >= path.length - cfg.goal_tolerance
-        arc = self._progress + cfg.recovery_speed * cfg.dt * np.arange(cfg.horizon + 1)
+        arc = self._progress + cfg.recovery_speed * dt * np.arange(self.horizon.steps + 1)
         states = path.sample(arc)
         # reversing, the robot faces the way it came: the recorded headings, not the path's
         states[:, 2] = _unwrap_from(pose[2], np.interp(arc, path.starts, self._headings))
         if finished:
             self._path = None
         return Reference(
-            states, _feed_forward(states, cfg.dt, cfg.yaw_rate_max, reverse=True), finished
+            states, _feed_forward(states, dt, cfg.yaw_rate_max, reverse=True), finished
         )

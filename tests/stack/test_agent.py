@@ -1,6 +1,8 @@
 """CropNavAgent in closed loop on the env: it drives missions from observations alone."""
 
+import dataclasses
 import math
+import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -8,8 +10,11 @@ import numpy as np
 import pytest
 
 import cropnav_gym  # noqa: F401
-from cropnav_gym.config import ConfigError
-from cropnav_gym.stack.agent import AgentConfig, CropNavAgent, load_agent
+from cropnav_gym.config import ConfigError, load_yaml, to_dict
+from cropnav_gym.geometry import LidarGeometry
+from cropnav_gym.stack.agent import AgentConfig, CropNavAgent, _dotted_keys, load_agent
+from cropnav_gym.stack.model import Horizon
+from cropnav_gym.stack.reference import hold_reference
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -86,9 +91,17 @@ def test_sb3_evaluate_policy_accepts_the_agent():
     assert mean_reward > 90.0
 
 
-def test_config_file_and_ablations():
-    config = AgentConfig.from_yaml(ROOT / "agents" / "cropnav.yaml")
+def test_config_file_and_ablations(tmp_path):
+    # the shipped file is a sparse override that sets the defaults themselves
+    path = ROOT / "agents" / "cropnav.yaml"
+    config = AgentConfig.from_yaml(path)
     assert config == AgentConfig()
+    given = _dotted_keys(load_yaml(path))
+    assert 0 < len(given) < len(_dotted_keys(to_dict(AgentConfig())))
+    # a value changed in a copy changes the config; the keys it leaves out keep the defaults
+    copy = tmp_path / "copy.yaml"
+    copy.write_text(path.read_text().replace("mu_floor: 0.5", "mu_floor: 0.6"))
+    assert AgentConfig.from_yaml(copy).mpc == dataclasses.replace(config.mpc, mu_floor=0.6)
     assert not config.ablation("no_recovery").supervisor.recovery
     assert not config.ablation("gnss_only").supervisor.row_following
     with pytest.raises(ValueError, match="ablation"):
@@ -100,8 +113,52 @@ def test_bad_config_keys_are_named(tmp_path):
     path.write_text("failure:\n  mu_failur: 0.3\n")
     with pytest.raises(ConfigError, match=r"agent\.failure\.mu_failur"):
         AgentConfig.from_yaml(path)
-    with pytest.raises(ValueError, match="horizon"):
-        AgentConfig(reference=AgentConfig().reference.__class__(horizon=10))
+
+
+@pytest.mark.parametrize(
+    ("text", "named", "where"),
+    [
+        ("control_mu_min: 0.5\n", "agent.control_mu_min", "mpc.mu_floor"),
+        ("control_nu_min: 0.3\n", "agent.control_nu_min", "mpc.nu_floor"),
+        ("mpc:\n  track_width: 0.27\n", "agent.mpc.track_width", "moved to track_width"),
+        ("mpc:\n  wheel_speed_max: 1.2\n", "agent.mpc.wheel_speed_max", "wheel_speed_max"),
+        ("reference:\n  horizon: 20\n", "agent.reference.horizon", "mpc.horizon"),
+        ("reference:\n  dt: 0.1\n", "agent.reference.dt", "mpc.dt"),
+        ("lidar:\n  noise_std: 0.01\n", "agent.lidar.noise_std", "scenario's sensors.lidar"),
+    ],
+)
+def test_a_moved_key_is_named_with_its_new_place(tmp_path, text, named, where):
+    # a stack YAML written before each parameter had one owner fails loudly, never silently
+    path = tmp_path / "old.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(named)) as raised:
+        AgentConfig.from_yaml(path)
+    assert where in str(raised.value)
+
+
+def test_the_stack_takes_a_lidar_geometry_not_a_sensor_spec():
+    from cropnav_gym.sensors.lidar import LidarSpec
+
+    spec = LidarSpec(n_beams=541, noise_std=0.05)
+    with pytest.raises(ValueError, match="LidarGeometry"):
+        AgentConfig(lidar=spec)
+    config = AgentConfig(lidar=spec.geometry)
+    assert config.lidar == LidarGeometry(n_beams=541)
+    assert CropNavAgent(config).lidar.angles.shape == (541,)
+
+
+def test_one_owner_feeds_the_mpc_and_the_references():
+    config = AgentConfig(
+        track_width=0.3,
+        wheel_speed_max=1.0,
+        mpc=dataclasses.replace(AgentConfig().mpc, horizon=12, dt=0.2),
+    )
+    agent = CropNavAgent(config)
+    assert agent.mpc.skid.track_width == 0.3 and agent.skid.track_width == 0.3
+    assert agent.mpc.wheel_speed_max == 1.0
+    assert agent.horizon == Horizon(12, 0.2) == agent.recovery.horizon
+    reference = hold_reference((0.0, 0.0, 0.0), agent.horizon)
+    assert reference.states.shape == (13, 3)
 
 
 def test_render_overlay_shows_mode_and_reference(full_run):

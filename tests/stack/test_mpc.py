@@ -6,10 +6,20 @@ import numpy as np
 import pytest
 
 from cropnav_gym.stack.control.mpc import Mpc, MpcConfig
-from cropnav_gym.stack.model import KinodynamicModel
+from cropnav_gym.stack.model import Horizon, KinodynamicModel, SkidSteer
 from cropnav_gym.stack.reference import ReferenceConfig, WaypointPath
 
 MU, NU, L = 0.95, 0.85, 0.27
+SKID = SkidSteer(track_width=L)
+V_MAX = 1.2  # [m/s]
+HORIZON = MpcConfig().prediction
+SHORT = Horizon(10, 0.1)
+
+
+def controller(config: MpcConfig | None = None) -> Mpc:
+    return Mpc(config, skid=SKID, wheel_speed_max=V_MAX)
+
+
 LANE_AND_TURN = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 0.76], [0.0, 0.76]])
 
 
@@ -30,12 +40,12 @@ def drive(mpc: Mpc, path: WaypointPath, x: np.ndarray, steps: int, mu_hat=MU, nu
 
 @pytest.fixture(scope="module")
 def mpc() -> Mpc:
-    return Mpc()
+    return controller()
 
 
 def test_tracks_a_lane_from_an_offset(mpc):
     mpc.reset()
-    path = WaypointPath(LANE_AND_TURN)
+    path = WaypointPath(LANE_AND_TURN, HORIZON)
     trace, wheels, solvers = drive(mpc, path, np.array([0.0, 0.15, 0.1]), 150)
     settled = trace[60:]  # after 6 s, 3.6 m
     assert np.abs(settled[:, 1]).max() < 0.01  # on the lane centre within 1 cm
@@ -47,7 +57,7 @@ def test_tracks_a_lane_from_an_offset(mpc):
 
 def test_headland_turn_into_the_next_lane(mpc):
     mpc.reset()
-    path = WaypointPath(LANE_AND_TURN)
+    path = WaypointPath(LANE_AND_TURN, HORIZON)
     path.progress = 16.0
     trace, wheels, _ = drive(mpc, path, np.array([16.0, 0.0, 0.0]), 250)
     # from the end of one lane into the next, 0.76 m over, facing back
@@ -62,7 +72,7 @@ def test_headland_turn_into_the_next_lane(mpc):
 
 def test_wheel_limits_hold_with_a_low_mu_estimate(mpc):
     mpc.reset()
-    path = WaypointPath(LANE_AND_TURN)
+    path = WaypointPath(LANE_AND_TURN, HORIZON)
     # μ̂ = 0.5: v/μ̂ doubles the wheel commands, which must still stay within ±v_max
     _, wheels, _ = drive(mpc, path, np.array([0.0, 0.3, 0.4]), 60, mu_hat=0.5)
     assert np.abs(wheels).max() <= 1.2 + 1e-9
@@ -71,7 +81,7 @@ def test_wheel_limits_hold_with_a_low_mu_estimate(mpc):
 
 def test_non_finite_input_gives_a_safe_command(mpc):
     mpc.reset()
-    path = WaypointPath(LANE_AND_TURN)
+    path = WaypointPath(LANE_AND_TURN, HORIZON)
     ref = path.reference((0.0, 0.0, 0.0))
     sol = mpc.solve(np.array([np.nan, 0.0, 0.0]), ref.states, ref.inputs, MU, NU)
     assert sol.solver == "stop" and sol.wheels == (0.0, 0.0)
@@ -84,25 +94,25 @@ def test_non_finite_input_gives_a_safe_command(mpc):
 
 def test_the_replayed_plan_keeps_the_mu_it_was_made_for(mpc):
     mpc.reset()
-    path = WaypointPath(LANE_AND_TURN)
+    path = WaypointPath(LANE_AND_TURN, HORIZON)
     ref = path.reference((0.0, 0.0, 0.0))
     good = mpc.solve(np.zeros(3), ref.states, ref.inputs, 0.6, NU)
     again = mpc.solve(np.array([0.0, np.nan, 0.0]), ref.states, ref.inputs, 0.6, NU)
     assert again.solver == "previous"
     # the plan's body speed v needs wheels v/μ̂ ∓ Lω/2 under the same μ̂ = 0.6, not the floor's
     left, right = again.wheels
-    track = mpc.config.track_width
+    track = mpc.skid.track_width
     assert 0.5 * (left + right) == pytest.approx(again.v / 0.6, abs=1e-9)
     assert right - left == pytest.approx(track * again.omega, abs=1e-9)
     assert good.v > 0.0
 
 
 def test_primary_failure_falls_back_to_ipopt(monkeypatch):
-    controller = Mpc(MpcConfig(horizon=10))
-    path = WaypointPath(LANE_AND_TURN, ReferenceConfig(horizon=10))
+    mpc = controller(MpcConfig(horizon=10))
+    path = WaypointPath(LANE_AND_TURN, SHORT)
     ref = path.reference((0.0, 0.1, 0.0))
 
-    real = controller._calls["sqp"]
+    real = mpc._calls["sqp"]
 
     class Failing:
         args, res = real.args, real.res
@@ -110,14 +120,14 @@ def test_primary_failure_falls_back_to_ipopt(monkeypatch):
         def __call__(self) -> None:
             raise RuntimeError("qrqp: simulated failure")
 
-    monkeypatch.setitem(controller._calls, "sqp", Failing())
-    sol = controller.solve(np.array([0.0, 0.1, 0.0]), ref.states, ref.inputs, MU, NU)
+    monkeypatch.setitem(mpc._calls, "sqp", Failing())
+    sol = mpc.solve(np.array([0.0, 0.1, 0.0]), ref.states, ref.inputs, MU, NU)
     assert sol.solver == "ipopt"
     assert sol.wheels[0] > 0.0 and abs(sol.wheels[0]) <= 1.2
 
 
 def test_reference_of_the_wrong_horizon_is_refused(mpc):
-    ref = WaypointPath(LANE_AND_TURN, ReferenceConfig(horizon=5)).reference((0.0, 0.0, 0.0))
+    ref = WaypointPath(LANE_AND_TURN, Horizon(5, 0.1)).reference((0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="horizon"):
         mpc.solve(np.zeros(3), ref.states, ref.inputs, MU, NU)
 
@@ -132,13 +142,36 @@ def test_the_solvers_iteration_caps_are_applied():
     # a QP that may take one active-set iteration cannot solve the headland turn: the SQP
     # fails and IPOPT takes over; with IPOPT capped too, the controller falls back to a stop
     # (at a reference speed that puts the wheel limits among the active constraints)
-    path = WaypointPath(LANE_AND_TURN, ReferenceConfig(horizon=10, speed=2.0))
+    path = WaypointPath(LANE_AND_TURN, SHORT, ReferenceConfig(speed=2.0))
     x = np.array([10.0, 2.0, 1.5])
     ref = path.reference(tuple(x))
 
     def solver(**caps) -> str:
-        return Mpc(MpcConfig(horizon=10, **caps)).solve(x, ref.states, ref.inputs, 0.3, NU).solver
+        config = MpcConfig(horizon=10, mu_floor=0.3, **caps)
+        return controller(config).solve(x, ref.states, ref.inputs, 0.3, NU).solver
 
     assert solver() == "sqp"
     assert solver(qp_max_iter=2) == "ipopt"
     assert solver(qp_max_iter=2, ipopt_max_iter=1) == "stop"
+
+
+def test_the_mu_and_nu_floors_are_the_mpcs_alone(mpc):
+    # one floor each (mpc.mu_floor 0.5, mpc.nu_floor 0.3): a μ̂ below it plans as the floor
+    mpc.reset()
+    ref = WaypointPath(LANE_AND_TURN, HORIZON).reference((0.0, 0.3, 0.4))
+    low = mpc.solve(np.array([0.0, 0.3, 0.4]), ref.states, ref.inputs, 0.05, 0.1)
+    mpc.reset()
+    floor = mpc.solve(np.array([0.0, 0.3, 0.4]), ref.states, ref.inputs, 0.5, 0.3)
+    assert (low.v, low.omega, low.wheels) == (floor.v, floor.omega, floor.wheels)
+    assert mpc.config.mu_floor == 0.5 and mpc.config.nu_floor == 0.3
+
+
+def test_the_robot_facts_come_from_the_caller():
+    wide = Mpc(MpcConfig(horizon=10), skid=SkidSteer(track_width=0.5), wheel_speed_max=0.8)
+    ref = WaypointPath(LANE_AND_TURN, SHORT).reference((0.0, 0.3, 0.4))
+    sol = wide.solve(np.array([0.0, 0.3, 0.4]), ref.states, ref.inputs, MU, NU)
+    assert max(abs(w) for w in sol.wheels) <= 0.8 + 1e-9
+    left, right = sol.wheels
+    assert right - left == pytest.approx(0.5 * sol.omega, abs=1e-9)
+    with pytest.raises(ValueError, match="wheel_speed_max"):
+        Mpc(skid=SKID, wheel_speed_max=0.0)

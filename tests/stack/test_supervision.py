@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from cropnav_gym.stack.failure import FailureConfig, FailureDetector
+from cropnav_gym.stack.model import Horizon
 from cropnav_gym.stack.reference import (
     Polyline,
     RecoveryPath,
@@ -84,8 +85,10 @@ def test_polyline_projection_and_sampling():
 
 
 def test_waypoint_reference_runs_ahead_at_cruise_and_slows_for_turns():
-    cfg = ReferenceConfig(horizon=10, dt=0.1, speed=0.6, turn_speed=0.25)
-    path = WaypointPath(np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 0.76], [0.0, 0.76]]), cfg)
+    cfg = ReferenceConfig(speed=0.6, turn_speed=0.25)
+    path = WaypointPath(
+        np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 0.76], [0.0, 0.76]]), Horizon(10, 0.1), cfg
+    )
     for x in (2.0, 4.0):
         path.update_progress((x, 0.1, 0.0))
     ref = path.reference((5.0, 0.1, 0.0))
@@ -102,7 +105,9 @@ def test_waypoint_reference_runs_ahead_at_cruise_and_slows_for_turns():
 
 
 def test_waypoint_progress_does_not_jump_to_the_next_lane():
-    path = WaypointPath(np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 0.76], [0.0, 0.76]]))
+    path = WaypointPath(
+        np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 0.76], [0.0, 0.76]]), Horizon(20, 0.1)
+    )
     for x in range(0, 11, 2):
         path.update_progress((float(x), 0.0, 0.0))
     # drifting towards the return leg mid-lane keeps the outbound leg's progress
@@ -110,17 +115,17 @@ def test_waypoint_progress_does_not_jump_to_the_next_lane():
 
 
 def test_perception_reference_is_the_lane_centre():
-    cfg = ReferenceConfig(horizon=5, dt=0.1, speed=0.5)
+    cfg = ReferenceConfig(speed=0.5)
     # robot 0.1 m left of the centre of a lane along +x, turned 0.2 rad to the left
-    ref = perception_reference((3.0, 0.48, 0.2), d_lane=0.1, phi=0.2, config=cfg)
+    ref = perception_reference((3.0, 0.48, 0.2), 0.1, 0.2, Horizon(5, 0.1), cfg)
     np.testing.assert_allclose(ref.states[:, 1], 0.38, atol=1e-12)
     np.testing.assert_allclose(ref.states[:, 2], 0.0, atol=1e-12)
     np.testing.assert_allclose(np.diff(ref.states[:, 0]), 0.05)
 
 
 def test_recovery_reverses_along_the_recorded_path_facing_forward():
-    cfg = ReferenceConfig(horizon=5, dt=0.1, recovery_speed=0.3, recovery_distance=1.0)
-    recovery = RecoveryPath(cfg)
+    cfg = ReferenceConfig(recovery_speed=0.3, recovery_distance=1.0)
+    recovery = RecoveryPath(Horizon(5, 0.1), 10.0, cfg)
     for k in range(40):  # drove 2 m along +x, then stood stuck for a while
         recovery.record((0.05 * k, 0.0, 0.0))
     for _ in range(20):
@@ -136,12 +141,13 @@ def test_recovery_reverses_along_the_recorded_path_facing_forward():
 
 
 def test_recovery_without_a_past_backs_straight_up():
-    recovery = RecoveryPath(ReferenceConfig(recovery_min_distance=0.4))
+    horizon = Horizon(20, 0.1)
+    recovery = RecoveryPath(horizon, 10.0, ReferenceConfig(recovery_min_distance=0.4))
     recovery.start((2.0, 1.0, math.pi / 2))
     ref = recovery.reference((2.0, 1.0, math.pi / 2))
     assert ref.states[-1, 1] < 1.0 and ref.states[-1, 0] == pytest.approx(2.0)
     with pytest.raises(RuntimeError, match="start"):
-        RecoveryPath().reference((0.0, 0.0, 0.0))
+        RecoveryPath(horizon, 10.0).reference((0.0, 0.0, 0.0))
 
 
 @pytest.mark.parametrize(
@@ -150,9 +156,10 @@ def test_recovery_without_a_past_backs_straight_up():
         (FailureConfig, "mu_failure", 1.5),
         (SupervisorConfig, "recovery_timeout", 0.0),
         (ReferenceConfig, "speed", -1.0),
-        (ReferenceConfig, "horizon", 0),
+        (Horizon, "horizon", (0, 0.1)),
+        (Horizon, "dt", (20, 5.0)),
     ],
 )
 def test_configs_name_bad_values(cls, key, value):
     with pytest.raises(ValueError, match=key):
-        cls(**{key: value})
+        cls(*value) if cls is Horizon else cls(**{key: value})

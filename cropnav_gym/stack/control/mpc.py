@@ -29,24 +29,30 @@ import numpy as np
 
 from cropnav_gym.config import check_range
 from cropnav_gym.stack.casadi_call import BufferedCall
-from cropnav_gym.stack.model import KinodynamicModel, SkidSteer
+from cropnav_gym.stack.model import Horizon, KinodynamicModel, SkidSteer
 
 logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
 class MpcConfig:
-    """Horizon, weights and limits of Eq. (3)."""
+    """Horizon, weights and limits of Eq. (3).
+
+    The robot's facts (track width L, wheel limit v_max) are not here: the stack's
+    ``AgentConfig`` owns them and gives them to :class:`Mpc` at construction. The horizon is
+    owned here and given to the reference generators (:attr:`prediction`).
+    """
 
     horizon: int = 20  # [-] N
     dt: float = 0.1  # [s] step of the horizon
     q: tuple[float, float, float] = (8.0, 8.0, 1.0)  # Q: x, y [1/m²], θ [1/rad²]
     q_terminal: tuple[float, float, float] = (16.0, 16.0, 2.0)  # Q_N
     r: tuple[float, float] = (1.0, 0.1)  # R: v [s²/m²], ω [s²/rad²]
-    track_width: float = 0.27  # [m] L
-    wheel_speed_max: float = 1.2  # [m/s] v_max
-    mu_floor: float = 0.3  # [-] μ̂ used in v/μ̂ is at least this (μ̂ → 0 during a failure)
-    nu_floor: float = 0.3  # [-] likewise for ν̂ in the prediction
+    # The MPC plans with μ̂, ν̂ but no less than these: stuck, μ̂ ≈ 0 says the wheels move
+    # nothing, and a plan under that model is arbitrary (full power into the stalks); v/μ̂ in
+    # the wheel limit is unbounded as μ̂ → 0.
+    mu_floor: float = 0.5  # [-]
+    nu_floor: float = 0.3  # [-]
     max_iter: int = 8  # [-] SQP iterations per solve
     # Bounds on the time one solve can take on degenerate data (an active-set QP can cycle
     # through its default 1000 iterations, ≈ 0.1 s each SQP iteration): a solve that hits one
@@ -56,16 +62,12 @@ class MpcConfig:
     ipopt_max_time: float = 0.2  # [s] wall time of the IPOPT fallback
 
     def __post_init__(self) -> None:
-        if not 1 <= self.horizon <= 200:
-            raise ValueError(f"horizon: must be in [1, 200], got {self.horizon}")
-        check_range("dt", self.dt, 0.01, 1.0)
+        Horizon(self.horizon, self.dt)  # which checks both
         for name in ("q", "q_terminal", "r"):
             if any(not math.isfinite(w) or w < 0.0 for w in getattr(self, name)):
                 raise ValueError(f"{name}: weights must be finite and >= 0")
         if min(self.r) <= 0.0:
             raise ValueError("r: input weights must be > 0 (R positive definite)")
-        check_range("track_width", self.track_width, 0.01, 5.0)
-        check_range("wheel_speed_max", self.wheel_speed_max, 0.01, 10.0)
         check_range("mu_floor", self.mu_floor, 0.01, 1.0)
         check_range("nu_floor", self.nu_floor, 0.01, 1.0)
         if not 1 <= self.max_iter <= 100:
@@ -75,6 +77,11 @@ class MpcConfig:
         if not 1 <= self.ipopt_max_iter <= 10_000:
             raise ValueError(f"ipopt_max_iter: must be in [1, 10000], got {self.ipopt_max_iter}")
         check_range("ipopt_max_time", self.ipopt_max_time, 0.0, 60.0, low_open=True)
+
+    @property
+    def prediction(self) -> Horizon:
+        """The horizon (N steps of dt) the references are sampled on."""
+        return Horizon(self.horizon, self.dt)
 
 
 @dataclass(frozen=True)
@@ -90,11 +97,21 @@ class MpcSolution:
 
 
 class Mpc:
-    """Build once, then :meth:`solve` every control step."""
+    """Build once, then :meth:`solve` every control step.
 
-    def __init__(self, config: MpcConfig | None = None) -> None:
+    Args:
+        config: Horizon, weights, floors and solver caps.
+        skid: The robot's skid-steer conversion (its track width L).
+        wheel_speed_max: [m/s] v_max, the limit of every wheel command.
+    """
+
+    def __init__(
+        self, config: MpcConfig | None = None, *, skid: SkidSteer, wheel_speed_max: float
+    ) -> None:
         self.config = cfg = config or MpcConfig()
-        self.skid = SkidSteer(track_width=cfg.track_width)
+        check_range("wheel_speed_max", wheel_speed_max, 0.01, 10.0)
+        self.skid = skid
+        self.wheel_speed_max = wheel_speed_max
         n = cfg.horizon
         opti_x = ca.SX.sym("x", 3, n + 1)
         opti_u = ca.SX.sym("u", 2, n)
@@ -125,7 +142,7 @@ class Mpc:
         constraints = ca.vertcat(*gaps, *wheels)
         self._n_gaps = 3 * (n + 1)
         self._n_x = 3 * (n + 1)
-        vmax = cfg.wheel_speed_max
+        vmax = wheel_speed_max
         self._lbg = np.r_[np.zeros(self._n_gaps), np.full(2 * n, -vmax)]
         self._ubg = np.r_[np.zeros(self._n_gaps), np.full(2 * n, vmax)]
         nlp = {"x": variables, "p": params, "f": cost, "g": constraints}
@@ -241,9 +258,9 @@ class Mpc:
         if not np.all(np.isfinite(solution)):
             return False
         inputs = solution[self._n_x :].reshape(-1, 2)
-        half = 0.5 * self.config.track_width * inputs[:, 1]
+        half = 0.5 * self.skid.track_width * inputs[:, 1]
         wheels = np.abs(inputs[:, 0] / mu) + np.abs(half)  # the larger of |v/μ ∓ Lω/2|
-        return bool(np.all(wheels <= self.config.wheel_speed_max + 1e-6))
+        return bool(np.all(wheels <= self.wheel_speed_max + 1e-6))
 
     def _accept(self, solution: np.ndarray, name: str, began: float, mu: float) -> MpcSolution:
         n = self.config.horizon
@@ -281,6 +298,6 @@ class Mpc:
         )
 
     def _wheel_command(self, v: float, omega: float, mu: float) -> tuple[float, float]:
-        limit = self.config.wheel_speed_max
+        limit = self.wheel_speed_max
         left, right = self.skid.wheel_speeds(v, omega, mu)
         return (min(max(left, -limit), limit), min(max(right, -limit), limit))
