@@ -46,7 +46,7 @@ import cropnav_gym
 from cropnav_gym.config import ConfigError
 from cropnav_gym.envs.registration import RL_ENV_IDS
 from cropnav_gym.errors import UsageError, integer, non_negative_int, positive_int
-from cropnav_gym.experiments.drivers import DRIVERS
+from cropnav_gym.experiments.drivers import DRIVERS, STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.episode import Episode, episode_metrics, run_episode
 from cropnav_gym.fileio import write_atomic, write_json_atomic
 from cropnav_gym.seeds import EVAL
@@ -223,6 +223,7 @@ def _add_serpentine_arguments(parser: argparse.ArgumentParser) -> None:
         help="cropnav (the stack, default), its ablations no-recovery and gnss-only, or the "
         "ground-truth oracle",
     )
+    _add_agent_argument(parser)
     parser.add_argument(
         "--scenario",
         default=None,
@@ -232,13 +233,33 @@ def _add_serpentine_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_agent_argument(parser: argparse.ArgumentParser, what: str = "the stack") -> None:
+    parser.add_argument(
+        "--agent",
+        default=None,
+        metavar="PATH",
+        help=f"a stack config YAML for {what}: a sparse override of the defaults, e.g. a "
+        "copy of agents/cropnav.yaml with a value changed (default: the defaults)",
+    )
+
+
+def _stack_driver(args: argparse.Namespace) -> Any:
+    """The driver ``--driver`` names, with ``--agent``'s config if it is the stack."""
+    if args.agent is not None and args.driver not in STACK_DRIVERS:
+        raise UsageError(
+            f"--agent configures the stack; --driver {args.driver} is not the stack (use one "
+            f"of {', '.join(STACK_DRIVERS)})"
+        )
+    return make_driver(args.driver, args.agent)
+
+
 def _run_serpentine(args: argparse.Namespace) -> int:
     out = _output_base(args.out, _run_name(args))
     png, json_path = out.with_name(out.name + ".png"), out.with_name(out.name + ".json")
     _check_writable(out.parent)
     env = _make_env(args.env_id, **({"scenario": args.scenario} if args.scenario else {}))
     try:
-        driver = DRIVERS[args.driver]()
+        driver = _stack_driver(args)
         logger.info("%s seed %d, driven by the %s", args.env_id, args.seed, driver.label)
         rollout = run_episode(env, args.seed, driver, args.max_steps)
         metrics = episode_metrics(args.env_id, args.seed, rollout)
@@ -368,6 +389,7 @@ def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
         default="cropnav",
         help="who drives (default: cropnav, whose mode and reference path are drawn)",
     )
+    _add_agent_argument(parser)
 
 
 def _run_render(args: argparse.Namespace) -> int:
@@ -377,7 +399,7 @@ def _run_render(args: argparse.Namespace) -> int:
     env = _make_env(args.env_id, render_mode="rgb_array")
     try:
         observation, info = env.reset(seed=args.seed)
-        driver = DRIVERS[args.driver]()
+        driver = _stack_driver(args)
         driver.reset(info)
         for _ in range(args.steps):
             action = driver.act(observation, info)
@@ -476,6 +498,9 @@ def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
         default="agents",
         help="the learned suite's folder of trained agents (default: agents)",
     )
+    _add_agent_argument(
+        parser, "every protocol the stack drives (" + ", ".join(STACK_DRIVERS) + ")"
+    )
 
 
 def _run_experiment(args: argparse.Namespace) -> int:
@@ -488,6 +513,10 @@ def _run_experiment(args: argparse.Namespace) -> int:
         suite_seeds,
     )
 
+    if args.agent is not None:  # a bad key or file is reported before any run starts
+        from cropnav_gym.stack.agent import AgentConfig
+
+        AgentConfig.from_yaml(args.agent)
     count = 1 if args.quick and args.seeds is None else args.seeds
     try:
         seeds = suite_seeds(args.suite, count, args.split, args.first_seed)
@@ -503,6 +532,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
         agents=args.agents,
         only=tuple(args.only),
         max_steps=args.max_steps or settings.max_steps,
+        agent=args.agent,
     )
     out = Path(args.out or f"results/{'quick' if args.quick else args.suite}")
     _check_writable(out)
@@ -518,7 +548,9 @@ def _run_experiment(args: argparse.Namespace) -> int:
     if args.quick:
         sys.stdout.write(f"{QUICK_BANNER}\n\n")
     sys.stdout.write(markdown_table(results.summaries))
-    sys.stdout.write(f"\nwritten to {out}/: table.md, table.csv, summary.json, runs.json, ")
+    sys.stdout.write(
+        f"\nwritten to {out}/: table.md, table.csv, summary.json, provenance.json, runs.json, "
+    )
     sys.stdout.write("figures/" + (", video.mp4\n" if settings.video else "\n"))
     return 0
 

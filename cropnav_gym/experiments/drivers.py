@@ -1,12 +1,15 @@
 """Drivers: who chooses the actions in an episode (the stack, its ablations, an oracle, a policy).
 
 A driver is built once and reset per episode, so the stack's casadi solvers are built once per
-process. :data:`DRIVERS` maps the names the CLI and the protocols use to factories.
+process. :data:`DRIVERS` maps the names the CLI and the protocols use to factories;
+:data:`STACK_DRIVERS` are those that are the stack, which a stack config (``--agent PATH``, a
+sparse ``AgentConfig`` YAML such as ``agents/cropnav.yaml``) configures.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -115,9 +118,12 @@ class RowFollowerDriver(StackDriver):
     the MPC), never the GNSS waypoint path nor a recovery; what a learned row follower
     replaces."""
 
-    def __init__(self) -> None:
-        super().__init__("full")
-        self.label = "CropNav stack as a row follower (in-row mode throughout, observations only)"
+    def __init__(self, config: str | None = None) -> None:
+        super().__init__("full", config)
+        details = "" if config is None else f", config {Path(config).name}"
+        self.label = (
+            f"CropNav stack as a row follower (in-row mode throughout{details}, observations only)"
+        )
 
     def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
         from cropnav_gym.stack.supervisor import Mode
@@ -175,14 +181,20 @@ def ppo_driver(path: str) -> PolicyDriver:
 #: A stack with its own config: ``cropnav:<path of an AgentConfig YAML>``.
 STACK_PREFIX = "cropnav:"
 
+#: The drivers that are the stack: name -> factory of the stack config's path (None: the
+#: defaults). Each applies its ablation or rule on top of that config.
+STACK_DRIVERS: dict[str, Callable[[str | None], Driver]] = {
+    "cropnav": lambda config: StackDriver("full", config),
+    "cropnav-hold": lambda config: StackDriver("full", config, inrow_hold=INROW_HOLD),
+    "row-follower": RowFollowerDriver,
+    "no-recovery": lambda config: StackDriver("no_recovery", config),
+    "gnss-only": lambda config: StackDriver("gnss_only", config),
+    "cropnav-engineered": lambda config: StackDriver("engineered", config),
+}
+
 #: Driver names (``--driver`` and :attr:`Protocol.driver`) -> factories.
 DRIVERS: dict[str, Callable[[], Driver]] = {
-    "cropnav": lambda: StackDriver("full"),
-    "cropnav-hold": lambda: StackDriver("full", inrow_hold=INROW_HOLD),
-    "row-follower": RowFollowerDriver,
-    "no-recovery": lambda: StackDriver("no_recovery"),
-    "gnss-only": lambda: StackDriver("gnss_only"),
-    "cropnav-engineered": lambda: StackDriver("engineered"),
+    **{name: functools.partial(factory, None) for name, factory in STACK_DRIVERS.items()},
     "oracle": OracleDriver,
 }
 
@@ -206,11 +218,20 @@ def check_driver(name: str) -> None:
         raise ValueError(f"driver: unknown {name!r}; known: {known}")
 
 
-def make_driver(name: str) -> Driver:
+def make_driver(name: str, agent: str | None = None) -> Driver:
     """The driver called ``name``: a key of :data:`DRIVERS`, ``ppo:<path>`` or
-    ``cropnav:<path.yaml>``."""
+    ``cropnav:<path.yaml>``.
+
+    Args:
+        name: The driver's name.
+        agent: A stack config YAML for the drivers of :data:`STACK_DRIVERS` (None: the
+            defaults). The others ignore it: the oracle and trained agents are not the stack,
+            and ``cropnav:<path.yaml>`` names its own config.
+    """
     check_driver(name)
     for prefix, (_, factory) in PATH_DRIVERS.items():
         if name.startswith(prefix):
             return factory(name[len(prefix) :])
+    if name in STACK_DRIVERS:
+        return STACK_DRIVERS[name](agent)
     return DRIVERS[name]()

@@ -7,6 +7,8 @@ and a video into one results folder.
       paired.md       the paired comparisons and the lanes alone (learned suite): quotable
       table.csv       the summary, one row per protocol
       summary.json    the summary, comparisons and seed split, with the settings it ran with
+      provenance.json the stack config its stack drivers ran with (resolved: every key, the
+                      file's overrides applied), its sha256, and the dependency versions
       runs.json       every run's metrics, events and driven path
       figures/        one paths figure per protocol (Figs. 3-6), comparison.png
       video.mp4       one episode of the first CropNav protocol, top-down, with its mode
@@ -16,7 +18,11 @@ from __future__ import annotations
 
 import dataclasses
 import fnmatch
+import hashlib
+import importlib.metadata
+import json
 import logging
+import platform
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -26,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 import cropnav_gym
+from cropnav_gym.config import to_dict
 from cropnav_gym.errors import UsageError
 from cropnav_gym.experiments.drivers import make_driver
 from cropnav_gym.experiments.episode import run_episode
@@ -109,6 +116,9 @@ class Settings:
     pipeline_check: bool = False  # a --quick run: its table carries QUICK_BANNER
     # fnmatch patterns of the protocols to run (empty: all); their baselines come along
     only: tuple[str, ...] = ()
+    # the stack drivers' config YAML, a sparse override of AgentConfig's defaults (None: the
+    # defaults); see drivers.STACK_DRIVERS
+    agent: str | None = None
 
     @classmethod
     def quick(cls, suite: str = "paper") -> Settings:
@@ -190,8 +200,13 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
     )
     if settings.suite == "learned" and split is not EVAL:
         logger.warning("learned suite on the %s: not held out from training", split)
+    provenance = stack_provenance(settings.agent)  # a bad config fails before any run
     started = time.perf_counter()
-    tasks = [Task(p, seed, settings.max_steps) for p in protocols for seed in settings.seeds]
+    tasks = [
+        Task(p, seed, settings.max_steps, settings.agent)
+        for p in protocols
+        for seed in settings.seeds
+    ]
     logger.info(
         "%s suite: %d protocols x %d seeds (%s) = %d runs",
         settings.suite,
@@ -239,6 +254,7 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
         "lanes": [asdict(c) for c in lanes],
     }
     write_json_atomic(out / "summary.json", json_ready(meta))
+    write_json_atomic(out / "provenance.json", json_ready(provenance))
     write_json_atomic(out / "runs.json", json_ready({"runs": runs}))
 
     for protocol in protocols:
@@ -252,6 +268,45 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
         _video(protocols, settings, out / "video.mp4")
     logger.info("wrote %s in %.0f s", out, time.perf_counter() - started)
     return Results(summaries, runs, out, comparisons, lanes)
+
+
+#: The packages whose versions a results folder records (those installed).
+DEPENDENCIES = ("numpy", "casadi", "pymunk", "gymnasium", "torch", "stable-baselines3")
+
+
+def dependency_versions() -> dict[str, str]:
+    """Python's and each installed package of :data:`DEPENDENCIES`'s version (read from the
+    installed metadata: nothing is imported)."""
+    versions = {"python": platform.python_version(), "cropnav_gym": cropnav_gym.__version__}
+    for name in DEPENDENCIES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            continue  # an optional one (torch, stable-baselines3) not installed
+    return versions
+
+
+def config_digest(config: dict[str, Any]) -> str:
+    """sha256 (hex) of a config's canonical JSON: equal configs, equal digests."""
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def stack_provenance(agent: str | None) -> dict[str, Any]:
+    """What a results folder records of the stack it ran: the config YAML given (or None),
+    the config resolved from it (every key), its digest, and the dependency versions."""
+    from cropnav_gym.stack.agent import AgentConfig
+
+    config = AgentConfig() if agent is None else AgentConfig.from_yaml(agent)
+    resolved = to_dict(config)
+    return {
+        "agent": {
+            "path": agent,
+            "config": resolved,
+            "sha256": config_digest(resolved),
+        },
+        "versions": dependency_versions(),
+    }
 
 
 def _paired_markdown(comparisons: list[Comparison], lanes: list[LaneComparison]) -> str:
@@ -301,7 +356,7 @@ def _video(protocols: tuple[Protocol, ...], settings: Settings, path: Path) -> P
         run_episode(
             env,
             seed,
-            make_driver(protocol.driver),
+            make_driver(protocol.driver, settings.agent),
             min(limits) if limits else None,
             progress=False,
             on_step=grab,

@@ -32,11 +32,12 @@ class Task:
     protocol: Protocol
     seed: int
     max_steps: int | None = None
+    agent: str | None = None  # the stack drivers' config YAML (None: the defaults)
 
 
-#: Per-process cache: (env id, its keywords) -> env and driver name -> driver.
+#: Per-process cache: (env id, its keywords) -> env and (driver name, stack config) -> driver.
 _ENVS: dict[tuple[str, str], gym.Env] = {}
-_DRIVERS: dict[str, Driver] = {}
+_DRIVERS: dict[tuple[str, str | None], Driver] = {}
 
 
 def _env(protocol: Protocol) -> gym.Env:
@@ -48,17 +49,21 @@ def _env(protocol: Protocol) -> gym.Env:
     return _ENVS[key]
 
 
-def _driver(name: str) -> Driver:
-    if name not in _DRIVERS:
-        _DRIVERS[name] = make_driver(name)
-    return _DRIVERS[name]
+def _driver(name: str, agent: str | None = None) -> Driver:
+    if (name, agent) not in _DRIVERS:
+        _DRIVERS[name, agent] = make_driver(name, agent)
+    return _DRIVERS[name, agent]
 
 
 def run_task(task: Task) -> dict[str, Any]:
     """One run: the episode's metrics plus the protocol's name and the driven path."""
     protocol = task.protocol
     episode = run_episode(
-        _env(protocol), task.seed, _driver(protocol.driver), task.max_steps, progress=False
+        _env(protocol),
+        task.seed,
+        _driver(protocol.driver, task.agent),
+        task.max_steps,
+        progress=False,
     )
     record = episode_metrics(protocol.env_id, task.seed, episode)
     record["protocol"] = protocol.name

@@ -97,7 +97,7 @@ class InRowClassifier:
 
         Args:
             points_body: ``(k, 2)`` scan returns in the body frame [m] (x forward, y left), as
-                from :meth:`cropnav_gym.sensors.lidar.Lidar.points`.
+                from :meth:`cropnav_gym.geometry.LidarGeometry.points`.
 
         Returns:
             Whether the robot is in a row, and the point count.

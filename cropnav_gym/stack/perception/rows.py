@@ -428,7 +428,7 @@ class RowPerception:
 
         Args:
             points_body: ``(k, 2)`` scan returns in the body frame [m] (x forward, y left), as
-                from :meth:`cropnav_gym.sensors.lidar.Lidar.points`; no-return beams excluded.
+                from :meth:`cropnav_gym.geometry.LidarGeometry.points`; no-return beams excluded.
             u: Commanded (v [m/s], ω [rad/s]) over the last dt.
             mu: Linear traction coefficient μ [-].
             nu: Angular traction coefficient ν [-].
