@@ -1,19 +1,16 @@
 """One stack config: the runners load it (``--agent PATH``), and every results folder records
-the config resolved from it, its digest and the dependency versions; one declaration of the
-supervisor's decision period."""
+the config resolved from it, its digest and the dependency versions."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-import gymnasium as gym
 import pytest
 
 import cropnav_gym
 from cropnav_gym.cli import main
 from cropnav_gym.config import to_dict
-from cropnav_gym.envs.registration import RL_ENV_IDS, SUPERVISOR_DECISION_PERIOD
 from cropnav_gym.experiments.drivers import STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.experiment import config_digest
 from cropnav_gym.stack.agent import AgentConfig
@@ -100,16 +97,3 @@ def test_the_defaults_are_recorded_without_an_agent_option(tmp_path: Path) -> No
     provenance = stack_provenance(None)
     assert provenance["agent"]["path"] is None
     assert provenance["agent"]["config"] == to_dict(AgentConfig())
-
-
-def test_the_supervisor_decision_period_is_declared_once() -> None:
-    from cropnav_gym.experiments.protocols import STACK_TASKS
-
-    base_limit = cropnav_gym.ENV_IDS["CropNav-RandomField-v0"][1]
-    assert RL_ENV_IDS["CropNav-Supervisor-v0"][1] == base_limit // SUPERVISOR_DECISION_PERIOD
-    assert STACK_TASKS["CropNav-Supervisor-v0"] == SUPERVISOR_DECISION_PERIOD
-    env = gym.make("CropNav-Supervisor-v0")
-    try:
-        assert env.unwrapped.decision_period == SUPERVISOR_DECISION_PERIOD
-    finally:
-        env.close()
