@@ -182,6 +182,24 @@ def _score(
     return returns
 
 
+def sparse_override(config: AgentConfig, base: AgentConfig) -> dict[str, Any]:
+    """The entries of ``config`` that differ from ``base``, nested as an AgentConfig YAML
+    holds them (``agents/cropnav.yaml`` is such an override of the code's defaults)."""
+
+    def diff(new: dict[str, Any], old: dict[str, Any]) -> dict[str, Any]:
+        out = {}
+        for key, value in new.items():
+            if isinstance(value, dict):
+                nested = diff(value, old[key])
+                if nested:
+                    out[key] = nested
+            elif value != old[key]:
+                out[key] = value
+        return out
+
+    return diff(to_dict(config), to_dict(base))
+
+
 def write_tuned(result: TuningResult, path: str | Path, base: AgentConfig | None = None) -> Path:
     """The winner as an AgentConfig YAML at ``path``, and ``path`` with ``.json``: the search."""
     base = base or AgentConfig()
@@ -197,8 +215,8 @@ def write_tuned(result: TuningResult, path: str | Path, base: AgentConfig | None
         f"# ({result.scores[result.best]:.1f}; the paper's gains: "
         f"{result.scores[_candidate()]:.1f}). Every candidate: {path.with_suffix('.json').name}.",
     ]
-    body = yaml.safe_dump(to_dict(result.best.config(base)), sort_keys=False)
-    text = "\n".join(header) + "\n" + body
+    body = yaml.safe_dump(sparse_override(result.best.config(base), base), sort_keys=False)
+    text = "\n".join(header) + "\n" + (body if body.strip() != "{}" else "")
     write_text_atomic(path, text)
     record: dict[str, Any] = {
         "seeds": list(result.seeds),
@@ -235,6 +253,7 @@ __all__ = [
     "Gain",
     "TuningResult",
     "describe",
+    "sparse_override",
     "tune",
     "tuning_seeds",
     "write_tuned",

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import yaml
 
 from cropnav_gym.config import ConfigError
 from cropnav_gym.experiments import tuning
@@ -91,6 +92,8 @@ def test_the_tuned_yaml_loads_as_the_winning_config(monkeypatch, tmp_path: Path)
     path = write_tuned(result, tmp_path / "tuned.yaml")
     loaded = AgentConfig.from_yaml(path)
     assert loaded == candidate(yaw_rate=0.5).config(AgentConfig())
+    # a sparse override: only the tuned weight, so that it loads whatever the other defaults
+    assert yaml.safe_load(path.read_text()) == {"mpc": {"r": [AgentConfig().mpc.r[0], 0.05]}}
     record = (tmp_path / "tuned.json").read_text()
     assert '"yaw_rate": 0.5' in record and "mean_return" in record
     assert "yaw_rate×0.5" in path.read_text().splitlines()[3]
