@@ -221,8 +221,9 @@ def test_both_solvers_failing_gives_the_prediction_and_recovers(monkeypatch) -> 
     def broken() -> None:
         raise RuntimeError("solver crashed")
 
-    monkeypatch.setattr(mhe._sqp, "_evaluate", broken)
-    monkeypatch.setattr(mhe._ipopt, "_evaluate", lambda: None)  # returns, but stats say no
+    sqp, ipopt = (attempt.call for attempt in mhe.nlp.attempts)
+    monkeypatch.setattr(sqp, "_evaluate", broken)
+    monkeypatch.setattr(ipopt, "_evaluate", lambda: None)  # returns, but stats say no
     failed = run(mhe, epochs[40:43])
     assert all(e.solver == "prediction" and not e.success for e in failed)
     expected = previous.state

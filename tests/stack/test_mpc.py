@@ -112,18 +112,19 @@ def test_primary_failure_falls_back_to_ipopt(monkeypatch):
     path = WaypointPath(LANE_AND_TURN, SHORT)
     ref = path.reference((0.0, 0.1, 0.0))
 
-    real = mpc._calls["sqp"]
+    def failing() -> None:
+        raise RuntimeError("qrqp: simulated failure")
 
-    class Failing:
-        args, res = real.args, real.res
-
-        def __call__(self) -> None:
-            raise RuntimeError("qrqp: simulated failure")
-
-    monkeypatch.setitem(mpc._calls, "sqp", Failing())
+    sqp = mpc.nlp.attempts[0]
+    assert sqp.name == "sqp"
+    monkeypatch.setattr(sqp.call, "_evaluate", failing)
     sol = mpc.solve(np.array([0.0, 0.1, 0.0]), ref.states, ref.inputs, MU, NU)
     assert sol.solver == "ipopt"
     assert sol.wheels[0] > 0.0 and abs(sol.wheels[0]) <= 1.2
+    assert mpc.failures == 1 and mpc.nlp.stats["sqp"].raised == 1
+    assert mpc.nlp.stats["ipopt"].accepted == 1
+    mpc.reset()
+    assert mpc.failures == 0
 
 
 def test_reference_of_the_wrong_horizon_is_refused(mpc):

@@ -11,10 +11,13 @@ translation ``μ·(v/μ̂)`` is ``v`` and its rotation ``ν̂·ω``. Every wheel
     s.t. x_0 = x̂,  x_{i+1} = f(x_i, u_i),  −v_max ≤ v_i/μ̂ ∓ L·ω_i/2 ≤ v_max
 
 The problem is built once (multiple shooting) and solved with casadi's ``sqpmethod`` over the
-``qrqp`` QP solver, warm-started from the previous solution shifted by one step. A failed solve
-(reported failure, non-finite output, or a violated wheel limit) falls back to IPOPT; if that
-fails too the controller returns the previous plan's next input if there is one, else a stop.
-Both solvers have iteration caps and IPOPT a wall-time cap, so a solve on degenerate data ends.
+``qrqp`` QP solver, warm-started from the previous solution shifted by one step. The two
+solvers are tried in the stack's one solver policy (:class:`~cropnav_gym.stack.solver.FallbackNlp`):
+a failed SQP solve (it raised, reported failure, gave a non-finite output, or violated a wheel
+limit) falls back to IPOPT from the same warm start; if that fails too, or the input is not
+finite, the controller's safe result is the previous plan's next input if there is one, else a
+stop. Both solvers have iteration caps and IPOPT a wall-time cap, so a solve on degenerate data
+ends.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import numpy as np
 from cropnav_gym.config import check_range
 from cropnav_gym.stack.casadi_call import BufferedCall
 from cropnav_gym.stack.model import Horizon, KinodynamicModel, SkidSteer
+from cropnav_gym.stack.solver import Attempt, FallbackNlp
 
 logger = logging.getLogger(__name__)
 
@@ -180,13 +184,17 @@ class Mpc:
                 },
             },
         )
-        self._calls = {"sqp": BufferedCall(self._sqp), "ipopt": BufferedCall(self._ipopt)}
-        for call in self._calls.values():
-            # the buffers start at zero: set the constant bounds once (no bounds on variables)
-            call.args["lbx"][:] = -np.inf
-            call.args["ubx"][:] = np.inf
-            call.args["lbg"][:] = self._lbg
-            call.args["ubg"][:] = self._ubg
+        self._mu_at = params.numel() - 2  # index of μ̂ in the parameter vector (then ν̂)
+        self.nlp = FallbackNlp(
+            "MPC",
+            [Attempt("sqp", BufferedCall(self._sqp)), Attempt("ipopt", BufferedCall(self._ipopt))],
+            self._within_limits,
+        )
+        args = self.nlp.args  # every attempt starts from these: set the constant bounds once
+        args["lbx"][:] = -np.inf  # no bounds on the variables
+        args["ubx"][:] = np.inf
+        args["lbg"][:] = self._lbg
+        args["ubg"][:] = self._ubg
         self.reset()
 
     def reset(self) -> None:
@@ -194,7 +202,12 @@ class Mpc:
         self._plan: np.ndarray | None = None  # (N, 2) inputs of the last good solution
         self._plan_mu = 1.0  # the μ̂ that plan was made for
         self._plan_age = 0
-        self.failures = 0  # primary solver failures since reset
+        self.nlp.reset_stats()
+
+    @property
+    def failures(self) -> int:
+        """[-] Primary (SQP) solves since :meth:`reset` whose result was not used."""
+        return self.nlp.stats["sqp"].failures
 
     def solve(
         self,
@@ -219,23 +232,13 @@ class Mpc:
         params = np.r_[state, np.ravel(ref_states), np.ravel(ref_inputs), mu, nu]
         if not np.all(np.isfinite(params)):
             return self._fallback(began, "non-finite input")
-        guess = self._warm_start(state, ref_states, ref_inputs)
-        for name, call in self._calls.items():
-            call.args["x0"][:] = guess
-            call.args["p"][:] = params
-            try:
-                call()
-            except RuntimeError as err:  # casadi raises on internal errors
-                logger.debug("MPC %s raised: %s", name, err)
-                if name == "sqp":
-                    self.failures += 1
-                continue
-            solution = call.res["x"].copy()
-            if call.stats().get("success", False) and self._valid(solution, mu):
-                return self._accept(solution, name, began, mu)
-            if name == "sqp":
-                self.failures += 1
-        return self._fallback(began, "both solvers failed")
+        args = self.nlp.args
+        args["x0"][:] = self._warm_start(state, ref_states, ref_inputs)
+        args["p"][:] = params
+        outcome = self.nlp.solve()
+        if outcome.call is None:
+            return self._fallback(began, "both solvers failed")
+        return self._accept(outcome.call.res["x"].copy(), outcome.solver, began, mu)
 
     def _warm_start(
         self, state: np.ndarray, ref_states: np.ndarray, ref_inputs: np.ndarray
@@ -254,10 +257,11 @@ class Mpc:
         xs[:, 2] += 2.0 * math.pi * np.round((state[2] - xs[1, 2]) / (2.0 * math.pi))
         return np.r_[xs.ravel(), us.ravel()]
 
-    def _valid(self, solution: np.ndarray, mu: float) -> bool:
-        if not np.all(np.isfinite(solution)):
-            return False
-        inputs = solution[self._n_x :].reshape(-1, 2)
+    def _within_limits(self, call: BufferedCall) -> bool:
+        """Whether a (finite) solution keeps every wheel command within ±v_max under the μ̂
+        it was solved for."""
+        mu = call.args["p"][self._mu_at]
+        inputs = call.res["x"][self._n_x :].reshape(-1, 2)
         half = 0.5 * self.skid.track_width * inputs[:, 1]
         wheels = np.abs(inputs[:, 0] / mu) + np.abs(half)  # the larger of |v/μ ∓ Lω/2|
         return bool(np.all(wheels <= self.wheel_speed_max + 1e-6))

@@ -58,20 +58,21 @@ Design choices:
 - **Solvers.** The NLP is built once (SX, positions relative to the window start for
   conditioning, the cost scaled by ``gnss_std_min²`` so that the SQP tolerances read in metres
   and radians). ``sqpmethod`` with ``qrqp`` is warm-started from the previous solution shifted by
-  one epoch (and its multipliers) and called through casadi's copy-free buffer interface. A
-  solve fails when the solver says so, raises, returns non-finite values, violates the bounds
-  or the dynamics; then IPOPT (silent) solves from the same warm start; if that fails too the
-  estimate is the prediction of the previous one through Eq. (1) with ``success=False`` and
-  ``solver="prediction"``. No solve failure ever raises, and none runs unbounded: the QPs and
-  IPOPT have iteration caps, IPOPT a wall-time cap.
+  one epoch (and its multipliers) and called through casadi's copy-free buffer interface. The
+  two solvers are tried in the stack's one solver policy
+  (:class:`~cropnav_gym.stack.solver.FallbackNlp`): a solve fails when the solver says so,
+  raises, returns non-finite values, violates the bounds or the dynamics; then IPOPT (silent)
+  solves from the same warm start; if that fails too the estimate is the prediction of the
+  previous one through Eq. (1) with ``success=False`` and ``solver="prediction"``. No solve
+  failure ever raises, and none runs unbounded: the QPs and IPOPT have iteration caps, IPOPT a
+  wall-time cap.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import casadi as ca
 import numpy as np
@@ -79,6 +80,7 @@ import numpy as np
 from cropnav_gym.config import check_range
 from cropnav_gym.stack.casadi_call import BufferedCall
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
+from cropnav_gym.stack.solver import Attempt, FallbackNlp
 
 __all__ = ["Mhe", "MheConfig", "MheEstimate"]
 
@@ -229,10 +231,13 @@ class Mhe:
             offset += size
         nlp, window = self._build_nlp(offset)
         self._n_g = nlp["g"].shape[0]
-        self._sqp = BufferedCall(ca.nlpsol("mhe_sqp", "sqpmethod", nlp, self._sqp_options()))
-        self._ipopt = BufferedCall(ca.nlpsol("mhe_ipopt", "ipopt", nlp, self._ipopt_options()))
+        sqp = BufferedCall(ca.nlpsol("mhe_sqp", "sqpmethod", nlp, self._sqp_options()))
+        ipopt = BufferedCall(ca.nlpsol("mhe_ipopt", "ipopt", nlp, self._ipopt_options()))
+        self.nlp = FallbackNlp(
+            "MHE", [Attempt("sqp", sqp), Attempt("ipopt", ipopt)], self._feasible
+        )
         self._window = BufferedCall(window)
-        args = self._sqp.args
+        args = self.nlp.args
         self._p = args["p"]
         args["lbx"][:] = -np.inf
         args["ubx"][:] = np.inf
@@ -389,8 +394,8 @@ class Mhe:
         self._m_prior = self._m.copy()
         self._x_prior = np.zeros(3)
         self._w_x_prior = self._w_x_init
-        self._sqp.args["lam_x0"][:] = 0.0
-        self._sqp.args["lam_g0"][:] = 0.0
+        self.nlp.args["lam_x0"][:] = 0.0
+        self.nlp.args["lam_g0"][:] = 0.0
         self._initialised = False
         self._course_checked = False
         if x0 is not None:
@@ -460,7 +465,7 @@ class Mhe:
             guess[-1] = self.model.step(
                 self._states[-1], (v, omega), m_previous[0], m_previous[1], dt
             )
-            lam_g = self._sqp.args["lam_g0"]
+            lam_g = self.nlp.args["lam_g0"]
             if lam_g.size:
                 lam_g[:-3] = lam_g[3:]
                 lam_g[-3:] = 0.0
@@ -491,7 +496,7 @@ class Mhe:
         p[s["m_arrival"]] = (m_arrival[0], m_arrival[1], offset_prior)
         p[s["w_x"]] = w_x
         p[s["w_m"]] = w_m
-        args = self._sqp.args
+        args = self.nlp.args
         # Δθ within π of its prior: the paper's [−π, π) without a bound at the ±π seam
         args["lbx"][-1] = offset_prior - math.pi
         args["ubx"][-1] = offset_prior + math.pi
@@ -501,11 +506,10 @@ class Mhe:
         x0[:-3] = guess.reshape(-1)[: x0.size - 3]
         x0[-3:] = m_guess
 
-        solver, solve_time = self._solve()
-        if solver == "prediction":
+        solver, solve_time, call = self._solve()
+        if call is None:
             states, m = guess, m_guess
         else:
-            call = self._sqp if solver == "sqp" else self._ipopt
             states, m = self._window_states(call.res["x"]), call.res["x"][-3:].copy()
         states[:, 0] += origin_x
         states[:, 1] += origin_y
@@ -637,41 +641,30 @@ class Mhe:
         p[s["omega"]] = self._u[:, 1]
         p[s["dt"]] = self._dt
 
-    def _solve(self) -> tuple[SolverName, float]:
-        """The primary SQP, then IPOPT from the same warm start.
+    def _solve(self) -> tuple[SolverName, float, BufferedCall | None]:
+        """The primary SQP, then IPOPT from the same warm start; the accepted solve's
+        multipliers warm-start the next primary.
 
         Returns:
-            The solver whose result is accepted (``"prediction"`` if none) and the seconds spent.
+            The solver whose result is accepted (``"prediction"`` if none), the seconds spent
+            and its buffers (None if none).
         """
-        start = time.perf_counter()
-        primary, fallback = self._sqp, self._ipopt
-        if self._accept(primary):
-            solver: SolverName = "sqp"
-        else:
-            for name, value in primary.args.items():
-                fallback.args[name][:] = value
-            solver = "ipopt" if self._accept(fallback) else "prediction"
-        if solver != "prediction":
-            result = primary if solver == "sqp" else fallback
-            lam_x, lam_g = result.res["lam_x"], result.res["lam_g"]
-            finite = np.isfinite(lam_x).all() and np.isfinite(lam_g).all()
-            primary.args["lam_x0"][:] = lam_x if finite else 0.0
-            primary.args["lam_g0"][:] = lam_g if finite else 0.0
-        return solver, time.perf_counter() - start
+        outcome = self.nlp.solve()
+        if outcome.call is None:
+            return "prediction", outcome.solve_time, None
+        lam_x, lam_g = outcome.call.res["lam_x"], outcome.call.res["lam_g"]
+        finite = np.isfinite(lam_x).all() and np.isfinite(lam_g).all()
+        args = self.nlp.args
+        args["lam_x0"][:] = lam_x if finite else 0.0
+        args["lam_g0"][:] = lam_g if finite else 0.0
+        return cast(SolverName, outcome.solver), outcome.solve_time, outcome.call
 
     @staticmethod
-    def _accept(call: BufferedCall) -> bool:
-        """Runs one solve; True only if it succeeded with a finite solution within its bounds
+    def _feasible(call: BufferedCall) -> bool:
+        """Whether a converged, finite solution has finite constraints and keeps its bounds
         and, for multiple shooting, the dynamics."""
-        try:
-            call()
-            success = bool(call.stats().get("success", False))
-        except Exception:  # a solver that raises is a failed solve, never a crash
-            return False
-        if not success:
-            return False
         w, g = call.res["x"], call.res["g"]
-        if not (np.isfinite(w).all() and np.isfinite(g).all()):
+        if not np.isfinite(g).all():
             return False
         if (w < call.args["lbx"] - _BOUND_TOL).any() or (w > call.args["ubx"] + _BOUND_TOL).any():
             return False
