@@ -31,8 +31,8 @@ from cropnav_gym.stack.estimation.mhe import Mhe, MheConfig
 from cropnav_gym.stack.failure import FailureConfig, FailureDetector
 from cropnav_gym.stack.gates import SENSORS, GateConfig, ReadingGate
 from cropnav_gym.stack.model import SkidSteer, wrap_angle
-from cropnav_gym.stack.perception.inrow import InRowClassifier, InRowConfig
-from cropnav_gym.stack.perception.rows import RowPerception, RowPerceptionConfig
+from cropnav_gym.stack.perception.inrow import InRowClassifier, InRowConfig, InRowResult
+from cropnav_gym.stack.perception.rows import LaneEstimate, RowPerception, RowPerceptionConfig
 from cropnav_gym.stack.reference import (
     RecoveryPath,
     Reference,
@@ -229,6 +229,50 @@ class Readings:
     waypoints: list[np.ndarray]  # the observation's valid waypoints
 
 
+# The results of the pipeline's stages (:meth:`CropNavAgent.act`), from which the Telemetry is
+# built. The reference stage returns the reference generators' own :class:`Reference`.
+
+
+@dataclass(frozen=True)
+class StateEstimate:
+    """The estimation stage: the pose and traction parameters this step is planned from."""
+
+    pose: tuple[float, float, float]  # EKF estimate (p_x [m], p_y [m], θ [rad])
+    mu: float  # [-] μ̂, the MHE's latest (or mu_init before it has spoken)
+    nu: float  # [-] ν̂
+    heading_offset: float  # [rad] Δθ̂
+    mhe_solver: str  # the solver of this step's MHE update; "" when none ran
+    mhe_time: float  # [s] its solve time, 0 when none ran
+
+
+@dataclass(frozen=True)
+class Perception:
+    """The perception stage: the lane filter's estimate and the in-row verdict."""
+
+    lane: LaneEstimate  # d_lane, φ and whether a row line corrected the filter this step
+    classifier: InRowResult  # the LiDAR classifier's own verdict and point count (§II.D)
+    in_row: bool  # the verdict the supervisor takes: the classifier's, through any gate set
+
+
+@dataclass(frozen=True)
+class Supervision:
+    """The supervision stage: the failure verdict and the mode for this step."""
+
+    failure: bool  # the failure detector's verdict (μ̂ < μ_failure while commanded)
+    previous_mode: Mode  # the mode of the previous step (a recovery starts on the change)
+    mode: Mode  # the mode for this step: which reference the MPC tracks
+
+
+@dataclass(frozen=True)
+class Control:
+    """The control stage: the MPC's command and the action it becomes."""
+
+    wheels: tuple[float, float]  # [m/s] (v_l, v_r) after the final guard
+    action: np.ndarray  # (2,) float32 wheel-speed fractions in [-1, 1]
+    mpc_solver: str  # "sqp", "ipopt", "previous" or "stop"
+    mpc_time: float  # [s]
+
+
 class CropNavAgent:
     """The CropNav stack as a policy: ``action, _ = agent.predict(observation)``."""
 
@@ -280,7 +324,6 @@ class CropNavAgent:
         self.restarts = 0  # restarts after the robot was carried (told or detected)
         self._carried = False  # told it was carried: restart at the next fresh fix
         self._far_fixes = 0  # consecutive fixes beyond relocation_distance
-        self._requested: Mode | None = None  # the caller's mode in the last act()
         self._known: np.ndarray | None = None  # (k, 2) the mission from info, fixed at the start
         self._last_good = (self.ekf.state.copy(), self.ekf.covariance.copy())
 
@@ -305,19 +348,20 @@ class CropNavAgent:
     def act(self, obs: dict[str, np.ndarray], mode: Mode | None = None) -> np.ndarray:
         """The wheel-speed action in [-1, 1]² for one (unbatched) observation.
 
+        The paper's pipeline (Fig. 2), one stage each, after the validity gate and the
+        mission's waypoints: estimate → perceive → supervise → reference → control.
+
         Args:
             obs: One observation of the env.
             mode: The navigation mode for this step, chosen by the caller in place of the
-                supervisor (a learned supervisor); None lets the supervisor choose. Choosing
-                RECOVERY starts a recovery from this step's pose, as a detected failure does;
-                requested again on the following steps it lets that recovery run until its path
-                is driven back or ``supervisor.recovery_timeout`` passes, then the in-row
-                verdict picks the mode until RECOVERY is chosen anew. Choosing IN_ROW or OUT_ROW
-                abandons a running recovery. The supervisor's ablation switches do not restrict
-                the caller.
+                supervisor (a learned supervisor, the row follower); None lets the supervisor
+                choose. The supervisor takes it as a request (:meth:`Supervisor.update`):
+                RECOVERY starts a recovery from this step's pose and, requested again, lets it
+                run until its path is driven back or ``supervisor.recovery_timeout`` passes,
+                then the in-row verdict picks the mode until RECOVERY is chosen anew; IN_ROW or
+                OUT_ROW abandons a running recovery. The supervisor's ablation switches do not
+                restrict the caller.
         """
-        cfg = self.config
-        dt = cfg.control_period
         before = dict(self.gate.rejected)
         readings = self._gated(obs)
         if not self._started:
@@ -328,46 +372,124 @@ class CropNavAgent:
                 return np.zeros(2, np.float32)
             self._start(readings.fix, readings.compass)
         self._learn_waypoints(readings.waypoints)
-        v_cmd, omega_cmd = self._command
-        self._commands_since_fix.append(self._command)
+        command = self._command  # the (v, ω) of Eq. (1) commanded over the last step
+        estimate = self._estimate(readings, command)
+        perception = self._perceive(readings, estimate, command)
+        supervision = self._supervise(estimate, perception, command, mode)
+        reference = self._reference(estimate, perception, supervision)
+        control = self._control(estimate, reference)
+        self.telemetry = Telemetry(
+            mode=supervision.mode.value,
+            pose=estimate.pose,
+            mu=estimate.mu,
+            nu=estimate.nu,
+            heading_offset=estimate.heading_offset,
+            d_lane=float(perception.lane.d_lane),
+            phi=float(perception.lane.phi),
+            lane_valid=bool(perception.lane.updated),
+            in_row=bool(perception.classifier.in_row),
+            inrow_count=int(perception.classifier.count),
+            failure=bool(supervision.failure),
+            mhe_solver=estimate.mhe_solver,
+            mhe_time=estimate.mhe_time,
+            mpc_solver=control.mpc_solver,
+            mpc_time=control.mpc_time,
+            reference=reference.states,
+            wheels=control.wheels,
+            rejected={key: self.gate.rejected[key] - before[key] for key in SENSORS},
+        )
+        if self.record_history:
+            self.history.append(self.telemetry)
+        return control.action
 
-        mhe_solver, mhe_time = "", 0.0
-        if readings.fresh:
-            mhe_solver, mhe_time = self._estimate(readings)
-        self.ekf.predict_imu(v_cmd, readings.yaw_rates, self._mu, cfg.imu_period)
+    def _estimate(self, readings: Readings, command: tuple[float, float]) -> StateEstimate:
+        """Estimate: on a fresh fix the MHE and the EKF's correction (GNSS rate), then the
+        EKF's prediction through the step's IMU samples (IMU rate)."""
+        cfg = self.config
+        self._commands_since_fix.append(command)
+        mhe_solver, mhe_time = self._fuse_fix(readings) if readings.fresh else ("", 0.0)
+        self.ekf.predict_imu(command[0], readings.yaw_rates, self._mu, cfg.imu_period)
         if np.all(np.isfinite(self.ekf.state)) and np.all(np.isfinite(self.ekf.covariance)):
             self._last_good = (self.ekf.state.copy(), self.ekf.covariance.copy())
         else:  # a guard behind the gate: the estimate never leaves the last finite one
             self.ekf.reset(*self._last_good)
-        pose = tuple(float(v) for v in self.ekf.state)
+        x, y, theta = (float(v) for v in self.ekf.state)
+        return StateEstimate(
+            pose=(x, y, theta),
+            mu=self._mu,
+            nu=self._nu,
+            heading_offset=self._offset,
+            mhe_solver=mhe_solver,
+            mhe_time=mhe_time,
+        )
 
+    def _perceive(
+        self, readings: Readings, estimate: StateEstimate, command: tuple[float, float]
+    ) -> Perception:
+        """Perceive: the lane filter and the in-row classifier on the scan (§II.C–D)."""
+        cfg = self.config
         points = self.lidar.points(readings.lidar)
-        lane = self.rows.update(points, (v_cmd, omega_cmd), self._mu, self._nu, dt)
-        verdict = self.inrow.update(points)
-        failed = self.failure.update(self._mu, v_cmd, dt)
-        previous_mode = self.supervisor.mode
-        finished = self.recovery.active is False and previous_mode is Mode.RECOVERY
-        in_row = verdict.in_row  # §II.D: the classifier alone, unless a gate is configured
+        lane = self.rows.update(points, command, estimate.mu, estimate.nu, cfg.control_period)
+        classifier = self.inrow.update(points)
+        in_row = classifier.in_row  # §II.D: the classifier alone, unless a gate is configured
         if cfg.inrow_requires_lane:
             in_row = in_row and lane.tracking
         if cfg.lane_phi_max is not None:
             in_row = in_row and abs(lane.phi) < cfg.lane_phi_max
-        if mode is None:
-            self._requested = None
-            mode = self.supervisor.update(failed, in_row, finished, dt)
-        else:
-            mode = self._requested_mode(mode, in_row, finished, dt)
-        if mode is Mode.RECOVERY and previous_mode is not Mode.RECOVERY:
+        return Perception(lane=lane, classifier=classifier, in_row=in_row)
+
+    def _supervise(
+        self,
+        estimate: StateEstimate,
+        perception: Perception,
+        command: tuple[float, float],
+        requested: Mode | None,
+    ) -> Supervision:
+        """Supervise: the failure detector on μ̂ (§II.B), then the supervisor's mode (§II.D),
+        or the caller's request, which the supervisor takes."""
+        dt = self.config.control_period
+        failure = self.failure.update(estimate.mu, command[0], dt)
+        previous = self.supervisor.mode
+        finished = self.recovery.active is False and previous is Mode.RECOVERY
+        mode = self.supervisor.update(failure, perception.in_row, finished, dt, requested)
+        return Supervision(failure=failure, previous_mode=previous, mode=mode)
+
+    def _reference(
+        self, estimate: StateEstimate, perception: Perception, supervision: Supervision
+    ) -> Reference:
+        """Reference: the mode's path over the horizon: the waypoints out of the rows, the lane
+        centre in them, the recorded path driven back while recovering."""
+        mode, pose = supervision.mode, estimate.pose
+        if mode is Mode.RECOVERY and supervision.previous_mode is not Mode.RECOVERY:
             self.recovery.start(pose)
         if mode is not Mode.RECOVERY:
             self.recovery.record(pose)
-        reference = self._reference(mode, pose, lane)
+        path = self._path
+        if path is None and mode is Mode.OUT_ROW:
+            return hold_reference(pose, self.horizon)  # no mission yet: stay put
+        if mode is Mode.OUT_ROW:
+            return path.reference(pose)  # which follows the progress itself
+        # in the rows and while recovering the mission's progress is still followed, so that
+        # the waypoint path picks up where the robot is when it leaves them
+        if path is not None:
+            path.update_progress(pose)
+        if mode is Mode.RECOVERY:
+            return self.recovery.reference(pose)
+        lane = perception.lane
+        return perception_reference(
+            pose, lane.d_lane, lane.phi, self.horizon, self.config.reference
+        )
+
+    def _control(self, estimate: StateEstimate, reference: Reference) -> Control:
+        """Control: the unified MPC (Eq. (3)) tracks the reference; its wheel commands pass
+        the final guard and become the action, and the command the next step integrates."""
+        cfg = self.config
         solution = self.mpc.solve(
-            np.array(pose),
+            np.array(estimate.pose),
             reference.states,
             reference.inputs,
-            self._mu,  # the MPC floors μ̂ and ν̂ (mpc.mu_floor, mpc.nu_floor)
-            self._nu,
+            estimate.mu,  # the MPC floors μ̂ and ν̂ (mpc.mu_floor, mpc.nu_floor)
+            estimate.nu,
         )
         left, right = solution.wheels
         limit = cfg.wheel_speed_max * _RANGE_SLACK
@@ -375,29 +497,12 @@ class CropNavAgent:
             left, right = 0.0, 0.0  # the final guard: a command that cannot be is a stop
         self._command = self.skid.command(left, right)
         action = np.clip(np.array([left, right]) / cfg.wheel_speed_max, -1.0, 1.0)
-        self.telemetry = Telemetry(
-            mode=mode.value,
-            pose=pose,
-            mu=self._mu,
-            nu=self._nu,
-            heading_offset=self._offset,
-            d_lane=float(lane.d_lane),
-            phi=float(lane.phi),
-            lane_valid=bool(lane.updated),
-            in_row=bool(verdict.in_row),
-            inrow_count=int(verdict.count),
-            failure=bool(failed),
-            mhe_solver=mhe_solver,
-            mhe_time=mhe_time,
+        return Control(
+            wheels=(float(left), float(right)),
+            action=action.astype(np.float32),
             mpc_solver=solution.solver,
             mpc_time=solution.solve_time,
-            reference=reference.states,
-            wheels=(float(left), float(right)),
-            rejected={key: self.gate.rejected[key] - before[key] for key in SENSORS},
         )
-        if self.record_history:
-            self.history.append(self.telemetry)
-        return action.astype(np.float32)
 
     def set_applied_action(self, action: np.ndarray) -> None:
         """Tell the stack the robot was given ``action`` instead of what :meth:`act` returned
@@ -433,7 +538,7 @@ class CropNavAgent:
 
     def _gated(self, obs: dict[str, np.ndarray]) -> Readings:
         """The observation's readings through the validity gate's range checks (the outlier
-        checks against the prediction come in :meth:`_estimate`)."""
+        checks against the prediction come in :meth:`_fuse_fix`)."""
         gate, check = self.config.gates, self.gate
         gnss = np.asarray(obs["gnss"], dtype=np.float64).reshape(-1)
         fix = None
@@ -524,7 +629,7 @@ class CropNavAgent:
             points.append(point)
         return points
 
-    def _estimate(self, readings: Readings) -> tuple[str, float]:
+    def _fuse_fix(self, readings: Readings) -> tuple[str, float]:
         """The GNSS-rate estimation (MHE, then the EKF's correction) on a fresh fix, after the
         carry and relocation logic and the outlier gate; returns the MHE's solver and time."""
         cfg = self.config
@@ -624,7 +729,6 @@ class CropNavAgent:
         self.mpc.reset()
         self.gate.clear("gnss")
         self.gate.clear("compass")
-        self._requested = None
         self._far_fixes = 0
         self._carried = False
         self.restarts += 1
@@ -650,47 +754,6 @@ class CropNavAgent:
                 return  # every waypoint seen is where the robot is: no path yet, it holds
             self._path = WaypointPath(points, self.horizon, self.config.reference)
             self._path.progress = progress
-
-    def _requested_mode(self, requested: Mode, in_row: bool, finished: bool, dt: float) -> Mode:
-        """The caller's mode in place of the supervisor's choice (see :meth:`act`), keeping the
-        supervisor's mode, time in mode and recovery count up to date."""
-        if not isinstance(requested, Mode):
-            raise ValueError(f"mode: expected a Mode or None, got {requested!r}")
-        supervisor = self.supervisor
-        held = requested is Mode.RECOVERY and self._requested is Mode.RECOVERY
-        self._requested = requested
-        supervisor.time_in_mode += dt
-        if held:
-            timeout = supervisor.config.recovery_timeout
-            ended = finished or supervisor.time_in_mode >= timeout - 1e-9
-            if supervisor.mode is Mode.RECOVERY and not ended:
-                return Mode.RECOVERY
-            # the recovery asked for is over: the in-row verdict picks the mode, as after the
-            # supervisor's own recoveries
-            row_following = supervisor.config.row_following
-            requested = Mode.IN_ROW if in_row and row_following else Mode.OUT_ROW
-        elif requested is Mode.RECOVERY and supervisor.mode is not Mode.RECOVERY:
-            supervisor.recoveries += 1
-        if requested is not supervisor.mode:
-            supervisor.mode = requested
-            supervisor.time_in_mode = 0.0
-        return requested
-
-    def _reference(self, mode: Mode, pose: tuple[float, float, float], lane: Any) -> Reference:
-        path = self._path
-        if path is None and mode is Mode.OUT_ROW:
-            return hold_reference(pose, self.horizon)  # no mission yet: stay put
-        if mode is Mode.OUT_ROW:
-            return path.reference(pose)  # which follows the progress itself
-        # in the rows and while recovering the mission's progress is still followed, so that
-        # the waypoint path picks up where the robot is when it leaves them
-        if path is not None:
-            path.update_progress(pose)
-        if mode is Mode.RECOVERY:
-            return self.recovery.reference(pose)
-        return perception_reference(
-            pose, lane.d_lane, lane.phi, self.horizon, self.config.reference
-        )
 
 
 def _dotted_keys(data: Any, prefix: str = "") -> list[str]:
