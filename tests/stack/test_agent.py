@@ -293,3 +293,59 @@ def test_the_detector_takes_one_reversed_compass_reading_for_no_jump():
         obs, *_, info = env.step(agent.predict(obs)[0])
     assert reversed_once and agent.restarts == 0
     assert abs(math.remainder(agent.telemetry.pose[2] - info["pose"][2], 2 * math.pi)) < 0.1
+
+
+def test_each_step_runs_the_pipeline_and_its_stages_build_the_telemetry(monkeypatch):
+    """estimate → perceive → supervise → reference → control, each a frozen result."""
+    from cropnav_gym.stack.agent import Control, Perception, StateEstimate, Supervision
+    from cropnav_gym.stack.reference import Reference
+    from cropnav_gym.stack.supervisor import Mode
+
+    env = gym.make("CropNav-v0")
+    obs, info = env.reset(seed=0)
+    agent = CropNavAgent()
+    agent.reset(info)
+    stages: list[tuple[str, object]] = []
+    for name in ("_estimate", "_perceive", "_supervise", "_reference", "_control"):
+        real = getattr(agent, name)
+
+        def recorded(*args, name=name, real=real):
+            result = real(*args)
+            stages.append((name, result))
+            return result
+
+        monkeypatch.setattr(agent, name, recorded)
+    for _ in range(3):
+        stages.clear()
+        action = agent.act(obs, mode=Mode.IN_ROW)
+        obs, *_ = env.step(action)
+    names = [name for name, _ in stages]
+    assert names == ["_estimate", "_perceive", "_supervise", "_reference", "_control"]
+    results = dict(stages)
+    types = (StateEstimate, Perception, Supervision, Reference, Control)
+    for result, kind in zip(results.values(), types, strict=True):
+        assert isinstance(result, kind) and dataclasses.is_dataclass(result)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            result.__setattr__(dataclasses.fields(result)[0].name, None)
+    estimate, perception = results["_estimate"], results["_perceive"]
+    supervision, control = results["_supervise"], results["_control"]
+    telemetry = agent.telemetry
+    # the request went through the supervisor, which now holds the mode
+    assert supervision.mode is Mode.IN_ROW is agent.supervisor.mode
+    assert telemetry.mode == "in-row" and telemetry.pose == estimate.pose
+    assert (telemetry.mu, telemetry.nu) == (estimate.mu, estimate.nu)
+    assert telemetry.inrow_count == perception.classifier.count
+    assert telemetry.d_lane == perception.lane.d_lane
+    assert telemetry.reference is results["_reference"].states
+    assert telemetry.wheels == control.wheels and telemetry.mpc_solver == control.mpc_solver
+    np.testing.assert_array_equal(action, control.action)
+
+
+def test_the_telemetry_keeps_its_fields():
+    from cropnav_gym.stack.agent import Telemetry
+
+    assert [field.name for field in dataclasses.fields(Telemetry)] == [
+        "mode", "pose", "mu", "nu", "heading_offset", "d_lane", "phi", "lane_valid", "in_row",
+        "inrow_count", "failure", "mhe_solver", "mhe_time", "mpc_solver", "mpc_time",
+        "reference", "wheels", "rejected",
+    ]  # fmt: skip
