@@ -1,9 +1,13 @@
 """CropNavAgent: the whole stack of the paper's Fig. 2 as one policy over the env's observations.
 
-Every control step: the MHE (at the GNSS rate) and the EKF (at the IMU rate) estimate the pose
-and μ, ν, Δθ; the LiDAR gives the lane estimate and the in-row verdict; the failure detector
-watches μ̂; the supervisor picks the mode; the matching reference (perception, waypoint or
-recovery path) goes to the unified MPC, whose wheel commands are the action.
+Every control step runs the pipeline, one stage each, each returning a small frozen result
+(:class:`StateEstimate`, :class:`Perception`, :class:`Supervision`, the reference generators'
+``Reference``, :class:`Control`) that the step's :class:`Telemetry` is built from: *estimate*,
+the MHE (at the GNSS rate) and the EKF (at the IMU rate) give the pose and μ, ν, Δθ;
+*perceive*, the LiDAR gives the lane estimate and the in-row verdict; *supervise*, the failure
+detector watches μ̂ and the supervisor picks the mode (or takes the caller's); *reference*, the
+mode's path (perception, waypoint or recovery); *control*, the unified MPC, whose wheel
+commands are the action.
 
 It has the ``predict(observation, state=None, episode_start=None, deterministic=True)``
 signature of stable-baselines3 policies, so ``evaluate_policy`` and the experiment runner treat
@@ -773,4 +777,14 @@ def load_agent(path: str | Path | None = None, ablation: str = "full") -> CropNa
     return CropNavAgent(config.ablation(ablation))
 
 
-__all__ = ["MOVED_KEYS", "AgentConfig", "CropNavAgent", "Telemetry", "load_agent"]
+__all__ = [
+    "MOVED_KEYS",
+    "AgentConfig",
+    "Control",
+    "CropNavAgent",
+    "Perception",
+    "StateEstimate",
+    "Supervision",
+    "Telemetry",
+    "load_agent",
+]

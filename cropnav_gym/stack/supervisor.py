@@ -4,7 +4,9 @@ Priorities, highest first: a detected failure starts the recovery manoeuvre; oth
 LiDAR in-row classifier chooses the perception path (lane centre) inside the crop and the
 waypoint path outside it. The two ablations of the paper's experiments switch parts off:
 ``recovery=False`` (CropNav without recovery) and ``row_following=False`` (GNSS-only
-navigation with recovery).
+navigation with recovery). A caller may request a mode in place of these rules (a learned
+supervisor, the row follower): the supervisor takes the request in the same update, so every
+mode transition happens here.
 """
 
 from __future__ import annotations
