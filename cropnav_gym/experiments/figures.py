@@ -1,5 +1,6 @@
 """The paper's figures from the runs: driven paths with recovery and intervention markers
-(Figs. 3–6), and our m/intervention beside the paper's."""
+(Figs. 3–6), and our m/intervention beside the paper's; and the same paths on a map, as
+GeoJSON in latitude/longitude, for a field with a geodetic origin."""
 
 from __future__ import annotations
 
@@ -10,13 +11,22 @@ from typing import Any
 
 import numpy as np
 
-from cropnav_gym.experiments.report import COVERAGE, Summary, format_metres
+from cropnav_gym.experiments.report import COVERAGE, Summary, format_metres, json_ready
+from cropnav_gym.fileio import write_json_atomic
+from cropnav_gym.geo import LocalFrame, episode_geojson
 from cropnav_gym.plotting import plot_field, save_figure
 from cropnav_gym.sim.field import Field
 
 
 def _events(runs: list[dict[str, Any]], key: str) -> np.ndarray:
     return np.array([[e["x"], e["y"]] for r in runs for e in r[key]], dtype=float).reshape(-1, 2)
+
+
+def _trajectory(run: dict[str, Any]) -> np.ndarray:
+    """(k, 2) a run record's driven path [m], NaN rows where JSON holds None (a break)."""
+    return np.array(
+        [(np.nan, np.nan) if p is None else p for p in run["trajectory"]], dtype=float
+    ).reshape(-1, 2)
 
 
 def paths_figure(
@@ -26,10 +36,7 @@ def paths_figure(
     same place for every seed; stalks, gaps and patches differ), as in the paper's Fig. 3."""
     pieces = []
     for r in runs:
-        points = np.array(
-            [(np.nan, np.nan) if p is None else p for p in r["trajectory"]], dtype=float
-        ).reshape(-1, 2)
-        pieces.extend([points, np.full((1, 2), np.nan)])
+        pieces.extend([_trajectory(r), np.full((1, 2), np.nan)])
     trajectory = np.vstack(pieces) if pieces else None
     seeds = ", ".join(str(r["seed"]) for r in runs)
     title = (
@@ -47,6 +54,44 @@ def paths_figure(
         title=title,
     )
     return save_figure(ax.figure, path)
+
+
+#: Run metrics a map's driven-path feature carries (the events are features of their own).
+MAP_PROPERTIES = (
+    "protocol",
+    "seed",
+    "driver",
+    "distance_m",
+    "recoveries",
+    "interventions",
+    "m_per_intervention",
+    "contacts",
+    "lateral_rms_m",
+    "success",
+)
+
+
+def paths_geojson(
+    frame: LocalFrame, mission: np.ndarray, runs: list[dict[str, Any]], path: Path
+) -> Path:
+    """Every run's driven path, recoveries and interventions as one GeoJSON FeatureCollection
+    in WGS84 (:func:`cropnav_gym.geo.episode_geojson` per run; each feature names its run's
+    seed), with the mission of the first run's seed once."""
+    features = []
+    for i, run in enumerate(runs):
+        collection = episode_geojson(
+            frame,
+            _trajectory(run),
+            run["recovery_events"],
+            run["intervention_events"],
+            mission if i == 0 else None,
+            properties={key: run[key] for key in MAP_PROPERTIES if key in run},
+        )
+        for feature in collection["features"]:
+            feature["properties"].setdefault("seed", run["seed"])
+        features.extend(collection["features"])
+    collection = {"type": "FeatureCollection", "features": features}
+    return write_json_atomic(path, json_ready(collection))
 
 
 def comparison_figure(summaries: list[Summary], path: Path) -> Path:

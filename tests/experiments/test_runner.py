@@ -278,3 +278,45 @@ def test_cli_experiment_refuses_seeds_outside_the_split(
     assert main(args) == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and "not all in the eval split [1000000, 2147483648)" in error
+
+
+def test_the_stress_suite_drives_the_example_field_and_puts_its_runs_on_a_map(
+    tmp_path: Path,
+) -> None:
+    from cropnav_gym.envs.scenario import load_scenario
+
+    repo = Path(__file__).resolve().parents[2]
+    scenarios = tmp_path / "envs"
+    scenarios.mkdir()
+    for name in ("midwest_corn.yaml", "midwest_corn_rows.geojson", "midwest_corn_mission.csv"):
+        (scenarios / name).write_bytes((repo / "envs" / name).read_bytes())
+    # a generated field beside it: no geodetic origin, so no map
+    (scenarios / "plain.yaml").write_text("base: serpentine\n")
+    settings = Settings(
+        suite="stress",
+        seeds=(1_000_000, 1_000_001),
+        workers=1,
+        max_steps=40,
+        video=False,
+        scenarios=str(scenarios),
+        only=("*/cropnav",),
+    )
+    results = run_experiment(settings, tmp_path / "out")
+    assert {r["protocol"] for r in results.runs} == {"midwest_corn/cropnav", "plain/cropnav"}
+    figures = results.folder / "figures"
+    assert not (figures / "plain__cropnav.geojson").exists()
+    assert (figures / "plain__cropnav.png").exists()
+    collection = json.loads((figures / "midwest_corn__cropnav.geojson").read_text())
+    driven = [f for f in collection["features"] if f["properties"]["kind"] == "driven_path"]
+    assert [f["properties"]["seed"] for f in driven] == [1_000_000, 1_000_001]
+    assert [f["properties"]["kind"] for f in collection["features"]].count("mission") == 1
+    # each run's path, back in the field frame, is the path runs.json holds (to a few mm)
+    frame = load_scenario("serpentine", str(scenarios / "midwest_corn.yaml")).mission.frame()
+    assert frame is not None
+    for feature, run in zip(driven, results.runs[:2], strict=True):
+        assert run["protocol"] == "midwest_corn/cropnav"
+        (stretch,) = feature["geometry"]["coordinates"]
+        lon, lat = np.array(stretch).T
+        assert np.all(np.abs(lat - 42.0) < 1.0) and np.all(np.abs(lon + 93.6) < 1.0)  # Iowa
+        np.testing.assert_allclose(frame.to_local(lat, lon), np.array(run["trajectory"]), atol=5e-3)
+        assert feature["properties"]["distance_m"] == run["distance_m"]
