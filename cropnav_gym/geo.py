@@ -116,6 +116,11 @@ class LocalFrame:
             up = up - height
         return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
 
+    def latlon_of(self, x: float, y: float) -> tuple[float, float]:
+        """(latitude, longitude) [deg] of one field-frame point (x, y) [m]."""
+        lat, lon = self.to_latlon([[x, y]])
+        return float(lat[0]), float(lon[0])
+
 
 @functools.lru_cache(maxsize=32)
 def _topocentric(lat: float, lon: float) -> Transformer:

@@ -8,9 +8,17 @@ real robot without the simulator, may read it as well as the sensors that produc
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from enum import IntEnum
 
-__all__ = ["GNSS_POSITION", "GNSS_SIZE", "GnssField"]
+__all__ = [
+    "GNSS_LATLON_SIZE",
+    "GNSS_POSITION",
+    "GNSS_SIZE",
+    "GnssField",
+    "GnssGeoField",
+    "gnss_latlon",
+]
 
 
 class GnssField(IntEnum):
@@ -31,3 +39,30 @@ class GnssField(IntEnum):
 GNSS_SIZE = len(GnssField)
 #: The reported position (east, north) [m]: ``obs["gnss"][GNSS_POSITION]``.
 GNSS_POSITION = slice(GnssField.EAST, GnssField.NORTH + 1)
+
+
+class GnssGeoField(IntEnum):
+    """Where latitude and longitude lie in the ``gnss`` observation of a receiver that reports
+    them (``sensors.gnss.report: latlon``): after the :class:`GnssField` fields, which keep
+    their places, so that whoever reads local metres reads them as ever.
+
+    A float32 holds a latitude to about a metre only, so each is two float32s, the value
+    rounded to float32 and the rest; :func:`gnss_latlon` adds them back in float64, to well
+    under a millimetre. WGS84, of the same solution as ``east`` and ``north``.
+    """
+
+    LAT = 5  # [deg] latitude, rounded to float32
+    LAT_REST = 6  # [deg] latitude − LAT
+    LON = 7  # [deg] longitude, rounded to float32
+    LON_REST = 8  # [deg] longitude − LON
+
+
+#: The length of a ``gnss`` observation with latitude and longitude.
+GNSS_LATLON_SIZE = GNSS_SIZE + len(GnssGeoField)
+
+
+def gnss_latlon(reading: Sequence[float]) -> tuple[float, float]:
+    """(latitude, longitude) [deg] of a ``gnss`` observation with them, in full precision."""
+    lat = float(reading[GnssGeoField.LAT]) + float(reading[GnssGeoField.LAT_REST])
+    lon = float(reading[GnssGeoField.LON]) + float(reading[GnssGeoField.LON_REST])
+    return lat, lon

@@ -176,6 +176,9 @@ class CropNavEnv(gym.Env):
     Each key but ``mission`` is a sensor of ``scenario.sensors``
     (:class:`~cropnav_gym.sensors.base.Sensor`; :attr:`sensors`), its space the range it
     declares; the ``gnss`` fields' indices are :class:`~cropnav_gym.readings.GnssField`.
+    With ``sensors.gnss.report: latlon`` (a field with a geodetic origin) ``gnss`` is (9,):
+    those five, then latitude and longitude [deg] as float32 pairs
+    (:class:`~cropnav_gym.readings.GnssGeoField`; ``readings.gnss_latlon`` adds them up).
 
     ## Rewards
 
@@ -263,11 +266,14 @@ class CropNavEnv(gym.Env):
         self.render_mode = render_mode
         self._wheel_max = base.robot.wheel_speed_max
         self.coord_range = coord = coordinate_range(base)
+        # fixed for every episode: domain randomisation draws no field with an origin of its own
+        frame = base.mission.frame() if base.sensors.gnss.report == "latlon" else None
         self._setup = SensorSetup(
             control_period=base.control_period,
             physics_rate=base.physics_rate,
             coord_range=coord,
             wheel_speed_max=self._wheel_max,
+            to_latlon=None if frame is None else frame.latlon_of,
         )
         #: Every sensor by its field name in the scenario's ``sensors``, in that order: the
         #: order of the observation's keys and of the resets' draws.

@@ -280,6 +280,12 @@ class Scenario:
             )
         if self.field.planting_map:
             self._check_planting_map()
+        if self.sensors.gnss.report == "latlon" and self.mission.frame() is None:
+            raise FieldError(
+                "sensors.gnss.report",
+                "latlon needs the field's geodetic origin: a planting map, a waypoint file or "
+                "mission.origin",
+            )
         if self.mission.waypoints_file:
             if self.randomize is not None:
                 raise FieldError(

@@ -34,6 +34,10 @@ class SensorSetup:
     physics_rate: float  # [Hz] physics substeps (what an IMU samples)
     coord_range: float  # [m] the largest world coordinate an observation holds, per axis
     wheel_speed_max: float  # [m/s] the wheel-speed limit
+    #: The field's geodetic frame, as (x, y) [m] → (latitude, longitude) [deg] WGS84; None
+    #: where the field has none (a generated field without ``mission.origin``). A function,
+    #: not the frame: the sensors need no geodesy library of their own.
+    to_latlon: Callable[[float, float], tuple[float, float]] | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,13 +7,14 @@ seconds and pushes a GNSS-only robot into one side of the lane (paper Fig. 5).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 
-from cropnav_gym.config import Ref, bounded, check_limits
-from cropnav_gym.readings import GNSS_SIZE, GnssField
+from cropnav_gym.config import FieldError, Ref, bounded, check_limits
+from cropnav_gym.readings import GNSS_LATLON_SIZE, GNSS_SIZE, GnssField, GnssGeoField
 from cropnav_gym.sensors.base import ReadingClock, ReadingRange, SenseContext, SensorSetup
 
 __all__ = [
@@ -34,6 +35,11 @@ GNSS_AGE_MAX = 1.0e5  # [s] the age of a GNSS fix saturates here (no fix yet rea
 # member at twice an int's cost
 _EAST, _NORTH, _STD = int(GnssField.EAST), int(GnssField.NORTH), int(GnssField.STD)
 _FIX, _AGE = int(GnssField.FIX), int(GnssField.AGE)
+_LAT, _LAT_REST = int(GnssGeoField.LAT), int(GnssGeoField.LAT_REST)
+_LON, _LON_REST = int(GnssGeoField.LON), int(GnssGeoField.LON_REST)
+#: [deg] Bound of the rest of a latitude or longitude split into two float32s: half a float32
+#: step at 180° is 7.6e-6°.
+_REST_MAX = 1.0e-5
 
 
 @dataclass(frozen=True)
@@ -54,12 +60,29 @@ class GnssSpec:
     dropout_prob: float = bounded(0.05, 0.0, 1.0)
     # [-] reported std = optimism × the true error std
     reported_std_optimism: float = bounded(0.35, 0.0, 10.0, low_open=True)
+    # what a solution reports: local: east, north [m] (the observation's 5 fields); latlon:
+    # those, then latitude and longitude [deg] WGS84 (readings.GnssGeoField), which need the
+    # field's geodetic origin (a planting map, a waypoint file or mission.origin)
+    report: Literal["local", "latlon"] = "local"
 
     def __post_init__(self) -> None:
         check_limits(self)
 
     def build(self, setup: SensorSetup) -> GnssSensor:
-        """The env's receiver, reporting within the observation's coordinate range."""
+        """The env's receiver, reporting within the observation's coordinate range (and in
+        latitude/longitude through ``setup.to_latlon`` when ``report`` is latlon).
+
+        Raises:
+            FieldError: keyed ``report``: latlon on a field without a geodetic frame.
+        """
+        if self.report == "latlon":
+            if setup.to_latlon is None:
+                raise FieldError(
+                    "report",
+                    "latlon needs the field's geodetic origin: a planting map, a waypoint file "
+                    "or mission.origin",
+                )
+            return GnssSensor(self, setup.coord_range, setup.to_latlon)
         return GnssSensor(self, setup.coord_range)
 
 
@@ -247,7 +270,10 @@ class GnssSensor:
     The observation is ``(5,)`` float32 in the order of
     :class:`~cropnav_gym.readings.GnssField`: the newest solution's east, north, reported std
     and fix, its fix ``FIX_NONE`` after a dropout epoch (the rest held), and the age of the
-    newest solution, ``GNSS_AGE_MAX`` before the first.
+    newest solution, ``GNSS_AGE_MAX`` before the first. Given ``to_latlon`` (``report:
+    latlon``) it is ``(9,)``: those, then the same position's latitude and longitude as
+    :class:`~cropnav_gym.readings.GnssGeoField` pairs (the origin's before the first
+    solution, as east and north read 0 then).
 
     Attributes:
         spec: The receiver parameters.
@@ -256,13 +282,34 @@ class GnssSensor:
         reading: The newest solution (a placeholder of age infinity before the first).
     """
 
-    def __init__(self, spec: GnssSpec, coord_range: float) -> None:
+    def __init__(
+        self,
+        spec: GnssSpec,
+        coord_range: float,
+        to_latlon: Callable[[float, float], tuple[float, float]] | None = None,
+    ) -> None:
         self.spec = spec
         self.rate = spec.rate
         self.model = Gnss(spec, coord_range)
         self._clock = ReadingClock(spec.rate)
+        self._to_latlon = to_latlon
+        self._size = GNSS_SIZE if to_latlon is None else GNSS_LATLON_SIZE
         self.reading = self._no_solution()
-        self._observation = np.zeros(GNSS_SIZE, np.float32)
+        self._observation = self._first_observation()
+
+    def _first_observation(self) -> np.ndarray:
+        obs = np.zeros(self._size, np.float32)
+        if self._to_latlon is not None:
+            self._set_latlon(obs, 0.0, 0.0)
+        return obs
+
+    def _set_latlon(self, obs: np.ndarray, east: float, north: float) -> None:
+        """Write the latitude and longitude of (east, north) [m] into ``obs``, each as a
+        float32 and the float32 of what rounding it left (readings.GnssGeoField)."""
+        assert self._to_latlon is not None
+        for i, value in zip((_LAT, _LON), self._to_latlon(east, north), strict=True):
+            obs[i] = value
+            obs[i + 1] = value - float(obs[i])
 
     @staticmethod
     def _no_solution() -> GnssReading:
@@ -277,13 +324,17 @@ class GnssSensor:
         high[GnssField.STD] = Gnss.STD_MAX
         high[GnssField.FIX] = FIX_RTK
         high[GnssField.AGE] = GNSS_AGE_MAX
+        if self._size == GNSS_SIZE:
+            return ReadingRange(low, high)
+        low = np.concatenate([low, np.array([-90, -_REST_MAX, -180, -_REST_MAX], np.float32)])
+        high = np.concatenate([high, np.array([90, _REST_MAX, 180, _REST_MAX], np.float32)])
         return ReadingRange(low, high)
 
     def reset(self, rng: np.random.Generator) -> None:
         self.model.reset(rng, time=0.0)
         self._clock.reset()
         self.reading = self._no_solution()
-        self._observation = np.zeros(GNSS_SIZE, np.float32)
+        self._observation = self._first_observation()
 
     def measure(self, context: SenseContext) -> None:
         obs = self._observation
@@ -298,6 +349,8 @@ class GnssSensor:
                 obs[_NORTH] = reading.north
                 obs[_STD] = reading.std
                 obs[_FIX] = reading.fix
+                if self._to_latlon is not None:
+                    self._set_latlon(obs, reading.east, reading.north)
         age = context.time - self.reading.time
         obs[_AGE] = min(max(age, 0.0), GNSS_AGE_MAX)
 
