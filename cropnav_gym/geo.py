@@ -212,6 +212,26 @@ def read_lines(path: str | Path) -> list[tuple[np.ndarray, np.ndarray]]:
         GeoFileError: the file is missing, empty, not GeoJSON, names another CRS, holds no
             lines, a line of fewer than two points or a coordinate out of range.
     """
+    return [(line.lat, line.lon) for line in read_line_features(path)]
+
+
+@dataclass(frozen=True)
+class Line:
+    """One line of a GeoJSON file, with the properties of the feature that holds it."""
+
+    lat: np.ndarray  # (n,) [deg]
+    lon: np.ndarray  # (n,) [deg]
+    properties: dict[str, Any]  # the feature's ({} for a bare geometry)
+    feature: int  # index of that feature in the file (a MultiLineString's lines share one)
+
+
+def read_line_features(path: str | Path) -> list[Line]:
+    """The lines of a GeoJSON file as :func:`read_lines` reads them, each with its feature's
+    properties and index.
+
+    Raises:
+        GeoFileError: as :func:`read_lines`, and properties that are not an object.
+    """
     path = Path(path)
     text = _read_text(path)
     data = _geojson_object(text)
@@ -219,13 +239,16 @@ def read_lines(path: str | Path) -> list[tuple[np.ndarray, np.ndarray]]:
         features = data.get("features")
         if not isinstance(features, list):
             raise GeoFileError("a FeatureCollection needs a list of features")
-        geometries = [(f or {}).get("geometry") or {} for f in features]
     elif data.get("type") == "Feature":
-        geometries = [data.get("geometry") or {}]
+        features = [data]
     else:
-        geometries = [data]
+        features = [{"geometry": data}]
     lines = []
-    for i, geometry in enumerate(geometries):
+    for i, feature in enumerate(features):
+        geometry = (feature or {}).get("geometry") or {}
+        properties = (feature or {}).get("properties") or {}
+        if not isinstance(properties, dict):
+            raise GeoFileError(f"feature {i}: properties must be an object, got {properties!r}")
         kind = geometry.get("type")
         if kind == "LineString":
             parts = [geometry.get("coordinates")]
@@ -239,7 +262,7 @@ def read_lines(path: str | Path) -> list[tuple[np.ndarray, np.ndarray]]:
                 raise GeoFileError(f"line {len(lines) + 1}: needs two or more points")
             lon, lat = (list(v) for v in zip(*positions, strict=True))
             _check_coordinates(lat, lon, [f"line {len(lines) + 1}"] * len(lat), None)
-            lines.append((np.array(lat), np.array(lon)))
+            lines.append(Line(np.array(lat), np.array(lon), properties, i))
     if not lines:
         raise GeoFileError("holds no lines")
     return lines

@@ -146,3 +146,79 @@ def test_keys_the_map_sets_may_not_disagree(tmp_path):
         )
     with pytest.raises(ConfigError, match=r"scenario\.field\.planting_map: .*no randomize"):
         load_scenario("random_field", {"field": {"planting_map": str(path)}})
+
+
+def _with_gaps(path: Path, gaps: dict[int, object]) -> Path:
+    """The map at ``path`` with ``gaps`` properties on the rows (file order) given."""
+    data = json.loads(path.read_text())
+    for i, value in gaps.items():
+        data["features"][i]["properties"]["gaps"] = value
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_a_gap_in_the_map_is_a_gap_in_the_stalks(tmp_path):
+    frame = LocalFrame(*ORIGIN, bearing=37.0)
+    rows = rows_of(GENERATED)
+    # file order reversed, and the second row in the file drawn backwards
+    drawn = [row[::-1] if i == 1 else row for i, row in enumerate(rows[::-1])]
+    path = write_map(tmp_path / "rows.geojson", drawn, frame)
+    last, second_last = len(rows) - 1, len(rows) - 2
+    # file row 1 is the field's last row; file row 2 its second last, drawn from x = 60 m
+    _with_gaps(path, {0: [[10.0, 12.5], [40, 41]], 1: [[5.0, 8.0]]})
+    scenario = load_scenario("serpentine", {"field": {"planting_map": str(path)}})
+    gaps = [(g.row, g.start, g.end) for g in scenario.field.row_gaps]
+    assert gaps == [(second_last, 52.0, 55.0), (last, 10.0, 12.5), (last, 40.0, 41.0)]
+    assert from_dict(Scenario, scenario.to_dict(), "scenario") == scenario
+    spec = scenario.field
+    plain = FieldSpec(**{**spec.__dict__, "row_gaps": (), "planting_map": None})
+    for seed in (0, 3):
+        mapped = Field(spec, np.random.default_rng(seed))
+        generated = Field(plain, np.random.default_rng(seed))
+        s = generated.centres[:, 0]  # rows start at x = 0 and run along +x
+        hole = np.zeros(generated.n_stalks, bool)
+        for row, start, end in gaps:
+            inside = (generated.row_ids == row) & (s >= start) & (s <= end)
+            assert inside.sum() >= 5  # the generated field has stalks there
+            hole |= inside
+        # the mapped field is the generated one less the stalks in the gaps: the same draws
+        np.testing.assert_array_equal(mapped.centres, generated.centres[~hole])
+        np.testing.assert_array_equal(mapped.row_ids, generated.row_ids[~hole])
+
+
+@pytest.mark.parametrize(
+    ("gaps", "match"),
+    [
+        ({2: "10-12"}, r"row 3: gaps: a list of \[start_m, end_m\]"),
+        ({2: [[10.0]]}, r"row 3: gaps: a list of .*got \[10\.0\]"),
+        ({2: [[12.0, 10.0]]}, r"row 3: gap \[12\.0, 10\.0\] must have 0 <= start < end"),
+        ({0: [[50.0, 70.0]]}, r"row 1: gap \[50\.0, 70\.0\] must .*length 60\.00 m"),
+        ({0: [[-1, 2]]}, r"row 1: gap \[-1, 2\] must have 0 <= start"),
+    ],
+)
+def test_malformed_gaps_are_refused_naming_the_file_and_row(tmp_path, gaps, match):
+    path = write_map(tmp_path / "rows.geojson", rows_of(GENERATED), LocalFrame(*ORIGIN))
+    expect_error(_with_gaps(path, gaps), match)
+
+
+def test_gaps_on_a_feature_of_several_rows_are_refused(tmp_path):
+    frame = LocalFrame(*ORIGIN)
+    lines = []
+    for row in rows_of(GENERATED):
+        lat, lon = frame.to_latlon(row)
+        lines.append([[float(o), float(a)] for a, o in zip(lat, lon, strict=True)])
+    feature = {
+        "type": "Feature",
+        "geometry": {"type": "MultiLineString", "coordinates": lines},
+        "properties": {"gaps": [[1.0, 2.0]]},
+    }
+    path = tmp_path / "multi.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": [feature]}))
+    expect_error(path, r"row 1: gaps belong to one row")
+
+
+def test_row_gaps_beyond_the_field_are_refused():
+    with pytest.raises(ConfigError, match=r"scenario\.field\.row_gaps\[0\]\.row: 9 beyond"):
+        load_scenario("serpentine", {"field": {"row_gaps": [{"row": 9, "start": 1, "end": 2}]}})
+    with pytest.raises(ConfigError, match=r"scenario\.field\.row_gaps\[0\]\.end: must be in"):
+        load_scenario("serpentine", {"field": {"row_gaps": [{"row": 1, "start": 3, "end": 2}]}})

@@ -42,7 +42,7 @@ from cropnav_gym.config import (
     type_hints,
 )
 from cropnav_gym.sensors import CompassSpec, GnssSpec, ImuSpec, LidarSpec, OdometrySpec
-from cropnav_gym.sim.field import Field, FieldSpec, TerrainPatch
+from cropnav_gym.sim.field import Field, FieldSpec, RowGap, TerrainPatch
 from cropnav_gym.sim.mission import MissionSpec, file_waypoints
 from cropnav_gym.sim.planting import PlantingMap, read_planting_map
 from cropnav_gym.sim.robot import RobotSpec
@@ -325,6 +325,7 @@ class Scenario:
             "field.curve": self.field.curve,
             "field.curve_radius": self.field.curve_radius,
             "field.plot_gap": self.field.plot_gap,
+            "field.row_gaps": [dataclasses.asdict(gap) for gap in self.field.row_gaps],
             "mission.origin": self.mission.origin,
             "mission.row_bearing": self.mission.row_bearing,
         }
@@ -366,6 +367,7 @@ def sections() -> list[tuple[str, type]]:
 
     tables = walk(Scenario, "")
     tables.insert(2, ("field.terrain_patches[]", TerrainPatch))
+    tables.insert(3, ("field.row_gaps[]", RowGap))
     return [*tables, ("randomize", RandomizeSpec)]
 
 

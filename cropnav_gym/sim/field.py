@@ -65,6 +65,19 @@ class TerrainPatch:
 
 
 @dataclass(frozen=True)
+class RowGap:
+    """A stretch of one row where nothing was planted (a planting map's gap, say)."""
+
+    # [-] the row, counted over all plots from the first row of the first plot (y ascending)
+    row: int = bounded(REQUIRED, 0, MAX_PLOTS * MAX_ROWS_PER_PLOT - 1, note="< the field's rows")
+    start: float = bounded(REQUIRED, 0.0, 2000.0)  # [m] along the row from its start (x0)
+    end: float = bounded(REQUIRED, Ref("start"), 2000.0, low_open=True)  # [m]
+
+    def __post_init__(self) -> None:
+        check_limits(self)
+
+
+@dataclass(frozen=True)
 class FieldSpec:
     """Everything that defines a field; a seed turns it into stalks (defaults: 30-inch corn)."""
 
@@ -117,9 +130,16 @@ class FieldSpec:
     # row_spacing, row_length, plot_gap, curve (straight or arc) and the mission's origin and
     # row_bearing; relative to the scenario file's folder
     planting_map: str | None = None
+    # stretches of given rows left unplanted, besides the drawn long gaps (a planting map's
+    # rows set them from their gaps)
+    row_gaps: tuple[RowGap, ...] = ()
 
     def __post_init__(self) -> None:
         check_limits(self)
+        rows = sum(self.rows_per_plot)
+        for i, gap in enumerate(self.row_gaps):
+            if gap.row >= rows:
+                raise FieldError(f"row_gaps[{i}].row", f"{gap.row} beyond the field's {rows} rows")
         if self.curve == "arc" and abs(self.curve_radius) <= 0.5 * self.row_length:
             raise FieldError("curve_radius", "an arc needs |curve_radius| > row_length / 2")
         if self.seeds > MAX_SEEDS:
@@ -274,6 +294,9 @@ class Field:
         along = np.arange(n_seeds) * spec.plant_spacing
         all_xy, all_r, all_row = [], [], []
         row_index = 0
+        given: dict[int, list[RowGap]] = {}
+        for gap in spec.row_gaps:
+            given.setdefault(gap.row, []).append(gap)
         for plot in plots:
             for j in range(plot.n_rows):
                 s = (
@@ -295,9 +318,16 @@ class Field:
                 y = y + rng.normal(0.0, spec.lateral_jitter, s.size)
                 r = spec.stalk_radius + rng.normal(0.0, spec.stalk_radius_std, s.size)
                 r = np.clip(r, 0.4 * spec.stalk_radius, 2.0 * spec.stalk_radius)
+                # the given gaps last, after every draw of the row: the draws, and so every
+                # other stalk of the seed's field, are those of the field without them
+                if row_index in given:
+                    planted = np.ones(s.size, bool)
+                    for gap in given[row_index]:
+                        planted &= (s < gap.start) | (s > gap.end)
+                    x, y, r = x[planted], y[planted], r[planted]
                 all_xy.append(np.column_stack([x, y]))
                 all_r.append(r)
-                all_row.append(np.full(s.size, row_index))
+                all_row.append(np.full(r.size, row_index))
                 row_index += 1
         return (
             np.concatenate(all_xy).astype(np.float64),

@@ -7,7 +7,9 @@ with one gap between neighbouring plots, all straight or all bent on one shape
 ``rows_per_plot``, ``row_spacing``, ``row_length``, ``plot_gap``, ``curve`` and
 ``curve_radius`` — and into the field frame's origin (the start of the first row, the one
 farthest right when looking along the rows) and bearing; the generator's other parameters
-(emergence, jitter, gaps, canopy, terrain) still apply and are seeded as ever. So only maps
+(emergence, jitter, gaps, canopy, terrain) still apply and are seeded as ever. A row's
+feature may carry the stretches left unplanted, ``"gaps": [[start_m, end_m], ...]`` in metres
+along the row from its first point as drawn: they become the field's ``row_gaps``. So only maps
 of straight parallel rows, or of rows that share one arc (``curve: arc``, its circle through
 both ends of each row), are accepted: other curves (the generator's sine among them), rows of
 different lengths or staggered ends, uneven spacing within a plot or uneven gaps between
@@ -16,6 +18,7 @@ plots are refused, naming the row.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from cropnav_gym.config import FieldError
-from cropnav_gym.geo import MAX_DISTANCE, GeoFileError, LocalFrame, read_lines
+from cropnav_gym.geo import MAX_DISTANCE, GeoFileError, Line, LocalFrame, read_line_features
 
 #: [m] How far a map's vertices may stray from the straight, evenly spaced rows they are
 #: read into (a planter's RTK guidance holds rows to about 2.5 cm).
@@ -43,6 +46,8 @@ class PlantingMap:
     bearing: float  # [deg] of the rows, clockwise from north
     curve: str = "straight"  # "straight" or "arc", the generator's curve
     curve_radius: float | None = None  # [m] arc: > 0 bulges towards +y (left along the rows)
+    #: (row, start, end) [m] stretches left unplanted: the field's row_gaps
+    row_gaps: tuple[tuple[int, float, float], ...] = ()
 
     def field_keys(self) -> dict[str, object]:
         """The ``field`` keys of a scenario that the map sets."""
@@ -56,6 +61,10 @@ class PlantingMap:
             keys["curve_radius"] = self.curve_radius
         if self.plot_gap is not None:
             keys["plot_gap"] = self.plot_gap
+        if self.row_gaps:
+            keys["row_gaps"] = [
+                {"row": row, "start": start, "end": end} for row, start, end in self.row_gaps
+            ]
         return keys
 
 
@@ -72,15 +81,60 @@ def read_planting_map(path: str | Path) -> PlantingMap:
         return FieldError("planting_map", f"{path}: {reason}")
 
     try:
-        lines = read_lines(path)
+        features = read_line_features(path)
     except GeoFileError as err:
         raise fail(str(err)) from None
-    if len(lines) < 2:
-        raise fail(f"needs two or more rows, got {len(lines)}")
+    if len(features) < 2:
+        raise fail(f"needs two or more rows, got {len(features)}")
+    lines = [(line.lat, line.lon) for line in features]
     plan = _fit(lines, float(lines[0][0][0]), float(lines[0][1][0]), fail)
     # again in the tangent plane at the origin found: the planes of points metres apart turn
     # by a little (the meridians converge), enough to tilt the rows by 1e-4°
-    return _fit(lines, *plan.origin, fail)
+    plan = _fit(lines, *plan.origin, fail)
+    return dataclasses.replace(plan, row_gaps=_row_gaps(features, plan, fail))
+
+
+def _row_gaps(
+    features: list[Line], plan: PlantingMap, fail: Callable[[str], FieldError]
+) -> tuple[tuple[int, float, float], ...]:
+    """The rows' ``gaps`` properties as (row, start, end) along the field's rows [m], the rows
+    numbered as the generator lays them (across the rows from the first, y ascending)."""
+    frame = LocalFrame(*plan.origin, plan.bearing)
+    rows = [frame.to_local(line.lat, line.lon) for line in features]
+    rank = np.argsort(np.argsort([float(np.mean(row[:, 1])) for row in rows]))
+    gaps = []
+    for i, (line, row) in enumerate(zip(features, rows, strict=True)):
+        given = line.properties.get("gaps")
+        if given is None:
+            continue
+        if sum(other.feature == line.feature for other in features) > 1:
+            raise fail(
+                f"row {i + 1}: gaps belong to one row, but its feature holds "
+                "several lines: give each row its own LineString feature"
+            )
+        length = abs(float(row[-1, 0] - row[0, 0]))
+        shape = "gaps: a list of [start_m, end_m] along the row from its first point"
+        if not isinstance(given, list):
+            raise fail(f"row {i + 1}: {shape}, got {given!r}")
+        for gap in given:
+            if (
+                not isinstance(gap, list)
+                or len(gap) != 2
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in gap)
+            ):
+                raise fail(f"row {i + 1}: {shape}, got {gap!r}")
+            start, end = (float(v) for v in gap)
+            if not (0.0 <= start < end <= length + TOLERANCE):
+                raise fail(
+                    f"row {i + 1}: gap {gap} must have 0 <= start < end <= the row's length "
+                    f"{length:.2f} m"
+                )
+            # along the rows from the field's start, whichever way the row was drawn
+            sign = 1.0 if row[-1, 0] >= row[0, 0] else -1.0
+            ends = sorted(float(row[0, 0]) + sign * v for v in (start, end))
+            low, high = (min(max(v, 0.0), plan.row_length) for v in ends)
+            gaps.append((int(rank[i]), round(low, 3), round(high, 3)))
+    return tuple(sorted(gaps))
 
 
 def _fit(

@@ -141,6 +141,9 @@ def scenarios(draw: Any) -> dict[str, Any]:
         field["curve_radius"] = math.copysign(radius, field["curve_radius"] or 1.0)
     patches = st.lists(table(table_class("field.terrain_patches[]")), max_size=SMALL_ITEMS)
     field["terrain_patches"] = draw(patches)
+    gaps = draw(st.lists(table(table_class("field.row_gaps[]")), max_size=SMALL_ITEMS))
+    rows = sum(field["rows_per_plot"])
+    field["row_gaps"] = [{**gap, "row": gap["row"] % rows} for gap in gaps]
     lanes = sum(rows - 1 for rows in field["rows_per_plot"])
     lane = (0, lanes - 1)
     small_mission = {"lanes": lane, "start_lane": lane, "n_lanes": (0, lanes)}
@@ -151,6 +154,8 @@ def scenarios(draw: Any) -> dict[str, Any]:
         for name in ("lidar", "gnss", "compass", "imu", "odometry")
     }
     sensors["imu"]["rate"] = clock["imu_rate"]
+    if sensors["gnss"]["report"] == "latlon":
+        mission["origin"] = [41.9, -93.6]  # latitude/longitude need the field's origin
     return {
         "field": field,
         "robot": draw(table(table_class("robot"))),
@@ -204,16 +209,22 @@ def test_in_range_randomisation_draws_valid_scenarios(ranges: dict[str, Any], se
 
 #: Every declared key: (table key, field, type, limits).
 KEYS = [(key, *entry) for key, cls in sections() for entry in declared(cls)]
-#: A valid terrain patch, to carry a bad value for one of the keys of a patch.
-PATCH = {"kind": "mud", "x": 0.0, "y": 0.0, "radius": 1.0}
+#: A valid entry of each list table, to carry a bad value for one of its keys: (list, entry).
+ENTRIES = {
+    "field.terrain_patches[]": (
+        "terrain_patches",
+        {"kind": "mud", "x": 0.0, "y": 0.0, "radius": 1.0},
+    ),
+    "field.row_gaps[]": ("row_gaps", {"row": 0, "start": 1.0, "end": 2.0}),
+}
 
 
 def preset_values(key: str) -> tuple[str, dict[str, Any]]:
     """The preset a bad value is tried on, and the values of table ``key`` there."""
     preset = "random_field" if key == "randomize" else "default"
     values: Any = to_dict(PRESETS[preset]())
-    if key == "field.terrain_patches[]":
-        return preset, PATCH
+    if key in ENTRIES:
+        return preset, ENTRIES[key][1]
     for part in filter(None, key.split(".")):
         values = values[part]
     return preset, values
@@ -287,8 +298,9 @@ def bad_value(draw: Any, hint: Any, limits: Limits, values: dict[str, Any]) -> A
 
 def nest(key: str, name: str, value: Any) -> dict[str, Any]:
     """The override that sets key ``name`` of table ``key`` to ``value``."""
-    if key == "field.terrain_patches[]":
-        return {"field": {"terrain_patches": [{**PATCH, name: value}]}}
+    if key in ENTRIES:
+        name_of_list, entry = ENTRIES[key]
+        return {"field": {name_of_list: [{**entry, name: value}]}}
     override: dict[str, Any] = {name: value}
     for part in reversed(list(filter(None, key.split(".")))):
         override = {part: override}
