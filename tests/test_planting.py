@@ -222,3 +222,63 @@ def test_row_gaps_beyond_the_field_are_refused():
         load_scenario("serpentine", {"field": {"row_gaps": [{"row": 9, "start": 1, "end": 2}]}})
     with pytest.raises(ConfigError, match=r"scenario\.field\.row_gaps\[0\]\.end: must be in"):
         load_scenario("serpentine", {"field": {"row_gaps": [{"row": 1, "start": 3, "end": 2}]}})
+
+
+REPO = Path(__file__).resolve().parents[1]
+MISSION = str(REPO / "envs" / "midwest_corn_mission.csv")
+
+
+def from_waypoints(**field) -> Scenario:
+    override = {
+        "field": {"rows_from": "waypoints", **field},
+        "mission": {"waypoints_file": MISSION},
+    }
+    return load_scenario("serpentine", override)
+
+
+def test_rows_from_the_waypoints_and_a_row_spacing_give_the_maps_field():
+    import gymnasium as gym
+
+    mapped = load_scenario("serpentine", str(REPO / "envs" / "midwest_corn.yaml"))
+    derived = from_waypoints(row_spacing=0.76)
+    assert derived.field.rows_per_plot == mapped.field.rows_per_plot == (8,)
+    assert derived.field.row_spacing == 0.76
+    # the recorded waypoints scatter by about 2 cm: the rows they give, by as much
+    assert derived.field.row_length == pytest.approx(mapped.field.row_length, abs=0.05)
+    turn = (derived.mission.row_bearing - mapped.mission.row_bearing + 180.0) % 360.0 - 180.0
+    assert turn == pytest.approx(0.0, abs=0.02)  # north: 359.998° and 0.001° are 0.003° apart
+    far = GEOD.inv(*mapped.mission.origin[::-1], *derived.mission.origin[::-1])[2]
+    assert far < 0.05
+    assert from_dict(Scenario, derived.to_dict(), "scenario") == derived
+    env = gym.make("CropNav-Serpentine-v0", scenario=derived)
+    _, info = env.reset(seed=0)
+    env.close()
+    assert info["mission_count"] == 14  # the seven lanes of the recorded mission
+
+
+@pytest.mark.parametrize(
+    ("override", "match"),
+    [
+        ({}, r"scenario\.field\.rows_from: waypoints needs field\.row_spacing, given"),
+        ({"row_spacing": 0.5}, r"mission\.waypoints_file: .*mission\.csv: points 3 and 4 lie "),
+        ({"row_spacing": 0.76, "planting_map": "rows.geojson"}, r"field\.rows_from: .*use one"),
+    ],
+)
+def test_rows_from_waypoints_are_refused_with_what_is_wrong(override, match):
+    with pytest.raises(ConfigError, match=match):
+        from_waypoints(**override)
+
+
+def test_rows_from_waypoints_need_a_waypoint_file_of_pairs(tmp_path):
+    with pytest.raises(ConfigError, match=r"field\.rows_from: waypoints needs the recorded"):
+        load_scenario("serpentine", {"field": {"rows_from": "waypoints", "row_spacing": 0.76}})
+    odd = tmp_path / "odd.csv"
+    odd.write_text("\n".join(Path(MISSION).read_text().splitlines()[:4]) + "\n")
+    with pytest.raises(ConfigError, match=r"odd\.csv: rows from waypoints need .*got 3"):
+        load_scenario(
+            "serpentine",
+            {
+                "field": {"rows_from": "waypoints", "row_spacing": 0.76},
+                "mission": {"waypoints_file": str(odd)},
+            },
+        )

@@ -44,7 +44,7 @@ from cropnav_gym.config import (
 from cropnav_gym.sensors import CompassSpec, GnssSpec, ImuSpec, LidarSpec, OdometrySpec
 from cropnav_gym.sim.field import Field, FieldSpec, RowGap, TerrainPatch
 from cropnav_gym.sim.mission import MissionSpec, file_waypoints
-from cropnav_gym.sim.planting import PlantingMap, read_planting_map
+from cropnav_gym.sim.planting import PlantingMap, read_planting_map, rows_from_waypoints
 from cropnav_gym.sim.robot import RobotSpec
 
 
@@ -278,7 +278,7 @@ class Scenario:
                 "sensors.imu.rate",
                 "must divide physics_rate and give a whole number of samples per control_period",
             )
-        if self.field.planting_map:
+        if self.field.planting_map or self.field.rows_from == "waypoints":
             self._check_planting_map()
         if self.sensors.gnss.report == "latlon" and self.mission.frame() is None:
             raise FieldError(
@@ -306,17 +306,20 @@ class Scenario:
             self.randomize.check(self)
 
     def _check_planting_map(self) -> None:
-        """The field and the mission's frame must be the ones the planting map gives
-        (:func:`load_scenario` sets them from it)."""
+        """The field and the mission's frame must be the ones the planting map (or the
+        waypoints, ``field.rows_from: waypoints``) gives (:func:`load_scenario` sets them)."""
         if self.randomize is not None:
-            raise FieldError(
-                "field.planting_map", "a planting map needs a fixed field: no randomize"
-            )
-        path = self.field.planting_map
-        try:
-            plan = read_planting_map(path)
-        except FieldError as err:
-            raise FieldError(f"field.{err.key}", err.reason) from None
+            key = "field.planting_map" if self.field.planting_map else "field.rows_from"
+            raise FieldError(key, "a field from files needs a fixed field: no randomize")
+        found = _layout_plan(
+            self.field.rows_from,
+            self.field.planting_map,
+            self.mission.waypoints_file,
+            self.field.row_spacing,
+            self.mission.waypoint_margin,
+        )
+        assert found is not None  # a planting map or rows from the waypoints
+        plan, source = found
         expected = _planted(plan)
         actual = {
             "field.rows_per_plot": self.field.rows_per_plot,
@@ -334,15 +337,56 @@ class Scenario:
                 raise FieldError(
                     key,
                     f"{short_repr(actual[key])} differs from {short_repr(value)}, given by "
-                    f"the planting map {path}: leave it out",
+                    f"{source}: leave it out",
                 )
 
     def to_dict(self) -> dict[str, Any]:
         return to_dict(self)
 
 
+def _layout_plan(
+    rows_from: str,
+    planting_map: str | None,
+    waypoints_file: str | None,
+    row_spacing: float,
+    margin: float,
+) -> tuple[PlantingMap, str] | None:
+    """The layout the field's files give and where it comes from (for messages): the
+    planting map's, or with ``rows_from: waypoints`` the rows around the recorded mission;
+    None when the field's keys lay the rows.
+
+    Raises:
+        FieldError: keyed by its dotted path: the file's problem, or rows from waypoints
+            with a planting map too or without a waypoint file.
+    """
+    if rows_from == "waypoints":
+        if planting_map:
+            raise FieldError(
+                "field.rows_from",
+                f"waypoints lays the rows where no planting map exists, but "
+                f"field.planting_map is {planting_map}: use one of them",
+            )
+        if not waypoints_file:
+            raise FieldError(
+                "field.rows_from", "waypoints needs the recorded mission: mission.waypoints_file"
+            )
+        try:
+            plan = rows_from_waypoints(waypoints_file, row_spacing, margin)
+        except FieldError as err:
+            raise FieldError(f"mission.{err.key}", err.reason) from None
+        return plan, f"the rows around the waypoints {waypoints_file} (field.rows_from)"
+    if not planting_map:
+        return None
+    try:
+        plan = read_planting_map(planting_map)
+    except FieldError as err:
+        raise FieldError(f"field.{err.key}", err.reason) from None
+    return plan, f"the planting map {planting_map}"
+
+
 def _planted(plan: PlantingMap) -> dict[str, Any]:
-    """The dotted keys a planting map sets, with their values."""
+    """The dotted keys a planting map (or the rows around the waypoints) sets, with their
+    values."""
     keys = {f"field.{key}": value for key, value in plan.field_keys().items()}
     return {**keys, "mission.origin": plan.origin, "mission.row_bearing": plan.bearing}
 
@@ -472,14 +516,33 @@ def _plant_from_map(merged: dict[str, Any], data: dict[str, Any]) -> None:
         ConfigError: naming the map and its problem, or a key of ``data`` that the map sets
             otherwise.
     """
-    field = merged.get("field")
-    path = field.get("planting_map") if isinstance(field, dict) else None
-    if not isinstance(path, str) or not path:
+    field, mission = merged.get("field"), merged.get("mission")
+    if not isinstance(field, dict) or not isinstance(mission, dict):
+        return  # from_dict names what is wrong
+    path, rows_from = field.get("planting_map"), field.get("rows_from", "keys")
+    if rows_from != "waypoints" and (not isinstance(path, str) or not path):
         return
+    given_field = data.get("field") if isinstance(data.get("field"), dict) else {}
+    if rows_from == "waypoints" and "row_spacing" not in given_field:
+        raise ConfigError(
+            "scenario.field.rows_from: waypoints needs field.row_spacing, given: the waypoints "
+            "hold the lanes the robot drove, not how far apart the rows are"
+        )
     try:
-        plan = read_planting_map(path)
+        found = _layout_plan(
+            str(rows_from),
+            path if isinstance(path, str) else None,
+            mission.get("waypoints_file"),
+            float(field.get("row_spacing", 0.0)),
+            float(mission.get("waypoint_margin", 0.0)),
+        )
     except FieldError as err:
-        raise ConfigError(f"scenario.field.{err.key}: {err.reason}") from None
+        raise ConfigError(f"scenario.{err.key}: {err.reason}") from None
+    except (TypeError, ValueError):
+        return  # a key of the wrong type: from_dict names it
+    if found is None:
+        return
+    plan, source = found
     for key, value in _planted(plan).items():
         section, name = key.split(".")
         given = data.get(section, {}).get(name) if isinstance(data.get(section), dict) else None
@@ -488,12 +551,12 @@ def _plant_from_map(merged: dict[str, Any], data: dict[str, Any]) -> None:
             if far > _ORIGIN_TOLERANCE:
                 raise ConfigError(
                     f"scenario.{key}: {short_repr(given)} is {far:.3g} m from the start of "
-                    f"the planting map's first row {list(plan.origin)} ({path}): leave it out"
+                    f"the first row {list(plan.origin)} ({source}): leave it out"
                 )
         elif given is not None and not _same(given, value):
             raise ConfigError(
                 f"scenario.{key}: {short_repr(given)} differs from {short_repr(value)}, given "
-                f"by the planting map {path}: leave it out"
+                f"by {source}: leave it out"
             )
         if isinstance(merged.get(section), dict):
             merged[section][name] = list(value) if isinstance(value, tuple) else value

@@ -70,7 +70,8 @@ class RowGap:
 
     # [-] the row, counted over all plots from the first row of the first plot (y ascending)
     row: int = bounded(REQUIRED, 0, MAX_PLOTS * MAX_ROWS_PER_PLOT - 1, note="< the field's rows")
-    start: float = bounded(REQUIRED, 0.0, 2000.0)  # [m] along the row from its start (x0)
+    # [m] along the row from its start (x0)
+    start: float = bounded(REQUIRED, 0.0, 2000.0, high_open=True)
     end: float = bounded(REQUIRED, Ref("start"), 2000.0, low_open=True)  # [m]
 
     def __post_init__(self) -> None:
@@ -130,6 +131,11 @@ class FieldSpec:
     # row_spacing, row_length, plot_gap, curve (straight or arc) and the mission's origin and
     # row_bearing; relative to the scenario file's folder
     planting_map: str | None = None
+    # where the rows come from: keys: these keys (or the planting map); waypoints: around the
+    # lanes of mission.waypoints_file, row_spacing apart (given), where no map exists: one
+    # plot of straight rows, setting rows_per_plot, row_length, curve and the mission's origin
+    # and row_bearing
+    rows_from: Literal["keys", "waypoints"] = "keys"
     # stretches of given rows left unplanted, besides the drawn long gaps (a planting map's
     # rows set them from their gaps)
     row_gaps: tuple[RowGap, ...] = ()

@@ -1,5 +1,6 @@
 """Planting maps: a field's rows as GeoJSON lines in latitude/longitude, read into the
-generator's parameters.
+generator's parameters; and, where no map exists, the rows around a recorded mission
+(:func:`rows_from_waypoints`).
 
 The generator lays out plots of parallel rows that start and end together, equally spaced,
 with one gap between neighbouring plots, all straight or all bent on one shape
@@ -27,7 +28,15 @@ from pathlib import Path
 import numpy as np
 
 from cropnav_gym.config import FieldError
-from cropnav_gym.geo import MAX_DISTANCE, GeoFileError, Line, LocalFrame, read_line_features
+from cropnav_gym.geo import (
+    MAX_DISTANCE,
+    GeoFileError,
+    Line,
+    LocalFrame,
+    read_line_features,
+    read_waypoints,
+)
+from cropnav_gym.sim.field import MAX_ROWS_PER_PLOT
 
 #: [m] How far a map's vertices may stray from the straight, evenly spaced rows they are
 #: read into (a planter's RTK guidance holds rows to about 2.5 cm).
@@ -237,6 +246,79 @@ def _fit(
         row_spacing=round(spacing, 3),
         row_length=round(float(np.mean(ends - starts)), 3),
         plot_gap=round(float(np.mean(between)), 3) if between.size else None,
+        origin=(float(lat[0]), float(lon[0])),
+        bearing=bearing,
+    )
+
+
+#: [-] How far a lane's waypoints may lie off the lanes of the row spacing, as a fraction of
+#: it: a quarter of a lane still names its lane, beyond it the spacing or the file is wrong.
+LANE_TOLERANCE = 0.25
+
+
+def rows_from_waypoints(path: str | Path, row_spacing: float, margin: float) -> PlantingMap:
+    """The straight rows around a recorded mission, when no planting map exists: one plot,
+    its lanes those the waypoints' entry/exit pairs lie in, ``row_spacing`` [m] apart.
+
+    The rows run along the pairs' mean direction; their ends lie ``margin`` [m] (the
+    mission's ``waypoint_margin``) inside the median entry and exit; the plot spans the lanes
+    from the rightmost pair's to the leftmost's (looking along the rows), so lanes the mission
+    skips are there too. The origin is the first row's start, as for a planting map.
+
+    Raises:
+        FieldError: keyed ``waypoints_file``, naming the file and the problem: those of
+            :func:`cropnav_gym.geo.read_waypoints`, an odd count or fewer than two points, a
+            pair under 2 × ``margin`` + 2 m long, a pair over a quarter lane off the lanes of
+            ``row_spacing``, rows under 2 m long or more rows than a plot holds.
+    """
+
+    def fail(reason: str) -> FieldError:
+        return FieldError("waypoints_file", f"{path}: {reason}")
+
+    try:
+        points = read_waypoints(path)
+    except GeoFileError as err:
+        raise fail(str(err)) from None
+    count = len(points.lat)
+    if count < 2 or count % 2:
+        raise fail(f"rows from waypoints need entry/exit pairs: an even count, got {count}")
+    east = LocalFrame(float(points.lat[0]), float(points.lon[0]))
+    xy = east.to_local(points.lat, points.lon)
+    pairs = xy.reshape(-1, 2, 2)
+    steps = pairs[:, 1] - pairs[:, 0]
+    for k, step in enumerate(steps):
+        if np.linalg.norm(step) < 2.0 * margin + 2.0:
+            raise fail(
+                f"points {2 * k + 1} and {2 * k + 2} lie {np.linalg.norm(step):.2f} m apart: an "
+                f"entry and an exit lie a row's length apart, over 2 × waypoint_margin + 2 m"
+            )
+    total = sum((step if step @ steps[0] >= 0.0 else -step) for step in steps)
+    bearing = math.degrees(math.atan2(total[0], total[1])) % 360.0
+    frame = LocalFrame(float(points.lat[0]), float(points.lon[0]), bearing)
+    pairs = frame.to_local(points.lat, points.lon).reshape(-1, 2, 2)
+    lateral = pairs[:, :, 1].mean(axis=1)
+    lanes = (lateral - lateral.min()) / row_spacing
+    for k, lane in enumerate(lanes):
+        off = abs(lane - round(lane)) * row_spacing
+        if off > LANE_TOLERANCE * row_spacing:
+            raise fail(
+                f"points {2 * k + 1} and {2 * k + 2} lie {off:.2f} m off the lanes "
+                f"{row_spacing} m apart that the other pairs give (over a quarter lane): check "
+                "field.row_spacing"
+            )
+    rows = round(float(lanes.max())) + 2
+    if rows > MAX_ROWS_PER_PLOT:
+        raise fail(f"its lanes need {rows} rows, more than a plot's {MAX_ROWS_PER_PLOT}")
+    start = float(np.median(pairs[:, :, 0].min(axis=1))) + margin
+    end = float(np.median(pairs[:, :, 0].max(axis=1))) - margin
+    if end - start < 2.0:
+        raise fail(f"its rows would be {end - start:.2f} m long, under 2 m")
+    lat, lon = frame.to_latlon(np.array([[start, float(lateral.min()) - 0.5 * row_spacing]]))
+    return PlantingMap(
+        rows_per_plot=(rows,),
+        row_spacing=row_spacing,
+        row_length=round(end - start, 3),
+        plot_gap=None,
         origin=(float(lat[0]), float(lon[0])),
         bearing=bearing,
     )

@@ -141,6 +141,7 @@ def scenarios(draw: Any) -> dict[str, Any]:
         field["curve_radius"] = math.copysign(radius, field["curve_radius"] or 1.0)
     patches = st.lists(table(table_class("field.terrain_patches[]")), max_size=SMALL_ITEMS)
     field["terrain_patches"] = draw(patches)
+    field["rows_from"] = "keys"  # rows from the waypoints need a waypoint file
     gaps = draw(st.lists(table(table_class("field.row_gaps[]")), max_size=SMALL_ITEMS))
     rows = sum(field["rows_per_plot"])
     field["row_gaps"] = [{**gap, "row": gap["row"] % rows} for gap in gaps]
