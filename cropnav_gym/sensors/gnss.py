@@ -307,9 +307,10 @@ class GnssSensor:
         """Write the latitude and longitude of (east, north) [m] into ``obs``, each as a
         float32 and the float32 of what rounding it left (readings.GnssGeoField)."""
         assert self._to_latlon is not None
-        for i, value in zip((_LAT, _LON), self._to_latlon(east, north), strict=True):
-            obs[i] = value
-            obs[i + 1] = value - float(obs[i])
+        lat, lon = self._to_latlon(east, north)
+        for value, at, rest in ((lat, _LAT, _LAT_REST), (lon, _LON, _LON_REST)):
+            obs[at] = value
+            obs[rest] = value - float(obs[at])
 
     @staticmethod
     def _no_solution() -> GnssReading:
