@@ -146,3 +146,139 @@ def test_keys_the_map_sets_may_not_disagree(tmp_path):
         )
     with pytest.raises(ConfigError, match=r"scenario\.field\.planting_map: .*no randomize"):
         load_scenario("random_field", {"field": {"planting_map": str(path)}})
+
+
+def _with_gaps(path: Path, gaps: dict[int, object]) -> Path:
+    """The map at ``path`` with ``gaps`` properties on the rows (file order) given."""
+    data = json.loads(path.read_text())
+    for i, value in gaps.items():
+        data["features"][i]["properties"]["gaps"] = value
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_a_gap_in_the_map_is_a_gap_in_the_stalks(tmp_path):
+    frame = LocalFrame(*ORIGIN, bearing=37.0)
+    rows = rows_of(GENERATED)
+    # file order reversed, and the second row in the file drawn backwards
+    drawn = [row[::-1] if i == 1 else row for i, row in enumerate(rows[::-1])]
+    path = write_map(tmp_path / "rows.geojson", drawn, frame)
+    last, second_last = len(rows) - 1, len(rows) - 2
+    # file row 1 is the field's last row; file row 2 its second last, drawn from x = 60 m
+    _with_gaps(path, {0: [[10.0, 12.5], [40, 41]], 1: [[5.0, 8.0]]})
+    scenario = load_scenario("serpentine", {"field": {"planting_map": str(path)}})
+    gaps = [(g.row, g.start, g.end) for g in scenario.field.row_gaps]
+    assert gaps == [(second_last, 52.0, 55.0), (last, 10.0, 12.5), (last, 40.0, 41.0)]
+    assert from_dict(Scenario, scenario.to_dict(), "scenario") == scenario
+    spec = scenario.field
+    plain = FieldSpec(**{**spec.__dict__, "row_gaps": (), "planting_map": None})
+    for seed in (0, 3):
+        mapped = Field(spec, np.random.default_rng(seed))
+        generated = Field(plain, np.random.default_rng(seed))
+        s = generated.centres[:, 0]  # rows start at x = 0 and run along +x
+        hole = np.zeros(generated.n_stalks, bool)
+        for row, start, end in gaps:
+            inside = (generated.row_ids == row) & (s >= start) & (s <= end)
+            assert inside.sum() >= 5  # the generated field has stalks there
+            hole |= inside
+        # the mapped field is the generated one less the stalks in the gaps: the same draws
+        np.testing.assert_array_equal(mapped.centres, generated.centres[~hole])
+        np.testing.assert_array_equal(mapped.row_ids, generated.row_ids[~hole])
+
+
+@pytest.mark.parametrize(
+    ("gaps", "match"),
+    [
+        ({2: "10-12"}, r"row 3: gaps: a list of \[start_m, end_m\]"),
+        ({2: [[10.0]]}, r"row 3: gaps: a list of .*got \[10\.0\]"),
+        ({2: [[12.0, 10.0]]}, r"row 3: gap \[12\.0, 10\.0\] must have 0 <= start < end"),
+        ({0: [[50.0, 70.0]]}, r"row 1: gap \[50\.0, 70\.0\] must .*length 60\.00 m"),
+        ({0: [[-1, 2]]}, r"row 1: gap \[-1, 2\] must have 0 <= start"),
+    ],
+)
+def test_malformed_gaps_are_refused_naming_the_file_and_row(tmp_path, gaps, match):
+    path = write_map(tmp_path / "rows.geojson", rows_of(GENERATED), LocalFrame(*ORIGIN))
+    expect_error(_with_gaps(path, gaps), match)
+
+
+def test_gaps_on_a_feature_of_several_rows_are_refused(tmp_path):
+    frame = LocalFrame(*ORIGIN)
+    lines = []
+    for row in rows_of(GENERATED):
+        lat, lon = frame.to_latlon(row)
+        lines.append([[float(o), float(a)] for a, o in zip(lat, lon, strict=True)])
+    feature = {
+        "type": "Feature",
+        "geometry": {"type": "MultiLineString", "coordinates": lines},
+        "properties": {"gaps": [[1.0, 2.0]]},
+    }
+    path = tmp_path / "multi.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": [feature]}))
+    expect_error(path, r"row 1: gaps belong to one row")
+
+
+def test_row_gaps_beyond_the_field_are_refused():
+    with pytest.raises(ConfigError, match=r"scenario\.field\.row_gaps\[0\]\.row: 9 beyond"):
+        load_scenario("serpentine", {"field": {"row_gaps": [{"row": 9, "start": 1, "end": 2}]}})
+    with pytest.raises(ConfigError, match=r"scenario\.field\.row_gaps\[0\]\.end: must be in"):
+        load_scenario("serpentine", {"field": {"row_gaps": [{"row": 1, "start": 3, "end": 2}]}})
+
+
+REPO = Path(__file__).resolve().parents[1]
+MISSION = str(REPO / "envs" / "midwest_corn_mission.csv")
+
+
+def from_waypoints(**field) -> Scenario:
+    override = {
+        "field": {"rows_from": "waypoints", **field},
+        "mission": {"waypoints_file": MISSION},
+    }
+    return load_scenario("serpentine", override)
+
+
+def test_rows_from_the_waypoints_and_a_row_spacing_give_the_maps_field():
+    import gymnasium as gym
+
+    mapped = load_scenario("serpentine", str(REPO / "envs" / "midwest_corn.yaml"))
+    derived = from_waypoints(row_spacing=0.76)
+    assert derived.field.rows_per_plot == mapped.field.rows_per_plot == (8,)
+    assert derived.field.row_spacing == 0.76
+    # the recorded waypoints scatter by about 2 cm: the rows they give, by as much
+    assert derived.field.row_length == pytest.approx(mapped.field.row_length, abs=0.05)
+    turn = (derived.mission.row_bearing - mapped.mission.row_bearing + 180.0) % 360.0 - 180.0
+    assert turn == pytest.approx(0.0, abs=0.02)  # north: 359.998° and 0.001° are 0.003° apart
+    far = GEOD.inv(*mapped.mission.origin[::-1], *derived.mission.origin[::-1])[2]
+    assert far < 0.05
+    assert from_dict(Scenario, derived.to_dict(), "scenario") == derived
+    env = gym.make("CropNav-Serpentine-v0", scenario=derived)
+    _, info = env.reset(seed=0)
+    env.close()
+    assert info["mission_count"] == 14  # the seven lanes of the recorded mission
+
+
+@pytest.mark.parametrize(
+    ("override", "match"),
+    [
+        ({}, r"scenario\.field\.rows_from: waypoints needs field\.row_spacing, given"),
+        ({"row_spacing": 0.5}, r"mission\.waypoints_file: .*mission\.csv: points 3 and 4 lie "),
+        ({"row_spacing": 0.76, "planting_map": "rows.geojson"}, r"field\.rows_from: .*use one"),
+    ],
+)
+def test_rows_from_waypoints_are_refused_with_what_is_wrong(override, match):
+    with pytest.raises(ConfigError, match=match):
+        from_waypoints(**override)
+
+
+def test_rows_from_waypoints_need_a_waypoint_file_of_pairs(tmp_path):
+    with pytest.raises(ConfigError, match=r"field\.rows_from: waypoints needs the recorded"):
+        load_scenario("serpentine", {"field": {"rows_from": "waypoints", "row_spacing": 0.76}})
+    odd = tmp_path / "odd.csv"
+    odd.write_text("\n".join(Path(MISSION).read_text().splitlines()[:4]) + "\n")
+    with pytest.raises(ConfigError, match=r"odd\.csv: rows from waypoints need .*got 3"):
+        load_scenario(
+            "serpentine",
+            {
+                "field": {"rows_from": "waypoints", "row_spacing": 0.76},
+                "mission": {"waypoints_file": str(odd)},
+            },
+        )
