@@ -28,7 +28,7 @@ import numpy as np
 
 from cropnav_gym.config import ConfigError, check_range, from_dict, load_yaml
 from cropnav_gym.geometry import LidarGeometry
-from cropnav_gym.readings import GNSS_POSITION, GNSS_SIZE, GnssField
+from cropnav_gym.readings import GNSS_LATLON_SIZE, GNSS_POSITION, GNSS_SIZE, GnssField
 from cropnav_gym.stack.control.mpc import Mpc, MpcConfig
 from cropnav_gym.stack.estimation.ekf import Ekf, EkfConfig
 from cropnav_gym.stack.estimation.mhe import Mhe, MheConfig
@@ -546,6 +546,9 @@ class CropNavAgent:
         gate, check = self.config.gates, self.gate
         gnss = np.asarray(obs["gnss"], dtype=np.float64).reshape(-1)
         fix = None
+        # the local fields come first in both layouts; the stack navigates in local metres
+        if gnss.shape == (GNSS_LATLON_SIZE,):
+            gnss = gnss[:GNSS_SIZE]
         if (
             gnss.shape == (GNSS_SIZE,)
             and check.admit("gnss", gnss[GNSS_POSITION], gate.coordinate_max)

@@ -70,3 +70,17 @@ def test_latlon_needs_a_geodetic_origin():
         ConfigError, match=r"sensors\.gnss\.report: must be one of \[.local., .latlon.\]"
     ):
         gym.make("CropNav-Serpentine-v0", scenario={"sensors": {"gnss": {"report": "wgs84"}}})
+
+
+def test_the_stack_drives_the_same_episode_on_either_reading():
+    from cropnav_gym.experiments.drivers import make_driver
+    from cropnav_gym.experiments.episode import run_episode
+
+    runs = {}
+    for report in ("local", "latlon"):
+        env = _env(report)
+        episode = run_episode(env, 1_000_000, make_driver("cropnav"), 150, progress=False)
+        env.close()
+        runs[report] = episode
+    assert runs["local"].info["distance"] > 5.0  # it drove
+    np.testing.assert_array_equal(runs["local"].trajectory, runs["latlon"].trajectory)
