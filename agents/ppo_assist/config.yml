@@ -24,3 +24,4 @@ CropNav-Assist-v0:
   eval_freq: 50000
   n_eval_episodes: 3
   checkpoint_freq: 25000
+  imitation: null
