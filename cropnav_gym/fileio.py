@@ -38,6 +38,7 @@ def write_atomic(path: str | os.PathLike[str], write: Callable[[str], None]) -> 
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
+    """``text`` written to ``path``, atomically."""
     return write_atomic(path, lambda name: Path(name).write_text(text))
 
 

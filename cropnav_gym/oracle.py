@@ -19,6 +19,8 @@ from cropnav_gym.sim.mission import MissionPath
 
 @dataclass(frozen=True)
 class OracleConfig:
+    """The pure-pursuit oracle's settings."""
+
     speed: float = 0.6  # [m/s] cruise speed
     lookahead: float = 0.7  # [m] pure-pursuit look-ahead distance
     track_width: float = 0.27  # [m]

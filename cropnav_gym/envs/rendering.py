@@ -163,7 +163,7 @@ class Renderer:
         self._centre = (0.0, 0.0)
 
     def _load_font(self, size: int) -> pygame.font.Font | None:
-        """pygame's bundled font, or None where pygame was built without SDL_ttf."""
+        """The font bundled with pygame, or None where pygame was built without SDL_ttf."""
         pg = self._pg
         try:
             pg.font.init()

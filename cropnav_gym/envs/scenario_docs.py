@@ -200,6 +200,7 @@ def reference() -> str:
 
 
 def main() -> None:
+    """Print the scenario reference (``python -m cropnav_gym.envs.scenario_docs``)."""
     sys.stdout.write(reference())
 
 

@@ -160,6 +160,8 @@ def select(protocols: tuple[Protocol, ...], patterns: tuple[str, ...]) -> tuple[
 
 @dataclass(frozen=True)
 class Results:
+    """What an experiment produced: per-protocol summaries, every run, and the comparisons."""
+
     summaries: list[Summary]
     runs: list[dict[str, Any]]
     folder: Path

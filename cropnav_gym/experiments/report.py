@@ -323,6 +323,10 @@ def compare(
     """The paired comparison of ``agent`` with ``baseline`` on the seeds both were run on.
 
     Args:
+        agent: The protocol compared.
+        baseline: The protocol it is compared with.
+        agent_runs: The agent's runs (one dict per seed, as the experiment records them).
+        baseline_runs: The baseline's runs.
         both_complete_only: Pair the lateral RMS only over seeds that both runs completed (a
             lane: a stuck run's RMS measures the stalks, not the row following).
         seed: Seeds the bootstrap.

@@ -162,6 +162,7 @@ def run_folder(out_dir: str | Path, recipe_name: str, env_id: str, seed: int) ->
 
 
 def write_config(path: Path, env_id: str, config: Recipe) -> None:
+    """The run's ``config.yml``: its recipe keyed by env id, as rl-baselines3-zoo writes it."""
     text = yaml.safe_dump({env_id: to_dict(config)}, sort_keys=False)
     write_text_atomic(path, text)
 
@@ -177,6 +178,7 @@ def save_model(model: PPO, path: Path) -> None:
 
 
 def versions() -> dict[str, str]:
+    """The versions of the packages a trained model depends on, by package name."""
     import stable_baselines3
     import torch
 
@@ -189,6 +191,7 @@ def versions() -> dict[str, str]:
 
 
 def read_json(path: Path) -> dict[str, Any] | None:
+    """The JSON file at ``path``, None where there is none; ConfigError when it is damaged."""
     if not path.is_file():
         return None
     try:
@@ -253,6 +256,11 @@ def clear_run(run_dir: Path) -> None:
 def check_same_recipe(
     run_dir: Path, state: RunState, digest: str, env_id: str, config: Recipe
 ) -> None:
+    """Refuse to resume a run in ``run_dir`` that was started with another recipe.
+
+    Raises:
+        ConfigError: The recipe hash differs; the message names the recipe keys that differ.
+    """
     if state.recipe_hash == digest:
         return
     previous: dict[str, Any] = {}

@@ -225,6 +225,7 @@ def _train(
 
 
 def cropnav_ids() -> list[str]:
+    """The registered CropNav env ids."""
     return [env_id for env_id in gym.registry if env_id.startswith("CropNav")]
 
 

@@ -27,8 +27,8 @@ def _add_truth(
     accels: np.ndarray,
     full_scale: np.ndarray,
 ) -> None:
-    """samples (standard normals, in place) ← truth + offset + noise_std · samples, saturated
-    at ±full_scale."""
+    """Turn ``samples`` (standard normals, in place) into truth + offset + noise_std · samples,
+    saturated at ±full_scale."""
     for i in range(samples.shape[0]):
         for j in range(6):
             samples[i, j] = offset[j] + noise_std[j] * samples[i, j]

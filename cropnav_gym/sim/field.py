@@ -209,7 +209,7 @@ class Plot:
         )
 
     def slope(self, x: float) -> float:
-        """d offset / dx at x."""
+        """The slope of the offset at ``x``: d offset / dx."""
         s = min(max(x - self.x0, 0.0), self.x1 - self.x0)
         if self.curve == "sine":
             k = 2.0 * math.pi / self.wavelength

@@ -526,7 +526,9 @@ class CropNavAgent:
         self._carried = True
 
     def render_overlay(self) -> dict[str, Any]:
-        """The mode and the reference path for the env's rendering::
+        """The mode and the reference path for the env's rendering.
+
+        Use it as::
 
         env.unwrapped.set_render_overlay(**agent.render_overlay())
         """

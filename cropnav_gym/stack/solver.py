@@ -40,7 +40,7 @@ logger = logging.getLogger(__name__)
 
 
 def reported_success(stats: dict) -> bool:
-    """casadi's own verdict on a solve: its ``success`` statistic."""
+    """The solver's own verdict on a solve: casadi's ``success`` statistic."""
     return bool(stats.get("success", False))
 
 
