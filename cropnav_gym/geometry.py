@@ -43,8 +43,8 @@ def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
         wrapped = (angle + math.pi) % _TWO_PI - math.pi
         # The modulo of a tiny negative number rounds up to exactly 2π, which lands on +π.
         return float(wrapped - _TWO_PI if wrapped >= math.pi else wrapped)
-    wrapped = np.mod(np.asarray(angle, dtype=np.float64) + math.pi, _TWO_PI) - math.pi
-    return np.where(wrapped >= math.pi, wrapped - _TWO_PI, wrapped)
+    wrapped_array = np.mod(np.asarray(angle, dtype=np.float64) + math.pi, _TWO_PI) - math.pi
+    return np.where(wrapped_array >= math.pi, wrapped_array - _TWO_PI, wrapped_array)
 
 
 class StalkSet:

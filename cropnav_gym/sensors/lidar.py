@@ -480,6 +480,8 @@ class Lidar:
         if rate <= 0.0:
             return
         rng = self._rng
+        if rng is None:  # measure() checks this before it gets here
+            raise RuntimeError("Lidar.measure called before Lidar.reset")
         beams_per_rad = (spec.n_beams - 1) / spec.fov
         while True:
             t = max(t, self._occluded_until)  # no new leaf while one is on

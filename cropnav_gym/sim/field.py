@@ -198,14 +198,14 @@ class Plot:
             return math.copysign(1.0, self.radius) * (
                 math.sqrt(r * r - (s - half) ** 2) - math.sqrt(r * r - half * half)
             )
-        s = np.clip(np.asarray(x, dtype=float) - self.x0, 0.0, self.x1 - self.x0)
+        along = np.clip(np.asarray(x, dtype=float) - self.x0, 0.0, self.x1 - self.x0)
         if self.curve == "sine":
-            return self.amplitude * np.sin(2.0 * np.pi * s / self.wavelength)
+            return self.amplitude * np.sin(2.0 * np.pi * along / self.wavelength)
         # arc: the circle through both row ends, zero offset at x0 and x1
         half = 0.5 * (self.x1 - self.x0)
         r = abs(self.radius)
         return math.copysign(1.0, self.radius) * (
-            np.sqrt(r * r - (s - half) ** 2) - math.sqrt(r * r - half * half)
+            np.sqrt(r * r - (along - half) ** 2) - math.sqrt(r * r - half * half)
         )
 
     def slope(self, x: float) -> float:
@@ -395,7 +395,7 @@ class Field:
                 terrain = TERRAINS[patch.kind]
                 break
         if terrain is None:
-            in_plot = between and pos.depth > 0.0
+            in_plot = between and pos is not None and pos.depth > 0.0
             terrain = TERRAINS[spec.plot_terrain if in_plot else spec.headland_terrain]
         if pos is None:
             return Site(None, terrain, 0.0, 0.0)

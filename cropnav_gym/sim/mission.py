@@ -156,6 +156,8 @@ def file_waypoints(spec: MissionSpec, field: Field) -> tuple[list[int], np.ndarr
             distinct points, a point outside the field, an odd count, a pair not along a lane.
     """
     path = spec.waypoints_file
+    if path is None:
+        raise ValueError("file_waypoints: the mission has no waypoints_file")
     points = _read_file(path, spec.origin)
     lat, lon = spec.origin if spec.origin is not None else (points.lat[0], points.lon[0])
     xy = LocalFrame(float(lat), float(lon), spec.row_bearing).to_local(points.lat, points.lon)
@@ -182,29 +184,30 @@ def file_waypoints(spec: MissionSpec, field: Field) -> tuple[list[int], np.ndarr
     table = lane_table(field)
     lanes = []
     for i in range(0, len(xy), 2):
-        ends = [field.lane_position(float(x), float(y)) for x, y in xy[i : i + 2]]
-        plot = field.plots[ends[0].plot] if ends[0] is not None else None
+        entry, exit_ = (field.lane_position(float(x), float(y)) for x, y in xy[i : i + 2])
+        plot = field.plots[entry.plot] if entry is not None else None
         same = (
-            plot is not None
-            and ends[1] is not None
-            and ends[0].plot == ends[1].plot
-            and ends[0].lane == ends[1].lane
-            and 0 <= ends[0].lane < plot.n_lanes
+            entry is not None
+            and plot is not None
+            and exit_ is not None
+            and entry.plot == exit_.plot
+            and entry.lane == exit_.lane
+            and 0 <= entry.lane < plot.n_lanes
         )
         middle = 0.5 * (plot.x0 + plot.x1) if plot is not None else 0.0
-        if not same or (xy[i, 0] - middle) * (xy[i + 1, 0] - middle) >= 0.0:
+        if entry is None or not same or (xy[i, 0] - middle) * (xy[i + 1, 0] - middle) >= 0.0:
             raise fail(
                 f"{name(i)} and {name(i + 1)} are not the entry and exit of one lane (each pair "
                 "must lie between the same two rows, one towards each end of them)"
             )
-        lanes.append(table.index((ends[0].plot, ends[0].lane)))
+        lanes.append(table.index((entry.plot, entry.lane)))
     return lanes, xy
 
 
 def waypoints(spec: MissionSpec, field: Field, lanes: list[int]) -> np.ndarray:
     """(2·len(lanes), 2) waypoints: entry then exit of each lane, alternating direction."""
     table = lane_table(field)
-    points = []
+    points: list[np.ndarray] = []
     for i, lane in enumerate(lanes):
         start, end = field.lane_ends(*table[lane], spec.waypoint_margin)
         points.extend((start, end) if i % 2 == 0 else (end, start))

@@ -315,7 +315,7 @@ class CropNavAgent:
         self._waypoints: list[np.ndarray] = []
         self._path: WaypointPath | None = None
         mission = None if info is None else info.get("mission")
-        if mission is not None:
+        if info is not None and mission is not None:
             # the env pads the waypoints to a fixed size and counts them in mission_count
             count = info.get("mission_count", len(mission))
             for point in np.array(mission[:count], dtype=float):
@@ -469,9 +469,9 @@ class CropNavAgent:
         if mode is not Mode.RECOVERY:
             self.recovery.record(pose)
         path = self._path
-        if path is None and mode is Mode.OUT_ROW:
-            return hold_reference(pose, self.horizon)  # no mission yet: stay put
         if mode is Mode.OUT_ROW:
+            if path is None:
+                return hold_reference(pose, self.horizon)  # no mission yet: stay put
             return path.reference(pose)  # which follows the progress itself
         # in the rows and while recovering the mission's progress is still followed, so that
         # the waypoint path picks up where the robot is when it leaves them
@@ -643,6 +643,8 @@ class CropNavAgent:
         carry and relocation logic and the outlier gate; returns the MHE's solver and time."""
         cfg = self.config
         fix, compass = readings.fix, readings.compass
+        if fix is None:  # `fresh` implies a fix; this tells the type checker so
+            raise ValueError("_fuse_fix needs a reading with a fix")
         gnss_ok = True
         jumped = cfg.relocation_detector and self._relocated(fix, compass)
         if self._carried or jumped:

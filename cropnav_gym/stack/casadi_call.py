@@ -23,10 +23,12 @@ class BufferedCall:
             name: np.zeros(function.nnz_out(i)) for i, name in enumerate(function.name_out())
         }
         self._buffer, self._evaluate = function.buffer()
+        # casadi's stubs list the buffer's size as an argument, which its SWIG binding takes from
+        # the buffer itself; and numpy's stubs give ndarray the Buffer protocol on 3.12+ only.
         for i, name in enumerate(function.name_in()):
-            self._buffer.set_arg(i, memoryview(self.args[name]))
+            self._buffer.set_arg(i, memoryview(self.args[name]))  # type: ignore[call-arg, arg-type]
         for i, name in enumerate(function.name_out()):
-            self._buffer.set_res(i, memoryview(self.res[name]))
+            self._buffer.set_res(i, memoryview(self.res[name]))  # type: ignore[call-arg, arg-type]
 
     def __call__(self) -> None:
         self._evaluate()

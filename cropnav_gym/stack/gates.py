@@ -23,6 +23,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cropnav_gym.config import check_range
 
@@ -96,7 +97,7 @@ class ReadingGate:
         """Starts an episode: forgets the consecutive outliers (not the counts)."""
         self._outliers: Counter[str] = Counter()
 
-    def admit(self, sensor: str, values: np.ndarray | float, limit: np.ndarray | float) -> bool:
+    def admit(self, sensor: str, values: ArrayLike, limit: np.ndarray | float) -> bool:
         """Whether every value is finite and within ``±limit``; counts one drop if not.
 
         Args:

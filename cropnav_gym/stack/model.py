@@ -22,6 +22,7 @@ for the optimisers) and as numpy functions with their Jacobians (for the EKF and
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -131,7 +132,9 @@ class KinodynamicModel:
         return np.array([speed * math.cos(x[2]), speed * math.sin(x[2]), nu * u[1]])
 
     @staticmethod
-    def step(x: np.ndarray, u: np.ndarray, mu: float, nu: float, dt: float) -> np.ndarray:
+    def step(
+        x: np.ndarray, u: np.ndarray | Sequence[float], mu: float, nu: float, dt: float
+    ) -> np.ndarray:
         """The exact arc step of Eq. (1) in numpy; θ is not wrapped.
 
         Args:
@@ -153,7 +156,7 @@ class KinodynamicModel:
 
     @staticmethod
     def linearise(
-        x: np.ndarray, u: np.ndarray, mu: float, nu: float, dt: float
+        x: np.ndarray, u: np.ndarray | Sequence[float], mu: float, nu: float, dt: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The exact step and its Jacobians in one pass (the EKF's prediction needs all three).
 

@@ -246,7 +246,7 @@ class RecoveryPath:
 
     def reference(self, pose: Pose) -> Reference:
         """The next stretch of the reverse drive, and whether it is done (then it stops)."""
-        if self._path is None:
+        if self._path is None or self._headings is None:  # start() sets both
             raise RuntimeError("start() the recovery before asking for its reference")
         cfg, dt = self.config, self.horizon.dt
         path = self._path

@@ -26,6 +26,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -127,7 +128,7 @@ class Mpc:
         q = ca.diag(ca.DM(cfg.q))
         q_n = ca.diag(ca.DM(cfg.q_terminal))
         r = ca.diag(ca.DM(cfg.r))
-        cost = 0
+        cost: Any = 0  # a casadi expression from the first term on
         gaps = [opti_x[:, 0] - x0]
         wheels = []
         for i in range(n):
@@ -149,7 +150,7 @@ class Mpc:
         vmax = wheel_speed_max
         self._lbg = np.r_[np.zeros(self._n_gaps), np.full(2 * n, -vmax)]
         self._ubg = np.r_[np.zeros(self._n_gaps), np.full(2 * n, vmax)]
-        nlp = {"x": variables, "p": params, "f": cost, "g": constraints}
+        nlp: dict[str, ca.SX] = {"x": variables, "p": params, "f": cost, "g": constraints}
         quiet = {"print_time": False, "error_on_fail": False}
         self._sqp = ca.nlpsol(
             "mpc_sqp",
@@ -236,7 +237,7 @@ class Mpc:
         args["x0"][:] = self._warm_start(state, ref_states, ref_inputs)
         args["p"][:] = params
         outcome = self.nlp.solve()
-        if outcome.call is None:
+        if outcome.call is None or outcome.solver is None:  # both None together
             return self._fallback(began, "both solvers failed")
         return self._accept(outcome.call.res["x"].copy(), outcome.solver, began, mu)
 

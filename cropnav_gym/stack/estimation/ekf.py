@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cropnav_gym.config import check_range
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
@@ -129,7 +130,7 @@ class Ekf:
         return self.predict_imu(v_command, (yaw_rate,), mu_hat, dt)
 
     def predict_imu(
-        self, v_command: float, yaw_rates: np.ndarray, mu_hat: float, sample_dt: float
+        self, v_command: float, yaw_rates: ArrayLike, mu_hat: float, sample_dt: float
     ) -> np.ndarray:
         """Predicts through a batch of IMU samples taken at a constant commanded speed.
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 
@@ -553,7 +553,7 @@ class RowPerception:
         measurements (z, R) of the valid ones."""
         cfg = self.config
         std_min = (cfg.offset_meas_std_min, cfg.heading_meas_std_min)
-        sides = {}
+        sides: dict[str, tuple[RowLine | None, tuple[np.ndarray, np.ndarray] | None]] = {}
         for name, line, side in (("left", left, 1.0), ("right", right, -1.0)):
             if line is None:
                 sides[name] = (None, None)
@@ -564,7 +564,14 @@ class RowPerception:
             sides[name] = (_check_line(line, z, self.state, self.cov, cfg, tracking), (z, noise))
         left, left_meas = sides["left"]
         right, right_meas = sides["right"]
-        if left is not None and right is not None and left.valid and right.valid:
+        if (
+            left is not None
+            and right is not None
+            and left.valid
+            and right.valid
+            and left_meas is not None  # a side's measurement is None exactly when its line is
+            and right_meas is not None
+        ):
             width = _perpendicular(left) - _perpendicular(right)
             if abs(width - cfg.row_spacing) > cfg.lane_width_tolerance:
                 if not tracking:
@@ -582,9 +589,16 @@ class RowPerception:
             measurements = [
                 meas
                 for line, meas in ((left, left_meas), (right, right_meas))
-                if line is not None and line.valid
+                if line is not None and line.valid and meas is not None
             ]
-        elif left is not None and right is not None and left.valid and right.valid:
+        elif (
+            left is not None
+            and right is not None
+            and left.valid
+            and right.valid
+            and left_meas is not None
+            and right_meas is not None
+        ):
             # re-acquiring: only a consistent pair is trusted
             measurements = [left_meas, right_meas]
         return left, right, measurements
@@ -640,7 +654,7 @@ def _distance(
 def _fuse(measurements: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
     """Information-weighted mean of independent measurements of the state, and its
     covariance (re-initialises the filter after a re-acquisition)."""
-    information = sum(_inverse(noise) for _, noise in measurements)
+    information = cast(np.ndarray, sum(_inverse(noise) for _, noise in measurements))
     weighted = sum(_inverse(noise) @ z for z, noise in measurements)
     cov = _inverse(information)
     return cov @ weighted, cov
