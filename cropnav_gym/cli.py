@@ -45,7 +45,13 @@ import numpy as np
 import cropnav_gym
 from cropnav_gym.config import ConfigError
 from cropnav_gym.envs.registration import RL_ENV_IDS
-from cropnav_gym.errors import UsageError, integer, non_negative_int, positive_int
+from cropnav_gym.errors import (
+    UsageError,
+    integer,
+    non_negative_int,
+    positive_int,
+    require_extra,
+)
 from cropnav_gym.experiments.drivers import DRIVERS, STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.episode import Episode, episode_metrics, run_episode
 from cropnav_gym.fileio import write_atomic, write_json_atomic
@@ -257,6 +263,7 @@ def _run_serpentine(args: argparse.Namespace) -> int:
     out = _output_base(args.out, _run_name(args))
     png, json_path = out.with_name(out.name + ".png"), out.with_name(out.name + ".json")
     _check_writable(out.parent)
+    require_extra("matplotlib", "cropnav serpentine's plot")  # before the episode, not after it
     env = _make_env(args.env_id, **({"scenario": args.scenario} if args.scenario else {}))
     try:
         driver = _stack_driver(args)
@@ -396,6 +403,8 @@ def _run_render(args: argparse.Namespace) -> int:
     base = _output_base(args.out, f"render_{_run_name(args)}")
     path = base.with_name(base.name + ".png")
     _check_writable(path.parent)
+    require_extra("matplotlib", "cropnav render's PNG")  # before the episode, not after it
+    require_extra("pygame", "cropnav render")
     env = _make_env(args.env_id, render_mode="rgb_array")
     try:
         observation, info = env.reset(seed=args.seed)

@@ -8,6 +8,7 @@ code 2.
 from __future__ import annotations
 
 import argparse
+import importlib
 
 
 class UsageError(Exception):
@@ -16,6 +17,33 @@ class UsageError(Exception):
 
 class RunFileError(UsageError):
     """No usable file to resume a training run from (every checkpoint damaged or foreign)."""
+
+
+class MissingExtraError(UsageError, ImportError):
+    """An optional dependency is not installed; the message names the extra that brings it."""
+
+
+#: The optional dependencies that only pictures need, by module, and the extra of each: the env
+#: steps, and the stack drives, without any of them (tests/test_extras.py).
+EXTRAS = {"matplotlib": "plot", "pygame": "render", "imageio_ffmpeg": "video"}
+
+
+def require_extra(module: str, purpose: str) -> None:
+    """Import ``module`` (a key of :data:`EXTRAS`), or say which extra ``purpose`` needs.
+
+    Raises:
+        MissingExtraError: ``module`` is not installed.
+    """
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        extra = EXTRAS[module]
+        raise MissingExtraError(
+            f"{module} is not installed (needed for {purpose}); the {extra!r} extra brings it: "
+            f"pip install 'cropnav-gym[{extra}]' (in a checkout: "
+            f'pip install -c constraints.txt -e ".[{extra}]"; bash scripts/main.sh and '
+            "bash scripts/test.sh install it)"
+        ) from None
 
 
 def integer(text: str) -> int:

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from cropnav_gym.errors import require_extra
 from cropnav_gym.fileio import write_atomic
 
 if TYPE_CHECKING:
@@ -103,6 +104,7 @@ def plot_field(
     if not np.isfinite(stalk_size) or stalk_size <= 0.0:
         raise ValueError(f"stalk_size: must be a positive marker area, got {stalk_size!r}")
 
+    require_extra("matplotlib", "a field plot")
     from matplotlib.patches import Circle, Patch, Polygon, Rectangle
     from matplotlib.transforms import offset_copy
 
@@ -249,6 +251,7 @@ def save_figure(fig: matplotlib.figure.Figure, path: str | os.PathLike[str]) -> 
 def plot_training_curve(history: TrainingHistory, title: str, path: Path) -> None:
     """Evaluation mean reward ± std and the training episodes' rewards vs timesteps, as a PNG
     (a training run's ``training_curve.png``)."""
+    require_extra("matplotlib", "a training curve")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cropnav_gym.errors import require_extra
+
 if TYPE_CHECKING:
     import pygame
 
@@ -152,6 +154,7 @@ class Renderer:
         self.scale = self.width / self.view_size  # [px/m]
         self.palette = PALETTE
         os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        require_extra("pygame", "rendering (render_mode)")
         import pygame
 
         self._pg = pygame

@@ -35,7 +35,7 @@ import numpy as np
 
 import cropnav_gym
 from cropnav_gym.config import to_dict
-from cropnav_gym.errors import UsageError
+from cropnav_gym.errors import UsageError, require_extra
 from cropnav_gym.experiments.drivers import make_driver
 from cropnav_gym.experiments.episode import run_episode
 from cropnav_gym.experiments.figures import comparison_figure, paths_figure, paths_geojson
@@ -206,6 +206,11 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
     if settings.suite == "learned" and split is not EVAL:
         logger.warning("learned suite on the %s: not held out from training", split)
     provenance = stack_provenance(settings.agent)  # a bad config fails before any run
+    # the figures and the video come after every run: a missing extra fails before the first
+    require_extra("matplotlib", "the experiment's figures")
+    if settings.video:
+        require_extra("pygame", "the experiment's video (its frames)")
+        require_extra("imageio_ffmpeg", "the experiment's video")
     started = time.perf_counter()
     tasks = [
         Task(p, seed, settings.max_steps, settings.agent)

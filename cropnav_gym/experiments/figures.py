@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from cropnav_gym.errors import require_extra
 from cropnav_gym.experiments.report import COVERAGE, Summary, format_metres, json_ready
 from cropnav_gym.fileio import write_json_atomic
 from cropnav_gym.geo import LocalFrame, episode_geojson
@@ -96,6 +97,7 @@ def paths_geojson(
 
 def comparison_figure(summaries: list[Summary], path: Path) -> Path:
     """m/intervention per protocol, ours (with the bootstrap interval) beside the paper's."""
+    require_extra("matplotlib", "the comparison figure")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cropnav_gym.errors import require_extra
 from cropnav_gym.fileio import write_atomic
 
 
@@ -17,6 +18,7 @@ def write_mp4(path: str | Path, frames: list[np.ndarray], fps: float) -> Path:
     height, width = frames[0].shape[:2]
     if any(f.shape != frames[0].shape or f.dtype != np.uint8 for f in frames):
         raise ValueError("frames: every frame must be uint8 of one (h, w, 3) shape")
+    require_extra("imageio_ffmpeg", "an MP4 video")
     import imageio_ffmpeg
 
     def write(temp_name: str) -> None:
