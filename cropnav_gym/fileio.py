@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 
-def write_atomic(path: str | os.PathLike[str], write: Callable[[str], None]) -> Path:
+def write_atomic(path: str | os.PathLike[str], write: Callable[[str], object]) -> Path:
     """Run ``write(temp_name)`` on a temporary file beside ``path``, then move it into place.
 
     Parent folders are created. The temporary file is removed if ``write`` fails, and the

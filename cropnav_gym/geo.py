@@ -243,7 +243,7 @@ def read_line_features(path: str | Path) -> list[Line]:
         features = [data]
     else:
         features = [{"geometry": data}]
-    lines = []
+    lines: list[Line] = []
     for i, feature in enumerate(features):
         geometry = (feature or {}).get("geometry") or {}
         properties = (feature or {}).get("properties") or {}
@@ -392,7 +392,8 @@ def episode_geojson(
         properties: properties of the driven path's feature (say the run's metrics).
     """
     trajectory = np.asarray(trajectory, dtype=np.float64).reshape(-1, 2)
-    stretches, current = [], []
+    stretches: list[list[np.ndarray]] = []
+    current: list[np.ndarray] = []
     for point in trajectory:
         if np.isnan(point).any():
             stretches.append(current)
