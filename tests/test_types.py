@@ -2,7 +2,7 @@
 the simulator, the sensors, the stack and the shared modules below them).
 
 mypy keeps its cache in .mypy_cache at the repository root: the first run on a fresh clone takes
-some 30 s of CPU, later runs a second or two.
+some 15 s of CPU, later runs a second or two.
 """
 
 import subprocess
