@@ -25,9 +25,12 @@ class Driver:
     label = ""
 
     def reset(self, info: dict[str, Any]) -> None:
+        """Start an episode from the env's reset ``info`` (the mission, the start pose)."""
         raise NotImplementedError
 
     def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        """The action for this step, from the observation and the last step's ``info`` (the
+        oracle drives on its true pose; the stack reads only whether the person stepped in)."""
         raise NotImplementedError
 
     @property
