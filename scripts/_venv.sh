@@ -1,10 +1,16 @@
 # shellcheck shell=bash
-# Creates or refreshes the project's virtualenv, .venv in the repo root. Sourced, not run:
+# Creates or refreshes one of the project's virtualenvs, .venv in the repo root by default.
+# Sourced, not run:
 #     source scripts/_venv.sh "rl,dev"    # the extras to install; "" for the runtime deps only
-# After it, the shell's cwd is the repo root and REPO_ROOT, VENV and CALLER_DIR are set.
+#     source scripts/_venv.sh "rl,dev,ray" .venv-ray constraints-ray.txt  # the Ray venv
+# The second and third arguments name the venv folder and the constraints file (default .venv
+# and constraints.txt): the ray extra's ray[rllib] pins a gymnasium other than constraints.txt's,
+# so it lives in a venv of its own with its own pins.
+# After it, the shell's cwd is the repo root and REPO_ROOT, VENV, CONSTRAINTS and CALLER_DIR
+# are set.
 #
-# The install (`pip install -c constraints.txt -e ".[EXTRAS]"`) is skipped while a stamp in
-# .venv shows that pyproject.toml and constraints.txt are unchanged since the last successful
+# The install (`pip install -c CONSTRAINTS -e ".[EXTRAS]"`) is skipped while a stamp in the
+# venv shows that pyproject.toml and CONSTRAINTS are unchanged since the last successful
 # install and that it covered the extras asked for. `rm -rf .venv` starts from scratch.
 # CROPNAV_PYTHON picks the interpreter (default: python3.11, else python3 when it is 3.11+).
 
@@ -12,7 +18,8 @@ set -euo pipefail
 
 CALLER_DIR=$PWD
 REPO_ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-VENV=$REPO_ROOT/.venv
+VENV=$REPO_ROOT/${2:-.venv}
+CONSTRAINTS=${3:-constraints.txt}
 cd "$REPO_ROOT"
 
 _venv_log() { printf '[venv] %s\n' "$*" >&2; }
@@ -42,11 +49,11 @@ _venv_python() {
 _venv_create() {
     local python
     python=$(_venv_python)
-    _venv_log "creating .venv with $python ($("$python" --version 2>&1))"
+    _venv_log "creating ${VENV#"$REPO_ROOT/"} with $python ($("$python" --version 2>&1))"
     rm -rf "$VENV"
     if ! "$python" -m venv "$VENV"; then
         rm -rf "$VENV"
-        _venv_die "'$python -m venv .venv' failed (on Debian/Ubuntu: apt-get install python3.11-venv)"
+        _venv_die "'$python -m venv ${VENV#"$REPO_ROOT/"}' failed (on Debian/Ubuntu: apt-get install python3.11-venv)"
     fi
 }
 
@@ -55,11 +62,12 @@ _venv_extras_lines() { tr ',' '\n' <<<"$1" | sed 's/[[:space:]]//g; /^$/d' | sor
 
 _venv_install() {
     local requested=$1 stamp=$VENV/.cropnav-install digest installed="" wanted missing
-    [[ -f pyproject.toml && -f constraints.txt ]] || _venv_die "pyproject.toml or constraints.txt missing in $REPO_ROOT"
-    digest=$("$VENV/bin/python" - <<'PY'
+    [[ -f pyproject.toml && -f $CONSTRAINTS ]] || _venv_die "pyproject.toml or $CONSTRAINTS missing in $REPO_ROOT"
+    digest=$(CONSTRAINTS=$CONSTRAINTS "$VENV/bin/python" - <<'PY'
 import hashlib
+import os
 digest = hashlib.sha256()
-for name in ("pyproject.toml", "constraints.txt"):
+for name in ("pyproject.toml", os.environ["CONSTRAINTS"]):
     with open(name, "rb") as handle:
         digest.update(name.encode() + b"\0" + handle.read() + b"\0")
 print(digest.hexdigest())
@@ -77,11 +85,11 @@ PY
     wanted=$(_venv_extras_lines "$requested" | paste -sd, -)
     local started=$SECONDS
     # -qq: pip's errors only (warnings from this machine's index settings would drown them).
-    _venv_log "installing cropnav-gym${wanted:+[$wanted]} into .venv (pinned by constraints.txt)"
+    _venv_log "installing cropnav-gym${wanted:+[$wanted]} into ${VENV#"$REPO_ROOT/"} (pinned by $CONSTRAINTS)"
     "$VENV/bin/python" -m pip install -qq --disable-pip-version-check \
-        -c constraints.txt --upgrade pip
+        -c "$CONSTRAINTS" --upgrade pip
     "$VENV/bin/python" -m pip install -qq --disable-pip-version-check \
-        -c constraints.txt -e ".${wanted:+[$wanted]}"
+        -c "$CONSTRAINTS" -e ".${wanted:+[$wanted]}"
     printf '%s\n%s\n' "$digest" "$wanted" >"$stamp.tmp"
     mv "$stamp.tmp" "$stamp"
     _venv_log "installed in $((SECONDS - started)) s"

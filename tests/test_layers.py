@@ -46,6 +46,18 @@ ALLOWED = {
         "cropnav_gym.rl",
     ),
 }
+#: The layers above the learning layer and the experiments: the Ray backend (an optional
+#: extra) may import everything but the command line, which sits on top of it.
+_BELOW_CLI = (
+    *ALLOWED["rl"],
+    "cropnav_gym.datasets",
+    "cropnav_gym.experiments",
+    "cropnav_gym.loading",
+    "cropnav_gym.oracle",
+    "cropnav_gym.ray",
+)
+ALLOWED["ray"] = _BELOW_CLI
+
 #: Arrows against the order that remain, each named: (file, module). None now; one added here
 #: must name its file and module, and the test below fails once it is gone.
 KNOWN: set[tuple[str, str]] = set()
