@@ -48,6 +48,7 @@ from cropnav_gym.envs.registration import RL_ENV_IDS
 from cropnav_gym.errors import UsageError, integer, non_negative_int, positive_int
 from cropnav_gym.experiments.drivers import DRIVERS, STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.episode import Episode, episode_metrics, run_episode
+from cropnav_gym.experiments.runner import ENGINES
 from cropnav_gym.fileio import write_atomic, write_json_atomic
 from cropnav_gym.seeds import EVAL
 
@@ -462,7 +463,22 @@ def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers",
         type=positive_int,
         default=None,
-        help="worker processes (default: one per CPU; 1 runs in this process)",
+        help="worker processes (default: one per CPU; 1 runs in this process); with "
+        "--engine ray, the CPUs of the Ray started here",
+    )
+    parser.add_argument(
+        "--engine",
+        choices=tuple(ENGINES),
+        default="local",
+        help="local: this machine's process pool (default); ray: each run a Ray task, on a Ray "
+        "started here or on the cluster at --ray-address (needs the ray extra)",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="join the running Ray cluster at ADDRESS (host:port, or auto) instead of starting "
+        "one; with --engine ray, and without --workers",
     )
     parser.add_argument(
         "--out",
@@ -517,6 +533,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
         from cropnav_gym.stack.agent import AgentConfig
 
         AgentConfig.from_yaml(args.agent)
+    _check_engine(args)
     count = 1 if args.quick and args.seeds is None else args.seeds
     try:
         seeds = suite_seeds(args.suite, count, args.split, args.first_seed)
@@ -527,6 +544,8 @@ def _run_experiment(args: argparse.Namespace) -> int:
     settings = dataclasses.replace(
         settings,
         workers=args.workers,
+        engine=args.engine,
+        ray_address=args.ray_address,
         video=not args.no_video,
         scenarios=args.scenarios,
         agents=args.agents,
@@ -553,6 +572,22 @@ def _run_experiment(args: argparse.Namespace) -> int:
     )
     sys.stdout.write("figures/" + (", video.mp4\n" if settings.video else "\n"))
     return 0
+
+
+def _check_engine(args: argparse.Namespace) -> None:
+    """The engine's options agree and its extra is installed, before any run starts."""
+    if args.ray_address is not None and args.engine != "ray":
+        raise UsageError("--ray-address joins a Ray cluster: it needs --engine ray")
+    if args.ray_address is not None and args.workers is not None:
+        raise UsageError(
+            "--workers sizes a Ray started here; a cluster at --ray-address has "
+            "its own CPUs: give one or the other"
+        )
+    if args.engine == "ray" and not _installed("ray"):
+        raise UsageError(
+            "--engine ray needs the ray extra: pip install 'cropnav-gym[ray]' "
+            "(with -c constraints-ray.txt, see the README)"
+        )
 
 
 def _check_protocol_envs(settings: Any) -> None:

@@ -109,6 +109,8 @@ class Settings:
     suite: str = "paper"
     seeds: tuple[int, ...] = tuple(range(EVAL.start, EVAL.start + 10))  # the evaluation split
     workers: int | None = None  # None: one per CPU
+    engine: str = "local"  # runner.ENGINES: local, this machine's process pool, or ray
+    ray_address: str | None = None  # a running Ray cluster's (None: Ray on this machine)
     max_steps: int | None = None  # None: the env's own limit (whole missions)
     video: bool = True
     video_every: int = 10  # [steps] one frame per simulated second
@@ -218,7 +220,7 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
         split,
         len(tasks),
     )
-    runs = run_tasks(tasks, settings.workers)
+    runs = run_tasks(tasks, settings.workers, engine=settings.engine, address=settings.ray_address)
     by_protocol = {p.name: [r for r in runs if r["protocol"] == p.name] for p in protocols}
     summaries = [summarise(p, by_protocol[p.name]) for p in protocols]
     comparisons, lanes = comparisons_of(protocols, by_protocol)

@@ -1,5 +1,9 @@
 """Run protocols over seeds, in parallel worker processes, with a progress bar.
 
+Two engines run the same tasks (:data:`ENGINES`): ``local``, this module's process pool, and
+``ray``, each task a Ray task (:mod:`cropnav_gym.ray.experiments`, the ``ray`` extra), locally
+or on a cluster at an address.
+
 Every run is one (protocol, seed) task. A worker process builds each env and driver once and
 reuses them for its later tasks (building the stack's casadi solvers takes a second; an episode
 is reset from its seed, so reuse changes nothing). Results come back in task order whatever the
@@ -8,9 +12,11 @@ order they finish in, so the same seeds give the same table.
 
 from __future__ import annotations
 
+import importlib
 import logging
 import multiprocessing
 import os
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any
@@ -83,7 +89,49 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+#: Engine name -> "module:function" running a list of tasks, results in task order. Entry
+#: points are strings, as Gymnasium's are, so that ``ray`` is imported only when it is asked
+#: for (an optional dependency) and the experiments do not import the layer above them.
+ENGINES: dict[str, str] = {
+    "local": "cropnav_gym.experiments.runner:run_tasks_local",
+    "ray": "cropnav_gym.ray.experiments:run_tasks",
+}
+
+
 def run_tasks(
+    tasks: list[Task],
+    workers: int | None = None,
+    progress: bool | None = None,
+    engine: str = "local",
+    address: str | None = None,
+) -> list[dict[str, Any]]:
+    """Run every task on ``engine`` (a key of :data:`ENGINES`), results in task order.
+
+    ``address`` is a Ray cluster's (``ray`` only; None starts Ray on this machine).
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine: one of {', '.join(ENGINES)}, got {engine!r}")
+    if engine == "local":
+        if address is not None:
+            raise ValueError("address: only the ray engine joins a cluster")
+        return run_tasks_local(tasks, workers, progress)
+    return _engine(engine)(tasks, workers=workers, progress=progress, address=address)
+
+
+def _engine(name: str) -> Callable[..., list[dict[str, Any]]]:
+    module, _, function = ENGINES[name].partition(":")
+    try:
+        return getattr(importlib.import_module(module), function)
+    except ModuleNotFoundError as error:
+        if error.name is not None and error.name.split(".")[0] == name:
+            raise ModuleNotFoundError(
+                f"the {name} engine needs the {name} extra: pip install 'cropnav-gym[{name}]'",
+                name=error.name,
+            ) from error
+        raise
+
+
+def run_tasks_local(
     tasks: list[Task], workers: int | None = None, progress: bool | None = None
 ) -> list[dict[str, Any]]:
     """Run every task (in ``workers`` processes; 1 = in this process), results in task order.
@@ -105,7 +153,7 @@ def run_tasks(
         if workers == 1 or len(tasks) == 1:
             for index, task in enumerate(tasks):
                 results[index] = run_task(task)
-                _report(bar, results[index])
+                report_progress(bar, results[index])
         else:
             # spawn: fresh interpreters, nothing of the parent's solvers or threads inherited
             context = multiprocessing.get_context("spawn")
@@ -114,11 +162,12 @@ def run_tasks(
                 for future in as_completed(futures):
                     index = futures[future]
                     results[index] = future.result()
-                    _report(bar, results[index])
+                    report_progress(bar, results[index])
     return [result for result in results if result is not None]
 
 
-def _report(bar: tqdm, record: dict[str, Any]) -> None:
+def report_progress(bar: tqdm, record: dict[str, Any]) -> None:
+    """One finished run on the progress bar: the count and the run's headline metrics."""
     bar.update(1)
     bar.set_postfix_str(
         f"{record['protocol']} seed {record['seed']}: {record['distance_m']:.0f} m, "
