@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import logging
 import os
 import sys
@@ -73,6 +74,9 @@ DRIVABLE_IDS: tuple[str, ...] = tuple(cropnav_gym.ENV_IDS)
 
 #: The command that installs what ``cropnav train`` needs, from the repository root.
 RL_INSTALL = 'pip install -c constraints.txt -e ".[rl]"'
+#: ``cropnav train --engine``: stable-baselines3 (cropnav_gym.rl.train) or RLlib
+#: (cropnav_gym.ray.train, the ray extra).
+TRAIN_ENGINES = ("sb3", "rllib")
 
 
 @dataclass(frozen=True)
@@ -661,6 +665,20 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
         help="delete the run folder's previous run and start over (default: resume from its "
         "checkpoint)",
     )
+    parser.add_argument(
+        "--engine",
+        choices=TRAIN_ENGINES,
+        default="sb3",
+        help="sb3: stable-baselines3 with subprocess envs (default); rllib: RLlib's PPO, one "
+        "Ray env runner per env, run folder OUT/<recipe>/<env id>_seed<seed>_rllib (needs the "
+        "ray extra; no evaluations or imitation yet)",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="with --engine rllib: join the Ray cluster at ADDRESS instead of starting one",
+    )
 
 
 def _run_train(args: argparse.Namespace) -> int:
@@ -671,6 +689,10 @@ def _run_train(args: argparse.Namespace) -> int:
             resume from.
         ConfigError: a bad recipe or run folder (see :func:`cropnav_gym.rl.train.train`).
     """
+    if args.ray_address is not None and args.engine != "rllib":
+        raise UsageError("--ray-address joins a Ray cluster: it needs --engine rllib")
+    if args.engine == "rllib":
+        return _run_train_rllib(args)
     missing = [name for name in ("torch", "stable_baselines3") if not _installed(name)]
     if missing:
         raise UsageError(
@@ -695,6 +717,40 @@ def _run_train(args: argparse.Namespace) -> int:
         torch_threads=args.torch_threads,
     )
     sys.stdout.write(_train_summary(run_dir) + "\n")
+    return 0
+
+
+def _run_train_rllib(args: argparse.Namespace) -> int:
+    """``cropnav train --engine rllib``: train on RLlib, then print the run folder's state."""
+    if not (_installed("ray") and _installed("torch")):
+        raise UsageError(
+            "--engine rllib needs the ray extra: pip install -c constraints-ray.txt -e "
+            '".[rl,ray]" in a venv of its own, or bash scripts/test.sh, which makes .venv-ray'
+        )
+    if args.torch_threads != 1:
+        raise UsageError("--torch-threads is for --engine sb3; RLlib sets its learner's own")
+    from cropnav_gym.ray.train import train_rllib
+
+    try:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UsageError(f"cannot write to {args.out!r}: {error.strerror or error}") from None
+    run_dir = train_rllib(
+        args.recipe,
+        args.env_id,
+        args.out,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        n_envs=args.n_envs,
+        resume=not args.no_resume,
+        address=args.ray_address,
+    )
+    state = json.loads((run_dir / "state.json").read_text())
+    sys.stdout.write(
+        f"run folder   {run_dir}\n"
+        f"timesteps    {state['env_steps']} in {state['iterations']} iterations\n"
+        f"checkpoint   {run_dir / 'checkpoint'} (drive it with rllib:{run_dir})\n"
+    )
     return 0
 
 

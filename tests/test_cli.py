@@ -358,10 +358,12 @@ def test_train_without_the_rl_extra_says_what_to_install(
     # What the message promises of the scripts is what they do.
     root = Path(__file__).parents[1]
     assert '_venv.sh" "rl,dev"' in (root / "scripts" / "test.sh").read_text()
+    venv_script = (root / "scripts" / "_venv.sh").read_text()
     assert (
-        "pip install -qq --disable-pip-version-check \\\n        -c constraints.txt -e"
-        in (root / "scripts" / "_venv.sh").read_text()
+        'pip install -qq --disable-pip-version-check \\\n        -c "$CONSTRAINTS" -e'
+        in venv_script
     )
+    assert "CONSTRAINTS=${3:-constraints.txt}" in venv_script  # the main venv's pins by default
 
 
 def test_bugs_keep_their_traceback(monkeypatch: pytest.MonkeyPatch) -> None:

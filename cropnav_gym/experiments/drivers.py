@@ -178,6 +178,24 @@ def ppo_driver(path: str) -> PolicyDriver:
     return PolicyDriver(load_trained(path), f"PPO agent {Path(path).name}")
 
 
+RLLIB_PREFIX = "rllib:"
+#: The RLlib policy class, named as a string: ray is an optional extra, and its module
+#: (cropnav_gym.ray) sits above the experiments.
+RLLIB_POLICY = "cropnav_gym.ray.train:RLlibPolicy"
+
+
+def rllib_driver(path: str) -> PolicyDriver:
+    """An RLlib run folder of ``cropnav train --engine rllib`` as a driver (the ray extra)."""
+    import importlib
+
+    import torch
+
+    torch.set_num_threads(1)  # as ppo_driver: one observation at a time
+    module, _, name = RLLIB_POLICY.partition(":")
+    policy_class = getattr(importlib.import_module(module), name)
+    return PolicyDriver(policy_class(path), f"RLlib PPO agent {Path(path).name}")
+
+
 #: A stack with its own config: ``cropnav:<path of an AgentConfig YAML>``.
 STACK_PREFIX = "cropnav:"
 
@@ -201,13 +219,14 @@ DRIVERS: dict[str, Callable[[], Driver]] = {
 #: Drivers named by a prefix and a path -> (what the path is, factory).
 PATH_DRIVERS: dict[str, tuple[str, Callable[[str], Driver]]] = {
     PPO_PREFIX: ("the path of a trained agent", ppo_driver),
+    RLLIB_PREFIX: ("the run folder of an RLlib agent (cropnav train --engine rllib)", rllib_driver),
     STACK_PREFIX: ("the path of a stack config YAML", lambda path: StackDriver(config=path)),
 }
 
 
 def check_driver(name: str) -> None:
     """Raise ValueError unless ``name`` is a key of :data:`DRIVERS` or ``<prefix><path>`` with a
-    prefix of :data:`PATH_DRIVERS` (``ppo:<path>``, ``cropnav:<path.yaml>``)."""
+    prefix of :data:`PATH_DRIVERS` (``ppo:<path>``, ``rllib:<run>``, ``cropnav:<path.yaml>``)."""
     for prefix, (what, _) in PATH_DRIVERS.items():
         if name.startswith(prefix):
             if not name[len(prefix) :]:

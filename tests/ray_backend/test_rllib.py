@@ -4,6 +4,8 @@ without it). One tiny iteration each: they check the wiring, not learning."""
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 pytest.importorskip("ray.rllib")
@@ -42,3 +44,59 @@ def test_ppo_trains_one_iteration_on_a_plain_id_in_a_remote_env_runner_and_on_a_
         algo.stop()
     finally:
         ray.shutdown()
+
+
+TINY_RECIPE = """\
+CropNav-RowFollow-v0:
+  n_timesteps: 200
+  n_envs: 1
+  n_steps: 100
+  batch_size: 50
+  n_epochs: 1
+  checkpoint_freq: 100
+  policy_kwargs:
+    net_arch: [16]
+"""
+
+
+def test_train_rllib_checkpoints_resumes_and_drives_in_the_runner(tmp_path, capsys) -> None:
+    from cropnav_gym.cli import main
+    from cropnav_gym.experiments.protocols import Protocol
+    from cropnav_gym.experiments.runner import Task, run_tasks
+
+    recipe = tmp_path / "tiny.yaml"
+    recipe.write_text(TINY_RECIPE)
+    argv = ["-q", "train", str(recipe), "--env-id", "CropNav-RowFollow-v0", "--engine", "rllib"]
+    argv += ["--out", str(tmp_path / "runs")]
+    assert main(argv) == 0
+    run = tmp_path / "runs" / "tiny" / "CropNav-RowFollow-v0_seed0_rllib"
+    state = json.loads((run / "state.json").read_text())
+    assert (state["env_steps"], state["iterations"]) == (200, 2)
+    assert (run / "checkpoint").is_dir() and not (run / "checkpoint.tmp").exists()
+    assert any((run / "tensorboard").iterdir())
+    capsys.readouterr()
+    # a longer target goes on from the checkpoint: one more iteration, not three
+    assert main([*argv, "--timesteps", "300"]) == 0
+    assert f"rllib:{run}" in capsys.readouterr().out
+    state = json.loads((run / "state.json").read_text())
+    assert (state["env_steps"], state["iterations"]) == (300, 3)
+    # the experiment runner evaluates it, like a ppo:<path> agent
+    protocol = Protocol("rllib", "RLlib PPO", "CropNav-RowFollow-v0", f"rllib:{run}")
+    (record,) = run_tasks([Task(protocol, 1_000_000, 30)], workers=1, progress=False)
+    assert record["steps"] == 30 and record["driver"].startswith("RLlib PPO agent")
+
+
+def test_recipe_keys_without_an_rllib_counterpart_are_refused() -> None:
+    from cropnav_gym.config import ConfigError
+    from cropnav_gym.ray.train import ppo_config
+    from cropnav_gym.rl.recipe import load_recipe
+
+    # the committed RowFollow recipe starts its Gaussian at log std -2 and imitates the stack
+    recipe = load_recipe("ppo", "CropNav-RowFollow-v0")
+    with pytest.raises(ConfigError, match=r"imitation|log_std_init"):
+        ppo_config(recipe, "CropNav-RowFollow-v0")
+    config = ppo_config(load_recipe("ppo", "CropNav-Supervisor-v0"), "CropNav-Supervisor-v0")
+    assert (config.lr, config.minibatch_size, config.num_epochs) == (3.0e-4, 128, 10)
+    assert (config.train_batch_size, config.num_env_runners) == (2048, 2)
+    assert (config.lambda_, config.clip_param, config.entropy_coeff) == (0.95, 0.2, 0.01)
+    assert config.model_config["fcnet_hiddens"] == [64, 64]

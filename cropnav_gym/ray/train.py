@@ -1,0 +1,280 @@
+"""``cropnav train --engine rllib``: a recipe of ``training/`` on RLlib's PPO.
+
+:func:`ppo_config` maps a :class:`~cropnav_gym.rl.recipe.Recipe` onto ``PPOConfig``; the keys
+without an RLlib counterpart are refused when set away from what RLlib does anyway
+(:data:`REFUSED`), never dropped in silence. :func:`train_rllib` trains in a run folder of
+the stable-baselines3 trainer's layout, ``<out>/<recipe>/<env id>_seed<seed>_rllib``:
+
+- ``checkpoint/``: RLlib's checkpoint, replaced atomically (written beside it, then renamed)
+  every ``checkpoint_freq`` env steps and at the end; a run goes on from it (resume).
+- ``state.json``: env steps and iterations done, the recipe's hash, env id and env kwargs
+  (what :class:`RLlibPolicy` needs to rebuild the observation).
+- ``tensorboard/``: the mean episode return and the env steps per iteration.
+
+Not done yet: the periodic evaluations on fixed seeds (``eval_freq``, ``n_eval_episodes`` are
+recorded, not run) and the imitation phase (refused).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from cropnav_gym.config import ConfigError
+from cropnav_gym.fileio import write_json_atomic
+from cropnav_gym.ray.envs import ENV_NAME, ScaledFlatObservation, register_envs, runtime_env
+from cropnav_gym.rl.recipe import NetArch, Recipe, load_recipe, recipe_hash, resolve_recipe
+from cropnav_gym.rl.train import cropnav_ids
+
+logger = logging.getLogger(__name__)
+
+#: Recipe field -> ``PPOConfig.training`` keyword, values as they are.
+TRAINING_KEYS = {
+    "learning_rate": "lr",
+    "batch_size": "minibatch_size",
+    "n_epochs": "num_epochs",
+    "gamma": "gamma",
+    "gae_lambda": "lambda_",
+    "clip_range": "clip_param",
+    "ent_coef": "entropy_coeff",
+    "vf_coef": "vf_loss_coeff",
+    "max_grad_norm": "grad_clip",
+}
+#: Recipe field -> why RLlib cannot take it; refused unless it holds the default given.
+REFUSED: dict[str, tuple[Any, str]] = {
+    "imitation": (None, "the stack's imitation phase runs on stable-baselines3 only"),
+    "log_std_init": (0.0, "RLlib's Gaussian starts at log std 0 (no initial value to set)"),
+}
+#: ``policy_kwargs.activation_fn`` -> RLlib's ``fcnet_activation``.
+ACTIVATIONS = {"tanh": "tanh", "relu": "relu", "elu": "elu"}
+
+
+@dataclass(frozen=True)
+class RunState:
+    """What ``state.json`` holds."""
+
+    env_steps: int  # [env steps] sampled so far, over all env runners
+    iterations: int  # RLlib training iterations so far
+    recipe_hash: str
+    env_id: str
+    env_kwargs: dict[str, Any]
+
+
+def ppo_config(recipe: Recipe, env_id: str) -> Any:
+    """``recipe`` as RLlib's ``PPOConfig`` on ``env_id`` (through :func:`env_creator
+    <cropnav_gym.ray.envs.env_creator>`: a Dict observation comes scaled flat).
+
+    ``n_envs`` env runners of one env each collect ``n_steps`` steps per env and update, as the
+    stable-baselines3 trainer does (``train_batch_size = n_steps * n_envs``). ``ortho_init``
+    has no switch in RLlib, which initialises its own way: documented, not refused.
+
+    Raises:
+        ConfigError: a recipe key that RLlib cannot honour, naming it.
+    """
+    from ray.rllib.algorithms.ppo import PPOConfig
+
+    kwargs = recipe.policy_kwargs
+    values = {"imitation": recipe.imitation, "log_std_init": kwargs.log_std_init}
+    for key, (default, why) in REFUSED.items():
+        if values[key] != default:
+            raise ConfigError(f"{env_id}.{key}: not for --engine rllib: {why}")
+    if kwargs.activation_fn not in ACTIVATIONS:
+        raise ConfigError(
+            f"{env_id}.policy_kwargs.activation_fn: RLlib takes {', '.join(ACTIVATIONS)}, got "
+            f"{kwargs.activation_fn!r}"
+        )
+    arch = kwargs.net_arch
+    if isinstance(arch, NetArch) and arch.pi != arch.vf:
+        raise ConfigError(
+            f"{env_id}.policy_kwargs.net_arch: RLlib's default module takes one hidden stack "
+            f"for both the policy and the value net, got pi {list(arch.pi)}, vf {list(arch.vf)}"
+        )
+    hidden = list(arch.pi if isinstance(arch, NetArch) else arch)
+    training = {rllib: getattr(recipe, field) for field, rllib in TRAINING_KEYS.items()}
+    return (
+        PPOConfig()
+        .environment(ENV_NAME, env_config={"env_id": env_id, **recipe.env_kwargs})
+        .env_runners(
+            num_env_runners=recipe.n_envs,
+            num_envs_per_env_runner=1,
+            rollout_fragment_length=recipe.n_steps,
+        )
+        .training(train_batch_size=recipe.n_steps * recipe.n_envs, **training)
+        .rl_module(
+            model_config={
+                "fcnet_hiddens": hidden,
+                "fcnet_activation": ACTIVATIONS[kwargs.activation_fn],
+                "vf_share_layers": False,
+            }
+        )
+        .debugging(seed=recipe.seed)
+    )
+
+
+def run_folder(out_dir: str | Path, recipe_name: str, env_id: str, seed: int) -> Path:
+    """``<out_dir>/<recipe_name>/<env_id>_seed<seed>_rllib``, beside the SB3 trainer's."""
+    return Path(out_dir) / recipe_name / f"{env_id}_seed{seed}_rllib"
+
+
+def train_rllib(
+    recipe: str | Path,
+    env_id: str,
+    out_dir: str | Path,
+    *,
+    timesteps: int | None = None,
+    seed: int | None = None,
+    n_envs: int | None = None,
+    resume: bool = True,
+    address: str | None = None,
+) -> Path:
+    """Train ``env_id``'s recipe on RLlib until ``n_timesteps`` env steps; the run folder.
+
+    ``address`` joins a running Ray cluster; None starts Ray here with one CPU per env runner.
+    A Ray already up in this process is used as it is.
+
+    Raises:
+        ConfigError: a bad recipe or one RLlib cannot honour, an unknown id, or a run folder
+            of another recipe.
+    """
+    import ray
+
+    path = resolve_recipe(recipe)
+    config = load_recipe(path, env_id, n_timesteps=timesteps, seed=seed, n_envs=n_envs)
+    if env_id not in gym.registry:
+        raise ConfigError(f"unknown env id {env_id!r}; CropNav ids: {', '.join(cropnav_ids())}")
+    digest = recipe_hash(env_id, config)
+    run = run_folder(out_dir, path.stem, env_id, config.seed)
+    state = _start(run, digest, resume)
+    ppo = ppo_config(config, env_id)
+    started = not ray.is_initialized()
+    if started:
+        if address is None:
+            ray.init(num_cpus=config.n_envs, runtime_env=runtime_env(), log_to_driver=False)
+        else:
+            ray.init(address=address, runtime_env=runtime_env(), log_to_driver=False)
+    register_envs()
+    from torch.utils.tensorboard import SummaryWriter
+
+    algo = ppo.build_algo()
+    try:
+        if state is not None:
+            algo.restore_from_path(str((run / "checkpoint").resolve()))
+            logger.info("resuming %s at %d env steps", run, state.env_steps)
+        steps, iterations = (0, 0) if state is None else (state.env_steps, state.iterations)
+        next_checkpoint = (steps // config.checkpoint_freq + 1) * config.checkpoint_freq
+        with SummaryWriter(str(run / "tensorboard")) as writer:
+            while steps < config.n_timesteps:
+                result = algo.train()
+                iterations += 1
+                runners = result.get("env_runners", {})
+                sampled = int(runners.get("num_env_steps_sampled", 0))
+                steps += sampled
+                episode_return = float(runners.get("episode_return_mean", math.nan))
+                if not math.isnan(episode_return):
+                    writer.add_scalar("rollout/ep_rew_mean", episode_return, steps)
+                writer.add_scalar("time/env_steps_per_iteration", sampled, steps)
+                logger.info("iteration %d: %d env steps", iterations, steps)
+                if steps >= next_checkpoint or steps >= config.n_timesteps:
+                    _checkpoint(
+                        algo,
+                        run,
+                        RunState(steps, iterations, digest, env_id, dict(config.env_kwargs)),
+                    )
+                    next_checkpoint = (steps // config.checkpoint_freq + 1) * config.checkpoint_freq
+    finally:
+        algo.stop()
+        if started:
+            ray.shutdown()
+    return run
+
+
+def _start(run: Path, digest: str, resume: bool) -> RunState | None:
+    """The state to resume from (None: a fresh run; the folder is emptied unless resuming)."""
+    state_file = run / "state.json"
+    if resume and state_file.is_file() and (run / "checkpoint").is_dir():
+        state = RunState(**json.loads(state_file.read_text()))
+        if state.recipe_hash != digest:
+            raise ConfigError(
+                f"{run}: a run of another recipe (hash {state.recipe_hash}, this one {digest}); "
+                "pass --no-resume to start over"
+            )
+        return state
+    if run.exists():
+        shutil.rmtree(run)
+    run.mkdir(parents=True)
+    return None
+
+
+def _checkpoint(algo: Any, run: Path, state: RunState) -> None:
+    """Replace ``run/checkpoint`` and ``state.json`` so that an interruption leaves the old
+    pair or the new checkpoint with the old state (which resumes a little early), never half
+    a checkpoint."""
+    fresh = run / "checkpoint.tmp"
+    old = run / "checkpoint.old"
+    for leftover in (fresh, old):
+        if leftover.exists():
+            shutil.rmtree(leftover)
+    algo.save_to_path(str(fresh.resolve()))
+    if (run / "checkpoint").exists():
+        os.replace(run / "checkpoint", old)
+    os.replace(fresh, run / "checkpoint")
+    write_json_atomic(run / "state.json", state.__dict__)
+    if old.exists():
+        shutil.rmtree(old)
+
+
+class RLlibPolicy:
+    """An RLlib run's policy with stable-baselines3's ``predict`` signature, so that the
+    experiment runner drives with it (``rllib:<run folder>``).
+
+    Deterministic actions are the mode: the Gaussian's mean, clipped to the action space, or
+    the most likely discrete action. A Dict observation is scaled flat as in training.
+    """
+
+    def __init__(self, run: str | Path) -> None:
+        import torch
+        from ray.rllib.core.rl_module.rl_module import RLModule
+
+        run = Path(run)
+        if not (run / "state.json").is_file():
+            raise FileNotFoundError(f"{run}: no state.json, not a cropnav RLlib run folder")
+        self.state = RunState(**json.loads((run / "state.json").read_text()))
+        module_path = run / "checkpoint" / "learner_group" / "learner" / "rl_module"
+        self.module = RLModule.from_checkpoint(str((module_path / "default_policy").resolve()))
+        self._torch = torch
+        env = gym.make(self.state.env_id, **self.state.env_kwargs)
+        self.action_space = env.action_space
+        self._scaler = (
+            ScaledFlatObservation(env)
+            if isinstance(env.observation_space, gym.spaces.Dict)
+            else None
+        )
+        env.close()
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        if self._scaler is not None:
+            observation = self._scaler.observation(observation)
+        obs = self._torch.as_tensor(np.asarray(observation, np.float32)[None])
+        with self._torch.no_grad():
+            logits = self.module.forward_inference({"obs": obs})["action_dist_inputs"][0]
+        logits = logits.numpy()
+        if isinstance(self.action_space, gym.spaces.Discrete):
+            return np.asarray(int(np.argmax(logits))), None
+        size = int(np.prod(self.action_space.shape))
+        mean = logits[:size].reshape(self.action_space.shape)
+        return np.clip(mean, self.action_space.low, self.action_space.high), None
