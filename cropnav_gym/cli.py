@@ -7,8 +7,9 @@ Subcommands live in :data:`COMMANDS` (name -> :class:`Command`); ``cropnav -h`` 
   stack (:class:`cropnav_gym.stack.agent.CropNavAgent`, observations only), its ablations
   ``no-recovery`` and ``gnss-only``, or the ground-truth pure-pursuit ``oracle``.
 - ``envs``: every registered id with its purpose, spaces and step limit.
-- ``train``: a PPO agent from a recipe in ``training/`` (:func:`cropnav_gym.rl.train.train`);
-  its options and its summary of the run folder are here, the training is the library's.
+- ``train``: a PPO agent from a recipe in ``training/`` (:func:`cropnav_gym.rl.train.train`,
+  or RLlib's with ``--engine rllib``: :func:`cropnav_gym.ray.train.train_rllib`); its options
+  and its summary of the run folder are here, the training is the library's.
 - ``render``: one top-down ``rgb_array`` frame after a few steps, as a PNG (with the stack's
   mode and reference path when it drives).
 - ``dataset``: ``collect`` drives episodes into a Minari dataset, ``list`` checks the local
