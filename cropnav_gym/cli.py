@@ -746,7 +746,9 @@ def _run_train_rllib(args: argparse.Namespace) -> int:
         resume=not args.no_resume,
         address=args.ray_address,
     )
-    state = json.loads((run_dir / "state.json").read_text())
+    from cropnav_gym.experiments.drivers import RLLIB_RUN_FILE
+
+    state = json.loads((run_dir / RLLIB_RUN_FILE).read_text())
     sys.stdout.write(
         f"run folder   {run_dir}\n"
         f"timesteps    {state['env_steps']} in {state['iterations']} iterations\n"

@@ -179,6 +179,9 @@ def ppo_driver(path: str) -> PolicyDriver:
 
 
 RLLIB_PREFIX = "rllib:"
+#: The file that makes a folder an RLlib run (``cropnav train --engine rllib``): its env steps,
+#: recipe hash, env id and env kwargs, beside RLlib's ``checkpoint/``.
+RLLIB_RUN_FILE = "rllib.json"
 #: The RLlib policy class, named as a string: ray is an optional extra, and its module
 #: (cropnav_gym.ray) sits above the experiments.
 RLLIB_POLICY = "cropnav_gym.ray.train:RLlibPolicy"

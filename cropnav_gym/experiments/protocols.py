@@ -11,7 +11,13 @@ from pathlib import Path
 from typing import Any
 
 from cropnav_gym.envs.tasks import EPISODE_KINDS, LEARNING_TASKS, LearningTask, tasks_of
-from cropnav_gym.experiments.drivers import INROW_HOLD, check_driver
+from cropnav_gym.experiments.drivers import (
+    INROW_HOLD,
+    PPO_PREFIX,
+    RLLIB_PREFIX,
+    RLLIB_RUN_FILE,
+    check_driver,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -180,14 +186,15 @@ def task_baselines(task: LearningTask, agents: Path) -> tuple[Baseline, ...]:
 
 
 def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
-    """Every trained agent in ``agents`` (a folder with ``model.zip`` and ``config.yml``) on
+    """Every trained agent in ``agents`` (a folder with ``model.zip`` and ``config.yml``, or an
+    RLlib run folder with ``rllib.json``, as ``cropnav train --engine rllib`` writes) on
     the paper's serpentine and on randomised fields, each beside its baselines
     (:func:`task_baselines`) on the same fields and seeds (an agent's env passes the seed to the
     base env it wraps), and the row followers on single lanes (:func:`lane_protocols`)."""
     import cropnav_gym
 
     folder = Path(agents)
-    trained = sorted(p.parent for p in folder.glob("*/model.zip")) if folder.is_dir() else []
+    trained = _trained_agents(folder)
     env_ids = {path: _trained_env_id(path) for path in trained}
     missions = {task.id: task for task in tasks_of("missions")}
     on_missions = [path for path in trained if env_ids[path] in missions]
@@ -213,9 +220,9 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
             protocols.append(
                 Protocol(
                     f"{name}/{path.name}",
-                    f"{name}: {path.name} (PPO)",
+                    f"{name}: {path.name} ({_agent_kind(path)})",
                     task.id,
-                    f"ppo:{path}",
+                    _agent_driver(path),
                     options=(
                         ("preset", preset),
                         ("intervention", "place"),
@@ -234,7 +241,8 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
         known = [task.id for kind in EPISODE_KINDS for task in tasks_of(kind)]
         raise FileNotFoundError(
             f"no trained agent of {', '.join(known)} in {str(folder)!r} "
-            "(a folder with model.zip and config.yml, as cropnav train writes)"
+            "(a folder with model.zip and config.yml, or an RLlib run's with rllib.json, as "
+            "cropnav train writes)"
         )
     return tuple(protocols)
 
@@ -272,9 +280,9 @@ def lane_protocols(followers: list[Path]) -> list[Protocol]:
     learned = [
         Protocol(
             f"lanes/{path.name}",
-            f"lanes: {path.name} (PPO)",
+            f"lanes: {path.name} ({_agent_kind(path)})",
             task.id,
-            f"ppo:{path}",
+            _agent_driver(path),
             options=_carried_kwargs(task, path),
             baselines=(ROW_FOLLOWER,),
             lane=True,
@@ -289,15 +297,49 @@ def _carried_kwargs(task: LearningTask, path: Path) -> tuple[tuple[str, Any], ..
     (``task.carried_kwargs``, in their order): those it was trained with."""
     if not task.carried_kwargs:
         return ()
-    from cropnav_gym.config import load_yaml
+    if _is_rllib_run(path):
+        env_kwargs = _rllib_run(path)["env_kwargs"]
+    else:
+        from cropnav_gym.config import load_yaml
 
-    recipe = load_yaml(path / "config.yml")[task.id]
-    env_kwargs = recipe.get("env_kwargs") or {}
+        recipe = load_yaml(path / "config.yml")[task.id]
+        env_kwargs = recipe.get("env_kwargs") or {}
     return tuple((key, env_kwargs[key]) for key in task.carried_kwargs if key in env_kwargs)
 
 
+def _trained_agents(folder: Path) -> list[Path]:
+    """The trained agents' folders in ``folder``: stable-baselines3's and RLlib's runs."""
+    if not folder.is_dir():
+        return []
+    sb3 = {p.parent for p in folder.glob("*/model.zip")}
+    rllib = {p.parent for p in folder.glob(f"*/{RLLIB_RUN_FILE}")}
+    return sorted(sb3 | rllib)
+
+
+def _is_rllib_run(path: Path) -> bool:
+    return (path / RLLIB_RUN_FILE).is_file() and not (path / "model.zip").is_file()
+
+
+def _rllib_run(path: Path) -> dict[str, Any]:
+    import json
+
+    return json.loads((path / RLLIB_RUN_FILE).read_text())
+
+
+def _agent_driver(path: Path) -> str:
+    """``rllib:<path>`` for an RLlib run, else ``ppo:<path>``."""
+    return f"{RLLIB_PREFIX if _is_rllib_run(path) else PPO_PREFIX}{path}"
+
+
+def _agent_kind(path: Path) -> str:
+    return "RLlib PPO" if _is_rllib_run(path) else "PPO"
+
+
 def _trained_env_id(path: Path) -> str:
-    """The env id a trained agent's config.yml (a one-recipe file) was written for."""
+    """The env id a trained agent's config.yml (a one-recipe file) or rllib.json was written
+    for."""
+    if _is_rllib_run(path):
+        return str(_rllib_run(path)["env_id"])
     from cropnav_gym.config import load_yaml
 
     config = load_yaml(path / "config.yml")

@@ -7,7 +7,8 @@ the stable-baselines3 trainer's layout, ``<out>/<recipe>/<env id>_seed<seed>_rll
 
 - ``checkpoint/``: RLlib's checkpoint, replaced atomically (written beside it, then renamed)
   every ``checkpoint_freq`` env steps and at the end; a run goes on from it (resume).
-- ``state.json``: env steps and iterations done, the recipe's hash, env id and env kwargs
+- ``rllib.json`` (:data:`~cropnav_gym.experiments.drivers.RLLIB_RUN_FILE`): env steps and
+  iterations done, the recipe's hash, env id and env kwargs
   (what :class:`RLlibPolicy` needs to rebuild the observation).
 - ``tensorboard/``: the mean episode return and the env steps per iteration.
 
@@ -30,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 
 from cropnav_gym.config import ConfigError
+from cropnav_gym.experiments.drivers import RLLIB_RUN_FILE
 from cropnav_gym.fileio import write_json_atomic
 from cropnav_gym.ray.envs import ENV_NAME, ScaledFlatObservation, register_envs, runtime_env
 from cropnav_gym.rl.recipe import NetArch, Recipe, load_recipe, recipe_hash, resolve_recipe
@@ -60,7 +62,7 @@ ACTIVATIONS = {"tanh": "tanh", "relu": "relu", "elu": "elu"}
 
 @dataclass(frozen=True)
 class RunState:
-    """What ``state.json`` holds."""
+    """What ``rllib.json`` holds."""
 
     env_steps: int  # [env steps] sampled so far, over all env runners
     iterations: int  # RLlib training iterations so far
@@ -199,7 +201,7 @@ def train_rllib(
 
 def _start(run: Path, digest: str, resume: bool) -> RunState | None:
     """The state to resume from (None: a fresh run; the folder is emptied unless resuming)."""
-    state_file = run / "state.json"
+    state_file = run / RLLIB_RUN_FILE
     if resume and state_file.is_file() and (run / "checkpoint").is_dir():
         state = RunState(**json.loads(state_file.read_text()))
         if state.recipe_hash != digest:
@@ -215,7 +217,7 @@ def _start(run: Path, digest: str, resume: bool) -> RunState | None:
 
 
 def _checkpoint(algo: Any, run: Path, state: RunState) -> None:
-    """Replace ``run/checkpoint`` and ``state.json`` so that an interruption leaves the old
+    """Replace ``run/checkpoint`` and ``rllib.json`` so that an interruption leaves the old
     pair or the new checkpoint with the old state (which resumes a little early), never half
     a checkpoint."""
     fresh = run / "checkpoint.tmp"
@@ -227,7 +229,7 @@ def _checkpoint(algo: Any, run: Path, state: RunState) -> None:
     if (run / "checkpoint").exists():
         os.replace(run / "checkpoint", old)
     os.replace(fresh, run / "checkpoint")
-    write_json_atomic(run / "state.json", state.__dict__)
+    write_json_atomic(run / RLLIB_RUN_FILE, state.__dict__)
     if old.exists():
         shutil.rmtree(old)
 
@@ -245,9 +247,9 @@ class RLlibPolicy:
         from ray.rllib.core.rl_module.rl_module import RLModule
 
         run = Path(run)
-        if not (run / "state.json").is_file():
-            raise FileNotFoundError(f"{run}: no state.json, not a cropnav RLlib run folder")
-        self.state = RunState(**json.loads((run / "state.json").read_text()))
+        if not (run / RLLIB_RUN_FILE).is_file():
+            raise FileNotFoundError(f"{run}: no {RLLIB_RUN_FILE}, not a cropnav RLlib run folder")
+        self.state = RunState(**json.loads((run / RLLIB_RUN_FILE).read_text()))
         module_path = run / "checkpoint" / "learner_group" / "learner" / "rl_module"
         self.module = RLModule.from_checkpoint(str((module_path / "default_policy").resolve()))
         self._torch = torch

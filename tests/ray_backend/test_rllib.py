@@ -70,7 +70,7 @@ def test_train_rllib_checkpoints_resumes_and_drives_in_the_runner(tmp_path, caps
     argv += ["--out", str(tmp_path / "runs")]
     assert main(argv) == 0
     run = tmp_path / "runs" / "tiny" / "CropNav-RowFollow-v0_seed0_rllib"
-    state = json.loads((run / "state.json").read_text())
+    state = json.loads((run / "rllib.json").read_text())
     assert (state["env_steps"], state["iterations"]) == (200, 2)
     assert (run / "checkpoint").is_dir() and not (run / "checkpoint.tmp").exists()
     assert any((run / "tensorboard").iterdir())
@@ -78,12 +78,21 @@ def test_train_rllib_checkpoints_resumes_and_drives_in_the_runner(tmp_path, caps
     # a longer target goes on from the checkpoint: one more iteration, not three
     assert main([*argv, "--timesteps", "300"]) == 0
     assert f"rllib:{run}" in capsys.readouterr().out
-    state = json.loads((run / "state.json").read_text())
+    state = json.loads((run / "rllib.json").read_text())
     assert (state["env_steps"], state["iterations"]) == (300, 3)
     # the experiment runner evaluates it, like a ppo:<path> agent
     protocol = Protocol("rllib", "RLlib PPO", "CropNav-RowFollow-v0", f"rllib:{run}")
     (record,) = run_tasks([Task(protocol, 1_000_000, 30)], workers=1, progress=False)
     assert record["steps"] == 30 and record["driver"].startswith("RLlib PPO agent")
+    # and the learned suite finds it in its agents folder, beside the stack on the same lanes
+    agents = tmp_path / "agents"
+    agents.mkdir()
+    run.rename(agents / "rllib_row_follow")
+    out = tmp_path / "learned"
+    argv = ["-q", "experiment", "learned", "--agents", str(agents), "--only", "lanes/*"]
+    assert main([*argv, "--seeds", "1", "--max-steps", "30", "--no-video", "--out", str(out)]) == 0
+    table = (out / "table.md").read_text()
+    assert "lanes: rllib_row_follow (RLlib PPO)" in table and "row follower" in table
 
 
 def test_recipe_keys_without_an_rllib_counterpart_are_refused() -> None:
