@@ -125,7 +125,8 @@ def _engine(name: str) -> Callable[..., list[dict[str, Any]]]:
     except ModuleNotFoundError as error:
         if error.name is not None and error.name.split(".")[0] == name:
             raise ModuleNotFoundError(
-                f"the {name} engine needs the {name} extra: pip install 'cropnav-gym[{name}]'",
+                f"the {name} engine needs the {name} extra: pip install -c "
+                f"constraints-{name}.txt 'cropnav-gym[{name}]' (the README)",
                 name=error.name,
             ) from error
         raise
