@@ -7,8 +7,9 @@ Subcommands live in :data:`COMMANDS` (name -> :class:`Command`); ``cropnav -h`` 
   stack (:class:`cropnav_gym.stack.agent.CropNavAgent`, observations only), its ablations
   ``no-recovery`` and ``gnss-only``, or the ground-truth pure-pursuit ``oracle``.
 - ``envs``: every registered id with its purpose, spaces and step limit.
-- ``train``: a PPO agent from a recipe in ``training/`` (:func:`cropnav_gym.rl.train.train`);
-  its options and its summary of the run folder are here, the training is the library's.
+- ``train``: a PPO agent from a recipe in ``training/`` (:func:`cropnav_gym.rl.train.train`,
+  or RLlib's with ``--engine rllib``: :func:`cropnav_gym.ray.train.train_rllib`); its options
+  and its summary of the run folder are here, the training is the library's.
 - ``render``: one top-down ``rgb_array`` frame after a few steps, as a PNG (with the stack's
   mode and reference path when it drives).
 - ``dataset``: ``collect`` drives episodes into a Minari dataset, ``list`` checks the local
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import logging
 import os
 import sys
@@ -54,6 +56,7 @@ from cropnav_gym.errors import (
 )
 from cropnav_gym.experiments.drivers import DRIVERS, STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.episode import Episode, episode_metrics, run_episode
+from cropnav_gym.experiments.runner import ENGINES
 from cropnav_gym.fileio import write_atomic, write_json_atomic
 from cropnav_gym.seeds import EVAL
 
@@ -78,6 +81,9 @@ DRIVABLE_IDS: tuple[str, ...] = tuple(cropnav_gym.ENV_IDS)
 
 #: The command that installs what ``cropnav train`` needs, from the repository root.
 RL_INSTALL = 'pip install -c constraints.txt -e ".[rl]"'
+#: ``cropnav train --engine``: stable-baselines3 (cropnav_gym.rl.train) or RLlib
+#: (cropnav_gym.ray.train, the ray extra).
+TRAIN_ENGINES = ("sb3", "rllib")
 
 
 @dataclass(frozen=True)
@@ -471,7 +477,22 @@ def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers",
         type=positive_int,
         default=None,
-        help="worker processes (default: one per CPU; 1 runs in this process)",
+        help="worker processes (default: one per CPU; 1 runs in this process); with "
+        "--engine ray, the CPUs of the Ray started here",
+    )
+    parser.add_argument(
+        "--engine",
+        choices=tuple(ENGINES),
+        default="local",
+        help="local: this machine's process pool (default); ray: each run a Ray task, on a Ray "
+        "started here or on the cluster at --ray-address (needs the ray extra)",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="join the running Ray cluster at ADDRESS (host:port, or auto) instead of starting "
+        "one; with --engine ray, and without --workers",
     )
     parser.add_argument(
         "--out",
@@ -526,6 +547,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
         from cropnav_gym.stack.agent import AgentConfig
 
         AgentConfig.from_yaml(args.agent)
+    _check_engine(args)
     count = 1 if args.quick and args.seeds is None else args.seeds
     try:
         seeds = suite_seeds(args.suite, count, args.split, args.first_seed)
@@ -536,6 +558,8 @@ def _run_experiment(args: argparse.Namespace) -> int:
     settings = dataclasses.replace(
         settings,
         workers=args.workers,
+        engine=args.engine,
+        ray_address=args.ray_address,
         video=not args.no_video,
         scenarios=args.scenarios,
         agents=args.agents,
@@ -562,6 +586,22 @@ def _run_experiment(args: argparse.Namespace) -> int:
     )
     sys.stdout.write("figures/" + (", video.mp4\n" if settings.video else "\n"))
     return 0
+
+
+def _check_engine(args: argparse.Namespace) -> None:
+    """The engine's options agree and its extra is installed, before any run starts."""
+    if args.ray_address is not None and args.engine != "ray":
+        raise UsageError("--ray-address joins a Ray cluster: it needs --engine ray")
+    if args.ray_address is not None and args.workers is not None:
+        raise UsageError(
+            "--workers sizes a Ray started here; a cluster at --ray-address has "
+            "its own CPUs: give one or the other"
+        )
+    if args.engine == "ray" and not _installed("ray"):
+        raise UsageError(
+            "--engine ray needs the ray extra: pip install 'cropnav-gym[ray]' "
+            "(with -c constraints-ray.txt, see the README)"
+        )
 
 
 def _check_protocol_envs(settings: Any) -> None:
@@ -635,6 +675,20 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
         help="delete the run folder's previous run and start over (default: resume from its "
         "checkpoint)",
     )
+    parser.add_argument(
+        "--engine",
+        choices=TRAIN_ENGINES,
+        default="sb3",
+        help="sb3: stable-baselines3 with subprocess envs (default); rllib: RLlib's PPO, one "
+        "Ray env runner per env, run folder OUT/<recipe>/<env id>_seed<seed>_rllib (needs the "
+        "ray extra; no evaluations or imitation yet)",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="with --engine rllib: join the Ray cluster at ADDRESS instead of starting one",
+    )
 
 
 def _run_train(args: argparse.Namespace) -> int:
@@ -645,6 +699,10 @@ def _run_train(args: argparse.Namespace) -> int:
             resume from.
         ConfigError: a bad recipe or run folder (see :func:`cropnav_gym.rl.train.train`).
     """
+    if args.ray_address is not None and args.engine != "rllib":
+        raise UsageError("--ray-address joins a Ray cluster: it needs --engine rllib")
+    if args.engine == "rllib":
+        return _run_train_rllib(args)
     missing = [name for name in ("torch", "stable_baselines3") if not _installed(name)]
     if missing:
         raise UsageError(
@@ -669,6 +727,42 @@ def _run_train(args: argparse.Namespace) -> int:
         torch_threads=args.torch_threads,
     )
     sys.stdout.write(_train_summary(run_dir) + "\n")
+    return 0
+
+
+def _run_train_rllib(args: argparse.Namespace) -> int:
+    """``cropnav train --engine rllib``: train on RLlib, then print the run folder's state."""
+    if not (_installed("ray") and _installed("torch")):
+        raise UsageError(
+            "--engine rllib needs the ray extra: pip install -c constraints-ray.txt -e "
+            '".[rl,ray]" in a venv of its own, or bash scripts/test.sh, which makes .venv-ray'
+        )
+    if args.torch_threads != 1:
+        raise UsageError("--torch-threads is for --engine sb3; RLlib sets its learner's own")
+    from cropnav_gym.ray.train import train_rllib
+
+    try:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UsageError(f"cannot write to {args.out!r}: {error.strerror or error}") from None
+    run_dir = train_rllib(
+        args.recipe,
+        args.env_id,
+        args.out,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        n_envs=args.n_envs,
+        resume=not args.no_resume,
+        address=args.ray_address,
+    )
+    from cropnav_gym.experiments.drivers import RLLIB_RUN_FILE
+
+    state = json.loads((run_dir / RLLIB_RUN_FILE).read_text())
+    sys.stdout.write(
+        f"run folder   {run_dir}\n"
+        f"timesteps    {state['env_steps']} in {state['iterations']} iterations\n"
+        f"checkpoint   {run_dir / 'checkpoint'} (drive it with rllib:{run_dir})\n"
+    )
     return 0
 
 
