@@ -70,9 +70,8 @@ ENV_PURPOSES: dict[str, str] = {
     "CropNav-Serpentine-v0": "the paper's serpentine run: 12 waypoints, 6 lanes of 90 m",
     "CropNav-LongPath-v0": "the paper's long run: 28 waypoints in two plots, about 1.2 km",
     "CropNav-RandomField-v0": "a domain-randomised field, robot and GNSS at every reset",
-    "CropNav-Supervisor-v0": "learning task: pick the stack's mode every 0.5 s",
-    "CropNav-RowFollow-v0": "learning task: end to end in one lane, scan to wheels",
-    "CropNav-Assist-v0": "learning task: a residual on the stack's wheel command",
+    # the learning tasks declare their own (cropnav_gym.envs.tasks)
+    **{task.id: task.purpose for task in RL_ENV_IDS.values()},
 }
 
 #: The ids a driver of :data:`DRIVERS` can drive: the benchmark's CropNavEnv ids, whose

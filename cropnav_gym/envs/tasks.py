@@ -2,8 +2,8 @@
 
 Gymnasium registration (:mod:`cropnav_gym.envs.registration`), the learned experiment suite
 (:mod:`cropnav_gym.experiments.protocols`) and the tasks' own defaults read this table, so that
-adding a task is its env class, one :class:`LearningTask` here, its purpose line for
-``cropnav envs`` and a recipe (docs/architecture.md, "Adding a learning task").
+adding a task is its env class, one :class:`LearningTask` here (its purpose line is what
+``cropnav envs`` shows) and a recipe (docs/architecture.md, "Adding a learning task").
 
 The table lives in ``envs``, below ``rl``, because registration needs it and must not import
 the learning layer: entry points and baseline hooks are ``"module:attribute"`` strings,
@@ -26,6 +26,7 @@ class LearningTask:
     """One learning task: a registered env id around the base env :class:`CropNavEnv`."""
 
     id: str  # the Gymnasium id, also the recipe files' key
+    purpose: str  # one line: what the agent does (``cropnav envs`` shows it)
     entry_point: str  # "module:Class", imported by gym.make only
     max_episode_steps: int  # [task steps] the registered step limit
     base_id: str  # the base env id whose episode one of the task's episodes spans
@@ -41,6 +42,8 @@ class LearningTask:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+        if not self.purpose.strip():
+            raise ValueError(f"purpose: {self.id} needs a one-line purpose for cropnav envs")
         if ":" not in self.entry_point:
             raise ValueError(f"entry_point: must be 'module:Class', got {self.entry_point!r}")
 
@@ -53,6 +56,7 @@ LEARNING_TASKS: dict[str, LearningTask] = {
     for task in (
         LearningTask(
             id="CropNav-Supervisor-v0",
+            purpose="learning task: pick the stack's mode every 0.5 s",
             entry_point="cropnav_gym.rl.supervisor_env:SupervisorEnv",
             max_episode_steps=1_600,
             base_id="CropNav-RandomField-v0",
@@ -62,6 +66,7 @@ LEARNING_TASKS: dict[str, LearningTask] = {
         ),
         LearningTask(
             id="CropNav-RowFollow-v0",
+            purpose="learning task: end to end in one lane, scan to wheels",
             entry_point="cropnav_gym.rl.row_follow_env:RowFollowEnv",
             max_episode_steps=2_500,
             base_id="CropNav-v0",
@@ -74,6 +79,7 @@ LEARNING_TASKS: dict[str, LearningTask] = {
         ),
         LearningTask(
             id="CropNav-Assist-v0",
+            purpose="learning task: a residual on the stack's wheel command",
             entry_point="cropnav_gym.rl.assist_env:AssistEnv",
             max_episode_steps=8_000,
             base_id="CropNav-RandomField-v0",

@@ -169,6 +169,7 @@ def test_task_baselines_resolve_and_begin_with_the_papers_stack(tmp_path):
         ({"decision_steps": 0}, "decision_steps"),
         ({"max_episode_steps": 2.5}, "max_episode_steps"),
         ({"entry_point": "cropnav_gym.rl.supervisor_env.SupervisorEnv"}, "entry_point"),
+        ({"purpose": " "}, "purpose"),
     ],
 )
 def test_a_bad_task_declaration_is_refused(change, message):
@@ -176,3 +177,13 @@ def test_a_bad_task_declaration_is_refused(change, message):
 
     with pytest.raises(ValueError, match=message):
         dataclasses.replace(LEARNING_TASKS["CropNav-Supervisor-v0"], **change)
+
+
+def test_cropnav_envs_shows_each_tasks_declared_purpose(capsys):
+    from cropnav_gym.cli import main
+    from cropnav_gym.envs.tasks import LEARNING_TASKS
+
+    assert main(["envs"]) == 0
+    out = capsys.readouterr().out
+    for task in LEARNING_TASKS.values():
+        assert f"purpose      {task.purpose}" in out
