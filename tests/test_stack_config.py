@@ -97,3 +97,30 @@ def test_the_defaults_are_recorded_without_an_agent_option(tmp_path: Path) -> No
     provenance = stack_provenance(None)
     assert provenance["agent"]["path"] is None
     assert provenance["agent"]["config"] == to_dict(AgentConfig())
+
+
+def test_provenance_identifies_each_trained_agent_and_stack_config(tmp_path) -> None:
+    import hashlib
+
+    from cropnav_gym.experiments.experiment import driver_provenance
+    from cropnav_gym.experiments.protocols import Protocol
+
+    tuned = tmp_path / "tuned.yaml"
+    tuned.write_text("mpc:\n  r: [1.0, 0.2]\n")
+    agent = Path(__file__).resolve().parents[1] / "agents" / "ppo_supervisor"
+    protocols = [
+        Protocol("a/stack", "the stack", "CropNav-v0", "cropnav"),
+        Protocol("a/tuned", "tuned", "CropNav-v0", f"cropnav:{tuned}"),
+        Protocol("a/ppo", "ppo", "CropNav-Supervisor-v0", f"ppo:{agent}"),
+    ]
+    records = driver_provenance(protocols)
+    assert set(records) == {"a/tuned", "a/ppo"}  # a named driver needs no file identified
+    assert (
+        records["a/tuned"]["sha256"]
+        == config_digest(to_dict(AgentConfig.from_yaml(tuned)))
+        != config_digest(to_dict(AgentConfig()))
+    )
+    state = json.loads((agent / "state.json").read_text())
+    ppo = records["a/ppo"]
+    assert ppo["recipe_hash"] == state["recipe_hash"] and ppo["timesteps"] == state["num_timesteps"]
+    assert ppo["model_sha256"] == hashlib.sha256((agent / "model.zip").read_bytes()).hexdigest()

@@ -8,7 +8,9 @@ and a video into one results folder.
       table.csv       the summary, one row per protocol
       summary.json    the summary, comparisons and seed split, with the settings it ran with
       provenance.json the stack config its stack drivers ran with (resolved: every key, the
-                      file's overrides applied), its sha256, and the dependency versions
+                      file's overrides applied), its sha256, the dependency versions, and
+                      per trained agent or stack config driving a protocol what identifies
+                      it (model sha256, recipe hash, seed, steps; config digest)
       runs.json       every run's metrics, events and driven path
       figures/        one paths figure per protocol (Figs. 3-6), comparison.png; beside
                       each, for a field with a geodetic origin (a planting map, a waypoint
@@ -26,6 +28,7 @@ import json
 import logging
 import platform
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -208,6 +211,7 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
     if settings.suite == "learned" and split is not EVAL:
         logger.warning("learned suite on the %s: not held out from training", split)
     provenance = stack_provenance(settings.agent)  # a bad config fails before any run
+    provenance["drivers"] = driver_provenance(protocols)
     # the figures and the video come after every run: a missing extra fails before the first
     require_extra("matplotlib", "the experiment's figures")
     if settings.video:
@@ -324,6 +328,41 @@ def stack_provenance(agent: str | None) -> dict[str, Any]:
         },
         "versions": dependency_versions(),
     }
+
+
+def _file_digest(path: Path) -> str | None:
+    """sha256 (hex) of a file's bytes; None when it is not there."""
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+
+
+def driver_provenance(protocols: Sequence[Protocol]) -> dict[str, dict[str, Any]]:
+    """Per protocol whose driver is a file (a trained agent, a stack config), what identifies
+    it: a trained agent's folder, its model's sha256 and its run's recipe hash, seed and steps
+    (``state.json``); a stack config's path and resolved digest."""
+    from cropnav_gym.experiments.drivers import PPO_PREFIX, STACK_PREFIX
+    from cropnav_gym.stack.agent import AgentConfig
+
+    records: dict[str, dict[str, Any]] = {}
+    for protocol in protocols:
+        driver = protocol.driver
+        if driver.startswith(PPO_PREFIX):
+            path = Path(driver[len(PPO_PREFIX) :])
+            folder = path if path.is_dir() else path.parent
+            state_file = folder / "state.json"
+            state = json.loads(state_file.read_text()) if state_file.is_file() else {}
+            records[protocol.name] = {
+                "driver": driver,
+                "model_sha256": _file_digest(folder / "model.zip" if path.is_dir() else path),
+                **{key: state.get(key) for key in ("env_id", "recipe_hash", "seed")},
+                "timesteps": state.get("num_timesteps"),
+            }
+        elif driver.startswith(STACK_PREFIX):
+            path = driver[len(STACK_PREFIX) :]
+            records[protocol.name] = {
+                "driver": driver,
+                "sha256": config_digest(to_dict(AgentConfig.from_yaml(path))),
+            }
+    return records
 
 
 def _paired_markdown(comparisons: list[Comparison], lanes: list[LaneComparison]) -> str:
