@@ -711,10 +711,7 @@ def _run_train(args: argparse.Namespace) -> int:
         )
     from cropnav_gym.rl.train import train
 
-    try:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise UsageError(f"cannot write to {args.out!r}: {error.strerror or error}") from None
+    _make_out_folder(args.out)
     run_dir = train(
         args.recipe,
         args.env_id,
@@ -729,6 +726,14 @@ def _run_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _make_out_folder(out: str) -> None:
+    """Create the training runs' folder ``out``; a UsageError says why it cannot be."""
+    try:
+        Path(out).mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UsageError(f"cannot write to {out!r}: {error.strerror or error}") from None
+
+
 def _run_train_rllib(args: argparse.Namespace) -> int:
     """``cropnav train --engine rllib``: train on RLlib, then print the run folder's state."""
     if not (_installed("ray") and _installed("torch")):
@@ -740,10 +745,7 @@ def _run_train_rllib(args: argparse.Namespace) -> int:
         raise UsageError("--torch-threads is for --engine sb3; RLlib sets its learner's own")
     from cropnav_gym.ray.train import train_rllib
 
-    try:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise UsageError(f"cannot write to {args.out!r}: {error.strerror or error}") from None
+    _make_out_folder(args.out)
     run_dir = train_rllib(
         args.recipe,
         args.env_id,

@@ -144,13 +144,7 @@ def run_tasks_local(
     if workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
     results: list[dict[str, Any] | None] = [None] * len(tasks)
-    bar = tqdm(
-        total=len(tasks),
-        unit="run",
-        desc="runs",
-        disable=None if progress is None else not progress,
-    )
-    with bar:
+    with progress_bar(len(tasks), "runs", progress) as bar:
         if workers == 1 or len(tasks) == 1:
             for index, task in enumerate(tasks):
                 results[index] = run_task(task)
@@ -165,6 +159,13 @@ def run_tasks_local(
                     results[index] = future.result()
                     report_progress(bar, results[index])
     return [result for result in results if result is not None]
+
+
+def progress_bar(total: int, desc: str, progress: bool | None) -> tqdm:
+    """The runs' bar: ``progress`` True, False, or None for "on a terminal"."""
+    return tqdm(
+        total=total, unit="run", desc=desc, disable=None if progress is None else not progress
+    )
 
 
 def report_progress(bar: tqdm, record: dict[str, Any]) -> None:

@@ -16,9 +16,14 @@ import logging
 from typing import Any
 
 import ray
-from tqdm import tqdm
 
-from cropnav_gym.experiments.runner import Task, default_workers, report_progress, run_task
+from cropnav_gym.experiments.runner import (
+    Task,
+    default_workers,
+    progress_bar,
+    report_progress,
+    run_task,
+)
 from cropnav_gym.ray.envs import runtime_env
 
 logger = logging.getLogger(__name__)
@@ -62,13 +67,7 @@ def _gather(tasks: list[Task], progress: bool | None) -> list[dict[str, Any]]:
     index_of = {_run_task.remote(task): i for i, task in enumerate(tasks)}
     results: list[dict[str, Any] | None] = [None] * len(tasks)
     pending = list(index_of)
-    bar = tqdm(
-        total=len(tasks),
-        unit="run",
-        desc="runs (ray)",
-        disable=None if progress is None else not progress,
-    )
-    with bar:
+    with progress_bar(len(tasks), "runs (ray)", progress) as bar:
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
