@@ -18,7 +18,7 @@ exception is a bug and propagates. What to do when every attempt failed stays wi
 (the MPC replays its previous plan or stops, the MHE predicts), as do the names it reports then.
 
 Adding an attempt (a cold-started SQP retry, say) is one more :class:`Attempt` in the list,
-with its own :class:`BufferedCall` (of the same casadi Function if need be) and a
+with its own call (a :class:`SolverCall`: a BufferedCall of the same casadi Function, say) and a
 :attr:`Attempt.prepare` that changes its copy of the arguments; changing what counts as
 converged for one solver is its :attr:`Attempt.converged`.
 """
@@ -29,12 +29,36 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from cropnav_gym.stack.casadi_call import BufferedCall
+__all__ = [
+    "Attempt",
+    "AttemptStats",
+    "FallbackNlp",
+    "NlpOutcome",
+    "SolverCall",
+    "reported_success",
+]
 
-__all__ = ["Attempt", "AttemptStats", "FallbackNlp", "NlpOutcome", "reported_success"]
+
+class SolverCall(Protocol):
+    """What an attempt runs: a solver reading ``args`` and writing ``res`` in place.
+
+    :class:`~cropnav_gym.stack.casadi_call.BufferedCall` (a casadi solver) and
+    :class:`~cropnav_gym.stack.control.condensed.CondensedCall` (the MPC's own) are two.
+    """
+
+    args: dict[str, np.ndarray]  # the inputs by casadi's names (x0, p, lbx, …): fill in place
+    res: dict[str, np.ndarray]  # the outputs (x, f, …), overwritten by each call
+
+    def __call__(self) -> None: ...
+
+    def stats(self) -> dict:
+        """The latest call's statistics (at least ``success``)."""
+        ...
+
 
 logger = logging.getLogger(__name__)
 
@@ -49,7 +73,7 @@ class Attempt:
     """One solver of the chain."""
 
     name: str  # what the owner reports when this attempt's result is used ("sqp", "ipopt")
-    call: BufferedCall  # its own buffers: no two attempts share one
+    call: SolverCall  # its own buffers: no two attempts share one
     # whether the solver's statistics say it converged (e.g. a return status to accept too)
     converged: Callable[[dict], bool] = reported_success
     # changes this attempt's copy of the arguments before it runs (a cold start); None: as given
@@ -77,7 +101,7 @@ class NlpOutcome:
     """Which attempt's result a solve accepted, and what it cost."""
 
     solver: str | None  # the accepted attempt's name; None when every attempt failed
-    call: BufferedCall | None  # its buffers (``res["x"]``, ``res["lam_g"]`` …); None likewise
+    call: SolverCall | None  # its buffers (``res["x"]``, ``res["lam_g"]`` …); None likewise
     solve_time: float  # [s] wall time of every attempt of this solve
     failed: tuple[str, ...]  # names of the attempts that ran and failed, in order
 
@@ -93,7 +117,7 @@ class FallbackNlp:
     """
 
     def __init__(
-        self, name: str, attempts: Sequence[Attempt], valid: Callable[[BufferedCall], bool]
+        self, name: str, attempts: Sequence[Attempt], valid: Callable[[SolverCall], bool]
     ) -> None:
         if not attempts:
             raise ValueError(f"{name}: needs at least one attempt")
@@ -102,7 +126,7 @@ class FallbackNlp:
             raise ValueError(f"{name}: attempt names must be unique, got {names}")
         calls = [id(attempt.call) for attempt in attempts]
         if len(set(calls)) != len(calls):
-            raise ValueError(f"{name}: every attempt needs its own BufferedCall")
+            raise ValueError(f"{name}: every attempt needs its own call (buffers)")
         self.name = name
         self.attempts = tuple(attempts)
         self.valid = valid

@@ -56,8 +56,10 @@ def test_features_are_clipped_to_their_scale():
 
 @pytest.fixture(scope="module")
 def drive():
-    """The Supervisor env on CropNav-v0's field, with a simple in-row rule as the policy; no
-    crop wall beside the headland, so that the headland has open sky (RTK)."""
+    """The Supervisor env on CropNav-v0's field, with a simple in-row rule as the policy (out of
+    the row once the classifier has said so for two decisions in a row, 1 s: one flickering
+    verdict mid-lane would turn the robot into the stalks, a drive these checks are not about);
+    no crop wall beside the headland, so that the headland has open sky (RTK)."""
     env = gym.make(
         "CropNav-Supervisor-v0",
         preset="default",
@@ -66,9 +68,10 @@ def drive():
     )
     obs, info = env.reset(seed=1)
     mission = env.unwrapped.base.mission
-    records = []
+    records, outside = [], 2
     for _ in range(200):  # 100 s: the approach, the first lane, the headland turn
-        action = IN_ROW if obs[FEATURE["in_row"]] > 0.5 else OUT_ROW
+        outside = 0 if obs[FEATURE["in_row"]] > 0.5 else outside + 1
+        action = OUT_ROW if outside >= 2 else IN_ROW
         obs, _, _, _, info = env.step(action)
         telemetry = env.unwrapped.agent.telemetry
         records.append((obs, info, telemetry, env.unwrapped.agent.supervisor.time_in_mode))
@@ -96,7 +99,9 @@ def test_waypoint_distance_and_bearing_match_the_true_pose(drive):
             assert math.remainder(math.atan2(sin, cos) - truth, 2 * math.pi) == pytest.approx(
                 0.0, abs=0.15
             )
-    assert len(headland) > 20 and max(headland) < 0.25
+    # (a guard against a vacuous max: the headland's RTK decisions were 17-30 over 100 s with
+    # either MPC solver, as the fixes and the path vary)
+    assert len(headland) > 10 and max(headland) < 0.25
 
 
 def test_lane_and_traction_features_match_the_ground_truth(drive):

@@ -70,23 +70,48 @@ def _assert_estimate_finite(agent: CropNavAgent) -> None:
 
 
 def _drive(
-    steps: int, corrupt=None, seed: int = 0, name: str = "drive"
+    steps: int, corrupt=None, seed: int = 0, name: str = "drive", shadow: bool = False
 ) -> tuple[CropNavAgent, dict, list]:
-    """Drives CropNav-v0 for ``steps`` steps, ``corrupt(step, obs)`` editing observations."""
+    """Drives CropNav-v0 for ``steps`` steps, ``corrupt(step, obs)`` editing observations.
+
+    Each step of the trace is (true pose, EKF state, progress, GNSS bias, shadow EKF state):
+    with ``shadow``, a second stack sees the same steps' observations uncorrupted and is told
+    the action the robot was given, so that its estimate is what the driving stack's would have
+    been on the same path without the corruption (None without it).
+    """
     env = gym.make("CropNav-v0")
     obs, info = env.reset(seed=seed)
     agent = CropNavAgent()
     agent.reset(info)
+    twin = None
+    if shadow:
+        twin = CropNavAgent()
+        twin.reset(info)
     trace = []
     for step in range(steps):
+        clean = {key: value.copy() for key, value in obs.items()} if twin else None
         if corrupt is not None:
             corrupt(step, obs)
         if info.get("intervention"):
             agent.carried()
+            if twin is not None:
+                twin.carried()
         action = _timed_predict(agent, obs, name)
         _assert_action(action)
+        if twin is not None:
+            twin.predict(clean)
+            twin.set_applied_action(action)
         obs, _, terminated, truncated, info = env.step(action)
-        trace.append((info["pose"].copy(), np.array(agent.ekf.state), info["progress"]))
+        twin_state = None if twin is None else np.array(twin.ekf.state)
+        trace.append(
+            (
+                info["pose"].copy(),
+                np.array(agent.ekf.state),
+                info["progress"],
+                info["gnss_bias"],
+                twin_state,
+            )
+        )
         if terminated or truncated:
             break
     env.close()
@@ -132,7 +157,7 @@ def test_one_nan_imu_sample_leaves_the_estimate_finite(clean_run):
 
 
 def _position_errors(trace: list) -> np.ndarray:
-    return np.array([math.hypot(*(truth[:2] - estimate[:2])) for truth, estimate, _ in trace])
+    return np.array([math.hypot(*(truth[:2] - estimate[:2])) for truth, estimate, *_ in trace])
 
 
 def _first_fresh_fix_after(step: int):
@@ -154,7 +179,7 @@ def test_a_reversed_compass_reading_on_a_fix_does_not_reach_the_mhe(clean_run):
     # each run's heading estimate against its own truth: the dropped reading makes the two
     # runs' paths differ by a few decimetres, so the clean estimate is no reference for the
     # corrupted run's truth
-    for (truth, estimate, _), (clean_truth, clean, _) in zip(
+    for (truth, estimate, *_), (clean_truth, clean, *_) in zip(
         trace[150:], clean_run[1][150:], strict=True
     ):
         error = abs(math.remainder(truth[2] - estimate[2], 2 * math.pi))
@@ -183,7 +208,7 @@ def test_ten_seconds_of_all_zero_observations_are_dropped_and_the_stack_recovers
     assert not any(np.hypot(*w) < 1.0 for w in agent._waypoints)
     _assert_estimate_finite(agent)
     assert info["interventions"] <= 1
-    truth, estimate, progress = trace[-1]
+    truth, estimate, progress, *_ = trace[-1]
     assert math.hypot(*(truth[:2] - estimate[:2])) < 1.0
     assert progress > trace[-100][2] + 2.0  # driving along the mission again
 
@@ -258,14 +283,18 @@ def test_any_corruption_burst_of_real_observations(start, length, spec):
     # inside every gate and can steer the robot into the plants, where the person's help
     # (the env's intervention) is part of getting on again
     steps = start + length + 300
-    agent, info, trace = _drive(steps, corrupt, name="burst")
+    agent, info, trace = _drive(steps, corrupt, name="burst", shadow=True)
     _assert_estimate_finite(agent)
     if info["is_success"]:
         return
-    # the estimate is back within what the clean run's is (the canopy's GNSS bias, which
-    # differs between places and times, so not step by step), give or take
-    error = _position_errors(trace[-1:])[0]
-    assert error < _position_errors(_clean_trace()).max() + 0.5
+    # the estimate is back within what the same stack's is on the same path without the burst
+    # (a twin fed the clean observations and the applied actions), give or take. A separate
+    # clean run is no reference: under the canopy the estimate's error follows the path and the
+    # bias, 0.6-1.1 m at most over seed 0's first 600 steps for two MPC solvers whose commands
+    # agree to 1e-5.
+    truth, estimate, *_, twin = trace[-1]
+    error = math.hypot(*(truth[:2] - estimate[:2]))
+    assert error < math.hypot(*(truth[:2] - twin[:2])) + 0.5
     assert trace[-1][2] > trace[start + length - 1][2] + 2.0  # and it drives on
 
 

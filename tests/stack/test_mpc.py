@@ -52,7 +52,7 @@ def test_tracks_a_lane_from_an_offset(mpc):
     assert np.abs(settled[:, 2]).max() < math.radians(1.0)
     assert np.mean(np.diff(settled[:, 0])) == pytest.approx(0.06, rel=0.02)  # 0.6 m/s
     assert np.abs(wheels).max() <= 1.2 + 1e-9
-    assert solvers.count("sqp") >= 0.95 * len(solvers)
+    assert solvers.count("condensed") >= 0.95 * len(solvers)
 
 
 def test_headland_turn_into_the_next_lane(mpc):
@@ -86,7 +86,7 @@ def test_non_finite_input_gives_a_safe_command(mpc):
     sol = mpc.solve(np.array([np.nan, 0.0, 0.0]), ref.states, ref.inputs, MU, NU)
     assert sol.solver == "stop" and sol.wheels == (0.0, 0.0)
     good = mpc.solve(np.zeros(3), ref.states, ref.inputs, MU, NU)
-    assert good.solver == "sqp"
+    assert good.solver == "condensed"
     # after a good plan, a bad input replays the plan's next input
     again = mpc.solve(np.array([0.0, np.inf, 0.0]), ref.states, ref.inputs, MU, NU)
     assert again.solver == "previous" and np.all(np.isfinite(again.wheels))
@@ -107,8 +107,8 @@ def test_the_replayed_plan_keeps_the_mu_it_was_made_for(mpc):
     assert good.v > 0.0
 
 
-def test_primary_failure_falls_back_to_ipopt(monkeypatch):
-    mpc = controller(MpcConfig(horizon=10))
+def test_casadi_primary_failure_falls_back_to_ipopt(monkeypatch):
+    mpc = controller(MpcConfig(horizon=10, solver="casadi"))
     path = WaypointPath(LANE_AND_TURN, SHORT)
     ref = path.reference((0.0, 0.1, 0.0))
 
@@ -127,33 +127,75 @@ def test_primary_failure_falls_back_to_ipopt(monkeypatch):
     assert mpc.failures == 0
 
 
+def test_a_condensed_solve_past_its_cap_is_retried_from_the_reference():
+    mpc = controller(MpcConfig(horizon=10))
+    path = WaypointPath(LANE_AND_TURN, SHORT)
+    x = np.array([0.0, 0.1, 0.0])
+    ref = path.reference(tuple(x))
+    warm, cold = mpc.nlp.attempts
+    assert (warm.name, cold.name) == ("condensed", "condensed-cold")
+    warm.call.settings[4] = 0.0  # no iteration: the guess (the reference) is not the optimum
+    sol = mpc.solve(x, ref.states, ref.inputs, MU, NU)
+    assert sol.solver == "condensed-cold"
+    assert warm.call.stats()["return_status"] == "max_iter"
+    assert mpc.failures == 1 and mpc.nlp.stats["condensed-cold"].accepted == 1
+    # the same answer a good primary gives
+    good = controller(MpcConfig(horizon=10)).solve(x, ref.states, ref.inputs, MU, NU)
+    assert (sol.v, sol.omega) == pytest.approx((good.v, good.omega), abs=1e-6)
+
+
+def test_the_two_solvers_give_the_same_command():
+    path = WaypointPath(LANE_AND_TURN, HORIZON)
+    condensed, casadi = controller(), controller(MpcConfig(solver="casadi"))
+    for x in ([0.0, 0.15, 0.1], [5.0, -0.2, -0.3], [18.5, 0.1, 0.8]):
+        ref = path.reference(tuple(x))
+        a = condensed.solve(np.array(x), ref.states, ref.inputs, MU, NU)
+        b = casadi.solve(np.array(x), ref.states, ref.inputs, MU, NU)
+        assert (a.solver, b.solver) == ("condensed", "sqp")
+        assert (a.v, a.omega) == pytest.approx((b.v, b.omega), abs=1e-5)
+        np.testing.assert_allclose(a.states, b.states, atol=1e-5)
+
+
 def test_reference_of_the_wrong_horizon_is_refused(mpc):
     ref = WaypointPath(LANE_AND_TURN, Horizon(5, 0.1)).reference((0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="horizon"):
         mpc.solve(np.zeros(3), ref.states, ref.inputs, MU, NU)
 
 
-@pytest.mark.parametrize(("key", "value"), [("horizon", 0), ("r", (0.0, 1.0)), ("dt", 5.0)])
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("horizon", 0), ("r", (0.0, 1.0)), ("dt", 5.0), ("solver", "osqp"), ("tol", 0.0)],
+)
 def test_config_errors_name_the_field(key, value):
     with pytest.raises(ValueError, match=key):
         MpcConfig(**{key: value})
 
 
-def test_the_solvers_iteration_caps_are_applied():
-    # a QP that may take one active-set iteration cannot solve the headland turn: the SQP
-    # fails and IPOPT takes over; with IPOPT capped too, the controller falls back to a stop
-    # (at a reference speed that puts the wheel limits among the active constraints)
+@pytest.mark.parametrize("solver", ["condensed", "casadi"])
+def test_the_solvers_iteration_caps_are_applied(solver):
+    # the headland turn from 2 m off at a reference speed that puts the wheel limits among
+    # the active constraints: capped hard enough, every attempt fails and the controller stops
     path = WaypointPath(LANE_AND_TURN, SHORT, ReferenceConfig(speed=2.0))
     x = np.array([10.0, 2.0, 1.5])
     ref = path.reference(tuple(x))
 
-    def solver(**caps) -> str:
-        config = MpcConfig(horizon=10, mu_floor=0.3, **caps)
+    def solve(**caps) -> str:
+        config = MpcConfig(horizon=10, mu_floor=0.3, solver=solver, **caps)
         return controller(config).solve(x, ref.states, ref.inputs, 0.3, NU).solver
 
-    assert solver() == "sqp"
-    assert solver(qp_max_iter=2) == "ipopt"
-    assert solver(qp_max_iter=2, ipopt_max_iter=1) == "stop"
+    if solver == "casadi":
+        # a QP that may take two active-set iterations: the SQP fails and IPOPT takes over
+        assert solve() == "sqp"
+        assert solve(qp_max_iter=2) == "ipopt"
+        assert solve(qp_max_iter=2, ipopt_max_iter=1) == "stop"
+    else:
+        # it takes 10 SQP iterations from the reference (9 steps, most of them Gauss-Newton's,
+        # the exact Hessian indefinite so far off, and one that finds nothing left to gain):
+        # past the primary's 8, within the retry's 32
+        assert solve() == "condensed-cold"
+        assert solve(max_iter=10) == "condensed"
+        assert solve(max_iter=2) == "stop"  # 2, then 8 from the reference
+        assert solve(qp_max_iter=2) == "stop"
 
 
 def test_the_mu_and_nu_floors_are_the_mpcs_alone(mpc):

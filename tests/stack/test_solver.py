@@ -172,5 +172,5 @@ def test_the_chain_is_checked_when_built():
         FallbackNlp("test", [], anything)
     with pytest.raises(ValueError, match="unique"):
         FallbackNlp("test", [Attempt("sqp", call), Attempt("sqp", sqp())], anything)
-    with pytest.raises(ValueError, match="own BufferedCall"):
+    with pytest.raises(ValueError, match="own call"):
         FallbackNlp("test", [Attempt("sqp", call), Attempt("again", call)], anything)

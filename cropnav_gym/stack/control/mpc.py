@@ -10,14 +10,23 @@ translation ``μ·(v/μ̂)`` is ``v`` and its rotation ``ν̂·ω``. Every wheel
     min  Σ_{i<N} ‖x_i − x_i^r‖²_Q + ‖u_i − u_i^r‖²_R + ‖x_N − x_N^r‖²_{Q_N}          Eq. (3)
     s.t. x_0 = x̂,  x_{i+1} = f(x_i, u_i),  −v_max ≤ v_i/μ̂ ∓ L·ω_i/2 ≤ v_max
 
-The problem is built once (multiple shooting) and solved with casadi's ``sqpmethod`` over the
-``qrqp`` QP solver, warm-started from the previous solution shifted by one step. The two
-solvers are tried in the stack's one solver policy (:class:`~cropnav_gym.stack.solver.FallbackNlp`):
-a failed SQP solve (it raised, reported failure, gave a non-finite output, or violated a wheel
-limit) falls back to IPOPT from the same warm start; if that fails too, or the input is not
-finite, the controller's safe result is the previous plan's next input if there is one, else a
-stop. Both solvers have iteration caps and IPOPT a wall-time cap, so a solve on degenerate data
-ends.
+Two solvers of the same problem, chosen by :attr:`MpcConfig.solver`, each warm-started from
+the previous solution shifted by one step and tried in the stack's one solver policy
+(:class:`~cropnav_gym.stack.solver.FallbackNlp`):
+
+- ``"condensed"`` (the default): :mod:`~cropnav_gym.stack.control.condensed`, an SQP in the
+  wheel commands with the states eliminated, where the wheel limit is a box, so every QP is
+  feasible; numba-compiled, ≈ 0.02–0.05 ms a solve. A solve that does not converge within
+  ``max_iter`` is retried once from the reference inputs with ``4·max_iter`` iterations
+  (``"condensed-cold"``). Every step of it is bounded, so is its time.
+- ``"casadi"``: the problem built once in casadi (multiple shooting), ``sqpmethod`` over
+  ``qrqp``, then IPOPT (capped in iterations and wall time) from the same warm start: the
+  solver of earlier releases, kept to compare against (0.4–0.5 ms a solve, ≈ 60–400 ms an
+  IPOPT fallback).
+
+An attempt fails when it raised, reported failure, gave a non-finite output or violated a wheel
+limit. When every attempt failed, or the input is not finite, the controller's safe result is
+the previous plan's next input if there is one, else a stop.
 """
 
 from __future__ import annotations
@@ -29,14 +38,86 @@ from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
+import numba
 import numpy as np
 
 from cropnav_gym.config import check_range
 from cropnav_gym.stack.casadi_call import BufferedCall
+from cropnav_gym.stack.control.condensed import CondensedCall
 from cropnav_gym.stack.model import Horizon, KinodynamicModel, SkidSteer
-from cropnav_gym.stack.solver import Attempt, FallbackNlp
+from cropnav_gym.stack.solver import Attempt, FallbackNlp, SolverCall
 
 logger = logging.getLogger(__name__)
+
+
+# The per-solve bookkeeping around the solver, compiled: a dozen numpy calls on 60-element
+# vectors cost more than the condensed solve itself.
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def _fill_parameters(
+    params: np.ndarray,
+    state: np.ndarray,
+    ref_states: np.ndarray,
+    ref_inputs: np.ndarray,
+    mu: float,
+    nu: float,
+) -> bool:
+    """Write ``[x̂, vec(X^r), vec(U^r), μ̂, ν̂]`` into ``params``; whether all are finite."""
+    at = 0
+    for a in range(3):
+        params[at] = state[a]
+        at += 1
+    for k in range(ref_states.shape[0]):
+        for a in range(3):
+            params[at] = ref_states[k, a]
+            at += 1
+    for k in range(ref_inputs.shape[0]):
+        for a in range(2):
+            params[at] = ref_inputs[k, a]
+            at += 1
+    params[at], params[at + 1] = mu, nu
+    for value in params:  # noqa: SIM110 (a plain loop compiles to a tight one)
+        if not math.isfinite(value):
+            return False
+    return True
+
+
+@_jit
+def _shift_guess(guess: np.ndarray, previous: np.ndarray, params: np.ndarray) -> None:
+    """The previous solution shifted by one step, its last step repeated, from the new state;
+    its headings moved by whole turns onto the new state's branch."""
+    n = (params.shape[0] - 8) // 5
+    n_x = 3 * (n + 1)
+    for i in range(n_x - 3):
+        guess[i] = previous[i + 3]
+    for i in range(n_x - 3, n_x):
+        guess[i] = previous[i]
+    for i in range(n_x, n_x + 2 * n - 2):
+        guess[i] = previous[i + 2]
+    guess[n_x + 2 * n - 2] = previous[n_x + 2 * n - 2]
+    guess[n_x + 2 * n - 1] = previous[n_x + 2 * n - 1]
+    turns = round((params[2] - guess[5]) / (2.0 * math.pi))
+    if turns != 0.0:
+        for k in range(n + 1):
+            guess[3 * k + 2] += 2.0 * math.pi * turns
+    for a in range(3):
+        guess[a] = params[a]
+
+
+@_jit
+def _wheels_within(
+    solution: np.ndarray, n_x: int, mu: float, half_track: float, limit: float
+) -> bool:
+    """Whether every planned wheel command ``|v/μ| + |L·ω/2|`` is within ``limit`` (+1e-6)."""
+    for i in range(n_x, solution.shape[0], 2):
+        if abs(solution[i]) / mu + half_track * abs(solution[i + 1]) > limit + 1e-6:
+            return False
+    return True
+
+
+SOLVERS = ("condensed", "casadi")  # MpcConfig.solver's values
 
 
 @dataclass(frozen=True)
@@ -58,7 +139,14 @@ class MpcConfig:
     # the wheel limit is unbounded as μ̂ → 0.
     mu_floor: float = 0.5  # [-]
     nu_floor: float = 0.3  # [-]
-    max_iter: int = 8  # [-] SQP iterations per solve
+    # "condensed" (the structured SQP, default) or "casadi" (sqpmethod, then IPOPT): see the
+    # module docstring. Both solve Eq. (3) as written; they agree to their tolerances.
+    solver: str = "condensed"
+    max_iter: int = 8  # [-] SQP iterations per solve (the condensed cold retry: 4x)
+    # [-] the condensed solver's convergence test, on the projected gradient of half the cost
+    # in the wheel commands (casadi's sqpmethod's default tol_du is the same 1e-6): an input
+    # within ≈ 1e-5 m/s of the optimum, below any wheel's resolution
+    tol: float = 1.0e-6
     # Bounds on the time one solve can take on degenerate data (an active-set QP can cycle
     # through its default 1000 iterations, ≈ 0.1 s each SQP iteration): a solve that hits one
     # has failed, and the fallback takes over.
@@ -75,6 +163,9 @@ class MpcConfig:
             raise ValueError("r: input weights must be > 0 (R positive definite)")
         check_range("mu_floor", self.mu_floor, 0.01, 1.0)
         check_range("nu_floor", self.nu_floor, 0.01, 1.0)
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver: must be one of {SOLVERS}, got {self.solver!r}")
+        check_range("tol", self.tol, 0.0, 1.0e-2, low_open=True)
         if not 1 <= self.max_iter <= 100:
             raise ValueError(f"max_iter: must be in [1, 100], got {self.max_iter}")
         if not 1 <= self.qp_max_iter <= 10_000:
@@ -97,7 +188,8 @@ class MpcSolution:
     omega: float  # [rad/s] yaw-rate command
     wheels: tuple[float, float]  # (v_l, v_r) wheel-speed commands [m/s], within ±v_max
     states: np.ndarray  # (N + 1, 3) predicted states
-    solver: str  # "sqp", "ipopt", "previous" or "stop"
+    solver: str  # the accepted attempt ("condensed", "condensed-cold"; "sqp", "ipopt"),
+    # or the safe result: "previous" or "stop"
     solve_time: float  # [s]
 
 
@@ -117,6 +209,45 @@ class Mpc:
         check_range("wheel_speed_max", wheel_speed_max, 0.01, 10.0)
         self.skid = skid
         self.wheel_speed_max = wheel_speed_max
+        n = cfg.horizon
+        self._n_x = 3 * (n + 1)
+        self._mu_at = 3 + 3 * (n + 1) + 2 * n  # index of μ̂ in the parameter vector (then ν̂)
+        attempts = (
+            self._condensed_attempts() if cfg.solver == "condensed" else self._casadi_attempts()
+        )
+        self.nlp = FallbackNlp("MPC", attempts, self._within_limits)
+        self._primary = attempts[0].name
+        vmax = wheel_speed_max
+        args = self.nlp.args  # every attempt starts from these: set the constant bounds once
+        args["lbx"][:] = -np.inf  # no bounds on the variables
+        args["ubx"][:] = np.inf
+        args["lbg"][:] = np.r_[np.zeros(self._n_x), np.full(2 * n, -vmax)]
+        args["ubg"][:] = np.r_[np.zeros(self._n_x), np.full(2 * n, vmax)]
+        self.reset()
+
+    def _condensed_attempts(self) -> list[Attempt]:
+        """The structured SQP, then the same from the reference inputs with more iterations."""
+        cfg = self.config
+        n, n_x = cfg.horizon, self._n_x
+
+        def call(max_iter: int) -> CondensedCall:
+            return CondensedCall(
+                n, cfg.dt, cfg.q, cfg.q_terminal, cfg.r, self.skid.track_width,
+                self.wheel_speed_max, cfg.tol, max_iter, cfg.qp_max_iter,
+            )  # fmt: skip
+
+        def from_reference(args: dict[str, np.ndarray]) -> None:
+            reference_inputs = args["p"][3 + n_x : 3 + n_x + 2 * n]
+            args["x0"][n_x:] = reference_inputs
+
+        return [
+            Attempt("condensed", call(cfg.max_iter)),
+            Attempt("condensed-cold", call(4 * cfg.max_iter), prepare=from_reference),
+        ]
+
+    def _casadi_attempts(self) -> list[Attempt]:
+        """Eq. (3) in casadi (multiple shooting): sqpmethod over qrqp, then IPOPT."""
+        cfg = self.config
         n = cfg.horizon
         opti_x = ca.SX.sym("x", 3, n + 1)
         opti_u = ca.SX.sym("u", 2, n)
@@ -145,11 +276,6 @@ class Mpc:
         variables = ca.vertcat(ca.vec(opti_x), ca.vec(opti_u))
         params = ca.vertcat(x0, ca.vec(x_ref), ca.vec(u_ref), mu, nu)
         constraints = ca.vertcat(*gaps, *wheels)
-        self._n_gaps = 3 * (n + 1)
-        self._n_x = 3 * (n + 1)
-        vmax = wheel_speed_max
-        self._lbg = np.r_[np.zeros(self._n_gaps), np.full(2 * n, -vmax)]
-        self._ubg = np.r_[np.zeros(self._n_gaps), np.full(2 * n, vmax)]
         nlp: dict[str, ca.SX] = {"x": variables, "p": params, "f": cost, "g": constraints}
         quiet = {"print_time": False, "error_on_fail": False}
         self._sqp = ca.nlpsol(
@@ -185,18 +311,10 @@ class Mpc:
                 },
             },
         )
-        self._mu_at = params.numel() - 2  # index of μ̂ in the parameter vector (then ν̂)
-        self.nlp = FallbackNlp(
-            "MPC",
-            [Attempt("sqp", BufferedCall(self._sqp)), Attempt("ipopt", BufferedCall(self._ipopt))],
-            self._within_limits,
-        )
-        args = self.nlp.args  # every attempt starts from these: set the constant bounds once
-        args["lbx"][:] = -np.inf  # no bounds on the variables
-        args["ubx"][:] = np.inf
-        args["lbg"][:] = self._lbg
-        args["ubg"][:] = self._ubg
-        self.reset()
+        return [
+            Attempt("sqp", BufferedCall(self._sqp)),
+            Attempt("ipopt", BufferedCall(self._ipopt)),
+        ]
 
     def reset(self) -> None:
         self._guess: np.ndarray | None = None
@@ -207,8 +325,8 @@ class Mpc:
 
     @property
     def failures(self) -> int:
-        """[-] Primary (SQP) solves since :meth:`reset` whose result was not used."""
-        return self.nlp.stats["sqp"].failures
+        """[-] Primary-solver solves since :meth:`reset` whose result was not used."""
+        return self.nlp.stats[self._primary].failures
 
     def solve(
         self,
@@ -229,43 +347,28 @@ class Mpc:
         began = time.perf_counter()
         mu = max(float(mu_hat), cfg.mu_floor)
         nu = max(float(nu_hat), cfg.nu_floor)
-        state = np.asarray(state, dtype=np.float64)
-        params = np.r_[state, np.ravel(ref_states), np.ravel(ref_inputs), mu, nu]
-        if not np.all(np.isfinite(params)):
-            return self._fallback(began, "non-finite input")
         args = self.nlp.args
-        args["x0"][:] = self._warm_start(state, ref_states, ref_inputs)
-        args["p"][:] = params
+        finite = _fill_parameters(args["p"], state, ref_states, ref_inputs, mu, nu)
+        if not finite:
+            return self._fallback(began, "non-finite input")
+        guess = args["x0"]
+        if self._guess is None:  # no previous solution: the reference from the new state
+            n_x = self._n_x
+            guess[:] = args["p"][3 : 3 + n_x + 2 * n]
+            guess[:3] = args["p"][:3]
+        else:
+            _shift_guess(guess, self._guess, args["p"])
         outcome = self.nlp.solve()
         if outcome.call is None or outcome.solver is None:  # both None together
             return self._fallback(began, "both solvers failed")
         return self._accept(outcome.call.res["x"].copy(), outcome.solver, began, mu)
 
-    def _warm_start(
-        self, state: np.ndarray, ref_states: np.ndarray, ref_inputs: np.ndarray
-    ) -> np.ndarray:
-        n = self.config.horizon
-        if self._guess is None:
-            xs = ref_states.copy()
-            xs[0] = state
-            return np.r_[xs.ravel(), ref_inputs.ravel()]
-        xs = self._guess[: self._n_x].reshape(n + 1, 3)
-        us = self._guess[self._n_x :].reshape(n, 2)
-        xs = np.vstack([xs[1:], xs[-1:]])
-        us = np.vstack([us[1:], us[-1:]])
-        xs[0] = state
-        # keep the guess's headings on the same branch as the new state and reference
-        xs[:, 2] += 2.0 * math.pi * np.round((state[2] - xs[1, 2]) / (2.0 * math.pi))
-        return np.r_[xs.ravel(), us.ravel()]
-
-    def _within_limits(self, call: BufferedCall) -> bool:
+    def _within_limits(self, call: SolverCall) -> bool:
         """Whether a (finite) solution keeps every wheel command within ±v_max under the μ̂
         it was solved for."""
         mu = call.args["p"][self._mu_at]
-        inputs = call.res["x"][self._n_x :].reshape(-1, 2)
-        half = 0.5 * self.skid.track_width * inputs[:, 1]
-        wheels = np.abs(inputs[:, 0] / mu) + np.abs(half)  # the larger of |v/μ ∓ Lω/2|
-        return bool(np.all(wheels <= self.wheel_speed_max + 1e-6))
+        half_track = 0.5 * self.skid.track_width
+        return _wheels_within(call.res["x"], self._n_x, mu, half_track, self.wheel_speed_max)
 
     def _accept(self, solution: np.ndarray, name: str, began: float, mu: float) -> MpcSolution:
         n = self.config.horizon

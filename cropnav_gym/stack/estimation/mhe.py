@@ -80,7 +80,7 @@ import numpy as np
 from cropnav_gym.config import check_range
 from cropnav_gym.stack.casadi_call import BufferedCall
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
-from cropnav_gym.stack.solver import Attempt, FallbackNlp
+from cropnav_gym.stack.solver import Attempt, FallbackNlp, SolverCall
 
 __all__ = ["Mhe", "MheConfig", "MheEstimate"]
 
@@ -641,7 +641,7 @@ class Mhe:
         p[s["omega"]] = self._u[:, 1]
         p[s["dt"]] = self._dt
 
-    def _solve(self) -> tuple[SolverName, float, BufferedCall | None]:
+    def _solve(self) -> tuple[SolverName, float, SolverCall | None]:
         """The primary SQP, then IPOPT from the same warm start; the accepted solve's
         multipliers warm-start the next primary.
 
@@ -660,7 +660,7 @@ class Mhe:
         return cast(SolverName, outcome.solver), outcome.solve_time, outcome.call
 
     @staticmethod
-    def _feasible(call: BufferedCall) -> bool:
+    def _feasible(call: SolverCall) -> bool:
         """Whether a converged, finite solution has finite constraints and keeps its bounds
         and, for multiple shooting, the dynamics."""
         w, g = call.res["x"], call.res["g"]
