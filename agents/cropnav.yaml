@@ -33,6 +33,7 @@ mpc:
   r: [1.0, 0.1]
   mu_floor: 0.5
   nu_floor: 0.3
+  solver: condensed  # the MPC's own SQP; "casadi": sqpmethod, then IPOPT (agents/cropnav_casadi.yaml)
 
 # §II.E: the speeds of the references
 reference:

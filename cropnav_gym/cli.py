@@ -845,6 +845,46 @@ def _run_dataset(args: argparse.Namespace) -> int:
     return run_dataset(args)
 
 
+def _add_zoo_arguments(parser: argparse.ArgumentParser) -> None:
+    actions = parser.add_subparsers(dest="zoo_action", metavar="ACTION", required=True)
+    export = actions.add_parser(
+        "export",
+        help="write trained agents in rl-baselines3-zoo's layout, for rl_zoo3.enjoy",
+        description="Write each trained agent's folder (agents/ppo_*, a cropnav train run) as "
+        "OUT/ppo/<env id>_1/ with the model, config.yml and args.yml (the env kwargs it was "
+        "trained with). Then: python -m rl_zoo3.enjoy --algo ppo --env <env id> --folder OUT "
+        "--gym-packages cropnav_gym",
+    )
+    export.add_argument("agents", nargs="+", help="trained agents' folders")
+    export.add_argument("--out", type=_out_path, default="zoo", help="the zoo folder (zoo)")
+
+
+def _run_zoo(args: argparse.Namespace) -> int:
+    from cropnav_gym.loading import trained_run
+    from cropnav_gym.zoo import export_agent
+
+    env_ids: dict[str, str] = {}
+    for folder in args.agents:  # every folder checked before anything is written
+        try:
+            env_id = trained_run(folder).env_id
+        except FileNotFoundError as error:
+            raise UsageError(str(error)) from None
+        if env_id in env_ids:
+            raise UsageError(
+                f"{folder} and {env_ids[env_id]} were both trained on {env_id}: a zoo folder "
+                "holds one run per env id here; export them to different --out folders"
+            )
+        env_ids[env_id] = folder
+    for folder in args.agents:
+        print(f"{folder} -> {export_agent(folder, args.out)}")
+    for env_id in env_ids:
+        print(
+            f"python -m rl_zoo3.enjoy --algo ppo --env {env_id} --folder {args.out} "
+            "--gym-packages cropnav_gym"
+        )
+    return 0
+
+
 def _installed(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
@@ -899,6 +939,12 @@ COMMANDS: dict[str, Command] = {
         "the datasets extra",
         _add_dataset_arguments,
         _run_dataset,
+    ),
+    "zoo": Command(
+        "rl-baselines3-zoo: export trained agents for rl_zoo3.enjoy (its train reads the "
+        "recipes with -conf cropnav_gym.zoo)",
+        _add_zoo_arguments,
+        _run_zoo,
     ),
 }
 
