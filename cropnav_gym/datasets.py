@@ -101,6 +101,7 @@ def plan(
     split: str = "eval",
     dataset_id: str | None = None,
     max_episode_steps: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> Collection:
     """Check the arguments of :func:`collect` and fix what it will do.
 
@@ -115,7 +116,12 @@ def plan(
         raise UsageError(str(err)) from None
     if episodes <= 0:
         raise UsageError(f"episodes: must be a positive integer, got {episodes}")
-    env_kwargs: dict[str, Any] = {}
+    if env_kwargs and driver.startswith(PPO_PREFIX):
+        raise UsageError(
+            "--env-kwargs: a trained agent runs on the env kwargs it was trained with, which "
+            "its config.yml recorded"
+        )
+    env_kwargs = dict(env_kwargs or {})
     if driver.startswith(PPO_PREFIX):
         from cropnav_gym.loading import trained_run
 
@@ -129,11 +135,12 @@ def plan(
                 f"policy expects; got {env_id}"
             )
         env_id, env_kwargs = run.env_id, run.env_kwargs
-    elif env_id not in ENV_IDS:
+    elif env_id not in ENV_IDS and not _exposes_base_observation(env_id):
         raise UsageError(
-            f"--env-id: the driver {driver!r} drives the benchmark's ids ({', '.join(ENV_IDS)}), "
-            f"got {env_id!r}; a learning task's dataset takes a trained agent, "
-            "--driver ppo:<agent folder>"
+            f"--env-id: the driver {driver!r} drives the benchmark's ids ({', '.join(ENV_IDS)}) "
+            "and the learning tasks that expose the base env's observation "
+            f"({', '.join(_RAW_OBSERVATION_IDS)}), got {env_id!r}; another learning task's "
+            "dataset takes a trained agent, --driver ppo:<agent folder>"
         )
     if max_episode_steps is not None:
         if max_episode_steps <= 0:
@@ -148,6 +155,21 @@ def plan(
     dataset_id = default_dataset_id(env_id, driver) if dataset_id is None else dataset_id
     _check_dataset_id(dataset_id)
     return Collection(driver, env_id, seeds, env_kwargs, dataset_id)
+
+
+#: The learning tasks whose env shows a driver the base env's observation
+#: (``env.unwrapped.raw_observation``): a stack driver reads it and the dataset records the
+#: task's own, the pairs an imitation of the stack learns from.
+_RAW_OBSERVATION_IDS = ("CropNav-RowFollow-v0",)
+
+
+def _exposes_base_observation(env_id: str | None) -> bool:
+    return env_id in _RAW_OBSERVATION_IDS
+
+
+def _driver_view(env: gym.Env, observation: Any, benchmark: bool) -> Any:
+    """What the driver reads: the env's observation on a benchmark id, else the base env's."""
+    return observation if benchmark else env.unwrapped.raw_observation
 
 
 def _check_dataset_id(dataset_id: str) -> None:
@@ -181,6 +203,8 @@ def collect(collection: Collection, *, progress: bool | None = None) -> MinariDa
     env = minari.DataCollector(
         gym.make(collection.env_id, **collection.env_kwargs), record_infos=True
     )
+    # a stack driver on a learning task reads the base env's observation (every sensor)
+    benchmark = collection.env_id in ENV_IDS or collection.driver.startswith(PPO_PREFIX)
     steps = 0
     try:
         for seed in tqdm(
@@ -193,7 +217,8 @@ def collect(collection: Collection, *, progress: bool | None = None) -> MinariDa
             driver.reset(info)
             done = False
             while not done:
-                action = np.asarray(driver.act(observation, info), dtype=env.action_space.dtype)
+                seen = _driver_view(env, observation, benchmark)
+                action = np.asarray(driver.act(seen, info), dtype=env.action_space.dtype)
                 observation, _, terminated, truncated, info = env.step(action)
                 done = terminated or truncated
                 steps += 1
@@ -329,6 +354,14 @@ def add_dataset_arguments(parser: argparse.ArgumentParser) -> None:
         "--dataset-id", help="the Minari id (default: cropnav/<env>/<driver>-v0)"
     )
     collect_parser.add_argument(
+        "--env-kwargs",
+        type=_mapping,
+        default={},
+        help="gym.make keyword arguments as a YAML mapping, recorded in the env spec, e.g. "
+        "'{observation: grid, history: 2}' (a stack driver's only; a trained agent runs on "
+        "its own)",
+    )
+    collect_parser.add_argument(
         "--max-steps",
         type=positive_int,
         help="cap each episode at this many steps (recorded in the env spec)",
@@ -337,6 +370,19 @@ def add_dataset_arguments(parser: argparse.ArgumentParser) -> None:
     list_parser.add_argument(
         "--all", action="store_true", help=f"every local dataset, not only {NAMESPACE}/ ones"
     )
+
+
+def _mapping(text: str) -> dict[str, Any]:
+    """An argparse type: a YAML mapping (``{observation: grid, history: 2}``)."""
+    import yaml
+
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise argparse.ArgumentTypeError(f"not YAML: {err}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"must be a YAML mapping, got {text!r}")
+    return value
 
 
 def run_dataset(args: argparse.Namespace) -> int:
@@ -353,6 +399,7 @@ def run_dataset(args: argparse.Namespace) -> int:
             split=args.split,
             dataset_id=args.dataset_id,
             max_episode_steps=args.max_steps,
+            env_kwargs=args.env_kwargs,
         )
         dataset = collect(collection)
         print(

@@ -97,9 +97,34 @@ def test_dataset_ids_name_the_env_and_the_driver(env_id, driver, expected):
     assert default_dataset_id(env_id, driver) == expected
 
 
-def test_a_stack_driver_on_a_learning_task_is_refused():
+def test_a_stack_driver_on_a_learning_task_is_refused_unless_it_shows_the_base_observation():
     with pytest.raises(UsageError, match="benchmark's ids"):
-        plan("cropnav", "CropNav-RowFollow-v0", 1)
+        plan("cropnav", "CropNav-Supervisor-v0", 1)
+    with pytest.raises(UsageError, match="benchmark's ids"):
+        plan("row-follower", "CropNav-Assist-v0", 1)
+    plan("row-follower", "CropNav-RowFollow-v0", 1)  # it does: the stack reads every sensor
+
+
+def test_the_stacks_row_follower_collects_the_tasks_observations_with_its_kwargs():
+    """The pairs an imitation learns from: the task's own observations (here the grid the
+    committed row follower sees), the stack's actions on the base env's."""
+    kwargs = {"observation": "grid", "history": 2}
+    collection = plan(
+        "row-follower", "CropNav-RowFollow-v0", 1, split="train", max_episode_steps=STEPS,
+        env_kwargs=kwargs,
+    )  # fmt: skip
+    dataset = collect(collection, progress=False)
+    assert check_dataset(dataset).problems == ()
+    assert dataset.spec.env_spec.kwargs == kwargs
+    assert dataset.observation_space.shape == (2 * (18 * 48 + 2),)
+    env = dataset.recover_environment()
+    episode = next(dataset.iterate_episodes())
+    observation, _ = env.reset(seed=TRAIN.start)
+    np.testing.assert_array_equal(observation, episode.observations[0])
+    assert np.abs(episode.actions).max() > 0.1  # the stack drove
+    env.close()
+    with pytest.raises(UsageError, match="env kwargs it was trained with"):
+        plan(f"ppo:{REPO / 'agents' / 'ppo_assist'}", None, 1, env_kwargs={"history": 2})
 
 
 def test_a_trained_agent_on_another_id_is_refused():
@@ -124,6 +149,7 @@ def test_the_cli_collects_lists_and_refuses_to_overwrite(capsys):
     ("extra", "message"),
     [
         (["--env-id", "CropNav-Assist-v0"], "benchmark's ids"),
+        (["--env-id", "CropNav-v0", "--env-kwargs", "[1, 2]"], "must be a YAML mapping"),
         (["--env-id", "CropNav-v0", "--dataset-id", "no version!"], "not a Minari id"),
         (["--env-id", "CropNav-v0", "--driver", "bulldozer"], "unknown 'bulldozer'"),
         (["--env-id", "CropNav-v0", "--split", "test"], "invalid choice"),

@@ -68,6 +68,11 @@ class Imitation:
     value_epochs: int = 20  # passes fitting the value function to the returns
     learning_rate: float = 1.0e-3  # Adam step size
     batch_size: int = 256  # [samples] minibatch size
+    # a Minari dataset id whose first ``episodes`` episodes are the expert phase, instead of
+    # the stack driving them here (``cropnav dataset collect --driver row-follower --env-id
+    # CropNav-RowFollow-v0 --split train --env-kwargs ...``): its env must be this recipe's
+    # (id and kwargs) and its seeds from the train split. The labels are the recorded actions.
+    dataset: str | None = None
 
     def __post_init__(self) -> None:
         if self.expert not in ("full", "no_recovery"):
@@ -80,6 +85,8 @@ class Imitation:
         check_range("learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
         for k, beta in enumerate(self.rounds):
             check_range(f"rounds[{k}]", beta, 0.0, 1.0)
+        if self.dataset is not None and (not isinstance(self.dataset, str) or not self.dataset):
+            raise ValueError(f"dataset: must be a Minari dataset id, got {self.dataset!r}")
 
     @property
     def total_episodes(self) -> int:
@@ -149,7 +156,15 @@ def imitate(
             if n_episodes == 0:
                 continue
             stats = []
-            for _ in tqdm(range(n_episodes), desc=f"imitation, {name}", unit="ep", disable=None):
+            if name == "expert" and imitation.dataset is not None:
+                stats = _dataset_episodes(imitation, env_id, env_kwargs, model, data)
+                next_seed += n_episodes
+            for _ in tqdm(
+                range(n_episodes - len(stats)),
+                desc=f"imitation, {name}",
+                unit="ep",
+                disable=None,
+            ):
                 policy_drives = bool(rng.random() < beta)
                 stats.append(
                     _episode(env, next_seed, expert, model, policy_drives, imitation, rng, data)
@@ -220,6 +235,82 @@ def _episode(
     data.labels.append(np.asarray(labels))
     data.returns.append(returns)
     return {"steps": len(rewards), "completed": bool(info["is_success"]), "policy": policy_drives}
+
+
+def _dataset_episodes(
+    imitation: Imitation,
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    model: PPO,
+    data: _Data,
+) -> list[dict[str, Any]]:
+    """The expert phase from a Minari dataset: its first ``imitation.episodes`` episodes, the
+    recorded actions as the labels.
+
+    Raises:
+        ConfigError: Minari missing, no such dataset, fewer episodes than asked for, another
+            env id or env kwargs than the recipe's, another observation shape than the
+            policy's, or an episode seed outside the train split.
+    """
+    name = f"imitation.dataset {imitation.dataset!r}"
+    try:
+        import minari
+    except ImportError:
+        raise ConfigError(
+            f"{name}: needs Minari, the datasets extra: pip install -c constraints.txt "
+            '-e ".[datasets]"'
+        ) from None
+    assert imitation.dataset is not None
+    if imitation.dataset not in minari.list_local_datasets():
+        raise ConfigError(f"{name}: no such local dataset (cropnav dataset list shows them)")
+    dataset = minari.load_dataset(imitation.dataset)
+    spec = dataset.spec.env_spec
+    # the episodes' length cap is the collection's business, not the observation's
+    recorded = {} if spec is None else dict(spec.kwargs)
+    recorded.pop("max_episode_steps", None)
+    wanted = {key: value for key, value in env_kwargs.items() if key != "max_episode_steps"}
+    if spec is None or spec.id != env_id or recorded != wanted:
+        got = None if spec is None else f"{spec.id} with {recorded}"
+        raise ConfigError(
+            f"{name}: recorded on {got}, but the recipe trains {env_id} with {wanted}: its "
+            "observations would not be the policy's"
+        )
+    if dataset.observation_space.shape != model.observation_space.shape:
+        raise ConfigError(
+            f"{name}: observations of shape {dataset.observation_space.shape}, the policy's are "
+            f"{model.observation_space.shape}"
+        )
+    if dataset.total_episodes < imitation.episodes:
+        raise ConfigError(
+            f"{name}: {dataset.total_episodes} episodes, the recipe's expert phase takes "
+            f"imitation.episodes = {imitation.episodes}"
+        )
+    indices = list(dataset.episode_indices)[: imitation.episodes]
+    metadata = dataset.storage.get_episode_metadata(indices)
+    train = seeds.SPLITS["train"]
+    gamma = float(model.gamma)
+    stats = []
+    for episode, meta in zip(dataset.iterate_episodes(indices), metadata, strict=True):
+        seed = meta.get("seed")
+        if seed is None or int(seed) not in train:
+            raise ConfigError(
+                f"{name}: episode {episode.id} has seed {seed}, outside the train split "
+                f"{train}: a learner must not train on evaluation episodes"
+            )
+        rewards = np.asarray(episode.rewards, dtype=float)
+        returns = np.empty(len(rewards))
+        running = 0.0
+        for i in range(len(rewards) - 1, -1, -1):
+            running = rewards[i] + gamma * running
+            returns[i] = running
+        data.observations.append(np.asarray(episode.observations[:-1]))
+        data.labels.append(np.asarray(episode.actions))
+        data.returns.append(returns)
+        success = episode.infos.get("is_success") if isinstance(episode.infos, dict) else None
+        completed = bool(np.asarray(success)[-1]) if success is not None else False
+        stats.append({"steps": len(rewards), "completed": completed, "policy": False})
+    logger.info("imitation, expert: %d episodes from %s", len(stats), imitation.dataset)
+    return stats
 
 
 def _phase_report(

@@ -111,3 +111,64 @@ def test_an_env_without_the_base_observation_is_refused():
 def test_bad_settings_are_named(changes, name):
     with pytest.raises(ValueError, match=name):
         Imitation(**changes)
+
+
+def _dataset(monkeypatch, tmp_path, split: str = "train", env_kwargs=None, name: str = "v0"):
+    """A two-episode dataset of the stack's row follower on the task (datasets.collect)."""
+    pytest.importorskip("minari")
+    from cropnav_gym.datasets import collect, plan
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    kwargs = {"scan_range": 3.0} if env_kwargs is None else env_kwargs
+    collection = plan(
+        "row-follower",
+        ENV_ID,
+        2,
+        split=split,
+        dataset_id=f"cropnav/rowfollow/row-follower-{name}",
+        max_episode_steps=40,
+        env_kwargs=kwargs,
+    )
+    return collection, collect(collection, progress=False)
+
+
+def test_the_expert_phase_can_come_from_a_minari_dataset(monkeypatch, tmp_path):
+    collection, dataset = _dataset(monkeypatch, tmp_path)
+    from_data = Imitation(
+        episodes=2,
+        rounds=(),
+        epochs=20,
+        value_epochs=5,
+        batch_size=32,
+        dataset=collection.dataset_id,
+    )
+    model = fresh_model()
+    report = imitate(model, ENV_ID, ENV_KWARGS, from_data, seed=0)
+    expert = report["phases"][0]
+    assert (expert["phase"], expert["episodes"]) == ("expert", 2)
+    assert expert["steps"] == report["samples"] == dataset.total_steps  # nothing driven here
+    assert expert["policy_loss"] < expert["policy_loss_before"]
+    # the labels were the recorded actions: the policy now acts as the stack did there
+    episode = next(dataset.iterate_episodes())
+    actions, _ = model.predict(episode.observations[:-1], deterministic=True)
+    assert np.mean((actions - episode.actions) ** 2) < np.mean(episode.actions**2)
+
+
+def test_a_dataset_that_does_not_fit_the_recipe_is_refused(monkeypatch, tmp_path):
+    collection, _ = _dataset(monkeypatch, tmp_path, split="eval", name="v0")
+    refused = Imitation(episodes=2, rounds=(), dataset=collection.dataset_id)
+    with pytest.raises(ConfigError, match="outside the train split"):
+        imitate(fresh_model(), ENV_ID, ENV_KWARGS, refused, seed=0)
+    other, _ = _dataset(monkeypatch, tmp_path, env_kwargs={"scan_range": 4.0}, name="v1")
+    with pytest.raises(ConfigError, match="observations would not be the policy's"):
+        imitate(fresh_model(), ENV_ID, ENV_KWARGS, Imitation(dataset=other.dataset_id), seed=0)
+    with pytest.raises(ConfigError, match=r"2 episodes, .* imitation\.episodes = 3"):
+        imitate(
+            fresh_model(),
+            ENV_ID,
+            {"scan_range": 4.0, "max_episode_steps": 40},
+            Imitation(episodes=3, rounds=(), dataset=other.dataset_id),
+            seed=0,
+        )
+    with pytest.raises(ConfigError, match="no such local dataset"):
+        imitate(fresh_model(), ENV_ID, ENV_KWARGS, Imitation(dataset="cropnav/none/x-v0"), seed=0)
