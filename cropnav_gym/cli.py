@@ -304,15 +304,17 @@ def _run_serpentine(args: argparse.Namespace) -> int:
 
 
 def _save_plot(env: gym.Env, rollout: Episode, metrics: dict[str, Any], path: Path) -> None:
-    from cropnav_gym.plotting import plot_field, save_figure
+    from cropnav_gym.plotting import counted, plot_field, save_figure
 
     per = metrics["m_per_intervention"]
     title = (
         f"{metrics['env_id']} seed {metrics['seed']}: {metrics['driver']}\n"
-        f"{metrics['distance_m']:.0f} m, {metrics['recoveries']} recoveries, "
-        f"{metrics['interventions']} interventions, "
+        f"{metrics['distance_m']:.0f} m, "
+        f"{counted(metrics['recoveries'], 'recovery', 'recoveries')}, "
+        f"{counted(metrics['interventions'], 'intervention')}, "
         f"{per if isinstance(per, str) else f'{per:.0f}'} m/intervention, "
-        f"{metrics['contacts']} plant contacts, success: {'yes' if metrics['success'] else 'no'}"
+        f"{counted(metrics['contacts'], 'plant contact')}, "
+        f"success: {'yes' if metrics['success'] else 'no'}"
     )
     points = np.array([[e["x"], e["y"]] for e in rollout.interventions]).reshape(-1, 2)
     recovered = np.array([[e["x"], e["y"]] for e in rollout.recoveries]).reshape(-1, 2)

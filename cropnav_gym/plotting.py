@@ -68,6 +68,39 @@ def _figure_size(width: float, height: float) -> tuple[float, float]:
     return fig_width, float(np.clip(plot_height, 2.0, 12.0) + 1.6)  # room for title and legend
 
 
+#: [m] the ground shown around the planted plots: the headland the robot turns on, not the
+#: whole world's grass, so that a long, thin field fills the figure
+VIEW_MARGIN = 3.0
+
+
+def _view(field: Field, *arrays: np.ndarray | None) -> tuple[float, float, float, float]:
+    """(xmin, ymin, xmax, ymax) of the plot: the plots and patches with :data:`VIEW_MARGIN`
+    around them, widened to every point drawn (a path may leave the field), 2 % padding per axis."""
+    boxes = []
+    for plot in field.plots:
+        xs = np.linspace(plot.x0, plot.x1, 2 if plot.curve == "straight" else 200)
+        offset = np.asarray(plot.offset(xs), dtype=np.float64)
+        ys = np.concatenate([plot.y0 + offset, plot.y1 + offset])
+        boxes.append([[plot.x0 - VIEW_MARGIN, ys.min() - VIEW_MARGIN]])
+        boxes.append([[plot.x1 + VIEW_MARGIN, ys.max() + VIEW_MARGIN]])
+    if not boxes:  # no plots: the whole ground
+        xmin, ymin, xmax, ymax = field.bounds
+        boxes = [[[xmin, ymin]], [[xmax, ymax]]]
+    points = np.concatenate(
+        [np.asarray(box, dtype=np.float64) for box in boxes]
+        + [a for a in arrays if a is not None and len(a)]
+    )
+    points = points[np.all(np.isfinite(points), axis=1)]
+    low, high = points.min(axis=0), points.max(axis=0)
+    pad = 0.02 * (high - low)  # per axis: a long field's length must not pad its width
+    return (low[0] - pad[0], low[1] - pad[1], high[0] + pad[0], high[1] + pad[1])
+
+
+def counted(count: int, noun: str, plural: str | None = None) -> str:
+    """``"1 recovery"``, ``"3 recoveries"``: a count with its noun in the right number."""
+    return f"{count} {noun if count == 1 else plural or noun + 's'}"
+
+
 def plot_field(
     field: Field,
     ax: matplotlib.axes.Axes | None = None,
@@ -79,7 +112,10 @@ def plot_field(
     title: str | None = None,
     stalk_size: float = 0.3,
 ) -> matplotlib.axes.Axes:
-    """Draw the whole field top-down, with the mission and what the robot did on it.
+    """Draw the field top-down, with the mission and what the robot did on it.
+
+    The view is the planted plots with :data:`VIEW_MARGIN` of headland around them, widened to
+    every point drawn.
 
     Args:
         field: the generated field.
@@ -109,11 +145,13 @@ def plot_field(
     from matplotlib.transforms import offset_copy
 
     xmin, ymin, xmax, ymax = field.bounds
+    view = _view(field, mission, trajectory, recoveries, interventions)
     if ax is None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        fig = Figure(figsize=_figure_size(xmax - xmin, ymax - ymin), dpi=150, layout="constrained")
+        size = _figure_size(view[2] - view[0], view[3] - view[1])
+        fig = Figure(figsize=size, dpi=150, layout="constrained")
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
 
@@ -219,16 +257,8 @@ def plot_field(
         fontsize="small",
     )
 
-    extent = [np.array([[xmin, ymin], [xmax, ymax]])]
-    extent += [
-        a for a in (mission, trajectory, recoveries, interventions) if a is not None and len(a)
-    ]
-    points = np.concatenate(extent)
-    points = points[np.all(np.isfinite(points), axis=1)]
-    low, high = points.min(axis=0), points.max(axis=0)
-    pad = 0.02 * (high - low).max()
-    ax.set_xlim(low[0] - pad, high[0] + pad)
-    ax.set_ylim(low[1] - pad, high[1] + pad)
+    ax.set_xlim(view[0], view[2])
+    ax.set_ylim(view[1], view[3])
     ax.set_aspect("equal")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")

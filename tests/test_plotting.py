@@ -44,9 +44,14 @@ def test_overview_with_trajectory_and_markers(field: Field, tmp_path: Path) -> N
     for expected in ("mission", "trajectory", "recovery (2)", "intervention (1)", "soil", "grass"):
         assert expected in labels
     assert ax.get_aspect() == 1.0
-    xmin, ymin, xmax, ymax = field.bounds
-    assert ax.get_xlim()[0] <= xmin and ax.get_xlim()[1] >= xmax
-    assert ax.get_ylim()[0] <= ymin and ax.get_ylim()[1] >= ymax
+    # the view: the plots with a headland margin and every point drawn, not the world's grass
+    plot = field.plots[0]
+    (x_low, x_high), (y_low, y_high) = ax.get_xlim(), ax.get_ylim()
+    assert x_low <= min(plot.x0 - 3.0, mission[:, 0].min()) and x_high >= plot.x1 + 3.0
+    assert y_low <= plot.y0 - 3.0 and y_high >= plot.y1 + 3.0
+    assert y_high - y_low < 1.2 * (plot.y1 - plot.y0 + 6.0)  # no wide band of grass
+    _, ymin, _, ymax = field.bounds
+    assert y_high - y_low < ymax - ymin
     assert ax.get_title() == "serpentine"
     width, height = ax.figure.get_size_inches()
     assert width > 2.0 * height  # a long, thin field gets a wide figure

@@ -15,7 +15,7 @@ from cropnav_gym.errors import require_extra
 from cropnav_gym.experiments.report import COVERAGE, Summary, format_metres, json_ready
 from cropnav_gym.fileio import write_json_atomic
 from cropnav_gym.geo import LocalFrame, episode_geojson
-from cropnav_gym.plotting import plot_field, save_figure
+from cropnav_gym.plotting import counted, plot_field, save_figure
 from cropnav_gym.sim.field import Field
 
 
@@ -42,8 +42,8 @@ def paths_figure(
     seeds = ", ".join(str(r["seed"]) for r in runs)
     title = (
         f"{summary.title}: {summary.runs} runs (seeds {seeds})\n"
-        f"{summary.distance_m:.0f} m, {summary.recoveries} recoveries, "
-        f"{summary.interventions} interventions, "
+        f"{summary.distance_m:.0f} m, {counted(summary.recoveries, 'recovery', 'recoveries')}, "
+        f"{counted(summary.interventions, 'intervention')}, "
         f"{format_metres(summary.m_per_intervention)} m/intervention"
     )
     ax = plot_field(
