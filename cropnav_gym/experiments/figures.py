@@ -30,6 +30,14 @@ def _trajectory(run: dict[str, Any]) -> np.ndarray:
     ).reshape(-1, 2)
 
 
+def seed_list(seeds: list[int]) -> str:
+    """``"1000000–1000019"`` for consecutive seeds, else the seeds one by one."""
+    ordered = sorted(seeds)
+    if len(ordered) > 2 and ordered == list(range(ordered[0], ordered[-1] + 1)):
+        return f"{ordered[0]}–{ordered[-1]}"
+    return ", ".join(map(str, seeds))
+
+
 def paths_figure(
     field: Field, mission: np.ndarray, runs: list[dict[str, Any]], summary: Summary, path: Path
 ) -> Path:
@@ -39,7 +47,7 @@ def paths_figure(
     for r in runs:
         pieces.extend([_trajectory(r), np.full((1, 2), np.nan)])
     trajectory = np.vstack(pieces) if pieces else None
-    seeds = ", ".join(str(r["seed"]) for r in runs)
+    seeds = seed_list([int(r["seed"]) for r in runs])
     title = (
         f"{summary.title}: {summary.runs} runs (seeds {seeds})\n"
         f"{summary.distance_m:.0f} m, {counted(summary.recoveries, 'recovery', 'recoveries')}, "
