@@ -267,8 +267,16 @@ def test_the_example_field_comes_in_from_its_files_and_goes_back_on_the_map(tmp_
 
     scenario = load_scenario("serpentine", "midwest_corn")
     assert scenario.field.rows_per_plot == (8,)
-    assert scenario.field.row_spacing == pytest.approx(0.76, abs=0.002)
-    assert scenario.field.row_length == pytest.approx(90.0, abs=0.01)
+    # 1 cm of scatter on 4 vertices a row: a row's place to ≈ 5 mm, the spacing (the first to
+    # the last of 8 rows over 7) to ≈ 1 mm; 3 of those
+    assert scenario.field.row_spacing == pytest.approx(0.76, abs=0.003)
+    # rows of different lengths (the curved northern edge): the plot spans the earliest start
+    # to the latest end, each end a logged vertex to ≈ 1 cm; the shorter rows end in gaps
+    assert scenario.field.row_length == pytest.approx(90.0, abs=0.03)
+    gaps = {g.row: g for g in scenario.field.row_gaps}
+    assert sorted(gaps) == list(range(1, 8)) and gaps[7].end - gaps[7].start == pytest.approx(
+        4.0, abs=0.05
+    )
     frame = scenario.mission.frame()
     out = tmp_path / "run"
     args = ["serpentine", "--scenario", "midwest_corn", "--max-steps", "20", "--out", str(out)]

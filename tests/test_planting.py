@@ -120,8 +120,12 @@ def test_maps_the_layout_cannot_hold_are_refused(tmp_path):
     )
     sparse = write_map(tmp_path / "sparse.geojson", rows_of(arc, points=5), frame)
     expect_error(sparse, r"row 1 is not on the arc of radius 64\.5 m .*\(a point \d+\.\d+ m off")
-    staggered = [rows[0], rows[1] + [[1.0, 0.0], [1.0, 0.0]], *rows[2:]]
-    expect_error(write_map(tmp_path / "stagger.geojson", staggered, frame), r"start together")
+    arc_rows = rows_of(arc, points=41)
+    staggered = [arc_rows[0], arc_rows[1] + [[1.0, 0.0]], arc_rows[2]]
+    expect_error(
+        write_map(tmp_path / "stagger.geojson", staggered, frame),
+        r"rows on an arc must start together: .*row 2 the most",
+    )
     uneven = [rows[0], rows[1], rows[2] + [[0.0, 0.2], [0.0, 0.2]], rows[3], rows[4]]
     expect_error(write_map(tmp_path / "uneven.geojson", uneven, frame), r"uneven row spacing")
     lonely = [*rows[:5], rows[5]]
@@ -186,6 +190,41 @@ def test_a_gap_in_the_map_is_a_gap_in_the_stalks(tmp_path):
         np.testing.assert_array_equal(mapped.row_ids, generated.row_ids[~hole])
 
 
+def test_rows_of_different_lengths_are_a_field_with_a_curved_edge(tmp_path):
+    """Straight rows ending along a curve (a field's edge): one plot from the earliest start
+    to the latest end, each row's missing stretch a gap, the rest of the seed's field as the
+    generator draws it."""
+    frame = LocalFrame(*ORIGIN, bearing=12.0)
+    rows = rows_of(GENERATED)  # 9 rows of 60 m in two plots, starting at x = 0
+    cut = {2: (0.0, 3.5), 3: (1.2, 2.0), 6: (4.0, 0.0)}  # row: (shorter at start, at end)
+    edged = [
+        np.array([[row[0, 0] + cut.get(i, (0.0, 0.0))[0], row[0, 1]],
+                  [row[-1, 0] - cut.get(i, (0.0, 0.0))[1], row[-1, 1]]])
+        for i, row in enumerate(rows)
+    ]  # fmt: skip
+    path = write_map(tmp_path / "edge.geojson", edged, frame)
+    scenario = load_scenario("serpentine", {"field": {"planting_map": str(path)}})
+    spec = scenario.field
+    assert (spec.rows_per_plot, spec.row_length) == ((5, 4), 60.0)
+    assert GEOD.inv(ORIGIN[1], ORIGIN[0], scenario.mission.origin[1], scenario.mission.origin[0])[
+        2
+    ] == pytest.approx(0.0, abs=1e-3)  # the plot still starts where the longest rows do
+    gaps = [(g.row, g.start, g.end) for g in spec.row_gaps]
+    assert gaps == [(2, 56.5, 60.0), (3, 0.0, 1.2), (3, 58.0, 60.0), (6, 0.0, 4.0)]
+    plain = FieldSpec(**{**spec.__dict__, "row_gaps": (), "planting_map": None})
+    for seed in (0, 4):
+        mapped = Field(spec, np.random.default_rng(seed))
+        generated = Field(plain, np.random.default_rng(seed))
+        s = generated.centres[:, 0]
+        hole = np.zeros(generated.n_stalks, bool)
+        for row, start, end in gaps:
+            hole |= (generated.row_ids == row) & (s >= start) & (s <= end)
+        np.testing.assert_array_equal(mapped.centres, generated.centres[~hole])
+        for row, (head, tail) in cut.items():  # each row's stalks lie within its own ends
+            along = mapped.centres[mapped.row_ids == row, 0]
+            assert along.min() >= head - 0.02 and along.max() <= 60.0 - tail + 0.02
+
+
 @pytest.mark.parametrize(
     ("gaps", "match"),
     [
@@ -243,8 +282,16 @@ def test_rows_from_the_waypoints_and_a_row_spacing_give_the_maps_field():
     derived = from_waypoints(row_spacing=0.76)
     assert derived.field.rows_per_plot == mapped.field.rows_per_plot == (8,)
     assert derived.field.row_spacing == 0.76
-    # the recorded waypoints scatter by about 2 cm: the rows they give, by as much
-    assert derived.field.row_length == pytest.approx(mapped.field.row_length, abs=0.05)
+    # rows from waypoints are one rectangle, as long as the median lane: the example's rows end
+    # along a curved edge (the map's end gaps), and a lane ends where its longer row does.
+    # The recorded waypoints scatter by about 2 cm: the rows they give, by as much
+    full = mapped.field.row_length
+    ends = [
+        full - sum(g.end - g.start for g in mapped.field.row_gaps if g.row == k and g.end >= full)
+        for k in range(8)
+    ]
+    lanes = [max(ends[k], ends[k + 1]) for k in range(7)]
+    assert derived.field.row_length == pytest.approx(float(np.median(lanes)), abs=0.05)
     turn = (derived.mission.row_bearing - mapped.mission.row_bearing + 180.0) % 360.0 - 180.0
     assert turn == pytest.approx(0.0, abs=0.02)  # north: 359.998° and 0.001° are 0.003° apart
     far = GEOD.inv(*mapped.mission.origin[::-1], *derived.mission.origin[::-1])[2]

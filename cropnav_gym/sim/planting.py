@@ -12,9 +12,11 @@ farthest right when looking along the rows) and bearing; the generator's other p
 feature may carry the stretches left unplanted, ``"gaps": [[start_m, end_m], ...]`` in metres
 along the row from its first point as drawn: they become the field's ``row_gaps``. So only maps
 of straight parallel rows, or of rows that share one arc (``curve: arc``, its circle through
-both ends of each row), are accepted: other curves (the generator's sine among them), rows of
-different lengths or staggered ends, uneven spacing within a plot or uneven gaps between
-plots are refused, naming the row.
+both ends of each row), are accepted. Straight rows may differ in length (a field's curved or
+slanted edge): the plot then spans the earliest start to the latest end, and each row's
+missing stretch at either end becomes a gap of that row, left unplanted. Other curves (the
+generator's sine among them), arcs of staggered ends, uneven spacing within a plot or uneven
+gaps between plots are refused, naming the row.
 """
 
 from __future__ import annotations
@@ -100,7 +102,8 @@ def read_planting_map(path: str | Path) -> PlantingMap:
     # again in the tangent plane at the origin found: the planes of points metres apart turn
     # by a little (the meridians converge), enough to tilt the rows by 1e-4°
     plan = _fit(lines, *plan.origin, fail)
-    return dataclasses.replace(plan, row_gaps=_row_gaps(features, plan, fail))
+    gaps = plan.row_gaps + _row_gaps(features, plan, fail)  # trimmed ends, then the map's own
+    return dataclasses.replace(plan, row_gaps=tuple(sorted(gaps)))
 
 
 def _row_gaps(
@@ -204,14 +207,28 @@ def _fit(
     order = np.argsort(offsets)
     starts = np.array([float(np.min(rows[i][:, 0])) for i in order])
     ends = np.array([float(np.max(rows[i][:, 0])) for i in order])
-    for name, values in (("start", starts), ("end", ends)):
-        spread = float(np.max(values) - np.min(values))
-        if spread > TOLERANCE:
-            worst = int(order[np.argmax(np.abs(values - np.median(values)))])
-            raise fail(
-                f"the rows must {name} together: they {name} {spread:.2f} m apart along the "
-                f"rows (row {worst + 1} the most), over {TOLERANCE} m"
-            )
+    staggered = max(float(np.ptp(starts)), float(np.ptp(ends))) > TOLERANCE
+    if staggered and radius is not None:
+        name, values = ("start", starts) if np.ptp(starts) > TOLERANCE else ("end", ends)
+        worst = int(order[np.argmax(np.abs(values - np.median(values)))])
+        raise fail(
+            f"rows on an arc must {name} together: they {name} {np.ptp(values):.2f} m apart "
+            f"along the rows (row {worst + 1} the most), over {TOLERANCE} m"
+        )
+    trims: list[tuple[int, float, float]] = []
+    if staggered:
+        # straight rows of different lengths (a field's curved or slanted edge): the plot runs
+        # from the earliest start to the latest end, and each row's missing stretch at either
+        # end is a gap of it, which the generator leaves unplanted as any other
+        first, last = float(np.min(starts)), float(np.max(ends))
+        for k, (start, end) in enumerate(zip(starts, ends, strict=True)):
+            if start - first > TOLERANCE:
+                trims.append((k, 0.0, round(start - first, 3)))
+            if last - end > TOLERANCE:
+                trims.append((k, round(end - first, 3), round(last - first, 3)))
+        origin_x, length = first, last - first
+    else:
+        origin_x, length = float(np.mean(starts)), float(np.mean(ends - starts))
     y = offsets[order]
     gaps = np.diff(y)
     if float(np.min(gaps)) < TOLERANCE:
@@ -236,7 +253,7 @@ def _fit(
     counts.append(run)
     if min(counts) < 2:
         raise fail(f"a plot of one row (rows per plot {counts}): each plot needs two or more")
-    lat, lon = frame.to_latlon(np.array([[float(np.mean(starts)), float(y[0])]]))
+    lat, lon = frame.to_latlon(np.array([[origin_x, float(y[0])]]))
     return PlantingMap(
         rows_per_plot=tuple(counts),
         curve="straight" if radius is None else "arc",
@@ -244,10 +261,11 @@ def _fit(
         # to the millimetre: what a map can hold, and a map written from a generated field
         # then gives back its parameters exactly
         row_spacing=round(spacing, 3),
-        row_length=round(float(np.mean(ends - starts)), 3),
+        row_length=round(length, 3),
         plot_gap=round(float(np.mean(between)), 3) if between.size else None,
         origin=(float(lat[0]), float(lon[0])),
         bearing=bearing,
+        row_gaps=tuple(trims),
     )
 
 
