@@ -218,6 +218,10 @@ class Telemetry:
     # readings the validity gate dropped this step, per sensor (see stack/gates.py); "action"
     # counts a command the final guard replaced by a stop
     rejected: dict[str, int] = dataclasses.field(default_factory=dict)
+    # the MPC's primary solver's verdict this step: "converged", or why not ("max_iter",
+    # "line_search", "qp_max_iter", "not_finite"; casadi's return status with mpc.solver:
+    # casadi); "not run" when the input was not finite
+    mpc_status: str = ""
 
 
 @dataclass(frozen=True)
@@ -273,8 +277,9 @@ class Control:
 
     wheels: tuple[float, float]  # [m/s] (v_l, v_r) after the final guard
     action: np.ndarray  # (2,) float32 wheel-speed fractions in [-1, 1]
-    mpc_solver: str  # "sqp", "ipopt", "previous" or "stop"
+    mpc_solver: str  # the attempt used ("condensed", "condensed-cold"), "previous" or "stop"
     mpc_time: float  # [s]
+    mpc_status: str  # the primary solver's verdict (Telemetry.mpc_status)
 
 
 class CropNavAgent:
@@ -398,6 +403,7 @@ class CropNavAgent:
             mhe_time=estimate.mhe_time,
             mpc_solver=control.mpc_solver,
             mpc_time=control.mpc_time,
+            mpc_status=control.mpc_status,
             reference=reference.states,
             wheels=control.wheels,
             rejected={key: self.gate.rejected[key] - before[key] for key in SENSORS},
@@ -506,6 +512,7 @@ class CropNavAgent:
             action=action.astype(np.float32),
             mpc_solver=solution.solver,
             mpc_time=solution.solve_time,
+            mpc_status=solution.status,
         )
 
     def set_applied_action(self, action: np.ndarray) -> None:

@@ -69,6 +69,12 @@ def test_telemetry_reports_solvers_and_times(full_run):
     history = agent.history
     assert {t.mpc_solver for t in history} <= {"condensed", "condensed-cold", "previous", "stop"}
     assert sum(t.mpc_solver == "condensed" for t in history) > 0.99 * len(history)
+    # the primary's verdict: converged on the steps it was used, a reason on the others
+    statuses = {t.mpc_status for t in history if t.mpc_solver == "condensed"}
+    assert statuses == {"converged"}
+    assert all(
+        t.mpc_status not in ("", "converged") for t in history if t.mpc_solver != "condensed"
+    )
     mhe_steps = [t for t in history if t.mhe_solver]
     assert len(mhe_steps) == pytest.approx(len(history) / 2, rel=0.05)  # 5 Hz of 10 Hz
     assert all(t.reference.shape == (21, 3) for t in history[:5])
@@ -351,5 +357,5 @@ def test_the_telemetry_keeps_its_fields():
     assert [field.name for field in dataclasses.fields(Telemetry)] == [
         "mode", "pose", "mu", "nu", "heading_offset", "d_lane", "phi", "lane_valid", "in_row",
         "inrow_count", "failure", "mhe_solver", "mhe_time", "mpc_solver", "mpc_time",
-        "reference", "wheels", "rejected",
+        "reference", "wheels", "rejected", "mpc_status",
     ]  # fmt: skip

@@ -191,6 +191,9 @@ class MpcSolution:
     solver: str  # the accepted attempt ("condensed", "condensed-cold"; "sqp", "ipopt"),
     # or the safe result: "previous" or "stop"
     solve_time: float  # [s]
+    # the primary solver's return status ("converged", "max_iter", ...; casadi's own with
+    # mpc.solver: casadi; "raised"), "not run" when the input was not finite
+    status: str = "not run"
 
 
 class Mpc:
@@ -359,9 +362,13 @@ class Mpc:
         else:
             _shift_guess(guess, self._guess, args["p"])
         outcome = self.nlp.solve()
+        try:
+            status = str(self.nlp.attempts[0].call.stats().get("return_status", ""))
+        except RuntimeError:  # a casadi solver that raised has no statistics
+            status = "raised"
         if outcome.call is None or outcome.solver is None:  # both None together
-            return self._fallback(began, "both solvers failed")
-        return self._accept(outcome.call.res["x"].copy(), outcome.solver, began, mu)
+            return self._fallback(began, "both solvers failed", status)
+        return self._accept(outcome.call.res["x"].copy(), outcome.solver, began, mu, status)
 
     def _within_limits(self, call: SolverCall) -> bool:
         """Whether a (finite) solution keeps every wheel command within ±v_max under the μ̂
@@ -370,7 +377,9 @@ class Mpc:
         half_track = 0.5 * self.skid.track_width
         return _wheels_within(call.res["x"], self._n_x, mu, half_track, self.wheel_speed_max)
 
-    def _accept(self, solution: np.ndarray, name: str, began: float, mu: float) -> MpcSolution:
+    def _accept(
+        self, solution: np.ndarray, name: str, began: float, mu: float, status: str
+    ) -> MpcSolution:
         n = self.config.horizon
         self._guess = solution
         us = solution[self._n_x :].reshape(n, 2)
@@ -384,9 +393,10 @@ class Mpc:
             states=solution[: self._n_x].reshape(n + 1, 3),
             solver=name,
             solve_time=time.perf_counter() - began,
+            status=status,
         )
 
-    def _fallback(self, began: float, why: str) -> MpcSolution:
+    def _fallback(self, began: float, why: str, status: str = "not run") -> MpcSolution:
         logger.debug("MPC fallback: %s", why)
         n = self.config.horizon
         self._guess = None
@@ -403,6 +413,7 @@ class Mpc:
             states=np.full((n + 1, 3), np.nan),
             solver=name,
             solve_time=time.perf_counter() - began,
+            status=status,
         )
 
     def _wheel_command(self, v: float, omega: float, mu: float) -> tuple[float, float]:
