@@ -22,15 +22,18 @@ from __future__ import annotations
 
 import csv
 import functools
+import itertools
 import json
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pyproj import Geod, Transformer
+from pyproj import CRS, Geod, Transformer
+from pyproj.exceptions import CRSError
 
 #: [m] Farthest a waypoint may lie from the origin (or from the first waypoint): a field is
 #: far smaller, so a point beyond it almost always means latitude and longitude swapped.
@@ -227,12 +230,16 @@ class Line:
 
 def read_line_features(path: str | Path) -> list[Line]:
     """The lines of a GeoJSON file as :func:`read_lines` reads them, each with its feature's
-    properties and index.
+    properties and index; or of an ESRI shapefile (``.shp``, as planters export), each part of
+    each polyline a line, its record's fields the properties, in the coordinate system its
+    ``.prj`` declares (WGS84, or any other PROJ knows: UTM, a state plane), converted to WGS84.
 
     Raises:
         GeoFileError: as :func:`read_lines`, and properties that are not an object.
     """
     path = Path(path)
+    if path.suffix.lower() == ".shp":
+        return _read_shapefile_lines(path)
     text = _read_text(path)
     data = _geojson_object(text)
     if data.get("type") == "FeatureCollection":
@@ -263,6 +270,56 @@ def read_line_features(path: str | Path) -> list[Line]:
             lon, lat = (list(v) for v in zip(*positions, strict=True))
             _check_coordinates(lat, lon, [f"line {len(lines) + 1}"] * len(lat), None)
             lines.append(Line(np.array(lat), np.array(lon), properties, i))
+    if not lines:
+        raise GeoFileError("holds no lines")
+    return lines
+
+
+#: pyshp's shape types of lines: POLYLINE, POLYLINEZ, POLYLINEM (their z and m are ignored)
+_SHAPEFILE_LINES = {3: "POLYLINE", 13: "POLYLINEZ", 23: "POLYLINEM"}
+
+
+def _read_shapefile_lines(path: Path) -> list[Line]:
+    """The lines of a shapefile (see :func:`read_line_features`)."""
+    import shapefile  # pyshp
+
+    prj = path.with_suffix(".prj")
+    if not prj.is_file():
+        raise GeoFileError(
+            f"no {prj.name} beside it: a shapefile's coordinate system is in its .prj file, "
+            "without which its coordinates cannot be placed"
+        )
+    try:
+        crs = CRS.from_wkt(prj.read_text(encoding="utf-8", errors="replace"))
+    except CRSError as error:
+        raise GeoFileError(f"{prj.name}: not a coordinate system PROJ knows: {error}") from None
+    try:
+        reader = shapefile.Reader(str(path))
+    except (shapefile.ShapefileException, OSError, struct.error, ValueError) as error:
+        # (a truncated file fails in pyshp's header unpacking: struct.error)
+        raise GeoFileError(f"cannot read it as a shapefile: {error}") from None
+    with reader:
+        if reader.shapeType not in _SHAPEFILE_LINES:
+            raise GeoFileError(
+                f"expected polylines (one per row), got shape type {reader.shapeTypeName}"
+            )
+        to_wgs84 = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+        lines: list[Line] = []
+        for i, item in enumerate(reader.iterShapeRecords()):
+            shape, properties = item.shape, dict(item.record.as_dict())
+            if not shape.points:  # a null shape: a record without a line
+                continue
+            bounds = [*shape.parts, len(shape.points)]
+            for start, stop in itertools.pairwise(bounds):
+                points = np.asarray(shape.points[start:stop], dtype=np.float64)
+                if len(points) < 2:
+                    raise GeoFileError(f"line {len(lines) + 1}: needs two or more points")
+                lon, lat = to_wgs84.transform(points[:, 0], points[:, 1])
+                lat, lon = np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
+                _check_coordinates(
+                    list(lat), list(lon), [f"line {len(lines) + 1}"] * len(lat), None
+                )
+                lines.append(Line(lat, lon, properties, i))
     if not lines:
         raise GeoFileError("holds no lines")
     return lines

@@ -328,6 +328,9 @@ def test_the_geodesy_sits_below_the_env_and_the_stack(module):
             "typing",
             "numpy",
             "pyproj",
+            "itertools",
+            "struct",
+            "shapefile",  # pyshp, for shapefile planting maps
         }
 
 

@@ -329,3 +329,66 @@ def test_rows_from_waypoints_need_a_waypoint_file_of_pairs(tmp_path):
                 "mission": {"waypoints_file": str(odd)},
             },
         )
+
+
+def write_shapefile(path: Path, rows: list[np.ndarray], frame: LocalFrame, epsg: int | None):
+    """The rows as a shapefile of polylines, in EPSG ``epsg`` (None: no .prj beside it)."""
+    import shapefile
+    from pyproj import CRS, Transformer
+
+    lat, lon = zip(*(frame.to_latlon(row) for row in rows), strict=True)
+    to_crs = Transformer.from_crs("EPSG:4326", f"EPSG:{epsg or 4326}", always_xy=True)
+    with shapefile.Writer(str(path), shapeType=shapefile.POLYLINE) as writer:
+        writer.field("row", "N")
+        for k, (la, lo) in enumerate(zip(lat, lon, strict=True)):
+            x, y = to_crs.transform(lo, la)
+            writer.line([list(zip(x, y, strict=True))])
+            writer.record(k + 1)
+    if epsg is not None:
+        path.with_suffix(".prj").write_text(CRS.from_epsg(epsg).to_wkt("WKT1_ESRI"))
+    return path
+
+
+@pytest.mark.parametrize("epsg", [4326, 32615])  # WGS84, and UTM zone 15N (central Iowa)
+def test_a_shapefile_planting_map_gives_the_geojson_maps_field(tmp_path, epsg):
+    frame = LocalFrame(*ORIGIN, bearing=25.0)
+    rows = rows_of(GENERATED)
+    geojson = write_map(tmp_path / "rows.geojson", rows, frame)
+    shp = write_shapefile(tmp_path / "rows.shp", rows, frame, epsg)
+    from_json = load_scenario("serpentine", {"field": {"planting_map": str(geojson)}})
+    from_shp = load_scenario("serpentine", {"field": {"planting_map": str(shp)}})
+    a, b = from_json.field, from_shp.field
+    assert (a.rows_per_plot, a.row_spacing, a.row_length, a.plot_gap) == (
+        b.rows_per_plot,
+        b.row_spacing,
+        b.row_length,
+        b.plot_gap,
+    )
+    assert b.rows_per_plot == (5, 4) and b.row_length == 60.0
+    assert from_shp.mission.row_bearing == pytest.approx(25.0, abs=1e-4)
+    far = GEOD.inv(*from_json.mission.origin[::-1], *from_shp.mission.origin[::-1])[2]
+    assert far < 1e-3  # [m]
+    np.testing.assert_array_equal(
+        Field(a, np.random.default_rng(2)).centres, Field(b, np.random.default_rng(2)).centres
+    )
+
+
+def test_shapefiles_that_cannot_be_placed_or_read_are_refused(tmp_path):
+    import shapefile
+
+    frame = LocalFrame(*ORIGIN)
+    bare = write_shapefile(tmp_path / "bare.shp", rows_of(GENERATED), frame, None)
+    expect_error(bare, r"no bare\.prj beside it")
+    (tmp_path / "bare.prj").write_text("not a coordinate system")
+    expect_error(bare, r"bare\.prj: not a coordinate system PROJ knows")
+    with shapefile.Writer(str(tmp_path / "points.shp"), shapeType=shapefile.POINT) as writer:
+        writer.field("n", "N")
+        writer.point(ORIGIN[1], ORIGIN[0])
+        writer.record(1)
+    (tmp_path / "points.prj").write_text((tmp_path / "bare.prj").read_text())
+    write_shapefile(tmp_path / "ok.shp", rows_of(GENERATED), frame, 4326)
+    (tmp_path / "points.prj").write_text((tmp_path / "ok.prj").read_text())
+    expect_error(tmp_path / "points.shp", r"expected polylines .*got shape type POINT")
+    (tmp_path / "broken.shp").write_bytes(b"\0" * 10)
+    (tmp_path / "broken.prj").write_text((tmp_path / "ok.prj").read_text())
+    expect_error(tmp_path / "broken.shp", r"cannot read it as a shapefile")

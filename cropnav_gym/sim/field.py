@@ -127,8 +127,9 @@ class FieldSpec:
     random_patch_radius: tuple[float, float] = bounded(
         (1.0, 3.0), 0.0, 100.0, low_open=True, ordered=True
     )
-    # GeoJSON of the rows as lat/lon lines (cropnav_gym.sim.planting): sets rows_per_plot,
-    # row_spacing, row_length, plot_gap, curve (straight or arc) and the mission's origin and
+    # GeoJSON of the rows as lat/lon lines, or a shapefile with its .prj
+    # (cropnav_gym.sim.planting): sets rows_per_plot, row_spacing, row_length, plot_gap, curve
+    # (straight or arc), row_gaps (rows of different lengths too) and the mission's origin and
     # row_bearing; relative to the scenario file's folder
     planting_map: str | None = None
     # where the rows come from: keys: these keys (or the planting map); waypoints: around the

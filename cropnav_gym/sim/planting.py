@@ -1,5 +1,6 @@
-"""Planting maps: a field's rows as GeoJSON lines in latitude/longitude, read into the
-generator's parameters; and, where no map exists, the rows around a recorded mission
+"""Planting maps: a field's rows as GeoJSON lines in latitude/longitude, or as a shapefile's
+polylines in the coordinate system of its ``.prj`` (:func:`cropnav_gym.geo.read_line_features`),
+read into the generator's parameters; and, where no map exists, the rows around a recorded mission
 (:func:`rows_from_waypoints`).
 
 The generator lays out plots of parallel rows that start and end together, equally spaced,
@@ -80,7 +81,8 @@ class PlantingMap:
 
 
 def read_planting_map(path: str | Path) -> PlantingMap:
-    """Read a planting map (GeoJSON LineStrings, one per row, WGS84) into the generator's layout.
+    """Read a planting map (GeoJSON LineStrings, one per row, WGS84; or a shapefile) into the
+    generator's layout.
 
     Raises:
         FieldError: keyed ``planting_map``, naming the file and the problem: those of
