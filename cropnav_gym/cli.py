@@ -859,6 +859,11 @@ def _add_zoo_arguments(parser: argparse.ArgumentParser) -> None:
     )
     export.add_argument("agents", nargs="+", help="trained agents' folders")
     export.add_argument("--out", type=_out_path, default="zoo", help="the zoo folder (zoo)")
+    export.add_argument(
+        "--link",
+        action="store_true",
+        help="link each model (a relative symbolic link to its model.zip) instead of copying it",
+    )
 
 
 def _run_zoo(args: argparse.Namespace) -> int:
@@ -878,7 +883,7 @@ def _run_zoo(args: argparse.Namespace) -> int:
             )
         env_ids[env_id] = folder
     for folder in args.agents:
-        print(f"{folder} -> {export_agent(folder, args.out)}")
+        print(f"{folder} -> {export_agent(folder, args.out, link=args.link)}")
     for env_id in env_ids:
         print(
             f"python -m rl_zoo3.enjoy --algo ppo --env {env_id} --folder {args.out} "

@@ -26,6 +26,7 @@ it was trained with::
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -81,14 +82,18 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def export_agent(folder: str | Path, out: str | Path, run_id: int = 1) -> Path:
+def export_agent(
+    folder: str | Path, out: str | Path, run_id: int = 1, *, link: bool = False
+) -> Path:
     """Write the trained agent in ``folder`` in the zoo's layout under ``out``.
 
     ``out/ppo/<env id>_<run_id>/`` gets the model as ``<env id>.zip`` and, in ``<env id>/``,
     the zoo's ``config.yml`` (the recipe's policy, no normalisation, the env kwargs the agent
     was trained with) and ``args.yml`` (the env id, the seed and the same env kwargs: the zoo's
     enjoy reads them from either). An existing export of the same
-    env id and run id is replaced.
+    env id and run id is replaced. ``link`` makes the model a relative symbolic link to the
+    agent's ``model.zip`` instead of a copy (the repository's ``agents/ppo/`` is such a view
+    of the committed agents, so that ``--folder agents`` finds them).
 
     Returns:
         The run folder written.
@@ -100,8 +105,12 @@ def export_agent(folder: str | Path, out: str | Path, run_id: int = 1) -> Path:
     if target.exists():
         shutil.rmtree(target)
     stats.mkdir(parents=True)
-    model = run.model.read_bytes()
-    write_atomic(target / f"{run.env_id}.zip", lambda name: Path(name).write_bytes(model))
+    model_path = target / f"{run.env_id}.zip"
+    if link:
+        model_path.symlink_to(os.path.relpath(run.model.resolve(), target.resolve()))
+    else:
+        model = run.model.read_bytes()
+        write_atomic(model_path, lambda name: Path(name).write_bytes(model))
     config = {
         "policy": recipe.get("policy", "MlpPolicy"),
         "n_envs": 1,

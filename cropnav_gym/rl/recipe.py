@@ -200,11 +200,13 @@ def recipe_hash(env_id: str, recipe: Recipe) -> str:
 
 
 def recipe_identity(recipe: Recipe) -> dict[str, Any]:
-    """The recipe's fields that define a run: all but ``n_timesteps``, and an unset
-    ``imitation`` left out, so that the recipes written before it existed keep their hash (and
-    their runs stay resumable)."""
+    """The recipe's fields that define a run: all but ``n_timesteps``; an unset ``imitation``,
+    and an imitation's unset ``dataset``, left out, so that the recipes written before they
+    existed keep their hash (and their runs stay resumable)."""
     data = to_dict(recipe)
     del data["n_timesteps"]
     if data["imitation"] is None:
         del data["imitation"]
+    elif data["imitation"].get("dataset") is None:
+        del data["imitation"]["dataset"]
     return data

@@ -172,3 +172,16 @@ def test_a_dataset_that_does_not_fit_the_recipe_is_refused(monkeypatch, tmp_path
         )
     with pytest.raises(ConfigError, match="no such local dataset"):
         imitate(fresh_model(), ENV_ID, ENV_KWARGS, Imitation(dataset="cropnav/none/x-v0"), seed=0)
+
+
+def test_a_dataset_is_part_of_the_recipes_identity_and_no_dataset_is_not():
+    import dataclasses
+
+    from cropnav_gym.rl.recipe import load_recipe, recipe_hash, recipe_identity
+
+    recipe = load_recipe("ppo", ENV_ID)
+    assert "dataset" not in recipe_identity(recipe)["imitation"]  # the committed runs' hash
+    with_data = dataclasses.replace(
+        recipe, imitation=dataclasses.replace(recipe.imitation, dataset="cropnav/rowfollow/x-v0")
+    )
+    assert recipe_hash(ENV_ID, with_data) != recipe_hash(ENV_ID, recipe)

@@ -67,7 +67,7 @@ def test_the_zoo_trains_a_recipe(tmp_path):
     assert dict(yaml.load((stats / "args.yml").read_text(), yaml.UnsafeLoader))["seed"] == 3
 
 
-def test_the_zoo_enjoys_an_exported_committed_agent(tmp_path):
+def test_the_zoo_enjoys_a_committed_agent(tmp_path):
     out = tmp_path / "zoo"
     assert main(["zoo", "export", str(ROOT / "agents" / "ppo_row_follow"), "--out", str(out)]) == 0
     run = out / "ppo" / "CropNav-RowFollow-v0_1"
@@ -78,12 +78,28 @@ def test_the_zoo_enjoys_an_exported_committed_agent(tmp_path):
         assert saved["env_kwargs"] == source.env_kwargs  # the observation it was trained on
     result = zoo(
         "enjoy",
-        *("--algo", "ppo", "--env", "CropNav-RowFollow-v0", "--folder", str(out)),
+        *("--algo", "ppo", "--env", "CropNav-RowFollow-v0", "--folder", str(ROOT / "agents")),
         *("--gym-packages", "cropnav_gym", "--no-render", "-n", "2500", "--seed", "1000000"),
         cwd=tmp_path,
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert "Episode Length" in result.stdout  # it drove a lane to its end
+
+
+@pytest.mark.parametrize("agent", ["ppo_row_follow", "ppo_supervisor", "ppo_assist"])
+def test_the_committed_agents_have_a_current_zoo_view(tmp_path, agent):
+    """agents/ppo/ is the zoo's layout of the committed agents (cropnav zoo export --link):
+    rl_zoo3.enjoy --folder agents finds each with the env kwargs it was trained with."""
+    run = trained_run(ROOT / "agents" / agent)
+    view = ROOT / "agents" / "ppo" / f"{run.env_id}_1"
+    model = view / f"{run.env_id}.zip"
+    assert model.is_symlink() and model.resolve() == run.model.resolve()
+    fresh = export_agent(ROOT / "agents" / agent, tmp_path)
+    for name in ("args.yml", "config.yml"):
+        committed = (view / run.env_id / name).read_text()
+        assert committed == (fresh / run.env_id / name).read_text(), (
+            f"rerun cropnav zoo export: {name}"
+        )
 
 
 def test_export_refuses_what_it_cannot_write(tmp_path, capsys):

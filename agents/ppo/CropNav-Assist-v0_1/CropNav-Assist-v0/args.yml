@@ -1,0 +1,6 @@
+algo: ppo
+env: CropNav-Assist-v0
+seed: 0
+env_kwargs: null
+gym_packages:
+- cropnav_gym
