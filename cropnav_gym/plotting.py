@@ -278,9 +278,15 @@ def save_figure(fig: matplotlib.figure.Figure, path: str | os.PathLike[str]) -> 
     return write_atomic(path, lambda name: fig.savefig(name, format=fmt, bbox_inches="tight"))
 
 
-def plot_training_curve(history: TrainingHistory, title: str, path: Path) -> None:
+def plot_training_curve(
+    history: TrainingHistory,
+    title: str,
+    path: Path,
+    training_label: str = "training episodes (stochastic actions)",
+) -> None:
     """Evaluation mean reward ± std and the training episodes' rewards vs timesteps, as a PNG
-    (a training run's ``training_curve.png``)."""
+    (a training run's ``training_curve.png``). ``training_label`` names the grey points (an
+    RLlib run's are each iteration's mean episode return)."""
     require_extra("matplotlib", "a training curve")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -296,7 +302,7 @@ def plot_training_curve(history: TrainingHistory, title: str, path: Path) -> Non
             markersize=4,
             alpha=0.4,
             color="0.45",
-            label="training episodes (stochastic actions)",
+            label=training_label,
         )
     evaluations = history.evaluations
     steps = np.array([e["timesteps"] for e in evaluations], dtype=float)

@@ -10,10 +10,18 @@ the stable-baselines3 trainer's layout, ``<out>/<recipe>/<env id>_seed<seed>_rll
 - ``rllib.json`` (:data:`~cropnav_gym.experiments.drivers.RLLIB_RUN_FILE`): env steps and
   iterations done, the recipe's hash, env id and env kwargs
   (what :class:`RLlibPolicy` needs to rebuild the observation).
-- ``tensorboard/``: the mean episode return and the env steps per iteration.
+- ``tensorboard/``: the mean episode return and the env steps per iteration, and each
+  evaluation's mean reward and episode length.
+- ``evaluations.json``: the stable-baselines3 trainer's file: ``n_eval_episodes`` deterministic
+  episodes every ``eval_freq`` env steps (at 0 and at the end too), the first seeded
+  ``seed + EVAL_SEED_OFFSET`` and the rest going on from it, as stable-baselines3's
+  ``evaluate_policy`` on one seeded env does: the same episodes as an SB3 run of that recipe.
+- ``best_module/``: the RLModule of the best evaluation so far (``best_model.zip``'s
+  counterpart; ``rllib:<run>/best`` is not a driver yet, the run's ``checkpoint`` is).
+- ``episodes.json``: each iteration's mean training-episode return and length at its env
+  steps (RLlib reports means per iteration, not each episode), and ``training_curve.png``.
 
-Not done yet: the periodic evaluations on fixed seeds (``eval_freq``, ``n_eval_episodes`` are
-recorded, not run) and the imitation phase (refused).
+Not done: the imitation phase (refused).
 """
 
 from __future__ import annotations
@@ -33,8 +41,17 @@ import numpy as np
 from cropnav_gym.config import ConfigError
 from cropnav_gym.experiments.drivers import RLLIB_RUN_FILE
 from cropnav_gym.fileio import write_json_atomic
+from cropnav_gym.plotting import plot_training_curve
 from cropnav_gym.ray.envs import ENV_NAME, ScaledFlatObservation, register_envs, runtime_env
-from cropnav_gym.rl.recipe import NetArch, Recipe, load_recipe, recipe_hash, resolve_recipe
+from cropnav_gym.rl.artifacts import History
+from cropnav_gym.rl.recipe import (
+    EVAL_SEED_OFFSET,
+    NetArch,
+    Recipe,
+    load_recipe,
+    recipe_hash,
+    resolve_recipe,
+)
 from cropnav_gym.rl.train import cropnav_ids
 
 logger = logging.getLogger(__name__)
@@ -172,8 +189,12 @@ def train_rllib(
             algo.restore_from_path(str((run / "checkpoint").resolve()))
             logger.info("resuming %s at %d env steps", run, state.env_steps)
         steps, iterations = (0, 0) if state is None else (state.env_steps, state.iterations)
+        history = History() if state is None else History.read(run, steps, BEST_MODULE)
+        evaluator = _Evaluator(run, env_id, config, digest, history)
         next_checkpoint = (steps // config.checkpoint_freq + 1) * config.checkpoint_freq
         with SummaryWriter(str(run / "tensorboard")) as writer:
+            if not history.evaluations:
+                evaluator.evaluate(algo.get_module(), steps, writer)
             while steps < config.n_timesteps:
                 result = algo.train()
                 iterations += 1
@@ -183,20 +204,136 @@ def train_rllib(
                 episode_return = float(runners.get("episode_return_mean", math.nan))
                 if not math.isnan(episode_return):
                     writer.add_scalar("rollout/ep_rew_mean", episode_return, steps)
+                    length = float(runners.get("episode_len_mean", math.nan))
+                    history.add_episode(steps, episode_return, 0 if math.isnan(length) else length)
                 writer.add_scalar("time/env_steps_per_iteration", sampled, steps)
                 logger.info("iteration %d: %d env steps", iterations, steps)
-                if steps >= next_checkpoint or steps >= config.n_timesteps:
+                done = steps >= config.n_timesteps
+                if done or steps - evaluator.last >= config.eval_freq:
+                    evaluator.evaluate(algo.get_module(), steps, writer)
+                if steps >= next_checkpoint or done:
+                    write_json_atomic(run / "episodes.json", _episodes_json(history))
                     _checkpoint(
                         algo,
                         run,
                         RunState(steps, iterations, digest, env_id, dict(config.env_kwargs)),
                     )
                     next_checkpoint = (steps // config.checkpoint_freq + 1) * config.checkpoint_freq
+        title = f"RLlib PPO on {env_id}, seed {config.seed}"
+        label = "training: each iteration's mean episode return (stochastic actions)"
+        plot_training_curve(history, title, run / "training_curve.png", label)
     finally:
         algo.stop()
         if started:
             ray.shutdown()
     return run
+
+
+#: The best evaluation's RLModule, in the run folder.
+BEST_MODULE = "best_module"
+
+
+class _Evaluator:
+    """The periodic deterministic evaluations on fixed seeds, written as the stable-baselines3
+    trainer writes them (``evaluations.json``), and the best module so far."""
+
+    def __init__(
+        self, run: Path, env_id: str, config: Recipe, digest: str, history: History
+    ) -> None:
+        self.run = run
+        self.env_id = env_id
+        self.config = config
+        self.digest = digest
+        self.history = history
+        evaluations = history.evaluations
+        self.last = evaluations[-1]["timesteps"] if evaluations else 0  # [env steps]
+
+    def evaluate(self, module: Any, steps: int, writer: Any) -> None:
+        config = self.config
+        rewards, lengths = evaluate_module(
+            module,
+            self.env_id,
+            config.env_kwargs,
+            seed=config.seed + EVAL_SEED_OFFSET,
+            episodes=config.n_eval_episodes,
+        )
+        mean, std = float(np.mean(rewards)), float(np.std(rewards))
+        self.history.evaluations.append(
+            {
+                "timesteps": steps,
+                "mean_reward": mean,
+                "std_reward": std,
+                "mean_length": float(np.mean(lengths)),
+                "episode_rewards": rewards,
+                "episode_lengths": lengths,
+            }
+        )
+        writer.add_scalar("eval/mean_reward", mean, steps)
+        writer.add_scalar("eval/mean_ep_length", float(np.mean(lengths)), steps)
+        best = self.history.best
+        if best is None or mean > best["mean_reward"]:
+            _replace_folder(self.run / BEST_MODULE, module.save_to_path)
+            self.history.best = {"timesteps": steps, "mean_reward": mean}
+        write_json_atomic(
+            self.run / "evaluations.json",
+            {
+                "env_id": self.env_id,
+                "engine": "rllib",
+                "recipe_hash": self.digest,
+                "n_eval_episodes": config.n_eval_episodes,
+                "deterministic": True,
+                "eval_seed": config.seed + EVAL_SEED_OFFSET,
+                "evaluations": self.history.evaluations,
+                "best": self.history.best,
+            },
+        )
+        self.last = steps
+        logger.info("evaluation at %d steps: reward %.2f ± %.2f", steps, mean, std)
+
+
+def evaluate_module(
+    module: Any, env_id: str, env_kwargs: dict[str, Any], *, seed: int, episodes: int
+) -> tuple[list[float], list[int]]:
+    """``episodes`` deterministic episodes of an RLModule on ``env_id``: each episode's return
+    and length. The first reset is seeded ``seed``, the later ones go on from its generator."""
+    env = gym.make(env_id, **env_kwargs)
+    act = _ModuleActor(module, env)
+    rewards: list[float] = []
+    lengths: list[int] = []
+    try:
+        for episode in range(episodes):
+            observation, _ = env.reset(seed=seed if episode == 0 else None)
+            total, length, done = 0.0, 0, False
+            while not done:
+                observation, reward, terminated, truncated, _ = env.step(act(observation))
+                total += float(reward)
+                length += 1
+                done = terminated or truncated
+            rewards.append(total)
+            lengths.append(length)
+    finally:
+        env.close()
+    return rewards, lengths
+
+
+def _episodes_json(history: History) -> dict[str, Any]:
+    return {"kind": "the mean of each RLlib iteration's episodes", **history.episodes_json()}
+
+
+def _replace_folder(path: Path, write: Any) -> None:
+    """``write(folder)`` into a fresh folder beside ``path``, then swap it in: an interruption
+    leaves the old folder or the new one, not half of one."""
+    fresh = path.with_name(path.name + ".tmp")
+    old = path.with_name(path.name + ".old")
+    for leftover in (fresh, old):
+        if leftover.exists():
+            shutil.rmtree(leftover)
+    write(str(fresh.resolve()))
+    if path.exists():
+        os.replace(path, old)
+    os.replace(fresh, path)
+    if old.exists():
+        shutil.rmtree(old)
 
 
 def _start(run: Path, digest: str, resume: bool) -> RunState | None:
@@ -220,18 +357,8 @@ def _checkpoint(algo: Any, run: Path, state: RunState) -> None:
     """Replace ``run/checkpoint`` and ``rllib.json`` so that an interruption leaves the old
     pair or the new checkpoint with the old state (which resumes a little early), never half
     a checkpoint."""
-    fresh = run / "checkpoint.tmp"
-    old = run / "checkpoint.old"
-    for leftover in (fresh, old):
-        if leftover.exists():
-            shutil.rmtree(leftover)
-    algo.save_to_path(str(fresh.resolve()))
-    if (run / "checkpoint").exists():
-        os.replace(run / "checkpoint", old)
-    os.replace(fresh, run / "checkpoint")
+    _replace_folder(run / "checkpoint", algo.save_to_path)
     write_json_atomic(run / RLLIB_RUN_FILE, state.__dict__)
-    if old.exists():
-        shutil.rmtree(old)
 
 
 class RLlibPolicy:
@@ -243,7 +370,6 @@ class RLlibPolicy:
     """
 
     def __init__(self, run: str | Path) -> None:
-        import torch
         from ray.rllib.core.rl_module.rl_module import RLModule
 
         run = Path(run)
@@ -252,14 +378,9 @@ class RLlibPolicy:
         self.state = RunState(**json.loads((run / RLLIB_RUN_FILE).read_text()))
         module_path = run / "checkpoint" / "learner_group" / "learner" / "rl_module"
         self.module = RLModule.from_checkpoint(str((module_path / "default_policy").resolve()))
-        self._torch = torch
         env = gym.make(self.state.env_id, **self.state.env_kwargs)
+        self._act = _ModuleActor(self.module, env)
         self.action_space = env.action_space
-        self._scaler = (
-            ScaledFlatObservation(env)
-            if isinstance(env.observation_space, gym.spaces.Dict)
-            else None
-        )
         env.close()
 
     def predict(
@@ -269,6 +390,27 @@ class RLlibPolicy:
         episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, None]:
+        return self._act(observation), None
+
+
+class _ModuleActor:
+    """An RLModule's deterministic action for one observation of ``env``: the Gaussian's mean,
+    clipped to the action space, or the most likely discrete action; a Dict observation scaled
+    flat as in training."""
+
+    def __init__(self, module: Any, env: gym.Env) -> None:
+        import torch
+
+        self.module = module
+        self.action_space = env.action_space
+        self._torch = torch
+        self._scaler = (
+            ScaledFlatObservation(env)
+            if isinstance(env.observation_space, gym.spaces.Dict)
+            else None
+        )
+
+    def __call__(self, observation: Any) -> np.ndarray:
         if self._scaler is not None:
             observation = self._scaler.observation(observation)
         obs = self._torch.as_tensor(np.asarray(observation, np.float32)[None])
@@ -276,7 +418,7 @@ class RLlibPolicy:
             logits = self.module.forward_inference({"obs": obs})["action_dist_inputs"][0]
         logits = logits.numpy()
         if isinstance(self.action_space, gym.spaces.Discrete):
-            return np.asarray(int(np.argmax(logits))), None
+            return np.asarray(int(np.argmax(logits)))
         size = int(np.prod(self.action_space.shape))
         mean = logits[:size].reshape(self.action_space.shape)
-        return np.clip(mean, self.action_space.low, self.action_space.high), None
+        return np.clip(mean, self.action_space.low, self.action_space.high)

@@ -113,11 +113,12 @@ class History:
     episode_lengths: list[int] = field(default_factory=list)  # [env steps]
 
     @classmethod
-    def read(cls, run_dir: Path, upto: int) -> History:
+    def read(cls, run_dir: Path, upto: int, best_file: str = "best_model.zip") -> History:
         """The history in ``run_dir`` up to ``upto`` env steps, the checkpoint resumed from.
 
-        The best model's record stays even when it is later than ``upto``, as long as its zip
-        is there. A history file that is unreadable or not of the shape training writes
+        The best model's record stays even when it is later than ``upto``, as long as its file
+        (``best_file``: a zip, or a folder such as an RLlib run's ``best_module``) is there. A
+        history file that is unreadable or not of the shape training writes
         (lists of unequal length, a record without its fields) is left out with a warning
         naming it: the resumed run rewrites it from what it records from then on, and without
         the best record, its next evaluation writes ``best_model.zip`` afresh.
@@ -127,10 +128,11 @@ class History:
         if evaluations is not None:
             history.evaluations = [e for e in evaluations["evaluations"] if e["timesteps"] <= upto]
             best = evaluations.get("best")
-            if best is not None and not _is_zip(run_dir / "best_model.zip"):
+            best_path = run_dir / best_file
+            intact = best_path.is_dir() if best_path.suffix != ".zip" else _is_zip(best_path)
+            if best is not None and not intact:
                 logger.warning(
-                    "%s is missing or damaged: the next evaluation writes it afresh",
-                    run_dir / "best_model.zip",
+                    "%s is missing or damaged: the next evaluation writes it afresh", best_path
                 )
                 best = None
             history.best = best

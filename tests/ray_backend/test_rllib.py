@@ -54,6 +54,10 @@ CropNav-RowFollow-v0:
   batch_size: 50
   n_epochs: 1
   checkpoint_freq: 100
+  eval_freq: 200
+  n_eval_episodes: 2
+  env_kwargs:
+    max_episode_steps: 40
   policy_kwargs:
     net_arch: [16]
 """
@@ -63,6 +67,7 @@ def test_train_rllib_checkpoints_resumes_and_drives_in_the_runner(tmp_path, caps
     from cropnav_gym.cli import main
     from cropnav_gym.experiments.protocols import Protocol
     from cropnav_gym.experiments.runner import Task, run_tasks
+    from cropnav_gym.ray.train import RLlibPolicy, evaluate_module
 
     recipe = tmp_path / "tiny.yaml"
     recipe.write_text(TINY_RECIPE)
@@ -74,12 +79,27 @@ def test_train_rllib_checkpoints_resumes_and_drives_in_the_runner(tmp_path, caps
     assert (state["env_steps"], state["iterations"]) == (200, 2)
     assert (run / "checkpoint").is_dir() and not (run / "checkpoint.tmp").exists()
     assert any((run / "tensorboard").iterdir())
+    assert (run / "training_curve.png").is_file() and (run / "best_module").is_dir()
+    evaluations = json.loads((run / "evaluations.json").read_text())
+    assert [e["timesteps"] for e in evaluations["evaluations"]] == [0, 200]
+    assert evaluations["eval_seed"] == 250_000 and evaluations["engine"] == "rllib"
+    assert all(len(e["episode_rewards"]) == 2 for e in evaluations["evaluations"])
     capsys.readouterr()
     # a longer target goes on from the checkpoint: one more iteration, not three
     assert main([*argv, "--timesteps", "300"]) == 0
     assert f"rllib:{run}" in capsys.readouterr().out
     state = json.loads((run / "rllib.json").read_text())
     assert (state["env_steps"], state["iterations"]) == (300, 3)
+    # the resume keeps the evaluations before it and adds the final one, which the final
+    # checkpoint's policy repeats on the same seeds, episode for episode
+    evaluations = json.loads((run / "evaluations.json").read_text())["evaluations"]
+    assert [e["timesteps"] for e in evaluations] == [0, 200, 300]
+    policy = RLlibPolicy(run)
+    rewards, lengths = evaluate_module(
+        policy.module, "CropNav-RowFollow-v0", {"max_episode_steps": 40}, seed=250_000, episodes=2
+    )
+    assert rewards == pytest.approx(evaluations[-1]["episode_rewards"], abs=1e-9)
+    assert lengths == evaluations[-1]["episode_lengths"]
     # the experiment runner evaluates it, like a ppo:<path> agent
     protocol = Protocol("rllib", "RLlib PPO", "CropNav-RowFollow-v0", f"rllib:{run}")
     (record,) = run_tasks([Task(protocol, 1_000_000, 30)], workers=1, progress=False)
