@@ -1,6 +1,7 @@
 """PPO training throughput (env steps per second), beside BipedalWalker-v3 trained alike.
 
     python benchmarks/train_speed.py [--rounds 3] [--n-steps 256] [--n-envs 1 2] [--env-ids ID ...]
+        [--engines sb3 rllib]
 
 Measures what ``cropnav train`` does: stable-baselines3 PPO learning on the vectorised envs of
 :func:`cropnav_gym.rl.train.make_vec_env` (DummyVecEnv for one env, SubprocVecEnv for more,
@@ -17,6 +18,14 @@ alike; each ratio is taken within a round before the median over rounds is print
 rate is its rollout's env steps over the wall time of the whole iteration, update included.
 Target: each learned agent trains within an hour on 2 CPU cores. torch runs one thread, as in
 ``cropnav train`` (``--torch-threads`` to compare).
+
+``--engines sb3 rllib`` (in the Ray venv, ``.venv-ray``) adds RLlib's PPO on the same ids with
+the same settings (``n_envs`` remote env runners of one env each, ``rollout_fragment_length``
+``n_steps``, minibatch 64, 10 epochs, a 64-64 tanh MLP as stable-baselines3's default; a Dict
+observation scaled flat by :mod:`cropnav_gym.ray.envs`), on a Ray started here with one CPU
+per env runner; its rate is the env steps sampled over the wall time of ``algo.train()``.
+The RLlib rows and their ratio to stable-baselines3 on the same id and ``n_envs`` are printed
+beside the others, and ``x2 / x1`` is the scaling curve from one env runner to two.
 """
 
 from __future__ import annotations
@@ -54,12 +63,15 @@ class Case:
         return f"{self.env_id}[{self.variant}]" if self.variant else self.env_id
 
     @property
+    def env_kwargs(self) -> dict[str, Any]:
+        return VARIANTS[self.env_id][self.variant] if self.variant else {}
+
+    @property
     def label(self) -> str:
         return f"{self.name} x{self.n_envs}"
 
     def start(self, ppo_kwargs: dict[str, Any], seed: int) -> None:
-        env_kwargs = VARIANTS[self.env_id][self.variant] if self.variant else {}
-        env = make_vec_env(self.env_id, self.n_envs, env_kwargs)
+        env = make_vec_env(self.env_id, self.n_envs, self.env_kwargs)
         dict_obs = isinstance(env.observation_space, gym.spaces.Dict)
         policy = "MultiInputPolicy" if dict_obs else "MlpPolicy"
         self.model = PPO(policy, env, seed=seed, device="cpu", verbose=0, **ppo_kwargs)
@@ -76,6 +88,55 @@ class Case:
         self.rates.append(rate)
         return rate
 
+    def close(self) -> None:
+        self.model.get_env().close()
+
+
+@dataclass
+class RLlibCase(Case):
+    """The same id and settings on RLlib's PPO: ``n_envs`` remote env runners."""
+
+    @property
+    def label(self) -> str:
+        return f"{self.name} x{self.n_envs} (RLlib)"
+
+    def start(self, ppo_kwargs: dict[str, Any], seed: int) -> None:
+        from ray.rllib.algorithms.ppo import PPOConfig
+
+        from cropnav_gym.ray.envs import register_envs
+
+        n_steps = ppo_kwargs["n_steps"]
+        config = (
+            PPOConfig()
+            .environment(register_envs(), env_config={"env_id": self.env_id, **self.env_kwargs})
+            .env_runners(
+                num_env_runners=self.n_envs,
+                num_envs_per_env_runner=1,
+                rollout_fragment_length=n_steps,
+            )
+            .training(
+                train_batch_size=n_steps * self.n_envs,
+                minibatch_size=ppo_kwargs["batch_size"],
+                num_epochs=ppo_kwargs["n_epochs"],
+            )
+            .rl_module(model_config={"fcnet_hiddens": [64, 64], "fcnet_activation": "tanh"})
+            .debugging(seed=seed)
+        )
+        self.model = config.build_algo()
+        self.run()
+        self.rates.clear()
+
+    def run(self) -> float:
+        began = time.perf_counter()
+        result = self.model.train()
+        sampled = result["env_runners"]["num_env_steps_sampled"]
+        rate = sampled / (time.perf_counter() - began)
+        self.rates.append(rate)
+        return rate
+
+    def close(self) -> None:
+        self.model.stop()
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -84,6 +145,9 @@ def main() -> None:
     parser.add_argument("--n-envs", type=int, nargs="+", default=[1, 2], help="env counts")
     parser.add_argument(
         "--env-ids", nargs="+", default=list(CROPNAV_IDS), help="CropNav ids to measure"
+    )
+    parser.add_argument(
+        "--engines", nargs="+", choices=("sb3", "rllib"), default=["sb3"], help="trainers"
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
@@ -99,14 +163,27 @@ def main() -> None:
         (env_id, variant) for env_id in env_ids for variant in VARIANTS.get(env_id, {})
     ]
     cases = [Case(env_id, n, v) for n in args.n_envs for env_id, v in [(REFERENCE, ""), *names]]
+    rllib = [RLlibCase(c.env_id, c.n_envs, c.variant) for c in cases if c.env_id != REFERENCE]
+    if "rllib" in args.engines:
+        import ray
+
+        from cropnav_gym.ray.envs import runtime_env
+
+        ray.init(
+            num_cpus=max(args.n_envs),
+            runtime_env=runtime_env(),
+            log_to_driver=False,
+            include_dashboard=False,
+        )
+        cases += rllib
     for case in cases:
         case.start(ppo_kwargs, args.seed)
     for _ in range(args.rounds):
         for case in cases:
             case.run()
 
-    def find(name: str, n_envs: int) -> Case:
-        return next(c for c in cases if c.name == name and c.n_envs == n_envs)
+    def find(name: str, n_envs: int, kind: type = Case) -> Case:
+        return next(c for c in cases if c.name == name and c.n_envs == n_envs and type(c) is kind)
 
     def ratio(a: Case, b: Case) -> float:
         return statistics.median(x / y for x, y in zip(a.rates, b.rates, strict=True))
@@ -138,10 +215,25 @@ def main() -> None:
         if n != low
         for name in (REFERENCE, *measured)
     ]
+    if "rllib" in args.engines:
+        rows += [
+            (f"{name} x{n}: RLlib / SB3", ratio(find(name, n, RLlibCase), find(name, n)))
+            for n in args.n_envs
+            for name in measured
+        ]
+        rows += [
+            (
+                f"{name} (RLlib) x{n} / x{low}",
+                ratio(find(name, n, RLlibCase), find(name, low, RLlibCase)),
+            )
+            for n in args.n_envs
+            if n != low
+            for name in measured
+        ]
     for name, value in rows:
         print(f"  {name:<50} {value:5.2f}")
     for case in cases:
-        case.model.get_env().close()
+        case.close()
 
 
 if __name__ == "__main__":

@@ -496,6 +496,12 @@ def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
         "one; with --engine ray, and without --workers",
     )
     parser.add_argument(
+        "--ray-ship-package",
+        action="store_true",
+        help="upload this cropnav_gym (code, scenarios, configs) to Ray's workers "
+        "(runtime_env py_modules): nodes need only the dependencies; with --engine ray",
+    )
+    parser.add_argument(
         "--out",
         type=_out_path,
         default=None,
@@ -561,6 +567,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
         workers=args.workers,
         engine=args.engine,
         ray_address=args.ray_address,
+        ray_ship_package=args.ray_ship_package,
         video=not args.no_video,
         scenarios=args.scenarios,
         agents=args.agents,
@@ -593,6 +600,8 @@ def _check_engine(args: argparse.Namespace) -> None:
     """The engine's options agree and its extra is installed, before any run starts."""
     if args.ray_address is not None and args.engine != "ray":
         raise UsageError("--ray-address joins a Ray cluster: it needs --engine ray")
+    if args.ray_ship_package and args.engine != "ray":
+        raise UsageError("--ray-ship-package ships the package to Ray: it needs --engine ray")
     if args.ray_address is not None and args.workers is not None:
         raise UsageError(
             "--workers sizes a Ray started here; a cluster at --ray-address has "
@@ -682,13 +691,19 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
         default="sb3",
         help="sb3: stable-baselines3 with subprocess envs (default); rllib: RLlib's PPO, one "
         "Ray env runner per env, run folder OUT/<recipe>/<env id>_seed<seed>_rllib (needs the "
-        "ray extra; no evaluations or imitation yet)",
+        "ray extra; no imitation phase)",
     )
     parser.add_argument(
         "--ray-address",
         default=None,
         metavar="ADDRESS",
         help="with --engine rllib: join the Ray cluster at ADDRESS instead of starting one",
+    )
+    parser.add_argument(
+        "--ray-ship-package",
+        action="store_true",
+        help="with --engine rllib: upload this cropnav_gym (code, scenarios, recipes) to Ray's "
+        "workers (runtime_env py_modules), so nodes need only the dependencies",
     )
 
 
@@ -702,6 +717,8 @@ def _run_train(args: argparse.Namespace) -> int:
     """
     if args.ray_address is not None and args.engine != "rllib":
         raise UsageError("--ray-address joins a Ray cluster: it needs --engine rllib")
+    if args.ray_ship_package and args.engine != "rllib":
+        raise UsageError("--ray-ship-package ships the package to Ray: it needs --engine rllib")
     if args.engine == "rllib":
         return _run_train_rllib(args)
     missing = [name for name in ("torch", "stable_baselines3") if not _installed(name)]
@@ -757,6 +774,7 @@ def _run_train_rllib(args: argparse.Namespace) -> int:
         n_envs=args.n_envs,
         resume=not args.no_resume,
         address=args.ray_address,
+        ship_package=args.ray_ship_package,
     )
     from cropnav_gym.experiments.drivers import RLLIB_RUN_FILE
 

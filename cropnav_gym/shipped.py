@@ -14,11 +14,18 @@ when nothing is there, in the shipped copy.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path, PurePosixPath
 
-#: The top-level folders shipped in the wheel (their ``*.yaml`` files), as pyproject.toml maps
-#: them; tests/test_shipped.py checks the two agree.
-FOLDERS = ("envs", "agents", "agents/rules", "training")
+#: The top-level folders shipped in the wheel, with the files of each that it carries, as
+#: pyproject.toml maps them; tests/test_shipped.py checks the two agree.
+DATA = {
+    "envs": ("*.yaml", "*.csv", "*.geojson"),  # the example field's map and mission too
+    "agents": ("*.yaml",),
+    "agents/rules": ("*.yaml",),
+    "training": ("*.yaml",),
+}
+FOLDERS = tuple(DATA)
 
 _PACKAGE = Path(__file__).resolve().parent
 #: In a wheel: the shipped copies. In a source checkout (a pyproject.toml beside the package,
@@ -74,3 +81,23 @@ def scenario_file(name: str) -> Path | None:
 def scenario_names() -> list[str]:
     """The names of the shipped scenarios (``envs/*.yaml``), sorted."""
     return sorted(path.stem for path in folder("envs").glob("*.y*ml"))
+
+
+def self_contained_copy(destination: str | Path) -> Path:
+    """A copy of this package at ``destination/cropnav_gym`` that carries its package data as
+    a wheel does (``_data/<folder>``, the files of :data:`DATA`), without compiled caches:
+    what can be shipped on its own, e.g. to Ray's workers. From a wheel that is the installed
+    package as it is; from a source checkout the data come from the repository's folders.
+
+    Raises:
+        FileExistsError: ``destination/cropnav_gym`` exists.
+    """
+    copy = Path(destination) / _PACKAGE.name
+    shutil.copytree(_PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for name, patterns in DATA.items():
+        target = copy / "_data" / name
+        target.mkdir(parents=True, exist_ok=True)
+        for pattern in patterns:
+            for path in folder(name).glob(pattern):
+                shutil.copy2(path, target / path.name)
+    return copy

@@ -32,7 +32,18 @@ def test_the_wheel_maps_each_shipped_folder_with_its_yaml_files():
     assert mapped == {folder: folder for folder in shipped.FOLDERS}
     for package in PYPROJECT["package-dir"]:
         assert package in PYPROJECT["packages"]
-        assert PYPROJECT["package-data"][package][0] == "*.yaml"
+        name = PYPROJECT["package-dir"][package]
+        assert tuple(PYPROJECT["package-data"][package]) == shipped.DATA[name]
+
+
+def test_a_self_contained_copy_carries_the_package_data_as_the_wheel_does(tmp_path):
+    copy = shipped.self_contained_copy(tmp_path)
+    assert (copy / "__init__.py").is_file() and not list(copy.rglob("__pycache__"))
+    for name, patterns in shipped.DATA.items():
+        expected = {p.name for pattern in patterns for p in (REPO / name).glob(pattern)}
+        files = {p.name for p in (copy / "_data" / name).iterdir() if p.is_file()}
+        assert files == expected, name
+    assert (copy / "_data" / "envs" / "midwest_corn_rows.geojson").is_file()
 
 
 @pytest.fixture

@@ -114,6 +114,7 @@ class Settings:
     workers: int | None = None  # None: one per CPU
     engine: str = "local"  # runner.ENGINES: local, this machine's process pool, or ray
     ray_address: str | None = None  # a running Ray cluster's (None: Ray on this machine)
+    ray_ship_package: bool = False  # upload this cropnav_gym to Ray's workers
     max_steps: int | None = None  # None: the env's own limit (whole missions)
     video: bool = True
     video_every: int = 10  # [steps] one frame per simulated second
@@ -231,7 +232,13 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
         split,
         len(tasks),
     )
-    runs = run_tasks(tasks, settings.workers, engine=settings.engine, address=settings.ray_address)
+    runs = run_tasks(
+        tasks,
+        settings.workers,
+        engine=settings.engine,
+        address=settings.ray_address,
+        ship_package=settings.ray_ship_package,
+    )
     by_protocol = {p.name: [r for r in runs if r["protocol"] == p.name] for p in protocols}
     summaries = [summarise(p, by_protocol[p.name]) for p in protocols]
     comparisons, lanes = comparisons_of(protocols, by_protocol)

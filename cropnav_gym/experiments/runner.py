@@ -104,18 +104,24 @@ def run_tasks(
     progress: bool | None = None,
     engine: str = "local",
     address: str | None = None,
+    ship_package: bool = False,
 ) -> list[dict[str, Any]]:
     """Run every task on ``engine`` (a key of :data:`ENGINES`), results in task order.
 
-    ``address`` is a Ray cluster's (``ray`` only; None starts Ray on this machine).
+    ``address`` is a Ray cluster's (``ray`` only; None starts Ray on this machine);
+    ``ship_package`` uploads this package to Ray's workers (``ray`` only).
     """
     if engine not in ENGINES:
         raise ValueError(f"engine: one of {', '.join(ENGINES)}, got {engine!r}")
     if engine == "local":
         if address is not None:
             raise ValueError("address: only the ray engine joins a cluster")
+        if ship_package:
+            raise ValueError("ship_package: only the ray engine ships the package")
         return run_tasks_local(tasks, workers, progress)
-    return _engine(engine)(tasks, workers=workers, progress=progress, address=address)
+    return _engine(engine)(
+        tasks, workers=workers, progress=progress, address=address, ship_package=ship_package
+    )
 
 
 def _engine(name: str) -> Callable[..., list[dict[str, Any]]]:

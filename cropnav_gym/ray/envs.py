@@ -14,7 +14,9 @@ of CropNav-v0's keys span five orders of magnitude (LiDAR 0–10 m, GNSS east/no
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -31,10 +33,36 @@ def setup_worker() -> None:
     import cropnav_gym  # noqa: F401  (registration is the import's side effect)
 
 
-def runtime_env() -> dict[str, Any]:
+def runtime_env(ship_package: bool = False) -> dict[str, Any]:
     """The ``runtime_env`` for ``ray.init`` under which plain ids (``"CropNav-RowFollow-v0"``)
-    work in every worker, RLlib's env runners included."""
-    return {"worker_process_setup_hook": WORKER_SETUP_HOOK}
+    work in every worker, RLlib's env runners included.
+
+    ``ship_package`` also uploads this process's ``cropnav_gym`` package (its code and its
+    package data: the scenarios, the stack's configs, the recipes) to the cluster as a
+    ``py_modules`` entry, which every worker imports instead of an installed copy: nodes then
+    need only the dependencies (the same pins), not the project. The package is zipped from
+    where it is imported here, so uncommitted edits travel too. Ray uploads a local folder
+    only at ``ray.init`` (the job's ``runtime_env``), not for one task or actor.
+    """
+    env: dict[str, Any] = {"worker_process_setup_hook": WORKER_SETUP_HOOK}
+    if ship_package:
+        env["py_modules"] = [str(_staged_package())]
+    return env
+
+
+def _staged_package() -> Path:
+    """This package with its package data (:func:`~cropnav_gym.shipped.self_contained_copy`)
+    in a temporary folder that lives as long as this process; Ray zips it at ``ray.init``."""
+    global _STAGED
+    if _STAGED is None:
+        from cropnav_gym.shipped import self_contained_copy
+
+        folder = tempfile.TemporaryDirectory(prefix="cropnav_gym_ship_")
+        _STAGED = (folder, self_contained_copy(folder.name))
+    return _STAGED[1]
+
+
+_STAGED: tuple[tempfile.TemporaryDirectory[str], Path] | None = None
 
 
 class ScaledFlatObservation(gym.ObservationWrapper):

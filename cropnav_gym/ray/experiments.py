@@ -37,12 +37,14 @@ def run_tasks(
     workers: int | None = None,
     progress: bool | None = None,
     address: str | None = None,
+    ship_package: bool = False,
 ) -> list[dict[str, Any]]:
     """Run every task on Ray; results in task order.
 
     ``workers`` is the number of CPUs a local Ray is started with (default: one per CPU this
     process may use); with ``address``, the cluster's own CPUs decide and ``workers`` must be
-    None.
+    None. ``ship_package`` uploads this ``cropnav_gym`` to the workers
+    (:func:`~cropnav_gym.ray.envs.runtime_env`).
     """
     if address is not None and workers is not None:
         raise ValueError("workers: a cluster at an address has its own CPUs; give one or other")
@@ -50,11 +52,18 @@ def run_tasks(
     if workers is not None and workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
     started = not ray.is_initialized()
+    if ship_package and not started:
+        raise ValueError(
+            "ship_package: Ray is already up with its own runtime_env (a package is uploaded "
+            "only at ray.init): start it with runtime_env=cropnav_gym.ray.envs.runtime_env("
+            "ship_package=True) instead"
+        )
     if started:
+        env = runtime_env(ship_package)
         if address is None:
-            ray.init(num_cpus=workers, runtime_env=runtime_env(), log_to_driver=False)
+            ray.init(num_cpus=workers, runtime_env=env, log_to_driver=False)
         else:
-            ray.init(address=address, runtime_env=runtime_env(), log_to_driver=False)
+            ray.init(address=address, runtime_env=env, log_to_driver=False)
         logger.info("ray: %s CPUs", ray.cluster_resources().get("CPU"))
     try:
         return _gather(tasks, progress)

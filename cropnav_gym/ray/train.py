@@ -154,11 +154,13 @@ def train_rllib(
     n_envs: int | None = None,
     resume: bool = True,
     address: str | None = None,
+    ship_package: bool = False,
 ) -> Path:
     """Train ``env_id``'s recipe on RLlib until ``n_timesteps`` env steps; the run folder.
 
     ``address`` joins a running Ray cluster; None starts Ray here with one CPU per env runner.
-    A Ray already up in this process is used as it is.
+    A Ray already up in this process is used as it is. ``ship_package`` uploads this
+    ``cropnav_gym`` to the workers (:func:`~cropnav_gym.ray.envs.runtime_env`).
 
     Raises:
         ConfigError: a bad recipe or one RLlib cannot honour, an unknown id, or a run folder
@@ -175,11 +177,18 @@ def train_rllib(
     state = _start(run, digest, resume)
     ppo = ppo_config(config, env_id)
     started = not ray.is_initialized()
+    if ship_package and not started:
+        raise ConfigError(
+            "ship_package: Ray is already up with its own runtime_env (a package is uploaded "
+            "only at ray.init): start it with runtime_env=cropnav_gym.ray.envs.runtime_env("
+            "ship_package=True) instead"
+        )
     if started:
+        env = runtime_env(ship_package)
         if address is None:
-            ray.init(num_cpus=config.n_envs, runtime_env=runtime_env(), log_to_driver=False)
+            ray.init(num_cpus=config.n_envs, runtime_env=env, log_to_driver=False)
         else:
-            ray.init(address=address, runtime_env=runtime_env(), log_to_driver=False)
+            ray.init(address=address, runtime_env=env, log_to_driver=False)
     register_envs()
     from torch.utils.tensorboard import SummaryWriter
 

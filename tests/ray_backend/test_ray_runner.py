@@ -58,6 +58,8 @@ def test_experiment_on_ray_writes_the_local_table(local_ray, tmp_path: Path) -> 
 def test_engine_options_are_checked_before_any_run(capsys) -> None:
     assert main(["experiment", "paper", "--ray-address", "auto"]) == 2
     assert "--engine ray" in capsys.readouterr().err
+    assert main(["experiment", "paper", "--ray-ship-package"]) == 2
+    assert "--ray-ship-package" in capsys.readouterr().err
     argv = ["experiment", "paper", "--engine", "ray", "--ray-address", "auto", "--workers", "2"]
     assert main(argv) == 2
     assert "--workers" in capsys.readouterr().err
