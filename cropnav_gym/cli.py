@@ -705,6 +705,14 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --engine rllib: upload this cropnav_gym (code, scenarios, recipes) to Ray's "
         "workers (runtime_env py_modules), so nodes need only the dependencies",
     )
+    parser.add_argument(
+        "--lidar-encoder",
+        choices=("mlp", "conv1d"),
+        default="mlp",
+        help="with --engine rllib: mlp, RLlib's default module over the scaled flat "
+        "observation (default); conv1d, 1-D convolutions over the LiDAR key and the recipe's "
+        "MLP over the rest (a Dict env with a lidar key, such as CropNav-v0)",
+    )
 
 
 def _run_train(args: argparse.Namespace) -> int:
@@ -719,6 +727,8 @@ def _run_train(args: argparse.Namespace) -> int:
         raise UsageError("--ray-address joins a Ray cluster: it needs --engine rllib")
     if args.ray_ship_package and args.engine != "rllib":
         raise UsageError("--ray-ship-package ships the package to Ray: it needs --engine rllib")
+    if args.lidar_encoder != "mlp" and args.engine != "rllib":
+        raise UsageError("--lidar-encoder chooses RLlib's network: it needs --engine rllib")
     if args.engine == "rllib":
         return _run_train_rllib(args)
     missing = [name for name in ("torch", "stable_baselines3") if not _installed(name)]
@@ -775,6 +785,7 @@ def _run_train_rllib(args: argparse.Namespace) -> int:
         resume=not args.no_resume,
         address=args.ray_address,
         ship_package=args.ray_ship_package,
+        lidar_encoder=args.lidar_encoder,
     )
     from cropnav_gym.experiments.drivers import RLLIB_RUN_FILE
 

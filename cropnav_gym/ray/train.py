@@ -86,9 +86,15 @@ class RunState:
     recipe_hash: str
     env_id: str
     env_kwargs: dict[str, Any]
+    lidar_encoder: str = "mlp"  # a key of LIDAR_ENCODERS
 
 
-def ppo_config(recipe: Recipe, env_id: str) -> Any:
+#: ``lidar_encoder`` -> what reads the observation: RLlib's default MLP over the scaled flat
+#: vector, or :class:`~cropnav_gym.ray.modules.LidarConvModule` (a Dict env with ``lidar``).
+LIDAR_ENCODERS = ("mlp", "conv1d")
+
+
+def ppo_config(recipe: Recipe, env_id: str, lidar_encoder: str = "mlp") -> Any:
     """``recipe`` as RLlib's ``PPOConfig`` on ``env_id`` (through :func:`env_creator
     <cropnav_gym.ray.envs.env_creator>`: a Dict observation comes scaled flat).
 
@@ -96,8 +102,12 @@ def ppo_config(recipe: Recipe, env_id: str) -> Any:
     stable-baselines3 trainer does (``train_batch_size = n_steps * n_envs``). ``ortho_init``
     has no switch in RLlib, which initialises its own way: documented, not refused.
 
+    ``lidar_encoder="conv1d"`` reads the LiDAR with 1-D convolutions and the other keys with
+    the recipe's MLP (:mod:`cropnav_gym.ray.modules`); ``"mlp"`` is RLlib's default module.
+
     Raises:
-        ConfigError: a recipe key that RLlib cannot honour, naming it.
+        ConfigError: a recipe key that RLlib cannot honour, naming it, or a ``lidar_encoder``
+            for an env without a LiDAR key.
     """
     from ray.rllib.algorithms.ppo import PPOConfig
 
@@ -119,6 +129,27 @@ def ppo_config(recipe: Recipe, env_id: str) -> Any:
         )
     hidden = list(arch.pi if isinstance(arch, NetArch) else arch)
     training = {rllib: getattr(recipe, field) for field, rllib in TRAINING_KEYS.items()}
+    if lidar_encoder not in LIDAR_ENCODERS:
+        raise ConfigError(
+            f"lidar_encoder: one of {', '.join(LIDAR_ENCODERS)}, got {lidar_encoder!r}"
+        )
+    module: dict[str, Any] = {
+        "model_config": {
+            "fcnet_hiddens": hidden,
+            "fcnet_activation": ACTIVATIONS[kwargs.activation_fn],
+            "vf_share_layers": False,
+        }
+    }
+    if lidar_encoder == "conv1d":
+        from cropnav_gym.ray.modules import lidar_module_spec
+
+        env = gym.make(env_id, **recipe.env_kwargs)
+        try:
+            module = {"rl_module_spec": lidar_module_spec(env, hiddens=tuple(hidden))}
+        except ValueError as error:
+            raise ConfigError(f"{env_id}: lidar_encoder conv1d: {error}") from None
+        finally:
+            env.close()
     return (
         PPOConfig()
         .environment(ENV_NAME, env_config={"env_id": env_id, **recipe.env_kwargs})
@@ -128,13 +159,7 @@ def ppo_config(recipe: Recipe, env_id: str) -> Any:
             rollout_fragment_length=recipe.n_steps,
         )
         .training(train_batch_size=recipe.n_steps * recipe.n_envs, **training)
-        .rl_module(
-            model_config={
-                "fcnet_hiddens": hidden,
-                "fcnet_activation": ACTIVATIONS[kwargs.activation_fn],
-                "vf_share_layers": False,
-            }
-        )
+        .rl_module(**module)
         .debugging(seed=recipe.seed)
     )
 
@@ -155,6 +180,7 @@ def train_rllib(
     resume: bool = True,
     address: str | None = None,
     ship_package: bool = False,
+    lidar_encoder: str = "mlp",
 ) -> Path:
     """Train ``env_id``'s recipe on RLlib until ``n_timesteps`` env steps; the run folder.
 
@@ -173,9 +199,11 @@ def train_rllib(
     if env_id not in gym.registry:
         raise ConfigError(f"unknown env id {env_id!r}; CropNav ids: {', '.join(cropnav_ids())}")
     digest = recipe_hash(env_id, config)
+    if lidar_encoder != "mlp":  # another network: another run, never resumed from an MLP's
+        digest = f"{digest}-{lidar_encoder}"
     run = run_folder(out_dir, path.stem, env_id, config.seed)
+    ppo = ppo_config(config, env_id, lidar_encoder)
     state = _start(run, digest, resume)
-    ppo = ppo_config(config, env_id)
     started = not ray.is_initialized()
     if ship_package and not started:
         raise ConfigError(
@@ -225,7 +253,14 @@ def train_rllib(
                     _checkpoint(
                         algo,
                         run,
-                        RunState(steps, iterations, digest, env_id, dict(config.env_kwargs)),
+                        RunState(
+                            steps,
+                            iterations,
+                            digest,
+                            env_id,
+                            dict(config.env_kwargs),
+                            lidar_encoder,
+                        ),
                     )
                     next_checkpoint = (steps // config.checkpoint_freq + 1) * config.checkpoint_freq
         title = f"RLlib PPO on {env_id}, seed {config.seed}"

@@ -129,3 +129,63 @@ def test_recipe_keys_without_an_rllib_counterpart_are_refused() -> None:
     assert (config.train_batch_size, config.num_env_runners) == (2048, 2)
     assert (config.lambda_, config.clip_param, config.entropy_coeff) == (0.95, 0.2, 0.01)
     assert config.model_config["fcnet_hiddens"] == [64, 64]
+
+
+CONV_RECIPE = """\
+CropNav-v0:
+  n_timesteps: 100
+  n_envs: 1
+  n_steps: 100
+  batch_size: 50
+  n_epochs: 1
+  eval_freq: 100
+  n_eval_episodes: 1
+  env_kwargs:
+    max_episode_steps: 30
+  policy_kwargs:
+    net_arch: [16]
+"""
+
+
+def test_the_lidar_conv_encoder_trains_on_a_dict_env_and_drives_from_its_checkpoint(tmp_path):
+    import gymnasium as gym
+    import numpy as np
+    import torch
+
+    from cropnav_gym.ray.modules import LidarConvModule, lidar_slice
+    from cropnav_gym.ray.train import RLlibPolicy, train_rllib
+
+    env = gym.make("CropNav-v0")
+    start, stop = lidar_slice(env.observation_space)
+    assert stop - start == 1081
+    # the slice is where flatten puts the scan
+    observation, _ = env.reset(seed=3)
+    flat = gym.spaces.flatten(env.observation_space, observation)
+    np.testing.assert_array_equal(flat[start:stop], observation["lidar"])
+    recipe = tmp_path / "conv.yaml"
+    recipe.write_text(CONV_RECIPE)
+    run = train_rllib(recipe, "CropNav-v0", tmp_path / "runs", lidar_encoder="conv1d")
+    assert json.loads((run / "rllib.json").read_text())["lidar_encoder"] == "conv1d"
+    policy = RLlibPolicy(run)
+    assert isinstance(policy.module, LidarConvModule)
+    action, _ = policy.predict(observation)
+    assert env.action_space.contains(action.astype(env.action_space.dtype))
+    # its first layer is a convolution along the scan: far fewer weights than a dense layer
+    conv = policy.module.pi.scan[0]
+    assert isinstance(conv, torch.nn.Conv1d) and conv.weight.numel() < 1081
+    # a resume with the default MLP is another network: refused, not restored into
+    from cropnav_gym.config import ConfigError
+
+    with pytest.raises(ConfigError, match="another recipe"):
+        train_rllib(recipe, "CropNav-v0", tmp_path / "runs", timesteps=200)
+    env.close()
+
+
+def test_the_lidar_conv_encoder_is_refused_for_an_env_without_a_lidar_key() -> None:
+    from cropnav_gym.config import ConfigError
+    from cropnav_gym.ray.train import ppo_config
+    from cropnav_gym.rl.recipe import load_recipe
+
+    recipe = load_recipe("ppo", "CropNav-Supervisor-v0")
+    with pytest.raises(ConfigError, match="lidar"):
+        ppo_config(recipe, "CropNav-Supervisor-v0", lidar_encoder="conv1d")
