@@ -22,8 +22,8 @@ Target: each learned agent trains within an hour on 2 CPU cores. torch runs one 
 ``--engines sb3 rllib`` (in the Ray venv, ``.venv-ray``) adds RLlib's PPO on the same ids with
 the same settings (``n_envs`` remote env runners of one env each, ``rollout_fragment_length``
 ``n_steps``, minibatch 64, 10 epochs, a 64-64 tanh MLP as stable-baselines3's default; a Dict
-observation scaled flat by :mod:`cropnav_gym.ray.envs`), on a Ray started here with one CPU
-per env runner; its rate is the env steps sampled over the wall time of ``algo.train()``.
+observation scaled flat by :mod:`cropnav_gym.ray.envs`), on a Ray started here with a logical
+CPU per env runner of every case (≈ 0.6 GB of memory each); its rate is the env steps sampled over the wall time of ``algo.train()``.
 The RLlib rows and their ratio to stable-baselines3 on the same id and ``n_envs`` are printed
 beside the others, and ``x2 / x1`` is the scaling curve from one env runner to two.
 """
@@ -169,8 +169,10 @@ def main() -> None:
 
         from cropnav_gym.ray.envs import runtime_env
 
+        # every case keeps its env runners between rounds and only one samples at a time:
+        # a logical CPU for each, or the later algorithms would wait for free CPUs forever
         ray.init(
-            num_cpus=max(args.n_envs),
+            num_cpus=sum(case.n_envs for case in rllib),
             runtime_env=runtime_env(),
             log_to_driver=False,
             include_dashboard=False,
