@@ -23,7 +23,8 @@ Target: each learned agent trains within an hour on 2 CPU cores. torch runs one 
 the same settings (``n_envs`` remote env runners of one env each, ``rollout_fragment_length``
 ``n_steps``, minibatch 64, 10 epochs, a 64-64 tanh MLP as stable-baselines3's default; a Dict
 observation scaled flat by :mod:`cropnav_gym.ray.envs`), on a Ray started here with a logical
-CPU per env runner of every case (≈ 0.6 GB of memory each); its rate is the env steps sampled over the wall time of ``algo.train()``.
+CPU per env runner of every case (≈ 0.6 GB of memory each); its rate is the env steps sampled
+over the wall time of ``algo.train()``.
 The RLlib rows and their ratio to stable-baselines3 on the same id and ``n_envs`` are printed
 beside the others, and ``x2 / x1`` is the scaling curve from one env runner to two.
 """

@@ -301,36 +301,18 @@ class _Evaluator:
             seed=config.seed + EVAL_SEED_OFFSET,
             episodes=config.n_eval_episodes,
         )
-        mean, std = float(np.mean(rewards)), float(np.std(rewards))
-        self.history.evaluations.append(
-            {
-                "timesteps": steps,
-                "mean_reward": mean,
-                "std_reward": std,
-                "mean_length": float(np.mean(lengths)),
-                "episode_rewards": rewards,
-                "episode_lengths": lengths,
-            }
-        )
+        mean, std = self.history.add_evaluation(steps, rewards, lengths)
         writer.add_scalar("eval/mean_reward", mean, steps)
         writer.add_scalar("eval/mean_ep_length", float(np.mean(lengths)), steps)
         best = self.history.best
         if best is None or mean > best["mean_reward"]:
             _replace_folder(self.run / BEST_MODULE, module.save_to_path)
             self.history.best = {"timesteps": steps, "mean_reward": mean}
-        write_json_atomic(
-            self.run / "evaluations.json",
-            {
-                "env_id": self.env_id,
-                "engine": "rllib",
-                "recipe_hash": self.digest,
-                "n_eval_episodes": config.n_eval_episodes,
-                "deterministic": True,
-                "eval_seed": config.seed + EVAL_SEED_OFFSET,
-                "evaluations": self.history.evaluations,
-                "best": self.history.best,
-            },
+        seed = config.seed + EVAL_SEED_OFFSET
+        document = self.history.evaluations_json(
+            self.env_id, self.digest, config.n_eval_episodes, seed, engine="rllib"
         )
+        write_json_atomic(self.run / "evaluations.json", document)
         self.last = steps
         logger.info("evaluation at %d steps: reward %.2f ± %.2f", steps, mean, std)
 

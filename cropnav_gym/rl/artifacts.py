@@ -60,6 +60,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
+import numpy as np
 import yaml
 
 import cropnav_gym
@@ -144,6 +145,38 @@ class History:
                 if t <= upto:
                     history.add_episode(t, reward, length)
         return history
+
+    def add_evaluation(
+        self, timesteps: int, rewards: list[float], lengths: list[int]
+    ) -> tuple[float, float]:
+        """Record one evaluation's episodes at ``timesteps``; their mean and std reward."""
+        mean, std = float(np.mean(rewards)), float(np.std(rewards))
+        self.evaluations.append(
+            {
+                "timesteps": int(timesteps),
+                "mean_reward": mean,
+                "std_reward": std,
+                "mean_length": float(np.mean(lengths)),
+                "episode_rewards": [float(r) for r in rewards],
+                "episode_lengths": [int(n) for n in lengths],
+            }
+        )
+        return mean, std
+
+    def evaluations_json(
+        self, env_id: str, digest: str, n_eval_episodes: int, eval_seed: int, **extra: Any
+    ) -> dict[str, Any]:
+        """What ``evaluations.json`` holds (``extra``: more top-level keys, e.g. the engine)."""
+        return {
+            "env_id": env_id,
+            **extra,
+            "recipe_hash": digest,
+            "n_eval_episodes": n_eval_episodes,
+            "deterministic": True,
+            "eval_seed": eval_seed,
+            "evaluations": self.evaluations,
+            "best": self.best,
+        }
 
     def add_episode(self, timesteps: int, reward: float, length: int) -> None:
         self.episode_timesteps.append(int(timesteps))

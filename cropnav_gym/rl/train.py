@@ -344,17 +344,7 @@ class _Run:
             return_episode_rewards=True,
         )
         steps = model.num_timesteps
-        mean, std = float(np.mean(rewards)), float(np.std(rewards))
-        self.history.evaluations.append(
-            {
-                "timesteps": steps,
-                "mean_reward": mean,
-                "std_reward": std,
-                "mean_length": float(np.mean(lengths)),
-                "episode_rewards": [float(r) for r in rewards],
-                "episode_lengths": [int(n) for n in lengths],
-            }
-        )
+        mean, std = self.history.add_evaluation(steps, list(rewards), list(lengths))
         model.logger.record("eval/mean_reward", mean)
         model.logger.record("eval/mean_ep_length", float(np.mean(lengths)))
         best = self.history.best
@@ -389,15 +379,10 @@ class _Run:
         self._write_state(model.num_timesteps, "model.zip", complete=True)
 
     def _evaluations_json(self) -> dict[str, Any]:
-        return {
-            "env_id": self.env_id,
-            "recipe_hash": self.digest,
-            "n_eval_episodes": self.config.n_eval_episodes,
-            "deterministic": True,
-            "eval_seed": self.config.seed + EVAL_SEED_OFFSET,
-            "evaluations": self.history.evaluations,
-            "best": self.history.best,
-        }
+        config = self.config
+        return self.history.evaluations_json(
+            self.env_id, self.digest, config.n_eval_episodes, config.seed + EVAL_SEED_OFFSET
+        )
 
     def _write_state(self, num_timesteps: int, checkpoint: str, *, complete: bool) -> None:
         state = RunState(
