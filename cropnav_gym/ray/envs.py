@@ -50,6 +50,35 @@ def runtime_env(ship_package: bool = False) -> dict[str, Any]:
     return env
 
 
+def start_ray(num_cpus: int | None, address: str | None, ship_package: bool) -> bool:
+    """Start Ray under :func:`runtime_env` (here with ``num_cpus``, or joining the cluster at
+    ``address``) unless it is up in this process already; whether this call started it, for
+    the caller to shut it down.
+
+    Raises:
+        ConfigError: ``ship_package`` on a Ray that is already up (a package is uploaded only
+            at ``ray.init``).
+    """
+    import ray
+
+    from cropnav_gym.config import ConfigError
+
+    if ray.is_initialized():
+        if ship_package:
+            raise ConfigError(
+                "ship_package: Ray is already up with its own runtime_env (a package is "
+                "uploaded only at ray.init): start it with runtime_env=cropnav_gym.ray.envs."
+                "runtime_env(ship_package=True) instead"
+            )
+        return False
+    env = runtime_env(ship_package)
+    if address is None:
+        ray.init(num_cpus=num_cpus, runtime_env=env, log_to_driver=False)
+    else:
+        ray.init(address=address, runtime_env=env, log_to_driver=False)
+    return True
+
+
 def _staged_package() -> Path:
     """This package with its package data (:func:`~cropnav_gym.shipped.self_contained_copy`)
     in a temporary folder that lives as long as this process; Ray zips it at ``ray.init``."""

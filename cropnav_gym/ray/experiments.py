@@ -24,7 +24,7 @@ from cropnav_gym.experiments.runner import (
     report_progress,
     run_task,
 )
-from cropnav_gym.ray.envs import runtime_env
+from cropnav_gym.ray.envs import start_ray
 
 logger = logging.getLogger(__name__)
 
@@ -51,19 +51,8 @@ def run_tasks(
     workers = default_workers() if workers is None and address is None else workers
     if workers is not None and workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
-    started = not ray.is_initialized()
-    if ship_package and not started:
-        raise ValueError(
-            "ship_package: Ray is already up with its own runtime_env (a package is uploaded "
-            "only at ray.init): start it with runtime_env=cropnav_gym.ray.envs.runtime_env("
-            "ship_package=True) instead"
-        )
+    started = start_ray(workers, address, ship_package)
     if started:
-        env = runtime_env(ship_package)
-        if address is None:
-            ray.init(num_cpus=workers, runtime_env=env, log_to_driver=False)
-        else:
-            ray.init(address=address, runtime_env=env, log_to_driver=False)
         logger.info("ray: %s CPUs", ray.cluster_resources().get("CPU"))
     try:
         return _gather(tasks, progress)

@@ -42,7 +42,7 @@ from cropnav_gym.config import ConfigError
 from cropnav_gym.experiments.drivers import RLLIB_RUN_FILE
 from cropnav_gym.fileio import write_json_atomic
 from cropnav_gym.plotting import plot_training_curve
-from cropnav_gym.ray.envs import ENV_NAME, ScaledFlatObservation, register_envs, runtime_env
+from cropnav_gym.ray.envs import ENV_NAME, ScaledFlatObservation, register_envs, start_ray
 from cropnav_gym.rl.artifacts import History
 from cropnav_gym.rl.recipe import (
     EVAL_SEED_OFFSET,
@@ -204,19 +204,7 @@ def train_rllib(
     run = run_folder(out_dir, path.stem, env_id, config.seed)
     ppo = ppo_config(config, env_id, lidar_encoder)
     state = _start(run, digest, resume)
-    started = not ray.is_initialized()
-    if ship_package and not started:
-        raise ConfigError(
-            "ship_package: Ray is already up with its own runtime_env (a package is uploaded "
-            "only at ray.init): start it with runtime_env=cropnav_gym.ray.envs.runtime_env("
-            "ship_package=True) instead"
-        )
-    if started:
-        env = runtime_env(ship_package)
-        if address is None:
-            ray.init(num_cpus=config.n_envs, runtime_env=env, log_to_driver=False)
-        else:
-            ray.init(address=address, runtime_env=env, log_to_driver=False)
+    started = start_ray(config.n_envs, address, ship_package)
     register_envs()
     from torch.utils.tensorboard import SummaryWriter
 
@@ -294,12 +282,9 @@ class _Evaluator:
 
     def evaluate(self, module: Any, steps: int, writer: Any) -> None:
         config = self.config
+        seed = config.seed + EVAL_SEED_OFFSET
         rewards, lengths = evaluate_module(
-            module,
-            self.env_id,
-            config.env_kwargs,
-            seed=config.seed + EVAL_SEED_OFFSET,
-            episodes=config.n_eval_episodes,
+            module, self.env_id, config.env_kwargs, seed=seed, episodes=config.n_eval_episodes
         )
         mean, std = self.history.add_evaluation(steps, rewards, lengths)
         writer.add_scalar("eval/mean_reward", mean, steps)
@@ -308,7 +293,6 @@ class _Evaluator:
         if best is None or mean > best["mean_reward"]:
             _replace_folder(self.run / BEST_MODULE, module.save_to_path)
             self.history.best = {"timesteps": steps, "mean_reward": mean}
-        seed = config.seed + EVAL_SEED_OFFSET
         document = self.history.evaluations_json(
             self.env_id, self.digest, config.n_eval_episodes, seed, engine="rllib"
         )
