@@ -3,8 +3,10 @@
     python benchmarks/stack_speed.py [--steps 3000] [--decisions 300] [--seed 0]
                                      [--solvers condensed casadi]
 
-For each MPC solver (``mpc.solver``; the first is measured, the others are its references in
-the same process, so the ratios compare like with like on a shared machine), it prints:
+For each solver family (``--solvers``: ``condensed`` sets ``mpc.solver`` and ``mhe.solver`` to
+the stack's own compiled solvers, the default; ``casadi`` sets both to casadi's, as in earlier
+releases; the first is measured, the others are its references in the same process, so the
+ratios compare like with like on a shared machine), it prints:
 
 - **The stack on its own mission** (``CropNav-Serpentine-v0``, ``--steps`` control steps): the
   median time per call of the MPC solve, the MHE solve (at 5 Hz, on the steps that have one),
@@ -36,6 +38,7 @@ import numpy as np
 import cropnav_gym  # noqa: F401  (registers the ids)
 from cropnav_gym.stack.agent import AgentConfig, CropNavAgent
 from cropnav_gym.stack.control.mpc import SOLVERS, Mpc, MpcConfig
+from cropnav_gym.stack.estimation import MheConfig
 
 WARM_UP = "warm-up"  # the source of the solves left out: first calls, compiles
 
@@ -95,6 +98,12 @@ class MpcRecorder:
         Mpc.solve = self._solve  # type: ignore[method-assign]
 
 
+def agent_config(solver: str) -> AgentConfig:
+    """The stack with every solver of one family: "condensed" (the default: the MPC's and the
+    MHE's own compiled solvers) or "casadi" (both on casadi, as in earlier releases)."""
+    return AgentConfig(mpc=MpcConfig(solver=solver), mhe=MheConfig(solver=solver))
+
+
 def ms(values: list[float]) -> float:
     return 1e3 * statistics.median(values)
 
@@ -103,7 +112,7 @@ def stack_mission(recorder: MpcRecorder, solver: str, steps: int, seed: int) -> 
     """The stack on its serpentine mission: per-stage medians and the closed-loop rate."""
     env = gym.make("CropNav-Serpentine-v0")
     obs, info = env.reset(seed=seed)
-    agent = CropNavAgent(AgentConfig(mpc=MpcConfig(solver=solver)))
+    agent = CropNavAgent(agent_config(solver))
     agent.reset(info)
     rows_time, agent_time, env_time, mhe_time = [], [], [], []
     update = agent.rows.update
@@ -148,7 +157,7 @@ def stack_mission(recorder: MpcRecorder, solver: str, steps: int, seed: int) -> 
 def random_task(recorder: MpcRecorder, env_id: str, solver: str, steps: int, seed: int) -> float:
     """``steps`` random actions on a learning task; its steps per second."""
     source, recorder.source = recorder.source, WARM_UP
-    env = gym.make(env_id, agent=AgentConfig(mpc=MpcConfig(solver=solver)))
+    env = gym.make(env_id, agent=agent_config(solver))
     env.action_space.seed(seed)
     env.reset(seed=seed)
     env.step(env.action_space.sample())

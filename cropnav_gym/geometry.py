@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import overload
 
+import numba
 import numpy as np
 
 from cropnav_gym.config import Ref, bounded, check_limits
@@ -69,6 +70,24 @@ class StalkSet:
         return int(self.x.size)
 
 
+@numba.njit(cache=True, nogil=True)
+def _points(
+    ranges: np.ndarray, cos: np.ndarray, sin: np.ndarray, mount_x: float, range_max: float
+) -> np.ndarray:
+    """The ``(k, 2)`` body-frame points of the beams with a range below ``range_max``."""
+    k = 0
+    for r in ranges:
+        k += r < range_max
+    points = np.empty((k, 2))
+    k = 0
+    for i in range(ranges.shape[0]):
+        if ranges[i] < range_max:
+            points[k, 0] = mount_x + ranges[i] * cos[i]
+            points[k, 1] = ranges[i] * sin[i]
+            k += 1
+    return points
+
+
 @dataclass(frozen=True)
 class LidarGeometry:
     """Where a planar scanning LiDAR's beams point and what they can read; defaults are a
@@ -124,8 +143,8 @@ class LidarGeometry:
             ``(k, 2)`` float64 points [m] in the body frame (x forward, y left), one per beam
             with a range below ``range_max``, in beam order.
         """
-        ranges = np.asarray(ranges, dtype=np.float64)
-        returned = ranges < self.range_max
-        r = ranges[returned]
+        ranges = np.ascontiguousarray(ranges, dtype=np.float64)
         cos, sin = self._directions
-        return np.column_stack((self.mount_x + r * cos[returned], r * sin[returned]))
+        if ranges.shape != cos.shape:
+            raise ValueError(f"ranges: expected shape {cos.shape}, got {ranges.shape}")
+        return _points(ranges, cos, sin, self.mount_x, self.range_max)

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 
 from cropnav_gym.config import ConfigError, check_range, from_dict, load_yaml
@@ -33,6 +34,7 @@ from cropnav_gym.stack.control.mpc import Mpc, MpcConfig
 from cropnav_gym.stack.estimation.ekf import Ekf, EkfConfig
 from cropnav_gym.stack.estimation.mhe import Mhe, MheConfig
 from cropnav_gym.stack.failure import FailureConfig, FailureDetector
+from cropnav_gym.stack.gates import RANGE_SLACK as _RANGE_SLACK
 from cropnav_gym.stack.gates import SENSORS, GateConfig, ReadingGate
 from cropnav_gym.stack.model import SkidSteer, wrap_angle
 from cropnav_gym.stack.perception.inrow import InRowClassifier, InRowConfig, InRowResult
@@ -50,8 +52,29 @@ from cropnav_gym.stack.supervisor import Mode, Supervisor, SupervisorConfig
 GNSS_FRESH = 0.05  # [s] a GNSS reading younger than this arrived during the last step
 _WAYPOINT_MATCH = 1e-3  # [m] an observed waypoint this close to a known one is that one
 _FIX_QUALITIES = (0.0, 1.0, 2.0, 3.0)  # none, single, float, RTK
-# float32 observations of a saturated reading can lie a rounding above the float64 limit
-_RANGE_SLACK = 1.0 + 1e-6
+_NO_WAYPOINTS = np.zeros((0, 2))  # no known mission: every waypoint in range is taken
+_VALID, _OUT_OF_RANGE, _UNKNOWN = 0, 1, 2  # a mission waypoint's verdict
+
+
+@numba.njit(cache=True, nogil=True)
+def _mission_verdicts(values: np.ndarray, limit: float, known: np.ndarray) -> np.ndarray:
+    """The verdict on each of the observation's two waypoints ``values`` (x0, y0, x1, y1):
+    out of range (not finite or beyond ``±limit``), not one of the ``known`` waypoints (when
+    any are known), or valid. Compiled: it runs every step, and numpy spent ≈ 25 µs on it."""
+    verdicts = np.zeros(2, dtype=np.int64)
+    for i in range(2):
+        x, y = values[2 * i], values[2 * i + 1]
+        if not (abs(x) <= limit and abs(y) <= limit):
+            verdicts[i] = _OUT_OF_RANGE
+            continue
+        if known.shape[0] == 0:
+            continue
+        verdicts[i] = _UNKNOWN
+        for k in range(known.shape[0]):
+            if math.hypot(known[k, 0] - x, known[k, 1] - y) < _WAYPOINT_MATCH:
+                verdicts[i] = _VALID
+                break
+    return verdicts
 
 
 #: Keys a stack config once had, by dotted path -> where the value lives now, or why it is gone.
@@ -594,21 +617,12 @@ class CropNavAgent:
     def _gated_yaw_rates(self, imu: np.ndarray) -> np.ndarray:
         """The batch's yaw rates, a dropped sample replaced by the mean of the valid ones, or by
         the model's ν̂·ω when none is (the EKF predicts through it as without a gyro)."""
-        gate = self.config.gates
         samples = np.asarray(imu, dtype=np.float64)
         samples = samples.reshape(len(samples), -1) if samples.ndim else samples.reshape(1, 1)
         if samples.shape[1] != 6:
             self.gate.rejected["imu"] += len(samples)
             return np.full(len(samples), self._nu * self._command[1])
-        limit = np.repeat([gate.gyro_range, gate.accel_range], 3) * _RANGE_SLACK
-        with np.errstate(invalid="ignore", over="ignore"):
-            falling = np.linalg.norm(samples[:, 3:], axis=1) < gate.accel_norm_min
-        good = self.gate.admit_each("imu", np.where(falling[:, None], np.inf, samples), limit)
-        rates = samples[:, 2]
-        if good.all():
-            return rates
-        fill = float(np.mean(rates[good])) if good.any() else self._nu * self._command[1]
-        return np.where(good, rates, fill)
+        return self.gate.imu_yaw_rates(samples, self._nu * self._command[1])
 
     def _gated_lidar(self, ranges: np.ndarray) -> np.ndarray:
         """The scan with every invalid beam (non-finite, below range_min, beyond range_max) as
@@ -631,18 +645,18 @@ class CropNavAgent:
         if values.shape != (4,):
             self.gate.rejected["mission"] += 2
             return []
+        known = self._known
+        if not self._started and self._waypoints:
+            known = np.array(self._waypoints)  # before the start: only what info gave
+        verdicts = _mission_verdicts(
+            values, self.config.gates.coordinate_max, _NO_WAYPOINTS if known is None else known
+        )
         points = []
-        limit = self.config.gates.coordinate_max
-        for point in (values[:2], values[2:]):
-            if not self.gate.admit("mission", point, limit):
-                continue
-            known = self._known
-            if not self._started and self._waypoints:
-                known = np.array(self._waypoints)  # before the start: only what info gave
-            if known is not None and not np.any(np.hypot(*(known - point).T) < _WAYPOINT_MATCH):
-                self.gate.rejected["mission"] += 1  # not a waypoint of the known mission
-                continue
-            points.append(point)
+        for i, verdict in enumerate(verdicts):
+            if verdict == _VALID:
+                points.append(values[2 * i : 2 * i + 2].copy())
+            else:  # out of range, or not a waypoint of the known mission
+                self.gate.rejected["mission"] += 1
         return points
 
     def _fuse_fix(self, readings: Readings) -> tuple[str, float]:

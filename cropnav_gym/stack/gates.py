@@ -22,16 +22,20 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
 from cropnav_gym.config import check_range
 
-__all__ = ["SENSORS", "GateConfig", "ReadingGate"]
+__all__ = ["RANGE_SLACK", "SENSORS", "GateConfig", "ReadingGate"]
 
 #: Every sensor key the gate counts: the observation's readings, and ``action`` for the final
 #: guard on the stack's own command.
 SENSORS = ("gnss", "compass", "imu", "lidar", "odometry", "mission", "action")
+
+#: [-] float32 observations of a saturated reading can lie a rounding above the float64 limit
+RANGE_SLACK = 1.0 + 1e-6
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,49 @@ class GateConfig:
         check_range("outlier_lockout", self.outlier_lockout, 1, 10_000)
 
 
+@numba.njit(cache=True, nogil=True)
+def _within(values: np.ndarray, limits: np.ndarray) -> bool:
+    """``np.all(np.abs(values) <= limits)`` for 1-D values and one limit or one per value
+    (False for NaN): the gate's test, six times a step, without numpy's per-call cost."""
+    one = limits.shape[0] == 1
+    for i in range(values.shape[0]):  # noqa: SIM110 (a plain loop compiles to a tight one)
+        if not abs(values[i]) <= limits[0 if one else i]:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _yaw_rates(
+    samples: np.ndarray, gyro_limit: float, accel_limit: float, accel_norm_min: float, fill: float
+) -> tuple[np.ndarray, int]:
+    """The yaw rates of ``(k, 6)`` IMU samples (gyro xyz, accel xyz) and how many were
+    dropped: a sample is kept when every value is within its range and the acceleration's
+    norm is at least ``accel_norm_min``; a dropped one reads the kept ones' mean, or
+    ``fill`` when none is kept."""
+    k = samples.shape[0]
+    rates = np.empty(k)
+    good = np.empty(k, dtype=np.bool_)
+    total, kept = 0.0, 0
+    for i in range(k):
+        ok = True
+        norm = 0.0
+        for a in range(3):
+            ok = ok and abs(samples[i, a]) <= gyro_limit and abs(samples[i, 3 + a]) <= accel_limit
+            norm += samples[i, 3 + a] * samples[i, 3 + a]
+        ok = ok and not math.sqrt(norm) < accel_norm_min
+        good[i] = ok
+        rates[i] = samples[i, 2]
+        if ok:
+            total += samples[i, 2]
+            kept += 1
+    if kept < k:
+        mean = total / kept if kept else fill
+        for i in range(k):
+            if not good[i]:
+                rates[i] = mean
+    return rates, k - kept
+
+
 class ReadingGate:
     """Admits or drops readings, counting the drops per sensor.
 
@@ -108,28 +155,40 @@ class ReadingGate:
         Returns:
             True when the reading may reach an estimator.
         """
-        values = np.asarray(values, dtype=np.float64)
-        if np.all(np.abs(values) <= limit):  # False for NaN as well as for too large
+        values = np.asarray(values, dtype=np.float64).reshape(-1)
+        limits = np.asarray(limit, dtype=np.float64).reshape(-1)
+        if limits.size not in (1, values.size):
+            raise ValueError(
+                f"{sensor}: {limits.size} limits for {values.size} values (one, or one each)"
+            )
+        if _within(values, limits):  # False for NaN as well as for too large
             return True
         self.rejected[sensor] += 1
         return False
 
-    def admit_each(self, sensor: str, values: np.ndarray, limit: np.ndarray | float) -> np.ndarray:
-        """Row by row :meth:`admit` of a batch (IMU samples, LiDAR beams), counting each drop.
+    def imu_yaw_rates(self, samples: np.ndarray, fill: float) -> np.ndarray:
+        """The yaw rates of a batch of IMU samples through the gate, counting each dropped
+        sample under ``imu``.
+
+        A sample is dropped when a value is not finite or beyond the IMU's full scale
+        (``gyro_range``, ``accel_range``) or when its acceleration norm is below
+        ``accel_norm_min`` (a ground robot is never in free fall: an all-zero sample). A
+        dropped sample reads the mean of the kept ones, or ``fill`` when none is kept.
 
         Args:
-            sensor: The sensor's key.
-            values: ``(k,)`` or ``(k, m)`` values, one reading per row.
-            limit: Their physical range, per column or for all.
+            samples: ``(k, 6)`` gyro xyz [rad/s], accel xyz [m/s²].
+            fill: The yaw rate [rad/s] when no sample is kept (the model's ν̂·ω, say).
 
         Returns:
-            ``(k,)`` bool, True where a row may reach an estimator.
+            ``(k,)`` yaw rates [rad/s].
         """
-        values = np.asarray(values, dtype=np.float64)
-        inside = np.abs(values) <= limit
-        good = inside.reshape(len(values), -1).all(axis=1)
-        self.rejected[sensor] += int(len(good) - np.count_nonzero(good))
-        return good
+        cfg = self.config
+        rates, dropped = _yaw_rates(
+            np.ascontiguousarray(samples, dtype=np.float64), cfg.gyro_range * RANGE_SLACK,
+            cfg.accel_range * RANGE_SLACK, cfg.accel_norm_min, float(fill),
+        )  # fmt: skip
+        self.rejected["imu"] += int(dropped)
+        return rates
 
     def outlier(self, sensor: str, distance: float) -> bool:
         """Whether a valid reading is an outlier, given its distance from the prediction in

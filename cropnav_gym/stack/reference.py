@@ -16,6 +16,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from cropnav_gym.config import check_range
@@ -23,6 +24,107 @@ from cropnav_gym.geometry import wrap_angle
 from cropnav_gym.stack.model import Horizon
 
 Pose = tuple[float, float, float]
+
+# The per-step geometry, compiled: on 20-point horizons and 30-segment paths numpy's per-call
+# cost, not the arithmetic, was the reference's time (≈ 0.2 ms a step). Each kernel is the
+# numpy expression in its docstring, in one loop.
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def _project(
+    points: np.ndarray,
+    directions: np.ndarray,
+    starts: np.ndarray,
+    lengths: np.ndarray,
+    x: float,
+    y: float,
+    s_low: float,
+    s_high: float,
+) -> float:
+    """:meth:`Polyline.project`: the arc length of the closest point among the segments that
+    reach into ``[s_low, s_high]`` (clamped into it); the first segment's if none does."""
+    best, best_s = math.inf, math.nan
+    for k in range(lengths.shape[0]):
+        dx, dy = directions[k, 0], directions[k, 1]
+        t = (x - points[k, 0]) * dx + (y - points[k, 1]) * dy
+        lo = min(max(s_low - starts[k], 0.0), lengths[k])
+        hi = max(lo, min(max(s_high - starts[k], 0.0), lengths[k]))
+        t = min(max(t, lo), hi)
+        if starts[k + 1] < s_low or starts[k] > s_high:
+            if k == 0:
+                best_s = starts[0] + t  # np.argmin of all-inf distances picks the first
+            continue
+        gx, gy = points[k, 0] + t * dx - x, points[k, 1] + t * dy - y
+        distance = gx * gx + gy * gy
+        if distance < best:
+            best, best_s = distance, starts[k] + t
+    return best_s
+
+
+@_jit
+def _sample(
+    points: np.ndarray, headings: np.ndarray, starts: np.ndarray, length: float, s: np.ndarray
+) -> np.ndarray:
+    """:meth:`Polyline.sample`: ``(len(s), 3)`` points and headings at the arc lengths ``s``
+    clamped to ``[0, length]``."""
+    out = np.empty((s.shape[0], 3))
+    last = headings.shape[0] - 1
+    for i in range(s.shape[0]):
+        arc = min(max(s[i], 0.0), length)
+        k = min(max(np.searchsorted(starts, arc, side="right") - 1, 0), last)
+        t, heading = arc - starts[k], headings[k]
+        out[i, 0] = points[k, 0] + t * math.cos(heading)
+        out[i, 1] = points[k, 1] + t * math.sin(heading)
+        out[i, 2] = heading
+    return out
+
+
+@_jit
+def _line(x: float, y: float, heading: float, step: float, steps: int) -> np.ndarray:
+    """``steps + 1`` poses ``step`` apart along the line from ``(x, y)`` at ``heading``."""
+    out = np.empty((steps + 1, 3))
+    c, s = math.cos(heading), math.sin(heading)
+    for k in range(steps + 1):
+        arc = step * k
+        out[k, 0], out[k, 1], out[k, 2] = x + arc * c, y + arc * s, heading
+    return out
+
+
+@_jit
+def _unwrapped_from(theta0: float, headings: np.ndarray) -> np.ndarray:
+    """``np.unwrap(headings)``, moved by whole turns to within π of ``theta0``."""
+    out = np.empty_like(headings)
+    two_pi = 2.0 * math.pi
+    correction = 0.0
+    out[0] = headings[0]
+    for i in range(1, headings.shape[0]):
+        d = headings[i] - headings[i - 1]
+        wrapped = (d + math.pi) % two_pi - math.pi
+        if wrapped == -math.pi and d > 0.0:
+            wrapped = math.pi
+        if abs(d) >= math.pi:
+            correction += wrapped - d
+        out[i] = headings[i] + correction
+    shift = two_pi * np.round((theta0 - out[0]) / two_pi)
+    for i in range(out.shape[0]):
+        out[i] += shift
+    return out
+
+
+@_jit
+def _feed_forward_kernel(
+    states: np.ndarray, dt: float, yaw_rate_max: float, reverse: bool
+) -> np.ndarray:
+    """``(±|Δp|/dt, clip(Δθ/dt, ±yaw_rate_max))`` of each step of ``states``."""
+    n = states.shape[0] - 1
+    out = np.empty((n, 2))
+    sign = -1.0 if reverse else 1.0
+    for i in range(n):
+        dx, dy = states[i + 1, 0] - states[i, 0], states[i + 1, 1] - states[i, 1]
+        out[i, 0] = sign * math.hypot(dx, dy) / dt
+        out[i, 1] = min(max((states[i + 1, 2] - states[i, 2]) / dt, -yaw_rate_max), yaw_rate_max)
+    return out
 
 
 @dataclass(frozen=True)
@@ -74,44 +176,28 @@ class Polyline:
         self.headings = np.arctan2(seg[:, 1], seg[:, 0])
         self.starts = np.r_[0.0, np.cumsum(self.lengths)]
         self.length = float(self.starts[-1])
+        self._directions = np.column_stack([np.cos(self.headings), np.sin(self.headings)])
 
     def project(
         self, x: float, y: float, s_low: float = -math.inf, s_high: float = math.inf
     ) -> float:
         """Arc length of the closest point with arc length in [s_low, s_high]."""
-        a = self.points[:-1]
-        d = np.column_stack([np.cos(self.headings), np.sin(self.headings)])
-        t = np.einsum("ij,ij->i", np.array([x, y]) - a, d)
-        lo = np.clip(s_low - self.starts[:-1], 0.0, self.lengths)
-        hi = np.clip(s_high - self.starts[:-1], 0.0, self.lengths)
-        t = np.clip(t, lo, np.maximum(lo, hi))
-        gap = a + t[:, None] * d - (x, y)
-        dist = np.einsum("ij,ij->i", gap, gap)
-        # segments entirely outside the window are not candidates
-        outside = (self.starts[1:] < s_low) | (self.starts[:-1] > s_high)
-        dist[outside] = np.inf
-        k = int(np.argmin(dist))
-        return float(self.starts[k] + t[k])
+        return float(
+            _project(
+                self.points, self._directions, self.starts, self.lengths,
+                float(x), float(y), float(s_low), float(s_high),
+            )
+        )  # fmt: skip
 
     def sample(self, s: np.ndarray) -> np.ndarray:
         """(len(s), 3) points and headings at arc lengths s (clamped to the polyline)."""
-        s = np.clip(s, 0.0, self.length)
-        k = np.clip(np.searchsorted(self.starts, s, side="right") - 1, 0, len(self.lengths) - 1)
-        t = s - self.starts[k]
-        heading = self.headings[k]
-        return np.column_stack(
-            [
-                self.points[k, 0] + t * np.cos(heading),
-                self.points[k, 1] + t * np.sin(heading),
-                heading,
-            ]
-        )
+        s = np.ascontiguousarray(s, dtype=np.float64).reshape(-1)
+        return _sample(self.points, self.headings, self.starts, self.length, s)
 
 
 def _unwrap_from(theta0: float, headings: np.ndarray) -> np.ndarray:
     """Headings made continuous and brought within π of ``theta0`` (what the MPC compares)."""
-    unwrapped = np.unwrap(headings)
-    return unwrapped + 2.0 * math.pi * np.round((theta0 - unwrapped[0]) / (2.0 * math.pi))
+    return _unwrapped_from(float(theta0), np.ascontiguousarray(headings, dtype=np.float64))
 
 
 def _feed_forward(
@@ -119,10 +205,7 @@ def _feed_forward(
 ) -> np.ndarray:
     """Feed-forward (v, ω) that drives the reference; a corner's heading jump is not a yaw
     rate the robot can follow, so ω is capped."""
-    step = np.diff(states, axis=0)
-    v = np.hypot(step[:, 0], step[:, 1]) / dt
-    omega = np.clip(step[:, 2] / dt, -yaw_rate_max, yaw_rate_max)
-    return np.column_stack([-v if reverse else v, omega])
+    return _feed_forward_kernel(states, float(dt), float(yaw_rate_max), bool(reverse))
 
 
 class WaypointPath:
@@ -178,8 +261,7 @@ def perception_reference(
     psi = theta - phi
     cx = x + d_lane * math.sin(psi)
     cy = y - d_lane * math.cos(psi)
-    s = cfg.speed * horizon.dt * np.arange(horizon.steps + 1)
-    states = np.column_stack([cx + s * math.cos(psi), cy + s * math.sin(psi), np.full(s.size, psi)])
+    states = _line(cx, cy, psi, cfg.speed * horizon.dt, horizon.steps)
     states[:, 2] = _unwrap_from(theta, states[:, 2])
     return Reference(states, _feed_forward(states, horizon.dt, cfg.yaw_rate_max))
 

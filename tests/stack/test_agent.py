@@ -180,18 +180,33 @@ def test_render_overlay_shows_mode_and_reference(full_run):
 
 
 @pytest.mark.slow
-def test_completes_the_serpentine_mission_and_recovery_saves_interventions():
-    # the paper's claim on one field: leaves on the LiDAR and GNSS bias under the canopy send
-    # the stack into the rows now and then; backing off along its buffered path (recovery)
-    # leaves fewer of those collisions for the person than pushing on does
-    full = load_agent(ablation="full")
-    info = run(full, seed=0, env_id="CropNav-Serpentine-v0")
+def test_completes_the_serpentine_mission():
+    info = run(load_agent(ablation="full"), seed=0, env_id="CropNav-Serpentine-v0")
     assert info["is_success"]
     assert info["distance"] == pytest.approx(580.0, abs=15.0)
-    assert full.supervisor.recoveries > 0
-    ablated = run(load_agent(ablation="no_recovery"), seed=0, env_id="CropNav-Serpentine-v0")
-    assert ablated["is_success"]
-    assert info["interventions"] < ablated["interventions"]  # measured 1 vs 3
+
+
+def test_in_narrow_rows_the_failure_detector_starts_recoveries():
+    """The robot, 10 cm from the stalks on each side (envs/narrow_rows.yaml), runs into the
+    rows; the failure detector on μ̂ sees it stopped and the supervisor reverses along the
+    recorded path. Without the recovery (the ablation) none starts. Whether recovering saves
+    interventions is Table I's and the stress suite's question, over seeds: on one seed it
+    goes either way (seed 0, measured: 26 interventions with the recovery, 19 without)."""
+    scenario = load_yaml(ROOT / "envs" / "narrow_rows.yaml")
+    for ablation, recovers in (("full", True), ("no_recovery", False)):
+        agent = load_agent(ablation=ablation)
+        env = gym.make("CropNav-Serpentine-v0", scenario=scenario)
+        obs, info = env.reset(seed=0)
+        agent.reset(info)
+        for _ in range(3000):
+            action, _ = agent.predict(obs)
+            obs, _, terminated, truncated, info = env.step(action)
+            if info["intervention"]:
+                agent.carried()
+            if terminated or truncated:
+                break
+        assert info["interventions"] > 0  # it does run into the rows
+        assert (agent.supervisor.recoveries > 0) is recovers
 
 
 def test_the_stack_never_imports_the_env_or_gymnasium():

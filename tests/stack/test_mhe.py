@@ -27,6 +27,8 @@ import pytest
 import cropnav_gym  # noqa: F401  (registers the env ids)
 from cropnav_gym.oracle import OraclePursuit
 from cropnav_gym.stack.estimation import Mhe, MheConfig, MheEstimate
+from cropnav_gym.stack.estimation import condensed as condensed_kernel
+from cropnav_gym.stack.estimation.mhe import SOLVERS
 from cropnav_gym.stack.model import KinodynamicModel, SkidSteer, wrap_angle
 
 GNSS_PERIOD = 0.2  # [s] 5 Hz
@@ -82,17 +84,19 @@ def check_bounds(estimate: MheEstimate) -> None:
     assert -math.pi <= estimate.state[2] < math.pi
 
 
+@pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("offset_deg", [12.0, 175.0, -179.5])
-def test_recovers_parameters_from_synthetic_data(offset_deg: float) -> None:
+def test_recovers_parameters_from_synthetic_data(offset_deg: float, solver: str) -> None:
     mu, nu, offset = 0.8, 0.6, math.radians(offset_deg)
     epochs = synthetic_drive(mu, nu, offset, duration=15.0)
     wrapped = np.array([wrap_angle(float(e.truth[2])) for e in epochs])
     assert np.any(np.abs(np.diff(wrapped)) > math.pi)  # the heading crosses the ±π seam
-    mhe = Mhe(MheConfig(offset_init=0.0, init_offset_std=math.pi))
+    mhe = Mhe(MheConfig(offset_init=0.0, init_offset_std=math.pi, solver=solver))
+    primary = mhe.nlp.attempts[0].name
     estimates = run(mhe, epochs)
     assert all(e.success for e in estimates)
     # the one solve that jumps to the course-over-ground basin may need the IPOPT fallback
-    assert sum(e.solver != "sqp" for e in estimates) <= 1
+    assert sum(e.solver != primary for e in estimates) <= 1
     for estimate, epoch in list(zip(estimates, epochs, strict=True))[50:]:  # after 10 s
         check_bounds(estimate)
         assert abs(estimate.mu - mu) < 0.05
@@ -105,12 +109,41 @@ def test_recovers_parameters_from_synthetic_data(offset_deg: float) -> None:
 def test_single_and_multiple_shooting_give_the_same_estimates() -> None:
     epochs = synthetic_drive(0.9, 0.7, 0.2, duration=6.0, seed=4)
     single = run(Mhe(MheConfig(transcription="single")), epochs)
-    multiple = run(Mhe(MheConfig(transcription="multiple")), epochs)
+    multiple = run(Mhe(MheConfig(transcription="multiple", solver="casadi")), epochs)
     for a, b in zip(single, multiple, strict=True):
         assert a.state == pytest.approx(b.state, abs=1e-4)
         assert (a.mu, a.nu, a.heading_offset) == pytest.approx(
             (b.mu, b.nu, b.heading_offset), abs=1e-4
         )
+
+
+@pytest.mark.parametrize(
+    ("mu", "nu", "offset", "seed"), [(0.8, 0.6, 0.2, 0), (0.9, 0.7, 3.0, 1), (0.0, 0.7, 0.3, 2)]
+)
+def test_condensed_solver_finds_the_minimiser_casadi_converges_to(
+    mu: float, nu: float, offset: float, seed: int
+) -> None:
+    """Every window the condensed solver solves, casadi's exact-Hessian SQP solves too, from
+    the same arguments and to a tight tolerance: the same minimiser to 2e-5, a cost no higher
+    (beyond rounding), and the condensed solver accepted on every window (no fallback), also
+    on a stuck robot (μ = 0 on its bound) and a compass off by 172° (large residuals while the
+    window fills: the exact Hessian's case, where Gauss–Newton alone needed the fallback)."""
+    mhe = Mhe(MheConfig(offset_init=0.0, init_offset_std=math.pi))
+    reference = Mhe(MheConfig(solver="casadi", sqp_tol=1e-10, sqp_max_iter=100))
+    condensed, sqp = mhe.nlp.attempts[0].call, reference.nlp.attempts[0].call
+    compared = 0
+    for epoch in synthetic_drive(mu, nu, offset, duration=12.0, seed=seed):
+        estimate = mhe.update(epoch.gnss, epoch.std, epoch.compass, epoch.u, GNSS_PERIOD)
+        assert estimate.solver == "condensed"
+        for key in ("x0", "p", "lbx", "ubx"):
+            sqp.args[key][:] = condensed.args[key]
+        sqp()
+        if not sqp.stats()["success"]:
+            continue  # the tight reference did not converge on this window
+        assert condensed.res["x"] == pytest.approx(sqp.res["x"], abs=2e-5)
+        assert condensed.res["f"][0] <= sqp.res["f"][0] * (1.0 + 1e-9) + 1e-15
+        compared += 1
+    assert compared >= 55  # of 61 windows
 
 
 def test_window_fills_from_the_first_fix() -> None:
@@ -185,6 +218,9 @@ def test_bad_inputs_raise_value_errors_naming_them() -> None:
         ("horizon", 0),
         ("horizon", 2.5),
         ("transcription", "collocation"),
+        ("transcription", "multiple"),  # with the condensed solver (single shooting only)
+        ("solver", "ipopt"),
+        ("condensed_tol", 0.0),
         ("mu_init", 1.5),
         ("offset_init", math.pi),
         ("arrival_mu_std", 0.0),
@@ -198,11 +234,13 @@ def test_config_errors_name_the_field(field: str, value: object) -> None:
         MheConfig(**{field: value})
 
 
-def test_primary_failure_falls_back_to_ipopt() -> None:
-    """One SQP iteration with a tiny tolerance cannot converge: qrqp's SQP reports failure."""
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_primary_failure_falls_back_to_ipopt(solver: str) -> None:
+    """One iteration with a tiny tolerance cannot converge: the primary reports failure."""
     epochs = synthetic_drive(0.8, 0.6, 0.2, duration=12.0, seed=1)
-    reference = run(Mhe(), epochs)
-    forced = run(Mhe(MheConfig(sqp_max_iter=1, sqp_tol=1e-12)), epochs)
+    reference = run(Mhe(MheConfig(solver=solver)), epochs)
+    caps = {"sqp_max_iter": 1, "sqp_tol": 1e-12, "condensed_tol": 1e-14}
+    forced = run(Mhe(MheConfig(solver=solver, **caps)), epochs)
     used = {e.solver for e in forced}
     assert "ipopt" in used
     for a, b in zip(forced, reference, strict=True):
@@ -212,17 +250,22 @@ def test_primary_failure_falls_back_to_ipopt() -> None:
         assert a.mu == pytest.approx(b.mu, abs=1e-3)
 
 
-def test_both_solvers_failing_gives_the_prediction_and_recovers(monkeypatch) -> None:
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_both_solvers_failing_gives_the_prediction_and_recovers(monkeypatch, solver: str) -> None:
     epochs = synthetic_drive(0.8, 0.6, 0.2, duration=14.0, seed=3)
-    mhe = Mhe()
+    mhe = Mhe(MheConfig(solver=solver))
+    primary = mhe.nlp.attempts[0].name
     estimates = run(mhe, epochs[:40])
     previous = estimates[-1]
 
-    def broken() -> None:
+    def broken(*args: object) -> None:
         raise RuntimeError("solver crashed")
 
-    sqp, ipopt = (attempt.call for attempt in mhe.nlp.attempts)
-    monkeypatch.setattr(sqp, "_evaluate", broken)
+    first, ipopt = (attempt.call for attempt in mhe.nlp.attempts)
+    if solver == "casadi":
+        monkeypatch.setattr(first, "_evaluate", broken)
+    else:
+        monkeypatch.setattr(condensed_kernel, "_solve", broken)
     monkeypatch.setattr(ipopt, "_evaluate", lambda: None)  # returns, but stats say no
     failed = run(mhe, epochs[40:43])
     assert all(e.solver == "prediction" and not e.success for e in failed)
@@ -234,7 +277,7 @@ def test_both_solvers_failing_gives_the_prediction_and_recovers(monkeypatch) -> 
         assert (estimate.mu, estimate.nu) == (previous.mu, previous.nu)
     monkeypatch.undo()
     recovered = run(mhe, epochs[43:])
-    assert all(e.solver == "sqp" for e in recovered)
+    assert all(e.solver == primary for e in recovered)
     assert np.hypot(*(recovered[-1].state[:2] - epochs[-1].truth[:2])) < 0.05
 
 
@@ -372,15 +415,20 @@ def test_simulator_push_into_row_drops_mu(seed: int) -> None:
     assert detected_at is not None and detected_at - stopped_at < 2.0
 
 
-def test_the_solvers_iteration_caps_are_applied() -> None:
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_the_solvers_iteration_caps_are_applied(solver: str) -> None:
     # a stuck robot (μ = 0 on its bound): a QP that may take one active-set iteration cannot
     # solve the window, and IPOPT takes over; with IPOPT capped too, the estimate is the
     # prediction
     epochs = synthetic_drive(0.0, 0.7, 0.3, duration=3.0)
 
     def solvers(**caps) -> list[str]:
-        return [e.solver for e in run(Mhe(MheConfig(**caps)), epochs)[3:]]
+        return [e.solver for e in run(Mhe(MheConfig(solver=solver, **caps)), epochs)[3:]]
 
-    assert set(solvers()) == {"sqp"}
-    assert set(solvers(qp_max_iter=1)) == {"ipopt"}
-    assert solvers(qp_max_iter=1, ipopt_max_iter=1)[0] == "prediction"
+    # the condensed box QP solves this window in one active-set step: cap its Newton steps
+    primary_cap: dict[str, float] = {"qp_max_iter": 1}
+    if solver == "condensed":
+        primary_cap = {"sqp_max_iter": 1, "condensed_tol": 1e-14}
+    assert set(solvers()) == {"condensed" if solver == "condensed" else "sqp"}
+    assert set(solvers(**primary_cap)) == {"ipopt"}
+    assert solvers(**primary_cap, ipopt_max_iter=1)[0] == "prediction"

@@ -202,6 +202,74 @@ def test_fitted_lines_map_back_onto_the_scan() -> None:
         assert nearest.max() < 0.05
 
 
+def _numpy_lines(
+    perception: RowPerception, points: np.ndarray, rotation: float, expected_left: float
+) -> tuple[int, list]:
+    """The region, smoothed histogram, boxes and fit_line of rows.py's description, in numpy."""
+    cfg = perception.config
+    half = cfg.roi_half_width * cfg.row_spacing
+    c, s = math.cos(rotation), math.sin(rotation)
+    x = c * points[:, 0] - s * points[:, 1]
+    y = s * points[:, 0] + c * points[:, 1]
+    keep = (x >= cfg.roi_x_min) & (x <= cfg.roi_x_max) & (np.abs(y) < half)
+    x, y = x[keep], y[keep]
+    n_bins = math.ceil(2.0 * half / cfg.histogram_bin)
+    bins = np.minimum(((y + half) / cfg.histogram_bin).astype(int), n_bins - 1)
+    counts = np.bincount(bins, minlength=n_bins)
+    smooth = counts.copy()
+    smooth[1:] += counts[:-1]
+    smooth[:-1] += counts[1:]
+    centres = (np.arange(n_bins) + 0.5) * cfg.histogram_bin - half
+    lines = []
+    for expected in (expected_left, expected_left - cfg.row_spacing):
+        windowed = np.where(np.abs(centres - expected) <= cfg.peak_search, smooth, -1)
+        peak = int(np.argmax(windowed))
+        if windowed[peak] <= 0:
+            lines.append(None)
+            continue
+        box = np.abs(y - centres[peak]) <= cfg.box_half_width
+        lines.append(fit_line(x[box], y[box], cfg.outlier_distance))
+    return int(x.size), lines
+
+
+def test_the_compiled_lines_are_the_numpy_description() -> None:
+    """The kernel (perception/kernels.py) against the same steps in numpy, on random rows
+    with leaves (the outlier refit), sparse boxes and empty sides: the same region, the same
+    boxes, the same lines to rounding."""
+    rng = np.random.default_rng(7)
+    perception = RowPerception()
+    kinds = {"line": 0, "none": 0}
+    for _ in range(200):
+        n = int(rng.integers(0, 400))
+        x = rng.uniform(-1.0, 4.0, n)
+        left_share = rng.choice([0.0, 0.5, 1.0])  # both rows, or only one
+        side = np.where(rng.random(n) < left_share, 1.0, -1.0)
+        y = side * 0.5 * SPACING + rng.uniform(-0.2, 0.2) + 0.01 * rng.standard_normal(n)
+        leaves = rng.random(n) < 0.1
+        y[leaves] += rng.uniform(-0.15, 0.15, leaves.sum())
+        points = np.column_stack((x, y))
+        rotation = rng.uniform(-0.3, 0.3)
+        expected_left = 0.5 * SPACING + rng.uniform(-0.1, 0.1)
+        search = perception.config.peak_search
+        n_roi, left, right = perception._scan_lines(points, rotation, expected_left, search)
+        reference_roi, reference = _numpy_lines(perception, points, rotation, expected_left)
+        assert n_roi == reference_roi
+        for line, expected in zip((left, right), reference, strict=True):
+            assert (line is None) == (expected is None)
+            if line is None:
+                kinds["none"] += 1
+                continue
+            kinds["line"] += 1
+            assert line.n_points == expected.n_points
+            assert (line.intercept, line.slope) == pytest.approx(
+                (expected.intercept, expected.slope), abs=1e-12
+            )
+            assert (line.x_min, line.x_max) == (expected.x_min, expected.x_max)
+            assert line.residual_std == pytest.approx(expected.residual_std, rel=1e-9)
+            assert line.cov == pytest.approx(expected.cov, rel=1e-9, abs=1e-18)
+    assert kinds["line"] > 150 and kinds["none"] > 10
+
+
 def test_fit_line_needs_three_points_and_spread() -> None:
     assert fit_line(np.array([0.0, 1.0]), np.array([0.0, 0.0]), 0.1) is None
     assert fit_line(np.full(5, 1.0), np.arange(5.0), 0.1) is None

@@ -40,7 +40,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["STATUS", "CondensedCall", "work_sizes"]
+__all__ = ["STATUS", "CondensedCall", "box_qp", "project", "sinc_pair", "sinc_second", "work_sizes"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 _inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -58,7 +58,7 @@ STATUS = ("converged", "max_iter", "line_search", "qp_max_iter", "not_finite")
 
 
 @_inline
-def _sinc_pair(a: float) -> tuple[float, float]:
+def sinc_pair(a: float) -> tuple[float, float]:
     """``sin(a)/a`` and its derivative, with their series near 0 (as in stack/model.py)."""
     if abs(a) < _SINC_SERIES:
         return 1.0 - a * a / 6.0, -a / 3.0
@@ -100,7 +100,7 @@ def _rollout(
         cost += weights[0, 0] * ex * ex + weights[0, 1] * ey * ey + weights[0, 2] * eth * eth
         cost += weights[2, 0] * ev * ev + weights[2, 1] * eom * eom
         half = 0.5 * nu * omega * dt
-        sinc, _ = _sinc_pair(half)
+        sinc, _ = sinc_pair(half)
         chord = v * dt * sinc
         mid = xs[i, 2] + half
         xs[i + 1, 0] = xs[i, 0] + chord * math.cos(mid)
@@ -138,7 +138,7 @@ def _gradient(
     for j in range(n):
         v, omega = _body(w[j, 0], w[j, 1], mu, track)
         half = 0.5 * nu * omega * dt
-        sinc, d_sinc = _sinc_pair(half)
+        sinc, d_sinc = sinc_pair(half)
         mid = xs[j, 2] + half
         c, s = math.cos(mid), math.sin(mid)
         base = v * dt
@@ -239,7 +239,7 @@ def _gauss_newton_hessian(
 
 
 @_inline
-def _sinc_second(a: float) -> float:
+def sinc_second(a: float) -> float:
     """``d²/da² sin(a)/a``, with its series near 0."""
     if abs(a) < _SINC_SERIES:
         return -1.0 / 3.0 + a * a / 10.0
@@ -248,7 +248,7 @@ def _sinc_second(a: float) -> float:
 
 
 @_inline
-def _project(lam_x: float, lam_y: float, cm: float, sm: float, p: float, q: float) -> float:
+def project(lam_x: float, lam_y: float, cm: float, sm: float, p: float, q: float) -> float:
     """``Re(conj(Λ)·(p + jq)·e^{j·mid})`` with ``e^{j·mid} = cm + j·sm``."""
     return lam_x * (p * cm - q * sm) + lam_y * (p * sm + q * cm)
 
@@ -291,8 +291,8 @@ def _add_curvature(
         lam_y += weights[row, 1] * (xs[k, 1] - x_ref[k, 1])
         v, omega = _body(w[i, 0], w[i, 1], mu, track)
         half = 0.5 * kappa * omega
-        sinc, d_sinc = _sinc_pair(half)
-        dd_sinc = _sinc_second(half)
+        sinc, d_sinc = sinc_pair(half)
+        dd_sinc = sinc_second(half)
         mid = xs[i, 2] + half
         cm, sm = math.cos(mid), math.sin(mid)
         z_re, z_im = v * dt * sinc * cm, v * dt * sinc * sm
@@ -303,11 +303,11 @@ def _add_curvature(
         vw_p, vw_q = dt * 0.5 * kappa * d_sinc, dt * 0.5 * kappa * sinc  # ∂²Z/∂v∂ω_i
         scale = v * dt * 0.25 * kappa * kappa
         ww_p, ww_q = scale * (dd_sinc - sinc), scale * 2.0 * d_sinc  # ∂²Z/∂ω_i²
-        vw = _project(lam_x, lam_y, cm, sm, vw_p, vw_q)
-        ww = _project(lam_x, lam_y, cm, sm, ww_p, ww_q)
+        vw = project(lam_x, lam_y, cm, sm, vw_p, vw_q)
+        ww = project(lam_x, lam_y, cm, sm, ww_p, ww_q)
         # j·∂Z: j·(p + jq) = −q + jp
-        jv = _project(lam_x, lam_y, cm, sm, 0.0, dv_p)
-        jw = _project(lam_x, lam_y, cm, sm, -dw_q, dw_p)
+        jv = project(lam_x, lam_y, cm, sm, 0.0, dv_p)
+        jw = project(lam_x, lam_y, cm, sm, -dw_q, dw_p)
         # own block (v_i, ω_i): [[0, vw], [vw, ww − κ²·C_{i}]] with C_i = Σ_{m>i} c_m
         own = ww - kappa * kappa * suffix[i + 1]
         # Tᵀ [[0, vw], [vw, own]] T
@@ -345,7 +345,7 @@ def _projected_gradient(w: np.ndarray, grad: np.ndarray, limit: float) -> float:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
-def _box_qp(
+def box_qp(
     hess: np.ndarray,
     grad: np.ndarray,
     lower: np.ndarray,
@@ -534,10 +534,10 @@ def _solve(
         _gauss_newton_hessian(psi, big_s, weights, mu, track, s_psi, gauss_newton)
         hess[:, :] = gauss_newton
         _add_curvature(w, xs, x_ref, weights, mu, nu, dt, track, hess, suffix)
-        used = _box_qp(hess, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free)
+        used = box_qp(hess, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free)
         if used == -2:  # the exact Hessian is indefinite here: Gauss–Newton's step
             counts[2] += 1
-            used = _box_qp(
+            used = box_qp(
                 gauss_newton, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free
             )
         if used < 0:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -258,7 +259,8 @@ class Ekf:
         """:meth:`predict_step` once per IMU sample, written out in scalars.
 
         A numpy call costs about a microsecond on 3×3 arrays, which made one prediction ≈ 10 µs
-        and an env step's ten samples ≈ 0.1 ms; written out, the ten take ≈ 20 µs. The step's
+        and an env step's ten samples ≈ 0.1 ms; written out in Python the ten took ≈ 20 µs,
+        compiled (numba) ≈ 2 µs. The step's
         Jacobian is ``F = I + (a, b, 0)ᵀ·e₃ᵀ`` with ``(a, b) = chord·(−sin, cos)`` at the mid
         heading, so ``F·P·Fᵀ`` has the closed form below; ``B`` is
         :meth:`KinodynamicModel.jacobian_input` at ``μ = ν = 1``.
@@ -275,40 +277,11 @@ class Ekf:
         Returns:
             ``(x⁺, P⁺)`` after the last sample, θ wrapped.
         """
-        px, py, theta = float(x[0]), float(x[1]), float(x[2])
-        (p00, p01, p02), (_, p11, p12), (_, _, p22) = np.asarray(p, dtype=float).tolist()
-        speed_q, yaw_q = float(input_density[0]) / dt, float(input_density[1]) / dt
-        slip = slip_density * dt
-        base = speed * dt
-        for rate in np.asarray(yaw_rates, dtype=float).tolist():
-            half = 0.5 * rate * dt
-            if abs(half) < 1.0e-4:
-                sinc, d_sinc = 1.0 - half * half / 6.0, -half / 3.0
-            else:
-                sinc = math.sin(half) / half
-                d_sinc = (math.cos(half) - sinc) / half
-            mid = theta + half
-            cos, sin = math.cos(mid), math.sin(mid)
-            chord = base * sinc
-            a, b = -chord * sin, chord * cos
-            # B = ∂x⁺/∂(v, ω): speed column (bv0, bv1, 0), yaw-rate column (bw0, bw1, dt)
-            bv0, bv1 = dt * sinc * cos, dt * sinc * sin
-            bw0 = 0.5 * dt * base * (d_sinc * cos - sinc * sin)
-            bw1 = 0.5 * dt * base * (d_sinc * sin + sinc * cos)
-            # P⁺ = F·P·Fᵀ + B·Σ_u·Bᵀ/dt + slip (old entries on the right-hand side)
-            p00, p01, p11, p02, p12 = (
-                p00 + 2.0 * a * p02 + a * a * p22 + speed_q * bv0 * bv0 + yaw_q * bw0 * bw0 + slip,
-                p01 + a * p12 + b * p02 + a * b * p22 + speed_q * bv0 * bv1 + yaw_q * bw0 * bw1,
-                p11 + 2.0 * b * p12 + b * b * p22 + speed_q * bv1 * bv1 + yaw_q * bw1 * bw1 + slip,
-                p02 + a * p22 + yaw_q * bw0 * dt,
-                p12 + b * p22 + yaw_q * bw1 * dt,
-            )
-            p22 += yaw_q * dt * dt
-            px += chord * cos
-            py += chord * sin
-            theta += 2.0 * half
-        covariance = np.array([[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]])
-        return np.array([px, py, wrap_angle(theta)]), covariance
+        return _predict_batch(
+            np.asarray(x, dtype=np.float64), np.asarray(p, dtype=np.float64), float(speed),
+            np.ascontiguousarray(yaw_rates, dtype=np.float64).reshape(-1), float(dt),
+            float(input_density[0]), float(input_density[1]), float(slip_density),
+        )  # fmt: skip
 
     @staticmethod
     def innovation(x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -340,15 +313,102 @@ class Ekf:
         Returns:
             ``(x⁺, P⁺, y)`` with ``y`` the innovation before the correction.
         """
-        y = Ekf.innovation(x, z)
-        gain = np.linalg.solve((p + r).T, p.T).T
-        x_new = x + gain @ y
-        x_new[2] = wrap_angle(float(x_new[2]))
-        i_k = np.eye(3) - gain
-        p_new = i_k @ p @ i_k.T + gain @ r @ gain.T
-        return x_new, 0.5 * (p_new + p_new.T), y
+        return _update_step(
+            np.asarray(x, dtype=np.float64), np.asarray(p, dtype=np.float64),
+            np.asarray(z, dtype=np.float64), np.asarray(r, dtype=np.float64),
+        )  # fmt: skip
 
     @property
     def heading_std(self) -> float:
         """Standard deviation of the heading estimate [rad]."""
         return math.sqrt(max(float(self.covariance[2, 2]), 0.0))
+
+
+@numba.njit(cache=True, nogil=True)
+def _predict_batch(
+    x: np.ndarray,
+    p: np.ndarray,
+    speed: float,
+    yaw_rates: np.ndarray,
+    dt: float,
+    speed_density: float,
+    yaw_density: float,
+    slip_density: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`Ekf.predict_batch`, compiled (≈ 1 µs for an env step's ten samples)."""
+    px, py, theta = x[0], x[1], x[2]
+    p00, p01, p02, p11, p12, p22 = p[0, 0], p[0, 1], p[0, 2], p[1, 1], p[1, 2], p[2, 2]
+    speed_q, yaw_q = speed_density / dt, yaw_density / dt
+    slip = slip_density * dt
+    base = speed * dt
+    for rate in yaw_rates:
+        half = 0.5 * rate * dt
+        if abs(half) < 1.0e-4:
+            sinc, d_sinc = 1.0 - half * half / 6.0, -half / 3.0
+        else:
+            sinc = math.sin(half) / half
+            d_sinc = (math.cos(half) - sinc) / half
+        mid = theta + half
+        cos, sin = math.cos(mid), math.sin(mid)
+        chord = base * sinc
+        a, b = -chord * sin, chord * cos
+        # B = ∂x⁺/∂(v, ω): speed column (bv0, bv1, 0), yaw-rate column (bw0, bw1, dt)
+        bv0, bv1 = dt * sinc * cos, dt * sinc * sin
+        bw0 = 0.5 * dt * base * (d_sinc * cos - sinc * sin)
+        bw1 = 0.5 * dt * base * (d_sinc * sin + sinc * cos)
+        # P⁺ = F·P·Fᵀ + B·Σ_u·Bᵀ/dt + slip (old entries on the right-hand side)
+        p00, p01, p11, p02, p12 = (
+            p00 + 2.0 * a * p02 + a * a * p22 + speed_q * bv0 * bv0 + yaw_q * bw0 * bw0 + slip,
+            p01 + a * p12 + b * p02 + a * b * p22 + speed_q * bv0 * bv1 + yaw_q * bw0 * bw1,
+            p11 + 2.0 * b * p12 + b * b * p22 + speed_q * bv1 * bv1 + yaw_q * bw1 * bw1 + slip,
+            p02 + a * p22 + yaw_q * bw0 * dt,
+            p12 + b * p22 + yaw_q * bw1 * dt,
+        )
+        p22 += yaw_q * dt * dt
+        px += chord * cos
+        py += chord * sin
+        theta += 2.0 * half
+    covariance = np.empty((3, 3))
+    covariance[0, 0], covariance[0, 1], covariance[0, 2] = p00, p01, p02
+    covariance[1, 0], covariance[1, 1], covariance[1, 2] = p01, p11, p12
+    covariance[2, 0], covariance[2, 1], covariance[2, 2] = p02, p12, p22
+    return np.array([px, py, _wrapped(theta)]), covariance
+
+
+@numba.njit(cache=True, nogil=True)
+def _wrapped(angle: float) -> float:
+    """wrap_angle (geometry.py), compiled: [−π, π), a tiny negative's modulo rounding up too."""
+    wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return wrapped - 2.0 * math.pi if wrapped >= math.pi else wrapped
+
+
+@numba.njit(cache=True, nogil=True)
+def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros((a.shape[0], b.shape[1]))
+    for i in range(a.shape[0]):
+        for j in range(b.shape[1]):
+            for k in range(a.shape[1]):
+                out[i, j] += a[i, k] * b[k, j]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _update_step(
+    x: np.ndarray, p: np.ndarray, z: np.ndarray, r: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`Ekf.update_step`, compiled; ``S⁻¹`` by its adjugate (3 × 3)."""
+    y = np.array([z[0] - x[0], z[1] - x[1], _wrapped(z[2] - x[2])])
+    s = p + r
+    adjugate = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            a0, a1 = (j + 1) % 3, (j + 2) % 3
+            b0, b1 = (i + 1) % 3, (i + 2) % 3
+            adjugate[i, j] = s[a0, b0] * s[a1, b1] - s[a0, b1] * s[a1, b0]
+    det = s[0, 0] * adjugate[0, 0] + s[0, 1] * adjugate[1, 0] + s[0, 2] * adjugate[2, 0]
+    gain = _matmul(p, adjugate / det)
+    x_new = x + _matmul(gain, y.reshape(3, 1)).reshape(3)
+    x_new[2] = _wrapped(x_new[2])
+    i_k = np.eye(3) - gain
+    p_new = _matmul(_matmul(i_k, p), i_k.T) + _matmul(_matmul(gain, r), gain.T)
+    return x_new, 0.5 * (p_new + p_new.T), y

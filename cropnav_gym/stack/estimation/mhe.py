@@ -56,16 +56,25 @@ Design choices:
   same minimiser as Eq. (2) with every ``x_i`` a variable (``"multiple"``, also available), but
   a 6-variable box QP per SQP iteration instead of 36 variables and 30 equalities.
 - **Solvers.** The NLP is built once (SX, positions relative to the window start for
-  conditioning, the cost scaled by ``gnss_std_min²`` so that the SQP tolerances read in metres
-  and radians). ``sqpmethod`` with ``qrqp`` is warm-started from the previous solution shifted by
-  one epoch (and its multipliers) and called through casadi's copy-free buffer interface. The
-  two solvers are tried in the stack's one solver policy
+  conditioning, the cost scaled by ``gnss_std_min²`` so that the tolerances read in metres
+  and radians). The primary solver, warm-started from the previous solution shifted by one
+  epoch, is chosen by ``MheConfig.solver``:
+
+  - ``"condensed"`` (default): :mod:`~cropnav_gym.stack.estimation.condensed`, a projected
+    Newton method over the six variables (exact Hessian, Gauss–Newton's where that is
+    indefinite), numba-compiled: ≈ 0.03 ms a solve where casadi's SQP takes ≈ 0.15 ms, the
+    same estimate to ≈ 1e-5. It needs the single-shooting transcription.
+  - ``"casadi"``: ``sqpmethod`` with ``qrqp`` (exact Hessian, multipliers warm-started too),
+    called through casadi's copy-free buffer interface; the solver of earlier releases, kept to
+    compare against and for ``transcription="multiple"``.
+
+  Both are tried in the stack's one solver policy
   (:class:`~cropnav_gym.stack.solver.FallbackNlp`): a solve fails when the solver says so,
   raises, returns non-finite values, violates the bounds or the dynamics; then IPOPT (silent)
   solves from the same warm start; if that fails too the estimate is the prediction of the
   previous one through Eq. (1) with ``success=False`` and ``solver="prediction"``. No solve
-  failure ever raises, and none runs unbounded: the QPs and IPOPT have iteration caps, IPOPT a
-  wall-time cap.
+  failure ever raises, and none runs unbounded: the primary and its QPs and IPOPT have
+  iteration caps, IPOPT a wall-time cap.
 """
 
 from __future__ import annotations
@@ -75,10 +84,12 @@ from dataclasses import dataclass
 from typing import Literal, cast
 
 import casadi as ca
+import numba
 import numpy as np
 
 from cropnav_gym.config import check_range
 from cropnav_gym.stack.casadi_call import BufferedCall
+from cropnav_gym.stack.estimation.condensed import CondensedMheCall
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
 from cropnav_gym.stack.solver import Attempt, FallbackNlp, SolverCall
 
@@ -88,8 +99,10 @@ _TWO_PI = 2.0 * math.pi
 _BOUND_TOL = 1.0e-6  # [-, rad] a solution outside its bounds by more than this has failed
 _DYNAMICS_TOL = 1.0e-5  # [m, rad] largest accepted violation of x_{i+1} = f(x_i, u_i)
 
-SolverName = Literal["sqp", "ipopt", "prediction", "none"]
+SolverName = Literal["condensed", "sqp", "ipopt", "prediction", "none"]
 Transcription = Literal["single", "multiple"]
+MheSolver = Literal["condensed", "casadi"]
+SOLVERS = ("condensed", "casadi")  # MheConfig.solver's values
 
 
 @dataclass(frozen=True)
@@ -98,6 +111,10 @@ class MheConfig:
 
     horizon: int = 10  # [-] N: intervals in the window (N + 1 epochs; 2 s at 5 Hz)
     transcription: Transcription = "single"  # "single": x_k, m; "multiple": every x_i (slower)
+    # "condensed" (default): the numba Newton method of stack/estimation/condensed.py, then
+    # IPOPT; "casadi": casadi's sqpmethod over qrqp, then IPOPT (the solver of earlier
+    # releases, kept to compare against). Both solve Eq. (2) as written, to their tolerances.
+    solver: MheSolver = "condensed"
     mu_init: float = 0.97  # [-] prior μ before any data (the robot's nominal on soil)
     nu_init: float = 0.85  # [-] prior ν before any data
     offset_init: float = 0.0  # [rad] prior compass offset Δθ before any data
@@ -117,9 +134,13 @@ class MheConfig:
     init_mu_std: float = 0.2  # [-] prior on μ around mu_init
     init_nu_std: float = 0.2  # [-] prior on ν around nu_init
     init_offset_std: float = 0.5  # [rad] prior on Δθ around offset_init
-    sqp_max_iter: int = 15  # [-] SQP iterations before the primary solve counts as failed
-    sqp_tol: float = 1.0e-6  # [m, rad] SQP primal and dual stopping tolerance (scaled cost)
-    qp_max_iter: int = 100  # [-] active-set iterations of one SQP step's QP (qrqp)
+    sqp_max_iter: int = 15  # [-] primary iterations (SQP, or condensed Newton) before it failed
+    sqp_tol: float = 1.0e-6  # [m, rad] primary stopping tolerance (gradient of the scaled cost)
+    qp_max_iter: int = 100  # [-] active-set iterations of one step's QP (qrqp, or the box QP)
+    # [-] the condensed solver's tolerance on the projected gradient of the scaled cost. Its
+    # iterations cost ≈ 2 µs, so it stops tighter than sqp_tol: within ≈ 1e-5 of the exact
+    # minimiser in μ̂, ν̂ (≈ 1e-4 at 1e-6, measured on the synthetic drives of test_mhe.py)
+    condensed_tol: float = 1.0e-8
     ipopt_max_iter: int = 200  # [-] iterations of the IPOPT fallback
     ipopt_max_time: float = 0.2  # [s] wall time of the IPOPT fallback (degenerate windows)
     ipopt_tol: float = 1.0e-8  # [-] IPOPT's stopping tolerance
@@ -137,6 +158,13 @@ class MheConfig:
         if self.transcription not in ("single", "multiple"):
             raise ValueError(
                 f"transcription: must be 'single' or 'multiple', got {self.transcription!r}"
+            )
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver: must be one of {SOLVERS}, got {self.solver!r}")
+        if self.solver == "condensed" and self.transcription != "single":
+            raise ValueError(
+                "transcription: 'multiple' needs solver='casadi' (the condensed solver "
+                "substitutes the dynamics)"
             )
         check_range("mu_init", self.mu_init, 0.0, 1.0)
         check_range("nu_init", self.nu_init, 0.0, 1.0)
@@ -160,6 +188,7 @@ class MheConfig:
         ):
             check_range(name, getattr(self, name), 0.0, 1.0e4, low_open=True)
         check_range("sqp_tol", self.sqp_tol, 0.0, 1.0, low_open=True)
+        check_range("condensed_tol", self.condensed_tol, 0.0, 1.0, low_open=True)
         check_range("ipopt_tol", self.ipopt_tol, 0.0, 1.0, low_open=True)
 
     def fix_std_scale(self, fix: int) -> float:
@@ -231,11 +260,17 @@ class Mhe:
             offset += size
         nlp, window = self._build_nlp(offset)
         self._n_g = nlp["g"].shape[0]
-        sqp = BufferedCall(ca.nlpsol("mhe_sqp", "sqpmethod", nlp, self._sqp_options()))
         ipopt = BufferedCall(ca.nlpsol("mhe_ipopt", "ipopt", nlp, self._ipopt_options()))
-        self.nlp = FallbackNlp(
-            "MHE", [Attempt("sqp", sqp), Attempt("ipopt", ipopt)], self._feasible
-        )
+        if cfg.solver == "condensed":
+            scale = 0.5 * cfg.gnss_std_min**2
+            condensed = CondensedMheCall(
+                n, scale, cfg.condensed_tol, cfg.sqp_max_iter, cfg.qp_max_iter
+            )
+            primary = Attempt("condensed", condensed)
+        else:
+            sqp = BufferedCall(ca.nlpsol("mhe_sqp", "sqpmethod", nlp, self._sqp_options()))
+            primary = Attempt("sqp", sqp)
+        self.nlp = FallbackNlp("MHE", [primary, Attempt("ipopt", ipopt)], self._feasible)
         self._window = BufferedCall(window)
         args = self.nlp.args
         self._p = args["p"]
@@ -256,6 +291,7 @@ class Mhe:
         self._w_x_init = inverse_square(position, position, heading)
         self._w_m_init = inverse_square(cfg.init_mu_std, cfg.init_nu_std, cfg.init_offset_std)
         self._w_compass = 1.0 / cfg.compass_std**2
+        self._arrival = np.zeros(6)  # (x̃_k, m̃) of this window, world frame
         self.reset()
 
     def _build_nlp(self, n_p: int) -> tuple[dict[str, ca.SX], ca.Function]:
@@ -490,27 +526,21 @@ class Mhe:
         m_guess[2] = offset_prior + wrap_angle(float(m_guess[2]) - offset_prior)
 
         origin_x, origin_y = float(guess[0, 0]), float(guess[0, 1])
-        self._fill_parameters(guess, m_guess, origin_x, origin_y)
-        s, p = self._slices, self._p
-        p[s["x_arrival"]] = (x_arrival[0] - origin_x, x_arrival[1] - origin_y, x_arrival[2])
-        p[s["m_arrival"]] = (m_arrival[0], m_arrival[1], offset_prior)
-        p[s["w_x"]] = w_x
-        p[s["w_m"]] = w_m
+        arrival = self._arrival
+        arrival[:3] = x_arrival
+        arrival[3:5] = m_arrival[:2]
+        arrival[5] = offset_prior
+        self._fill_parameters(guess, m_guess, arrival, w_x, w_m)
         args = self.nlp.args
         # Δθ within π of its prior: the paper's [−π, π) without a bound at the ±π seam
         args["lbx"][-1] = offset_prior - math.pi
         args["ubx"][-1] = offset_prior + math.pi
-        guess[:, 0] -= origin_x
-        guess[:, 1] -= origin_y
-        x0 = args["x0"]
-        x0[:-3] = guess.reshape(-1)[: x0.size - 3]
-        x0[-3:] = m_guess
 
         solver, solve_time, call = self._solve()
         if call is None:
             states, m = guess, m_guess
         else:
-            states, m = self._window_states(call.res["x"]), call.res["x"][-3:].copy()
+            states, m = self._window_states(call), call.res["x"][-3:].copy()
         states[:, 0] += origin_x
         states[:, 1] += origin_y
         m[0:2] = np.clip(m[0:2], 0.0, 1.0)
@@ -626,20 +656,19 @@ class Mhe:
         w_compass_window[-1] = 0.0 if compass is None else self._w_compass
 
     def _fill_parameters(
-        self, guess: np.ndarray, m_guess: np.ndarray, origin_x: float, origin_y: float
+        self,
+        guess: np.ndarray,
+        m_guess: np.ndarray,
+        arrival: np.ndarray,
+        w_x: np.ndarray,
+        w_m: np.ndarray,
     ) -> None:
-        """Writes the window's measurements and inputs into p, in the window-local frame."""
-        p, s = self._p, self._slices
-        p[s["zx"]] = self._z[:, 0] - origin_x
-        p[s["zy"]] = self._z[:, 1] - origin_y
-        # each compass reading unwrapped to within π of the warm start's θ_i − Δθ
-        raw = self._z[:, 2]
-        p[s["zth"]] = raw + _TWO_PI * np.round((guess[:, 2] - m_guess[2] - raw) / _TWO_PI)
-        p[s["w_gnss"]] = self._w_gnss_window
-        p[s["w_compass"]] = self._w_compass_window
-        p[s["v"]] = self._u[:, 0]
-        p[s["omega"]] = self._u[:, 1]
-        p[s["dt"]] = self._dt
+        """Writes the window's measurements, inputs and arrival cost into p and the warm start
+        into x0, in the window-local frame (``guess`` is moved into it, in place)."""
+        _fill_problem(
+            self._z, self._w_gnss_window, self._w_compass_window, self._u, self._dt,
+            guess, m_guess, arrival, w_x, w_m, self._p, self.nlp.args["x0"],
+        )  # fmt: skip
 
     def _solve(self) -> tuple[SolverName, float, SolverCall | None]:
         """The primary SQP, then IPOPT from the same warm start; the accepted solve's
@@ -663,15 +692,13 @@ class Mhe:
     def _feasible(call: SolverCall) -> bool:
         """Whether a converged, finite solution has finite constraints and keeps its bounds
         and, for multiple shooting, the dynamics."""
-        w, g = call.res["x"], call.res["g"]
-        if not np.isfinite(g).all():
-            return False
-        if (w < call.args["lbx"] - _BOUND_TOL).any() or (w > call.args["ubx"] + _BOUND_TOL).any():
-            return False
-        return not (g.size and np.abs(g).max() > _DYNAMICS_TOL)
+        return _feasible(call.res["x"], call.args["lbx"], call.args["ubx"], call.res["g"])
 
-    def _window_states(self, w: np.ndarray) -> np.ndarray:
-        """(N + 1, 3) window-local states of a decision vector."""
+    def _window_states(self, call: SolverCall) -> np.ndarray:
+        """(N + 1, 3) window-local states of a solver's solution."""
+        if "states" in call.res:  # the condensed solver rolled them out already
+            return call.res["states"].reshape(-1, 3).copy()
+        w = call.res["x"]
         window = self._window
         window.args["w"][:] = w
         window.args["p"][:] = self._p
@@ -691,3 +718,70 @@ class Mhe:
             epochs=0,
             window=np.zeros((0, 3)),
         )
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_problem(
+    z: np.ndarray,
+    w_gnss: np.ndarray,
+    w_compass: np.ndarray,
+    u: np.ndarray,
+    dt: np.ndarray,
+    guess: np.ndarray,
+    m_guess: np.ndarray,
+    arrival: np.ndarray,
+    w_x: np.ndarray,
+    w_m: np.ndarray,
+    p: np.ndarray,
+    x0: np.ndarray,
+) -> None:
+    """The parameter vector ``p`` of Eq. (2) in the window-local frame (positions minus the
+    guess's first one) and the warm start ``x0``, moving ``guess`` into that frame.
+
+    ``p`` is laid out as :class:`Mhe`'s slices: z_x, z_y, z_θ, w_gnss, w_compass (N + 1 each),
+    v, ω, dt (N each), x̃_k, m̃, w_x, w_m (3 each). Each compass reading is unwrapped to within
+    π of the warm start's ``θ_i − Δθ``. ``x0`` is ``(x_k, m)`` (single shooting) or every
+    state and ``m`` (multiple). Compiled: numpy spent ≈ 20 µs on these few dozen numbers.
+    """
+    e = z.shape[0]
+    n = e - 1
+    origin_x, origin_y = guess[0, 0], guess[0, 1]
+    two_pi = 2.0 * math.pi
+    for i in range(e):
+        p[i] = z[i, 0] - origin_x
+        p[e + i] = z[i, 1] - origin_y
+        raw = z[i, 2]
+        p[2 * e + i] = raw + two_pi * np.round((guess[i, 2] - m_guess[2] - raw) / two_pi)
+        p[3 * e + i] = w_gnss[i]
+        p[4 * e + i] = w_compass[i]
+        guess[i, 0] -= origin_x
+        guess[i, 1] -= origin_y
+    at = 5 * e
+    for i in range(n):
+        p[at + i] = u[i, 0]
+        p[at + n + i] = u[i, 1]
+        p[at + 2 * n + i] = dt[i]
+    at += 3 * n
+    p[at], p[at + 1], p[at + 2] = arrival[0] - origin_x, arrival[1] - origin_y, arrival[2]
+    for a in range(3):
+        p[at + 3 + a] = arrival[3 + a]
+        p[at + 6 + a] = w_x[a]
+        p[at + 9 + a] = w_m[a]
+    states = x0.shape[0] - 3
+    for k in range(states):
+        x0[k] = guess[k // 3, k % 3]
+    for a in range(3):
+        x0[states + a] = m_guess[a]
+
+
+@numba.njit(cache=True, nogil=True)
+def _feasible(w: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, g: np.ndarray) -> bool:
+    """Whether ``w`` keeps its bounds (to ``_BOUND_TOL``) and every dynamics gap ``g`` is
+    finite and below ``_DYNAMICS_TOL``."""
+    for i in range(w.shape[0]):
+        if w[i] < lbx[i] - _BOUND_TOL or w[i] > ubx[i] + _BOUND_TOL:
+            return False
+    for value in g:  # noqa: SIM110 (a plain loop compiles to a tight one)
+        if not abs(value) <= _DYNAMICS_TOL:  # False for NaN too
+            return False
+    return True

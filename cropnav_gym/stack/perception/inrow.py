@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from cropnav_gym.config import check_range
@@ -58,9 +59,17 @@ def count_in_region(points_body: np.ndarray, config: InRowConfig) -> int:
     Returns:
         The count.
     """
-    x, y = points_body[:, 0], points_body[:, 1]
-    inside = (x >= config.roi_x_min) & (x <= config.roi_x_max) & (np.abs(y) < config.roi_half_width)
-    return int(np.count_nonzero(inside))
+    return int(_count(points_body, config.roi_x_min, config.roi_x_max, config.roi_half_width))
+
+
+@numba.njit(cache=True, nogil=True)
+def _count(points: np.ndarray, x_min: float, x_max: float, half_width: float) -> int:
+    """Points with ``x_min <= x <= x_max`` and ``|y| < half_width``."""
+    count = 0
+    for i in range(points.shape[0]):
+        x, y = points[i, 0], points[i, 1]
+        count += x >= x_min and x <= x_max and abs(y) < half_width
+    return count
 
 
 class InRowClassifier:

@@ -28,7 +28,6 @@ rather than from a prediction that may have drifted by tens of degrees in the tu
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Literal, cast
@@ -36,6 +35,7 @@ from typing import Literal, cast
 import numpy as np
 
 from cropnav_gym.config import check_range
+from cropnav_gym.stack.perception.kernels import LINE_FIELDS, scan_lines, sharpest
 
 __all__ = [
     "LaneEstimate",
@@ -208,11 +208,17 @@ def predict_lane(
         The predicted state and covariance.
     """
     v, omega = u
-    d_lane, phi = state
-    jacobian = np.array([[1.0, mu * v * math.cos(phi) * dt], [0.0, 1.0]])
+    d_lane, phi = float(state[0]), float(state[1])
+    f = mu * v * math.cos(phi) * dt  # F = [[1, f], [0, 1]]; F P Fᵀ + Q written out
+    p00, p01, p11 = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1])
+    cross = p01 + f * p11
     predicted = np.array([d_lane + mu * v * math.sin(phi) * dt, phi + nu * omega * dt])
-    q = np.diag(np.square(process_std)) * dt
-    return predicted, jacobian @ cov @ jacobian.T + q
+    return predicted, np.array(
+        [
+            [p00 + f * (p01 + cross) + process_std[0] ** 2 * dt, cross],
+            [cross, p11 + process_std[1] ** 2 * dt],
+        ]
+    )
 
 
 def fit_line(x: np.ndarray, y: np.ndarray, outlier_distance: float) -> RowLine | None:
@@ -304,19 +310,36 @@ def lane_from_line(
     norm_sq = 1.0 + b * b
     norm = math.sqrt(norm_sq)
     z = np.array([side * 0.5 * row_spacing - a / norm, rotation - math.atan(b)])
-    jacobian = np.array([[-1.0 / norm, a * b / (norm_sq * norm)], [0.0, -1.0 / norm_sq]])
+    # J = [[j00, j01], [0, j11]]; J Σ Jᵀ written out
+    j00, j01, j11 = -1.0 / norm, a * b / (norm_sq * norm), -1.0 / norm_sq
     var_a, cov_ab, var_b = line.cov
-    fit_cov = np.array([[var_a, cov_ab], [cov_ab, var_b]])
-    noise = fit_scale * fit_scale * (jacobian @ fit_cov @ jacobian.T)
-    return z, noise + np.diag(np.square(std_min))
+    scale = fit_scale * fit_scale
+    n00 = scale * (j00 * j00 * var_a + 2.0 * j00 * j01 * cov_ab + j01 * j01 * var_b)
+    n01 = scale * j11 * (j00 * cov_ab + j01 * var_b)
+    n11 = scale * j11 * j11 * var_b
+    return z, np.array([[n00 + std_min[0] ** 2, n01], [n01, n11 + std_min[1] ** 2]])
 
 
 def _kalman_correct(
     state: np.ndarray, cov: np.ndarray, z: np.ndarray, noise: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """EKF correction with a direct measurement of the state (H = I)."""
-    gain = cov @ _inverse(cov + noise)
-    return state + gain @ (z - state), cov - gain @ cov
+    """EKF correction with a direct measurement of the state (H = I), written out for 2 × 2:
+    K = P (P + R)⁻¹, x + K (z − x), P − K P."""
+    p00, p01, p10, p11 = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 0]), float(cov[1, 1])
+    s00, s01 = p00 + float(noise[0, 0]), p01 + float(noise[0, 1])
+    s10, s11 = p10 + float(noise[1, 0]), p11 + float(noise[1, 1])
+    det = s00 * s11 - s01 * s10
+    i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+    k00, k01 = p00 * i00 + p01 * i10, p00 * i01 + p01 * i11
+    k10, k11 = p10 * i00 + p11 * i10, p10 * i01 + p11 * i11
+    e0, e1 = float(z[0] - state[0]), float(z[1] - state[1])
+    corrected = np.array([state[0] + k00 * e0 + k01 * e1, state[1] + k10 * e0 + k11 * e1])
+    return corrected, np.array(
+        [
+            [p00 - (k00 * p00 + k01 * p10), p01 - (k00 * p01 + k01 * p11)],
+            [p10 - (k10 * p00 + k11 * p10), p11 - (k10 * p01 + k11 * p11)],
+        ]
+    )
 
 
 def _inverse(matrix: np.ndarray) -> np.ndarray:
@@ -371,13 +394,29 @@ class RowPerception:
         cfg = self.config
         self._half_width = cfg.roi_half_width * cfg.row_spacing
         self._n_bins = math.ceil(2.0 * self._half_width / cfg.histogram_bin)
-        self._bin_centres = (np.arange(self._n_bins) + 0.5) * cfg.histogram_bin - self._half_width
         step = cfg.reacquire_heading_step
         # the re-acquisition sweep: every lane direction (a half turn) coarsely, then finely
         # around the best coarse one
         self._coarse_offsets = np.arange(-0.5 * math.pi, 0.5 * math.pi, step)
         self._fine_offsets = np.linspace(-step, step, 9)
         self._sweep_radius = math.hypot(max(abs(cfg.roi_x_min), cfg.roi_x_max), self._half_width)
+        # the compiled kernels' inputs and work space (kernels.py), grown with the scan
+        self._roi = np.array(
+            [
+                cfg.roi_x_min,
+                cfg.roi_x_max,
+                self._half_width,
+                cfg.histogram_bin,
+                cfg.box_half_width,
+                cfg.outlier_distance,
+            ]
+        )
+        self._lines = np.zeros((2, len(LINE_FIELDS)))
+        self._expected = np.zeros(2)
+        self._counts = np.zeros((2, self._n_bins))
+        self._sweep_counts = np.zeros(math.ceil(2.0 * self._sweep_radius / cfg.histogram_bin) + 1)
+        self._work = np.zeros((4, 0))
+        self._mask = np.zeros(0, dtype=np.bool_)
         self.reset()
 
     def reset(self, d_lane: float = 0.0, phi: float = 0.0) -> None:
@@ -445,18 +484,14 @@ class RowPerception:
         cfg = self.config
         if tracking:
             rotation = float(self.state[1])
-            x, y = self._region(points_body, rotation)
             expected_left = 0.5 * cfg.row_spacing - float(self.state[0])
             search = cfg.peak_search
         else:
             rotation = self._sharpest_rotation(points_body, float(self.state[1]))
-            x, y = self._region(points_body, rotation)
             # the robot is between the two rows of its lane: seek each within a half lane
             expected_left = 0.5 * cfg.row_spacing
             search = 0.5 * cfg.row_spacing
-        counts = self._histogram(y)
-        left = self._side_line(x, y, counts, expected_left, search)
-        right = self._side_line(x, y, counts, expected_left - cfg.row_spacing, search)
+        n_roi, left, right = self._scan_lines(points_body, rotation, expected_left, search)
         left, right, measurements = self._validate(left, right, rotation, tracking)
         if measurements:
             if tracking:
@@ -473,31 +508,31 @@ class RowPerception:
             phi_std=math.sqrt(self.cov[1, 1]),
             left=left,
             right=right,
-            n_roi=int(x.size),
+            n_roi=n_roi,
             rotation=rotation,
             updated=bool(measurements),
             tracking=self.tracking,
         )
 
-    def _region(self, points: np.ndarray, rotation: float) -> tuple[np.ndarray, np.ndarray]:
-        """The points rotated by ``rotation`` (rows along x) that lie in the region of
-        interest, as (x, y)."""
-        cfg = self.config
-        c, s = math.cos(rotation), math.sin(rotation)
-        x = c * points[:, 0] - s * points[:, 1]
-        y = s * points[:, 0] + c * points[:, 1]
-        keep = (x >= cfg.roi_x_min) & (x <= cfg.roi_x_max) & (np.abs(y) < self._half_width)
-        return x[keep], y[keep]
-
-    def _histogram(self, y: np.ndarray) -> np.ndarray:
-        """Counts of y per bin over the region's width, smoothed over three bins so that a row
-        whose points straddle a bin edge still makes one peak."""
-        bins = ((y + self._half_width) / self.config.histogram_bin).astype(np.intp)
-        counts = np.bincount(np.minimum(bins, self._n_bins - 1), minlength=self._n_bins)
-        smooth = counts.copy()
-        smooth[1:] += counts[:-1]
-        smooth[:-1] += counts[1:]
-        return smooth
+    def _scan_lines(
+        self, points: np.ndarray, rotation: float, expected_left: float, search: float
+    ) -> tuple[int, RowLine | None, RowLine | None]:
+        """The points in the region of interest of the scan rotated by ``rotation`` (rows
+        along x), and each side's line: the box on the highest smoothed y-histogram peak
+        within ``search`` of the row's predicted y, fitted by :func:`fit_line` (compiled in
+        :func:`~cropnav_gym.stack.perception.kernels.scan_lines`); None where no point lies
+        near the prediction or the box has too few points for a line."""
+        if points.shape[0] > self._work.shape[1]:
+            self._work = np.zeros((4, points.shape[0]))
+            self._mask = np.zeros(points.shape[0], dtype=np.bool_)
+        expected = self._expected
+        expected[0], expected[1] = expected_left, expected_left - self.config.row_spacing
+        lines = self._lines
+        n_roi = scan_lines(
+            points, rotation, self._roi, expected, search, lines, self._work, self._counts,
+            self._mask,
+        )  # fmt: skip
+        return int(n_roi), _row_line(lines[0]), _row_line(lines[1])
 
     def _sharpest_rotation(self, points: np.ndarray, heading: float) -> float:
         """The rotation that lines the rows up with x: the sharpest y-histogram over a
@@ -511,40 +546,10 @@ class RowPerception:
         px, py = points[near, 0], points[near, 1]
         if px.size == 0:
             return heading
+        radius, width, counts = self._sweep_radius, self.config.histogram_bin, self._sweep_counts
         coarse = heading + self._coarse_offsets
-        trials = coarse[self._sharpest(px, py, coarse)] + self._fine_offsets
-        return float(trials[self._sharpest(px, py, trials)])
-
-    def _sharpest(self, px: np.ndarray, py: np.ndarray, trials: np.ndarray) -> int:
-        """Index of the trial rotation whose rotated y-histogram is sharpest."""
-        radius, width = self._sweep_radius, self.config.histogram_bin
-        n_bins = math.ceil(2.0 * radius / width) + 1
-        y = np.sin(trials)[:, None] * px[None, :] + np.cos(trials)[:, None] * py[None, :]
-        bins = ((y + radius) / width).astype(np.intp) + n_bins * np.arange(trials.size)[:, None]
-        counts = np.bincount(bins.ravel(), minlength=n_bins * trials.size)
-        return int(np.argmax(np.square(counts.reshape(trials.size, n_bins)).sum(axis=1)))
-
-    def _side_line(
-        self,
-        x: np.ndarray,
-        y: np.ndarray,
-        counts: np.ndarray,
-        expected: float,
-        search: float,
-    ) -> RowLine | None:
-        """The line of the box on the highest histogram peak within ``search`` of ``expected``
-        (a row's predicted y), or None when no point lies there."""
-        cfg = self.config
-        centres = self._bin_centres
-        window = np.abs(centres - expected) <= search
-        if not window.any():
-            return None
-        windowed = np.where(window, counts, -1)
-        peak = int(np.argmax(windowed))
-        if windowed[peak] <= 0:
-            return None
-        in_box = np.abs(y - centres[peak]) <= cfg.box_half_width
-        return fit_line(x[in_box], y[in_box], cfg.outlier_distance)
+        trials = coarse[sharpest(px, py, coarse, radius, width, counts)] + self._fine_offsets
+        return float(trials[sharpest(px, py, trials, radius, width, counts)])
 
     def _validate(
         self, left: RowLine | None, right: RowLine | None, rotation: float, tracking: bool
@@ -630,11 +635,34 @@ def _check_line(
             return _reject(line, "offset_jump")
         if abs(z[1] - state[1]) > heading_gate:
             return _reject(line, "heading_jump")
-    return dataclasses.replace(line, valid=True, reason="")
+    return _judged(line, "")
+
+
+def _row_line(row: np.ndarray) -> RowLine | None:
+    """The :class:`RowLine` of one side's row of the kernel's output (None without a line)."""
+    if row[0] != 2.0:
+        return None
+    return RowLine(
+        intercept=float(row[1]),
+        slope=float(row[2]),
+        n_points=int(row[3]),
+        x_min=float(row[4]),
+        x_max=float(row[5]),
+        residual_std=float(row[6]),
+        cov=(float(row[7]), float(row[8]), float(row[9])),
+    )
 
 
 def _reject(line: RowLine, reason: RejectReason) -> RowLine:
-    return dataclasses.replace(line, valid=False, reason=reason)
+    return _judged(line, reason)
+
+
+def _judged(line: RowLine, reason: RejectReason) -> RowLine:
+    """The line marked valid (``reason=""``) or rejected (dataclasses.replace costs ≈ 10×)."""
+    return RowLine(
+        line.intercept, line.slope, line.n_points, line.x_min, line.x_max,
+        line.residual_std, line.cov, valid=not reason, reason=reason,
+    )  # fmt: skip
 
 
 def _perpendicular(line: RowLine) -> float:
