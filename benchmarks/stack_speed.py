@@ -10,8 +10,10 @@ ratios compare like with like on a shared machine), it prints:
 
 - **The stack on its own mission** (``CropNav-Serpentine-v0``, ``--steps`` control steps): the
   median time per call of the MPC solve, the MHE solve (at 5 Hz, on the steps that have one),
-  the row perception update and the whole ``agent.predict``; env.step; and the closed-loop
-  rate of env step plus agent.
+  the row perception update and the whole ``agent.predict``; each stage of the pipeline
+  (``STAGES``: the gates, the estimate with the GNSS epoch's MHE update, the perception, the
+  supervisor, the reference, the control with its MPC solve), per call and per step; env.step;
+  and the closed-loop rate of env step plus agent.
 - **The MPC over the references every task produces**: the stack's missions (above), the
   supervisor task under random modes (``CropNav-Supervisor-v0``, ``--decisions`` random
   actions: the reference jumps that break solvers), and the assist task under random residuals
@@ -38,7 +40,7 @@ import numpy as np
 import cropnav_gym  # noqa: F401  (registers the ids)
 from cropnav_gym.stack.agent import AgentConfig, CropNavAgent
 from cropnav_gym.stack.control.mpc import SOLVERS, Mpc, MpcConfig
-from cropnav_gym.stack.estimation import MheConfig
+from cropnav_gym.stack.estimation import Mhe, MheConfig
 
 WARM_UP = "warm-up"  # the source of the solves left out: first calls, compiles
 
@@ -68,12 +70,15 @@ class Solves:
 
 
 class MpcRecorder:
-    """Records every :meth:`Mpc.solve` of the process under the current source's name."""
+    """Records every :meth:`Mpc.solve` of the process under the current source's name, and
+    every :meth:`Mhe.update`'s solver and primary status in :attr:`mhe_by_source`."""
 
     def __init__(self) -> None:
         self.source = "none"
         self.by_source: dict[str, Solves] = defaultdict(Solves)
+        self.mhe_by_source: dict[str, Solves] = defaultdict(Solves)
         self._solve = Mpc.solve
+        self._update = Mhe.update
 
     def __enter__(self) -> MpcRecorder:
         recorder, solve = self, self._solve
@@ -91,17 +96,60 @@ class MpcRecorder:
                 solves.primary_status[str(primary.call.stats().get("return_status"))] += 1
             return solution
 
+        update = self._update
+
+        def recorded_mhe(mhe: Mhe, *args: Any, **kwargs: Any) -> Any:
+            primary = mhe.nlp.attempts[0]
+            calls = mhe.nlp.stats[primary.name].calls
+            estimate = update(mhe, *args, **kwargs)
+            solves = recorder.mhe_by_source[recorder.source]
+            if estimate.solver != "none":  # a solve ran (the MHE is initialised)
+                solves.times.append(estimate.solve_time)
+                solves.used[estimate.solver] += 1
+            if mhe.nlp.stats[primary.name].calls > calls:
+                solves.primary_status[str(primary.call.stats().get("return_status"))] += 1
+            return estimate
+
         Mpc.solve = recorded  # type: ignore[method-assign]
+        Mhe.update = recorded_mhe  # type: ignore[method-assign]
         return self
 
     def __exit__(self, *exc: object) -> None:
         Mpc.solve = self._solve  # type: ignore[method-assign]
+        Mhe.update = self._update  # type: ignore[method-assign]
 
 
 def agent_config(solver: str) -> AgentConfig:
     """The stack with every solver of one family: "condensed" (the default: the MPC's and the
     MHE's own compiled solvers) or "casadi" (both on casadi, as in earlier releases)."""
     return AgentConfig(mpc=MpcConfig(solver=solver), mhe=MheConfig(solver=solver))
+
+
+#: The pipeline's stages (CropNavAgent.act) and the parts of the GNSS epoch, timed per call.
+STAGES = (
+    "_gated",
+    "_estimate",
+    "_fuse_fix",
+    "mhe.update",
+    "ekf.predict_imu",
+    "_perceive",
+    "_supervise",
+    "_reference",
+    "_control",
+    "mpc.solve",
+)
+
+
+def timed(function: Any, times: list[float]) -> Any:
+    """``function``, appending the wall time of each call to ``times``."""
+
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        began = time.perf_counter()
+        out = function(*args, **kwargs)
+        times.append(time.perf_counter() - began)
+        return out
+
+    return wrapper
 
 
 def ms(values: list[float]) -> float:
@@ -124,11 +172,18 @@ def stack_mission(recorder: MpcRecorder, solver: str, steps: int, seed: int) -> 
         return out
 
     agent.rows.update = timed_rows  # type: ignore[method-assign]
+    stages: dict[str, list[float]] = {name: [] for name in STAGES}
+    for name in STAGES:  # each stage of the pipeline and the GNSS epoch's parts, timed
+        *path, attribute = name.split(".")
+        owner = getattr(agent, path[0]) if path else agent
+        setattr(owner, attribute, timed(getattr(owner, attribute), stages[name]))
     source, recorder.source = recorder.source, WARM_UP
     for _ in range(50):  # warm-up: compiled kernels (a first compile takes seconds), solves
         action, _ = agent.predict(obs)
         obs, *_ = env.step(action)
     rows_time.clear()
+    for times in stages.values():
+        times.clear()
     recorder.source = source
     began_loop = time.perf_counter()
     for _ in range(steps):
@@ -151,6 +206,7 @@ def stack_mission(recorder: MpcRecorder, solver: str, steps: int, seed: int) -> 
         "predict": ms(agent_time),
         "env": ms(env_time),
         "loop": steps / loop,
+        "stages": {name: (ms(t) if t else 0.0, 1e3 * sum(t) / steps) for name, t in stages.items()},
     }
 
 
@@ -206,27 +262,35 @@ def main() -> None:
             recorder.source = "assist, random"
             assist = random_task(recorder, "CropNav-Assist-v0", solver, args.decisions, args.seed)
         recorder.by_source.pop(WARM_UP, None)
-        everything = Solves()
+        recorder.mhe_by_source.pop(WARM_UP, None)
+        everything, mhe_everything = Solves(), Solves()
         for solves in recorder.by_source.values():
             everything.add(solves)
+        for solves in recorder.mhe_by_source.values():
+            mhe_everything.add(solves)
         results[solver] = {
             **mission,
             "supervisor": supervisor,
             "assist": assist,
             "solves": dict(recorder.by_source),
             "all": everything,
+            "mhe_solves": dict(recorder.mhe_by_source),
+            "mhe_all": mhe_everything,
         }
 
     first = args.solvers[0]
     for solver in args.solvers:
         r = results[solver]
         mine = " (measured)" if solver == first else f" (reference for {first})"
-        print(f"\nmpc.solver = {solver}{mine}")
+        print(f"\nsolvers = {solver} (mpc.solver, mhe.solver){mine}")
         print(f"CropNav stack on CropNav-Serpentine-v0, {args.steps} steps, medians per call")
         print(f"  MHE solve (5 Hz)          {r['mhe']:6.3f} ms   target {TARGETS['mhe']}")
         print(f"  row perception update     {r['rows']:6.3f} ms   target {TARGETS['rows']}")
         print(f"  whole agent.predict       {r['predict']:6.3f} ms   target {TARGETS['predict']}")
         print(f"  env.step                  {r['env']:6.3f} ms")
+        print("  agent.predict by stage: median per call, mean per control step")
+        for name, (median, per_step) in r["stages"].items():
+            print(f"    {name:<20} {median:6.3f} ms   {per_step:6.3f} ms/step")
         print(f"  closed loop env + agent   {r['loop']:6.0f} steps/s   target {TARGETS['loop']}")
         print(
             f"  CropNav-Supervisor-v0, random actions {r['supervisor']:6.1f} decisions/s   "
@@ -237,6 +301,10 @@ def main() -> None:
         for label, solves in r["solves"].items():
             print(mpc_row(label, solves))
         print(mpc_row("all of them", r["all"]))
+        print("MHE solves (5 Hz; primary success, its failures by kind)")
+        for label, solves in r["mhe_solves"].items():
+            print(mpc_row(label, solves))
+        print(mpc_row("all of them", r["mhe_all"]))
     if len(args.solvers) > 1:
         print(f"\nratios {first} / reference, same process")
         for solver in args.solvers[1:]:
