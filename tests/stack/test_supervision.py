@@ -135,6 +135,56 @@ def test_polyline_projection_and_sampling():
     np.testing.assert_allclose(line.sample(np.array([10.5]))[0], [10.0, 0.5, math.pi / 2])
 
 
+def test_the_compiled_path_geometry_is_its_numpy_description():
+    """Polyline.project and sample, the heading unwrap and the feed-forward (compiled in
+    reference.py) against the same maths in numpy, on random paths and windows."""
+    from cropnav_gym.stack.reference import _feed_forward, _unwrap_from
+
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        line = Polyline(np.cumsum(rng.normal(0.0, 3.0, (int(rng.integers(2, 30)), 2)), axis=0))
+        a, lengths, starts = line.points[:-1], line.lengths, line.starts
+        d = np.column_stack([np.cos(line.headings), np.sin(line.headings)])
+        for _ in range(10):
+            x, y = rng.normal(0.0, 10.0, 2)
+            s_low = rng.uniform(-5.0, line.length)
+            s_high = s_low + rng.uniform(0.0, 5.0)
+            t = np.einsum("ij,ij->i", np.array([x, y]) - a, d)
+            lo = np.clip(s_low - starts[:-1], 0.0, lengths)
+            t = np.clip(t, lo, np.maximum(lo, np.clip(s_high - starts[:-1], 0.0, lengths)))
+            gap = a + t[:, None] * d - (x, y)
+            distance = np.einsum("ij,ij->i", gap, gap)
+            distance[(starts[1:] < s_low) | (starts[:-1] > s_high)] = np.inf
+            k = int(np.argmin(distance))
+            assert line.project(x, y, s_low, s_high) == pytest.approx(starts[k] + t[k], abs=1e-12)
+        s = rng.uniform(-3.0, line.length + 3.0, 21)
+        clamped = np.clip(s, 0.0, line.length)
+        k = np.clip(np.searchsorted(starts, clamped, side="right") - 1, 0, len(lengths) - 1)
+        heading = line.headings[k]
+        along = clamped - starts[k]
+        expected = np.column_stack(
+            [a[k, 0] + along * np.cos(heading), a[k, 1] + along * np.sin(heading), heading]
+        )
+        np.testing.assert_allclose(line.sample(s), expected, atol=1e-12)
+        headings, theta0 = rng.uniform(-10.0, 10.0, 21), rng.uniform(-20.0, 20.0)
+        unwrapped = np.unwrap(headings)
+        np.testing.assert_allclose(
+            _unwrap_from(theta0, headings),
+            unwrapped + 2.0 * math.pi * np.round((theta0 - unwrapped[0]) / (2.0 * math.pi)),
+            atol=1e-12,
+        )
+        states = rng.normal(0.0, 1.0, (21, 3))
+        step = np.diff(states, axis=0)
+        speed = np.hypot(step[:, 0], step[:, 1]) / 0.1
+        omega = np.clip(step[:, 2] / 0.1, -1.0, 1.0)
+        for reverse in (False, True):
+            np.testing.assert_allclose(
+                _feed_forward(states, 0.1, 1.0, reverse),
+                np.column_stack([-speed if reverse else speed, omega]),
+                atol=1e-12,
+            )
+
+
 def test_waypoint_reference_runs_ahead_at_cruise_and_slows_for_turns():
     cfg = ReferenceConfig(speed=0.6, turn_speed=0.25)
     path = WaypointPath(
