@@ -67,6 +67,7 @@ PAPER_PROTOCOLS: tuple[Protocol, ...] = (
         SERPENTINE,
         "gnss-only",
         paper=PaperResult(runs=1, recoveries=17, interventions=2, m_per_intervention=120.0),
+        baselines=("cropnav",),
     ),
     Protocol(
         "no_recovery",
@@ -74,6 +75,7 @@ PAPER_PROTOCOLS: tuple[Protocol, ...] = (
         SERPENTINE,
         "no-recovery",
         paper=PaperResult(runs=5, recoveries=None, interventions=10, m_per_intervention=290.0),
+        baselines=("cropnav",),
     ),
     Protocol(
         "cropnav",
@@ -87,6 +89,7 @@ PAPER_PROTOCOLS: tuple[Protocol, ...] = (
         "CropNav w/ recovery, with the rules beyond the paper",
         SERPENTINE,
         "cropnav-engineered",
+        baselines=("cropnav",),
     ),
     Protocol(
         "long_path",
@@ -94,6 +97,7 @@ PAPER_PROTOCOLS: tuple[Protocol, ...] = (
         "CropNav-LongPath-v0",
         "cropnav",
         paper=PaperResult(runs=2, recoveries=16, interventions=1, m_per_intervention=2400.0),
+        baselines=("cropnav",),  # per km: a longer serpentine against the serpentine
     ),
 )
 
