@@ -184,9 +184,8 @@ def comparisons_of(
     lanes: list[LaneComparison] = []
     for protocol in protocols:
         for name in protocol.baselines:
-            if name not in named:  # left out by --only: nothing to pair with
-                logger.info("%s: baseline %s not run, not paired", protocol.name, name)
-                continue
+            if name not in named:
+                raise ValueError(f"{protocol.name}: baseline {name!r} is not in the suite")
             baseline = named[name]
             mine, theirs = by_protocol[protocol.name], by_protocol[name]
             paired.append(

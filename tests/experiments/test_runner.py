@@ -95,7 +95,11 @@ def test_experiment_writes_every_output_and_repeats(tmp_path: Path) -> None:
     assert len(runs) == len(PAPER_PROTOCOLS)
     assert {r["seed"] for r in runs} == {1_000_000}  # the quick run's seed: evaluation split
     assert json.loads((out / "summary.json").read_text())["seed_split"]["name"] == "eval"
-    assert not (out / "paired.md").exists()  # the paper's suite compares no agents
+    # every protocol of the paper's suite is paired by seed with the full stack
+    paired = (out / "paired.md").read_text()
+    for protocol in PAPER_PROTOCOLS:
+        if protocol.name != "cropnav":
+            assert f"| {protocol.title} | CropNav w/ recovery | interventions / km |" in paired
     assert all(r["steps"] == 60 for r in runs)
     # same seeds, same table
     assert (out / "table.md").read_text() == (tmp_path / "b" / "table.md").read_text()
