@@ -40,7 +40,17 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["STATUS", "CondensedCall", "box_qp", "project", "sinc_pair", "sinc_second", "work_sizes"]
+__all__ = [
+    "STATUS",
+    "CondensedCall",
+    "box_qp",
+    "newton_step",
+    "project",
+    "sinc_pair",
+    "sinc_second",
+    "solve_stats",
+    "work_sizes",
+]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 _inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -443,6 +453,33 @@ def box_qp(
 
 
 @_jit
+def newton_step(
+    exact: np.ndarray,
+    gauss_newton: np.ndarray,
+    grad: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    qp_max_iter: int,
+    step: np.ndarray,
+    side: np.ndarray,
+    chol: np.ndarray,
+    rhs: np.ndarray,
+    free: np.ndarray,
+) -> tuple[int, bool, float]:
+    """One SQP iteration's step: :func:`box_qp` on the exact Hessian, or on the Gauss–Newton
+    one where the exact one is indefinite. Returns the active-set steps used (< 0: the QP
+    failed), whether it fell back to Gauss–Newton, and the slope ``gᵀ·step``."""
+    used = box_qp(exact, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free)
+    fell_back = used == -2
+    if fell_back:
+        used = box_qp(gauss_newton, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free)
+    slope = 0.0
+    for i in range(grad.shape[0]):
+        slope += grad[i] * step[i]
+    return used, fell_back, slope
+
+
+@_jit
 def _solve(
     params: np.ndarray,
     guess: np.ndarray,
@@ -534,19 +571,14 @@ def _solve(
         _gauss_newton_hessian(psi, big_s, weights, mu, track, s_psi, gauss_newton)
         hess[:, :] = gauss_newton
         _add_curvature(w, xs, x_ref, weights, mu, nu, dt, track, hess, suffix)
-        used = box_qp(hess, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free)
-        if used == -2:  # the exact Hessian is indefinite here: Gauss–Newton's step
-            counts[2] += 1
-            used = box_qp(
-                gauss_newton, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free
-            )
+        used, fell_back, slope = newton_step(
+            hess, gauss_newton, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free
+        )
+        counts[2] += fell_back
         if used < 0:
             code = 3
             break
         counts[1] += used
-        slope = 0.0
-        for i in range(size):
-            slope += grad[i] * step[i]
         if -slope <= _RESOLUTION * (1.0 + abs(cost)):
             code = 0  # the step's predicted decrease is below the cost's rounding: converged
             break
@@ -576,6 +608,24 @@ def _solve(
         out[offset + 2 * i] = 0.5 * mu * (w[i, 0] + w[i, 1])
         out[offset + 2 * i + 1] = (w[i, 1] - w[i, 0]) / track
     return code
+
+
+def solve_stats(
+    code: int, iterations: float, qp_iterations: float, gauss_newton: float, cost: float
+) -> dict:
+    """A compiled solver's statistics in the shape of casadi's: ``success``,
+    ``return_status`` (:data:`STATUS`; "not run" before the first solve, ``code < 0``),
+    ``iter_count``, ``qp_iter_count``, ``gauss_newton_count`` and ``cost``."""
+    if code < 0:
+        return {"success": False, "return_status": "not run"}
+    return {
+        "success": code == 0,
+        "return_status": STATUS[code],
+        "iter_count": int(iterations),
+        "qp_iter_count": int(qp_iterations),
+        "gauss_newton_count": int(gauss_newton),
+        "cost": float(cost),
+    }
 
 
 def work_sizes(horizon: int) -> tuple[int, int]:
@@ -655,14 +705,5 @@ class CondensedCall:
         """The latest solve's statistics: ``success``, ``return_status``, ``iter_count`` (SQP
         iterations), ``qp_iter_count`` (active-set steps, all QPs together),
         ``gauss_newton_count`` (iterations whose exact Hessian was indefinite) and ``cost``."""
-        if self._code < 0:
-            return {"success": False, "return_status": "not run"}
         counts = self._counts
-        return {
-            "success": self._code == 0,
-            "return_status": STATUS[self._code],
-            "iter_count": int(counts[0]),
-            "qp_iter_count": int(counts[1]),
-            "gauss_newton_count": int(counts[2]),
-            "cost": 2.0 * float(counts[3]),
-        }
+        return solve_stats(self._code, counts[0], counts[1], counts[2], 2.0 * counts[3])

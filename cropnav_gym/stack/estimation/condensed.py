@@ -33,7 +33,14 @@ import math
 import numba
 import numpy as np
 
-from cropnav_gym.stack.control.condensed import box_qp, project, sinc_pair, sinc_second
+from cropnav_gym.stack.control.condensed import (
+    STATUS,
+    newton_step,
+    project,
+    sinc_pair,
+    sinc_second,
+    solve_stats,
+)
 
 __all__ = ["STATUS", "CondensedMheCall"]
 
@@ -45,9 +52,6 @@ _ACTIVE_TOL = 1.0e-12  # [-] a variable this close to its bound is at it
 _RESOLUTION = 1.0e-13  # [-] a predicted decrease below this fraction of the cost is rounding
 _N_Z = 6  # [-] decision variables: x_k (3), μ, ν, Δθ
 _N_S = 5  # [-] the variables the states depend on: x_k (3), μ, ν
-
-#: The kernel's return codes, by name (the solver statistics' ``return_status``).
-STATUS = ("converged", "max_iter", "line_search", "qp_max_iter", "not_finite")
 
 
 @_jit
@@ -273,17 +277,14 @@ def _solve(
             upper[i] = ubx[i] - z[i]
         exact[:, :] = hess
         _add_curvature(z, p, n, scale, states, exact)
-        used = box_qp(exact, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free)
-        if used == -2:  # the exact Hessian is indefinite here: Gauss–Newton's step
-            counts[3] += 1
-            used = box_qp(hess, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free)
+        used, fell_back, slope = newton_step(
+            exact, hess, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free
+        )
+        counts[3] += fell_back
         if used < 0:
             code = 3
             break
         counts[1] += used
-        slope = 0.0
-        for i in range(_N_Z):
-            slope += grad[i] * step[i]
         if -slope <= _RESOLUTION * (1.0 + abs(cost)):
             code = 0
             break
@@ -360,14 +361,5 @@ class CondensedMheCall:
         """The latest solve's statistics: ``success``, ``return_status``, ``iter_count``,
         ``qp_iter_count`` (active-set steps, all QPs together), ``gauss_newton_count``
         (iterations whose exact Hessian was indefinite) and ``cost``."""
-        if self._code < 0:
-            return {"success": False, "return_status": "not run"}
         counts = self._counts
-        return {
-            "success": self._code == 0,
-            "return_status": STATUS[self._code],
-            "iter_count": int(counts[0]),
-            "qp_iter_count": int(counts[1]),
-            "cost": float(counts[2]),
-            "gauss_newton_count": int(counts[3]),
-        }
+        return solve_stats(self._code, counts[0], counts[1], counts[3], counts[2])
