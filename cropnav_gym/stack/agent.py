@@ -57,6 +57,15 @@ _VALID, _OUT_OF_RANGE, _UNKNOWN = 0, 1, 2  # a mission waypoint's verdict
 
 
 @numba.njit(cache=True, nogil=True)
+def _all_between(values: np.ndarray, low: float, high: float) -> bool:
+    """Whether every value lies in ``[low, high]`` (False for NaN)."""
+    for value in values:  # noqa: SIM110 (a plain loop compiles to a tight one)
+        if not (value >= low and value <= high):
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
 def _mission_verdicts(values: np.ndarray, limit: float, known: np.ndarray) -> np.ndarray:
     """The verdict on each of the observation's two waypoints ``values`` (x0, y0, x1, y1):
     out of range (not finite or beyond ``±limit``), not one of the ``known`` waypoints (when
@@ -629,12 +638,11 @@ class CropNavAgent:
         no return."""
         spec = self.config.lidar
         ranges = np.asarray(ranges, dtype=np.float64).reshape(-1)
-        with np.errstate(invalid="ignore"):
-            valid = (ranges >= spec.range_min / _RANGE_SLACK) & (
-                ranges <= spec.range_max * _RANGE_SLACK
-            )
-        if valid.all():
+        low, high = spec.range_min / _RANGE_SLACK, spec.range_max * _RANGE_SLACK
+        if _all_between(ranges, low, high):  # the usual scan: one compiled pass, no copies
             return ranges
+        with np.errstate(invalid="ignore"):
+            valid = (ranges >= low) & (ranges <= high)
         self.gate.rejected["lidar"] += int(len(valid) - np.count_nonzero(valid))
         return np.where(valid, ranges, spec.range_max)
 

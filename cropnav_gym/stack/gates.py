@@ -94,6 +94,15 @@ def _within(values: np.ndarray, limits: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True, nogil=True)
+def _within_limit(values: np.ndarray, limit: float) -> bool:
+    """``np.all(np.abs(values) <= limit)`` for one limit (False for NaN)."""
+    for value in values:  # noqa: SIM110 (a plain loop compiles to a tight one)
+        if not abs(value) <= limit:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
 def _yaw_rates(
     samples: np.ndarray, gyro_limit: float, accel_limit: float, accel_norm_min: float, fill: float
 ) -> tuple[np.ndarray, int]:
@@ -156,12 +165,16 @@ class ReadingGate:
             True when the reading may reach an estimator.
         """
         values = np.asarray(values, dtype=np.float64).reshape(-1)
-        limits = np.asarray(limit, dtype=np.float64).reshape(-1)
-        if limits.size not in (1, values.size):
-            raise ValueError(
-                f"{sensor}: {limits.size} limits for {values.size} values (one, or one each)"
-            )
-        if _within(values, limits):  # False for NaN as well as for too large
+        if isinstance(limit, float):
+            within = _within_limit(values, limit)
+        else:
+            limits = np.asarray(limit, dtype=np.float64).reshape(-1)
+            if limits.size not in (1, values.size):
+                raise ValueError(
+                    f"{sensor}: {limits.size} limits for {values.size} values (one, or one each)"
+                )
+            within = _within(values, limits)
+        if within:  # False for NaN as well as for too large
             return True
         self.rejected[sensor] += 1
         return False

@@ -642,15 +642,8 @@ def _row_line(row: np.ndarray) -> RowLine | None:
     """The :class:`RowLine` of one side's row of the kernel's output (None without a line)."""
     if row[0] != 2.0:
         return None
-    return RowLine(
-        intercept=float(row[1]),
-        slope=float(row[2]),
-        n_points=int(row[3]),
-        x_min=float(row[4]),
-        x_max=float(row[5]),
-        residual_std=float(row[6]),
-        cov=(float(row[7]), float(row[8]), float(row[9])),
-    )
+    _, intercept, slope, n, x_min, x_max, residual_std, var_a, cov_ab, var_b = row.tolist()
+    return RowLine(intercept, slope, int(n), x_min, x_max, residual_std, (var_a, cov_ab, var_b))
 
 
 def _reject(line: RowLine, reason: RejectReason) -> RowLine:
