@@ -17,7 +17,14 @@ import numpy as np
 
 from cropnav_gym.config import Ref, bounded, check_limits
 
-__all__ = ["MAX_BEAMS", "MAX_RANGE", "LidarGeometry", "StalkSet", "wrap_angle"]
+__all__ = [
+    "MAX_BEAMS",
+    "MAX_RANGE",
+    "LidarGeometry",
+    "StalkSet",
+    "wrap_angle",
+    "wrap_angle_compiled",
+]
 
 #: Most beams a scan may have (the UST-10LX has 1081).
 MAX_BEAMS = 10_000
@@ -68,6 +75,13 @@ class StalkSet:
 
     def __len__(self) -> int:
         return int(self.x.size)
+
+
+@numba.njit(cache=True, nogil=True)
+def wrap_angle_compiled(angle: float) -> float:
+    """:func:`wrap_angle` of a float inside numba-compiled code: the same arithmetic."""
+    wrapped = (angle + math.pi) % _TWO_PI - math.pi
+    return wrapped - _TWO_PI if wrapped >= math.pi else wrapped
 
 
 @numba.njit(cache=True, nogil=True)

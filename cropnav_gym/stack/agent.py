@@ -631,7 +631,12 @@ class CropNavAgent:
         if samples.shape[1] != 6:
             self.gate.rejected["imu"] += len(samples)
             return np.full(len(samples), self._nu * self._command[1])
-        return self.gate.imu_yaw_rates(samples, self._nu * self._command[1])
+        good = self.gate.admit_imu(samples)
+        rates = samples[:, 2]
+        if good.all():
+            return rates
+        fill = float(np.mean(rates[good])) if good.any() else self._nu * self._command[1]
+        return np.where(good, rates, fill)
 
     def _gated_lidar(self, ranges: np.ndarray) -> np.ndarray:
         """The scan with every invalid beam (non-finite, below range_min, beyond range_max) as

@@ -13,7 +13,8 @@ accepts and says so, and the stack restarts its estimators from the readings.
 
 The gate is one mechanism for every sensor: :meth:`ReadingGate.admit` takes the reading's values,
 its physical range and, for the outlier test, a normalised innovation; the sensor-specific part
-is only which range and which innovation.
+is only which range and which innovation (and, for a batch of IMU samples,
+:meth:`ReadingGate.admit_imu`, which adds the free-fall test).
 """
 
 from __future__ import annotations
@@ -83,17 +84,6 @@ class GateConfig:
 
 
 @numba.njit(cache=True, nogil=True)
-def _within(values: np.ndarray, limits: np.ndarray) -> bool:
-    """``np.all(np.abs(values) <= limits)`` for 1-D values and one limit or one per value
-    (False for NaN): the gate's test, six times a step, without numpy's per-call cost."""
-    one = limits.shape[0] == 1
-    for i in range(values.shape[0]):  # noqa: SIM110 (a plain loop compiles to a tight one)
-        if not abs(values[i]) <= limits[0 if one else i]:
-            return False
-    return True
-
-
-@numba.njit(cache=True, nogil=True)
 def _within_limit(values: np.ndarray, limit: float) -> bool:
     """``np.all(np.abs(values) <= limit)`` for one limit (False for NaN)."""
     for value in values:  # noqa: SIM110 (a plain loop compiles to a tight one)
@@ -103,35 +93,20 @@ def _within_limit(values: np.ndarray, limit: float) -> bool:
 
 
 @numba.njit(cache=True, nogil=True)
-def _yaw_rates(
-    samples: np.ndarray, gyro_limit: float, accel_limit: float, accel_norm_min: float, fill: float
-) -> tuple[np.ndarray, int]:
-    """The yaw rates of ``(k, 6)`` IMU samples (gyro xyz, accel xyz) and how many were
-    dropped: a sample is kept when every value is within its range and the acceleration's
-    norm is at least ``accel_norm_min``; a dropped one reads the kept ones' mean, or
-    ``fill`` when none is kept."""
-    k = samples.shape[0]
-    rates = np.empty(k)
-    good = np.empty(k, dtype=np.bool_)
-    total, kept = 0.0, 0
-    for i in range(k):
+def _imu_good(
+    samples: np.ndarray, gyro_limit: float, accel_limit: float, accel_norm_min: float
+) -> np.ndarray:
+    """Which ``(k, 6)`` IMU samples (gyro xyz, accel xyz) are readings: every value within its
+    range, and an acceleration norm of at least ``accel_norm_min``."""
+    good = np.empty(samples.shape[0], dtype=np.bool_)
+    for i in range(samples.shape[0]):
         ok = True
         norm = 0.0
         for a in range(3):
             ok = ok and abs(samples[i, a]) <= gyro_limit and abs(samples[i, 3 + a]) <= accel_limit
             norm += samples[i, 3 + a] * samples[i, 3 + a]
-        ok = ok and not math.sqrt(norm) < accel_norm_min
-        good[i] = ok
-        rates[i] = samples[i, 2]
-        if ok:
-            total += samples[i, 2]
-            kept += 1
-    if kept < k:
-        mean = total / kept if kept else fill
-        for i in range(k):
-            if not good[i]:
-                rates[i] = mean
-    return rates, k - kept
+        good[i] = ok and not math.sqrt(norm) < accel_norm_min
+    return good
 
 
 class ReadingGate:
@@ -165,43 +140,35 @@ class ReadingGate:
             True when the reading may reach an estimator.
         """
         values = np.asarray(values, dtype=np.float64).reshape(-1)
-        if isinstance(limit, float):
+        if isinstance(limit, float):  # every caller's case: compiled, no temporaries
             within = _within_limit(values, limit)
         else:
-            limits = np.asarray(limit, dtype=np.float64).reshape(-1)
-            if limits.size not in (1, values.size):
-                raise ValueError(
-                    f"{sensor}: {limits.size} limits for {values.size} values (one, or one each)"
-                )
-            within = _within(values, limits)
+            within = bool(np.all(np.abs(values) <= limit))
         if within:  # False for NaN as well as for too large
             return True
         self.rejected[sensor] += 1
         return False
 
-    def imu_yaw_rates(self, samples: np.ndarray, fill: float) -> np.ndarray:
-        """The yaw rates of a batch of IMU samples through the gate, counting each dropped
-        sample under ``imu``.
+    def admit_imu(self, samples: np.ndarray) -> np.ndarray:
+        """Sample by sample :meth:`admit` of a batch of IMU samples, counting each drop.
 
         A sample is dropped when a value is not finite or beyond the IMU's full scale
         (``gyro_range``, ``accel_range``) or when its acceleration norm is below
-        ``accel_norm_min`` (a ground robot is never in free fall: an all-zero sample). A
-        dropped sample reads the mean of the kept ones, or ``fill`` when none is kept.
+        ``accel_norm_min`` (a ground robot is never in free fall: an all-zero sample).
 
         Args:
             samples: ``(k, 6)`` gyro xyz [rad/s], accel xyz [m/s²].
-            fill: The yaw rate [rad/s] when no sample is kept (the model's ν̂·ω, say).
 
         Returns:
-            ``(k,)`` yaw rates [rad/s].
+            ``(k,)`` bool, True where a sample may reach an estimator.
         """
         cfg = self.config
-        rates, dropped = _yaw_rates(
+        good = _imu_good(
             np.ascontiguousarray(samples, dtype=np.float64), cfg.gyro_range * RANGE_SLACK,
-            cfg.accel_range * RANGE_SLACK, cfg.accel_norm_min, float(fill),
+            cfg.accel_range * RANGE_SLACK, cfg.accel_norm_min,
         )  # fmt: skip
-        self.rejected["imu"] += int(dropped)
-        return rates
+        self.rejected["imu"] += int(len(good) - np.count_nonzero(good))
+        return good
 
     def outlier(self, sensor: str, distance: float) -> bool:
         """Whether a valid reading is an outlier, given its distance from the prediction in

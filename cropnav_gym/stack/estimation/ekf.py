@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from cropnav_gym.config import check_range
+from cropnav_gym.geometry import wrap_angle_compiled
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
 
 __all__ = ["Ekf", "EkfConfig"]
@@ -372,14 +373,7 @@ def _predict_batch(
     covariance[0, 0], covariance[0, 1], covariance[0, 2] = p00, p01, p02
     covariance[1, 0], covariance[1, 1], covariance[1, 2] = p01, p11, p12
     covariance[2, 0], covariance[2, 1], covariance[2, 2] = p02, p12, p22
-    return np.array([px, py, _wrapped(theta)]), covariance
-
-
-@numba.njit(cache=True, nogil=True)
-def _wrapped(angle: float) -> float:
-    """wrap_angle (geometry.py), compiled: [−π, π), a tiny negative's modulo rounding up too."""
-    wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
-    return wrapped - 2.0 * math.pi if wrapped >= math.pi else wrapped
+    return np.array([px, py, wrap_angle_compiled(theta)]), covariance
 
 
 @numba.njit(cache=True, nogil=True)
@@ -397,7 +391,7 @@ def _update_step(
     x: np.ndarray, p: np.ndarray, z: np.ndarray, r: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`Ekf.update_step`, compiled; ``S⁻¹`` by its adjugate (3 × 3)."""
-    y = np.array([z[0] - x[0], z[1] - x[1], _wrapped(z[2] - x[2])])
+    y = np.array([z[0] - x[0], z[1] - x[1], wrap_angle_compiled(z[2] - x[2])])
     s = p + r
     adjugate = np.empty((3, 3))
     for i in range(3):
@@ -408,7 +402,7 @@ def _update_step(
     det = s[0, 0] * adjugate[0, 0] + s[0, 1] * adjugate[1, 0] + s[0, 2] * adjugate[2, 0]
     gain = _matmul(p, adjugate / det)
     x_new = x + _matmul(gain, y.reshape(3, 1)).reshape(3)
-    x_new[2] = _wrapped(x_new[2])
+    x_new[2] = wrap_angle_compiled(x_new[2])
     i_k = np.eye(3) - gain
     p_new = _matmul(_matmul(i_k, p), i_k.T) + _matmul(_matmul(gain, r), gain.T)
     return x_new, 0.5 * (p_new + p_new.T), y
