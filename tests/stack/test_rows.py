@@ -202,10 +202,41 @@ def test_fitted_lines_map_back_onto_the_scan() -> None:
         assert nearest.max() < 0.05
 
 
+def _numpy_fit(x: np.ndarray, y: np.ndarray, outlier: float) -> tuple | None:
+    """fit_line's maths in numpy: (a, b, n, x_min, x_max, residual std, (var a, cov, var b))."""
+
+    def least_squares(x: np.ndarray, y: np.ndarray) -> tuple | None:
+        n = x.size
+        if n < 3:
+            return None
+        sum_x, sum_y = float(x.sum()), float(y.sum())
+        sxx = float(np.dot(x, x)) - sum_x * sum_x / n
+        if sxx <= 1e-9:
+            return None
+        slope = (float(np.dot(x, y)) - sum_x * sum_y / n) / sxx
+        return (sum_y - slope * sum_x) / n, slope, sum_x / n, sxx
+
+    fit = least_squares(x, y)
+    if fit is None:
+        return None
+    keep = np.abs(y - (fit[0] + fit[1] * x)) <= outlier
+    if not keep.all():
+        x, y = x[keep], y[keep]
+        fit = least_squares(x, y)
+        if fit is None:
+            return None
+    a, b, x_mean, sxx = fit
+    n = x.size
+    residual = y - (a + b * x)
+    variance = float(np.dot(residual, residual)) / (n - 2)
+    cov = (variance * (1.0 / n + x_mean**2 / sxx), -variance * x_mean / sxx, variance / sxx)
+    return a, b, n, float(x.min()), float(x.max()), math.sqrt(variance), cov
+
+
 def _numpy_lines(
     perception: RowPerception, points: np.ndarray, rotation: float, expected_left: float
 ) -> tuple[int, list]:
-    """The region, smoothed histogram, boxes and fit_line of rows.py's description, in numpy."""
+    """The region, smoothed histogram, boxes and line fits of rows.py's description, in numpy."""
     cfg = perception.config
     half = cfg.roi_half_width * cfg.row_spacing
     c, s = math.cos(rotation), math.sin(rotation)
@@ -228,7 +259,7 @@ def _numpy_lines(
             lines.append(None)
             continue
         box = np.abs(y - centres[peak]) <= cfg.box_half_width
-        lines.append(fit_line(x[box], y[box], cfg.outlier_distance))
+        lines.append(_numpy_fit(x[box], y[box], cfg.outlier_distance))
     return int(x.size), lines
 
 
@@ -260,13 +291,12 @@ def test_the_compiled_lines_are_the_numpy_description() -> None:
                 kinds["none"] += 1
                 continue
             kinds["line"] += 1
-            assert line.n_points == expected.n_points
-            assert (line.intercept, line.slope) == pytest.approx(
-                (expected.intercept, expected.slope), abs=1e-12
-            )
-            assert (line.x_min, line.x_max) == (expected.x_min, expected.x_max)
-            assert line.residual_std == pytest.approx(expected.residual_std, rel=1e-9)
-            assert line.cov == pytest.approx(expected.cov, rel=1e-9, abs=1e-18)
+            a, b, n_points, x_min, x_max, residual_std, cov = expected
+            assert line.n_points == n_points
+            assert (line.intercept, line.slope) == pytest.approx((a, b), abs=1e-12)
+            assert (line.x_min, line.x_max) == (x_min, x_max)
+            assert line.residual_std == pytest.approx(residual_std, rel=1e-9)
+            assert line.cov == pytest.approx(cov, rel=1e-9, abs=1e-18)
     assert kinds["line"] > 150 and kinds["none"] > 10
 
 

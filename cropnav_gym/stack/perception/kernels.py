@@ -1,12 +1,12 @@
 """The per-point work of the row perception, compiled: region, histogram, boxes, line fits.
 
-:class:`~cropnav_gym.stack.perception.rows.RowPerception` calls these once per scan. Each is the
-numpy description in ``rows.py`` (:func:`~cropnav_gym.stack.perception.rows.fit_line`, the
-region, the smoothed y-histogram and its peaks, the re-acquisition sweep) done in one pass over
-the points without temporaries: a scan is ≈ 400 points, and at that size numpy's per-call cost,
-not the arithmetic, was the perception's time (≈ 0.3 ms of its 0.33 ms). The sums run in
-sequence where numpy sums pairwise, so a line can differ from ``fit_line``'s in the last bits
-(``tests/stack/test_rows.py`` checks them against each other).
+:class:`~cropnav_gym.stack.perception.rows.RowPerception` calls these once per scan, and
+:func:`~cropnav_gym.stack.perception.rows.fit_line` calls :func:`fit`. They do the region, the
+smoothed y-histogram and its peaks, the boxes, the line fits and the re-acquisition sweep in one
+pass over the points without temporaries: a scan is ≈ 400 points, and at that size numpy's
+per-call cost, not the arithmetic, was the perception's time (≈ 0.3 ms of its 0.33 ms, when it
+was numpy). ``tests/stack/test_rows.py`` checks them against the same steps in numpy; the sums
+run in sequence where numpy's sum pairwise, so the two differ in the last bits.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["LINE_FIELDS", "scan_lines", "sharpest"]
+__all__ = ["LINE_FIELDS", "fit", "scan_lines", "sharpest"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -41,7 +41,7 @@ def _least_squares(
 ) -> tuple[int, float, float, float, float]:
     """``(n, a, b, mean of x, Σ(x − x̄)²)`` of the least-squares line through the points (those
     with ``mask`` if ``use_mask``) from their moments; n = 0 with fewer than three points or
-    no spread along x (``rows._least_squares``)."""
+    no spread along x."""
     n, sx, sy, sxx, sxy = 0, 0.0, 0.0, 0.0, 0.0
     for i in range(x.shape[0]):
         if use_mask and not mask[i]:
@@ -61,8 +61,11 @@ def _least_squares(
 
 
 @_jit
-def _fit(x: np.ndarray, y: np.ndarray, outlier: float, mask: np.ndarray, row: np.ndarray) -> None:
-    """``fit_line`` of the points ``x, y`` into ``row`` (status 1 when it gives None)."""
+def fit(x: np.ndarray, y: np.ndarray, outlier: float, mask: np.ndarray, row: np.ndarray) -> None:
+    """The least-squares line of the points ``x, y``, refitted once without those farther than
+    ``outlier`` from the first fit, into ``row`` (the columns :data:`LINE_FIELDS`; status 1
+    with fewer than three points or no spread along x). ``mask`` is work space of at least
+    ``len(x)``. The covariance of (a, b) is the ordinary least-squares one, σ²·(XᵀX)⁻¹."""
     row[0] = 1.0
     n, a, b, x_mean, spread = _least_squares(x, y, mask, False)
     if n == 0:
@@ -154,7 +157,7 @@ def scan_lines(
             if abs(work[1, i] - centre) <= box_half:
                 work[2, m], work[3, m] = work[0, i], work[1, i]
                 m += 1
-        _fit(work[2, :m], work[3, :m], outlier, mask, row)
+        fit(work[2, :m], work[3, :m], outlier, mask, row)
     return n
 
 

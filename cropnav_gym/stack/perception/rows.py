@@ -35,7 +35,7 @@ from typing import Literal, cast
 import numpy as np
 
 from cropnav_gym.config import check_range
-from cropnav_gym.stack.perception.kernels import LINE_FIELDS, scan_lines, sharpest
+from cropnav_gym.stack.perception.kernels import LINE_FIELDS, fit, scan_lines, sharpest
 
 __all__ = [
     "LaneEstimate",
@@ -236,47 +236,13 @@ def fit_line(x: np.ndarray, y: np.ndarray, outlier_distance: float) -> RowLine |
         The fitted line (not yet validated), or None with fewer than three points or no spread
         along x.
     """
-    fit = _least_squares(x, y)
-    if fit is None:
-        return None
-    keep = np.abs(y - (fit[0] + fit[1] * x)) <= outlier_distance
-    if not keep.all():
-        x, y = x[keep], y[keep]
-        fit = _least_squares(x, y)
-        if fit is None:
-            return None
-    a, b, x_mean, sxx = fit
-    n = x.size
-    residual = y - (a + b * x)
-    variance = float(np.dot(residual, residual)) / (n - 2)
-    cov = (
-        variance * (1.0 / n + x_mean * x_mean / sxx),
-        -variance * x_mean / sxx,
-        variance / sxx,
-    )
-    return RowLine(
-        intercept=a,
-        slope=b,
-        n_points=int(n),
-        x_min=float(x.min()),
-        x_max=float(x.max()),
-        residual_std=math.sqrt(variance),
-        cov=cov,
-    )
-
-
-def _least_squares(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float] | None:
-    """(a, b, mean of x, Σ(x − x̄)²) of the least-squares line, from the points' moments;
-    None with fewer than three points or no spread along x."""
-    n = x.size
-    if n < 3:
-        return None
-    sum_x, sum_y = float(x.sum()), float(y.sum())
-    sxx = float(np.dot(x, x)) - sum_x * sum_x / n
-    if sxx <= 1e-9:
-        return None
-    slope = (float(np.dot(x, y)) - sum_x * sum_y / n) / sxx
-    return (sum_y - slope * sum_x) / n, slope, sum_x / n, sxx
+    x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1)
+    y = np.ascontiguousarray(y, dtype=np.float64).reshape(-1)
+    if x.shape != y.shape:
+        raise ValueError(f"x, y: expected the same length, got {x.size} and {y.size}")
+    row = np.zeros(len(LINE_FIELDS))
+    fit(x, y, outlier_distance, np.zeros(x.size, dtype=np.bool_), row)  # compiled (kernels.py)
+    return _row_line(row)
 
 
 def lane_from_line(
@@ -519,7 +485,7 @@ class RowPerception:
     ) -> tuple[int, RowLine | None, RowLine | None]:
         """The points in the region of interest of the scan rotated by ``rotation`` (rows
         along x), and each side's line: the box on the highest smoothed y-histogram peak
-        within ``search`` of the row's predicted y, fitted by :func:`fit_line` (compiled in
+        within ``search`` of the row's predicted y, fitted as :func:`fit_line` fits (compiled in
         :func:`~cropnav_gym.stack.perception.kernels.scan_lines`); None where no point lies
         near the prediction or the box has too few points for a line."""
         if points.shape[0] > self._work.shape[1]:
