@@ -4,7 +4,17 @@ paired comparisons of learned agents with their baselines, seed by seed.
 One bootstrap (:func:`bootstrap_interval`, percentile, seeded) gives every interval: the spread
 of a protocol's m / intervention over its runs, and the paired difference of an agent and a
 baseline over their common seeds. A comparison says "beats" (:func:`beats`) only when that
-interval excludes zero in the agent's favour.
+interval excludes zero in the agent's favour and its events are enough for a verdict.
+
+Every cell of a table gives the count of events behind it (``n=``): the interventions behind
+m / intervention and interventions per km, the contacts behind contacts per 100 m. A rate is
+only as precise as its count: a Poisson count of ``n`` has an exact 90 % interval of 5.4–17.0
+at ``n = 10`` (about ±50 %), 2.0–10.5 at 5 and 0.4–6.3 at 2. Below :data:`MIN_EVENTS` events on
+*both* sides of a comparison, each side's rate is known to no better than a factor of three, and
+most seeds of either side have no event at all, so a bootstrap over seeds resamples a handful
+of non-zero values and its interval covers less than it claims: such a comparison reads "too
+few events" (:func:`verdict`), whatever its interval says. One side with ``MIN_EVENTS`` or more
+(e.g. 0 against 40) is enough for the interval to be read.
 """
 
 from __future__ import annotations
@@ -23,6 +33,11 @@ from cropnav_gym.experiments.protocols import Protocol
 #: Bootstrap resamples for every interval (m/intervention, paired differences), and coverage.
 BOOTSTRAP = 10_000
 COVERAGE = 0.9
+#: A comparison of a count metric (interventions, contacts) has a verdict only when at least
+#: one side has this many events over the paired seeds (the module docstring says why).
+MIN_EVENTS = 10
+#: The metric every published comparison is read on (a PairedMetric name).
+PRIMARY_METRIC = "interventions_per_km"
 
 
 def bootstrap_interval(
@@ -66,6 +81,7 @@ class Summary:
     distance_m: float  # total over the runs
     recoveries: int
     interventions: int
+    contacts: int  # plant contacts begun, total over the runs
     m_per_intervention: float  # total distance / total interventions; inf without any
     m_per_intervention_low: float  # bootstrap interval over runs (COVERAGE)
     m_per_intervention_high: float
@@ -102,6 +118,7 @@ def summarise(protocol: Protocol, runs: list[dict[str, Any]], seed: int = 0) -> 
         distance_m=float(distance.sum()),
         recoveries=int(sum(r["recoveries"] for r in runs)),
         interventions=int(interventions.sum()),
+        contacts=int(sum(r["contacts"] for r in runs)),
         m_per_intervention=total,
         m_per_intervention_low=low,
         m_per_intervention_high=high,
@@ -130,11 +147,12 @@ def format_metres(value: float) -> str:
 
 
 def markdown_table(summaries: list[Summary]) -> str:
-    """Table I as Markdown: one row per protocol, the paper's figure beside ours."""
+    """Table I as Markdown: one row per protocol, the paper's figure beside ours; each rate
+    with its count of events (``n=``) beside it."""
     head = (
         "| protocol | runs | distance [m] | recoveries | interventions | m / intervention "
-        f"({100 * COVERAGE:.0f} % interval) | paper m / interv. (runs) | contacts / 100 m "
-        "| lateral RMS [cm] | completed |"
+        f"({100 * COVERAGE:.0f} % interval; interventions) | paper m / interv. (runs) "
+        "| contacts / 100 m (contacts) | lateral RMS [cm] | completed |"
     )
     lines = [head, "|" + "---|" * 10]
     for s in summaries:
@@ -148,8 +166,9 @@ def markdown_table(summaries: list[Summary]) -> str:
             f"| {s.title} | {s.runs} | {s.distance_m:.0f} | {s.recoveries} | {s.interventions} "
             f"| **{format_metres(s.m_per_intervention)}** "
             f"({format_metres(s.m_per_intervention_low)}–"
-            f"{format_metres(s.m_per_intervention_high)}) | {paper} | {s.contacts_per_100m:.1f} "
-            f"| {lateral} | {100 * s.success_rate:.0f} % |"
+            f"{format_metres(s.m_per_intervention_high)}; n={s.interventions}) | {paper} "
+            f"| {s.contacts_per_100m:.1f} (n={s.contacts}) | {lateral} "
+            f"| {100 * s.success_rate:.0f} % |"
         )
     return "\n".join(lines) + "\n"
 
@@ -202,6 +221,7 @@ class PairedMetric:
     name: str  # key in summary.json
     label: str  # what the tables call it
     value: Callable[[dict[str, Any]], float | None]  # one run's value; None where undefined
+    events: str | None = None  # the run's key of the events the metric counts (None: not a count)
 
 
 def _interventions_per_km(run: dict[str, Any]) -> float | None:
@@ -224,9 +244,11 @@ def _contacts_per_100m(run: dict[str, Any]) -> float | None:
 #: undefined, while interventions per km driven is finite for every seed that drove at all
 #: (and its mean over seeds is zero exactly when m / intervention is ∞).
 PAIRED_METRICS: tuple[PairedMetric, ...] = (
-    PairedMetric("interventions_per_km", "interventions / km", _interventions_per_km),
+    PairedMetric(
+        "interventions_per_km", "interventions / km", _interventions_per_km, "interventions"
+    ),
     PairedMetric("lateral_rms_cm", "lateral RMS [cm]", _lateral_rms_cm),
-    PairedMetric("contacts_per_100m", "contacts / 100 m", _contacts_per_100m),
+    PairedMetric("contacts_per_100m", "contacts / 100 m", _contacts_per_100m, "contacts"),
 )
 
 
@@ -246,19 +268,34 @@ class PairedDifference:
     difference: float  # agent - baseline, mean over the pairs; negative: the agent is better
     low: float  # the interval of the difference
     high: float
+    # the events a count metric counts over the pairs, each side (None: not a count metric)
+    agent_events: int | None = None
+    baseline_events: int | None = None
+
+
+def too_few_events(difference: PairedDifference) -> bool:
+    """Whether a count metric's comparison rests on fewer than :data:`MIN_EVENTS` events on
+    both sides (never for a metric that is not a count)."""
+    if difference.agent_events is None or difference.baseline_events is None:
+        return False
+    return max(difference.agent_events, difference.baseline_events) < MIN_EVENTS
 
 
 def beats(difference: PairedDifference) -> bool:
     """Whether the agent beats the baseline on this metric: the whole interval of the paired
-    difference lies below zero (every metric here is lower-is-better)."""
-    return difference.seeds > 0 and difference.high < 0.0
+    difference lies below zero (every metric here is lower-is-better), on enough events
+    (:func:`too_few_events`)."""
+    return difference.seeds > 0 and difference.high < 0.0 and not too_few_events(difference)
 
 
 def verdict(difference: PairedDifference) -> str:
     """The words a report uses: "beats" only where :func:`beats` says so; "worse" where the
-    interval lies above zero; else "no clear difference" (or "no pairs")."""
+    interval lies above zero; "too few events" for a count metric below :data:`MIN_EVENTS` on
+    both sides; else "no clear difference" (or "no pairs")."""
     if difference.seeds == 0:
         return "no pairs"
+    if too_few_events(difference):
+        return "too few events"
     if beats(difference):
         return "beats"
     if difference.low > 0.0:
@@ -286,28 +323,32 @@ def paired_difference(
     seed: int = 0,
 ) -> PairedDifference:
     """``metric`` of two equally long lists of runs, paired by position (the same seeds)."""
-    pairs = [
-        (a, b)
-        for a, b in (
-            (metric.value(x), metric.value(y))
-            for x, y in zip(agent_runs, baseline_runs, strict=True)
-        )
-        if a is not None and b is not None
+    kept = [
+        (x, y)
+        for x, y in zip(agent_runs, baseline_runs, strict=True)
+        if metric.value(x) is not None and metric.value(y) is not None
     ]
-    if not pairs:
+    events: tuple[int | None, int | None] = (None, None)
+    if metric.events is not None:
+        key = metric.events
+        events = (sum(int(x[key]) for x, _ in kept), sum(int(y[key]) for _, y in kept))
+    if not kept:
         nan = math.nan
-        return PairedDifference(metric.name, metric.label, 0, nan, nan, nan, nan, nan)
-    agent, baseline = (np.array(column, dtype=float) for column in zip(*pairs, strict=True))
+        return PairedDifference(metric.name, metric.label, 0, nan, nan, nan, nan, nan, *events)
+    agent = np.array([metric.value(x) for x, _ in kept], dtype=float)
+    baseline = np.array([metric.value(y) for _, y in kept], dtype=float)
     low, high = bootstrap_interval((agent - baseline,), lambda d: d.mean(axis=1), seed=seed)
     return PairedDifference(
         metric=metric.name,
         label=metric.label,
-        seeds=len(pairs),
+        seeds=len(kept),
         agent=float(agent.mean()),
         baseline=float(baseline.mean()),
         difference=float((agent - baseline).mean()),
         low=low,
         high=high,
+        agent_events=events[0],
+        baseline_events=events[1],
     )
 
 
@@ -364,23 +405,31 @@ def _plain(value: float, digits: int) -> str:
     return "–" if math.isnan(value) else f"{value:.{digits}f}"
 
 
+def _events(count: int | None) -> str:
+    return "" if count is None else f" (n={count})"
+
+
 def markdown_comparisons(comparisons: list[Comparison]) -> str:
-    """The paired comparisons: one row per agent, baseline and metric."""
+    """The paired comparisons: one row per agent, baseline and metric, the primary metric
+    (:data:`PRIMARY_METRIC`) first and marked, each side's mean with its count of events."""
     head = (
-        "| agent | baseline | metric | paired seeds | agent (mean) | baseline (mean) "
-        f"| agent − baseline ({100 * COVERAGE:.0f} % interval) | verdict |"
+        "| agent | baseline | metric | paired seeds | agent (mean; events) "
+        f"| baseline (mean; events) | agent − baseline ({100 * COVERAGE:.0f} % interval) "
+        "| verdict |"
     )
     lines = [head, "|" + "---|" * 8]
     for c in comparisons:
-        for d in c.differences:
+        for d in sorted(c.differences, key=lambda d: d.metric != PRIMARY_METRIC):
             interval = (
                 "–"
                 if d.seeds == 0
                 else f"{_signed(d.difference, 2)} ({_signed(d.low, 2)} to {_signed(d.high, 2)})"
             )
+            label = f"**{d.label}** (primary)" if d.metric == PRIMARY_METRIC else d.label
             lines.append(
-                f"| {c.agent_title} | {c.baseline_title} | {d.label} | {d.seeds} "
-                f"| {_plain(d.agent, 2)} | {_plain(d.baseline, 2)} | {interval} "
+                f"| {c.agent_title} | {c.baseline_title} | {label} | {d.seeds} "
+                f"| {_plain(d.agent, 2)}{_events(d.agent_events)} "
+                f"| {_plain(d.baseline, 2)}{_events(d.baseline_events)} | {interval} "
                 f"| {verdict(d)} |"
             )
     return "\n".join(lines) + "\n"
@@ -450,7 +499,8 @@ def compare_lanes(
 
 
 def markdown_lanes(comparisons: list[LaneComparison]) -> str:
-    """The lanes: each learned row follower beside the stack's row follower."""
+    """The lanes: each learned row follower beside the stack's row follower, the lanes
+    completed counted beside their share."""
     head = (
         "| row follower | lanes | both completed | median lateral RMS, both completed [cm] "
         "| pooled lateral RMS [cm] | completed | interventions |"
@@ -475,6 +525,7 @@ def markdown_lanes(comparisons: list[LaneComparison]) -> str:
         ):
             lines.append(
                 f"| {title} | {c.lanes} | {c.both_complete} | {_plain(median, 1)} "
-                f"| {_plain(pooled, 1)} | {100 * completed:.0f} % | {interventions} |"
+                f"| {_plain(pooled, 1)} | {100 * completed:.0f} % "
+                f"(n={round(completed * c.lanes)}) | {interventions} |"
             )
     return "\n".join(lines) + "\n"

@@ -14,6 +14,7 @@ import pytest
 
 from cropnav_gym.experiments.protocols import PAPER_PROTOCOLS, SERPENTINE, Protocol
 from cropnav_gym.experiments.report import (
+    MIN_EVENTS,
     beats,
     bootstrap_interval,
     compare,
@@ -114,6 +115,8 @@ def test_written_formats() -> None:
     table = markdown_table([summary])
     assert "| CropNav w/ recovery | 2 | 1160 |" in table
     assert "885 (6)" in table
+    # each rate with the count of its events beside it
+    assert "**580** (290–∞; n=2)" in table and "| 0.0 (n=0) |" in table
     assert markdown_runs(runs).count("\n") == 4  # header, rule, two runs
     text = json.dumps(json_ready({"a": math.inf, "b": [math.nan, 1.0]}), allow_nan=False)
     assert json.loads(text) == {"a": "inf", "b": [None, 1.0]}
@@ -181,11 +184,12 @@ def test_an_interval_across_zero_is_no_win() -> None:
     assert per_km.difference < 0.0 < per_km.high
     assert not beats(per_km) and verdict(per_km) == "no clear difference"
     table = markdown_comparisons([compare(AGENT, BASELINE, agent, baseline)])
-    assert (
-        "| serpentine: ppo (PPO) | serpentine: CropNav stack | interventions / km | 30 |" in table
-    )
-    row = next(line for line in table.splitlines() if "| interventions / km |" in line)
+    row = next(line for line in table.splitlines() if "interventions / km" in line)
+    assert row.startswith("| serpentine: ppo (PPO) | serpentine: CropNav stack |")
     assert row.endswith("| no clear difference |")
+    # the primary metric first, marked, with both sides' counts over the 30 pairs
+    assert "| **interventions / km** (primary) | 30 | 1.33 (n=20) | 2.00 (n=30) |" in row
+    assert table.splitlines()[2] == row
 
 
 def test_pairs_are_by_seed_and_skip_undefined_values() -> None:
@@ -220,4 +224,26 @@ def test_lanes_compare_the_median_over_lanes_both_completed() -> None:
     assert paired.differences[1].difference == pytest.approx((1 + 3 + 1) / 3)  # [cm]
     table = markdown_lanes([lanes])
     assert "| lanes: stack | 4 | 3 | 1.0 |" in table
-    assert "| lanes: ppo (PPO) | 4 | 3 | 3.0 |" in table and "| 75 % | 1 |" in table
+    assert "| lanes: ppo (PPO) | 4 | 3 | 3.0 |" in table and "| 75 % (n=3) | 1 |" in table
+
+
+def test_a_comparison_on_too_few_events_has_no_verdict() -> None:
+    # one intervention fewer on each of 9 seeds: an interval excluding zero, on 0 against 9
+    # interventions, below MIN_EVENTS on both sides: no verdict
+    agent = [_paired_run(s, 0, contacts=20) for s in range(MIN_EVENTS - 1)]
+    baseline = [_paired_run(s, 1, contacts=20) for s in range(MIN_EVENTS - 1)]
+    per_km, _, contacts = compare(AGENT, BASELINE, agent, baseline).differences
+    assert (per_km.agent_events, per_km.baseline_events) == (0, MIN_EVENTS - 1)
+    assert per_km.high < 0.0
+    assert verdict(per_km) == "too few events" and not beats(per_km)
+    assert verdict(contacts) == "no clear difference"  # 180 contacts a side: a count enough
+    # one more seed puts the baseline at MIN_EVENTS: the interval is read
+    agent.append(_paired_run(MIN_EVENTS, 0))
+    baseline.append(_paired_run(MIN_EVENTS, 1))
+    per_km = compare(AGENT, BASELINE, agent, baseline).differences[0]
+    assert per_km.baseline_events == MIN_EVENTS and verdict(per_km) == "beats"
+    table = markdown_comparisons([compare(AGENT, BASELINE, agent[:3], baseline[:3])])
+    assert "| 0.00 (n=0) | 2.00 (n=3) |" in table and "| too few events |" in table
+    # the lateral RMS is no count: no events, never "too few"
+    lateral = compare(AGENT, BASELINE, agent[:3], baseline[:3]).differences[1]
+    assert lateral.agent_events is None and verdict(lateral) != "too few events"
