@@ -56,6 +56,8 @@ from cropnav_gym.errors import (
 )
 from cropnav_gym.experiments.drivers import DRIVERS, STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.episode import Episode, episode_metrics, run_episode
+from cropnav_gym.experiments.evaluate import HELP as EVALUATE_HELP
+from cropnav_gym.experiments.evaluate import add_evaluate_arguments, run_evaluate
 from cropnav_gym.experiments.runner import ENGINES
 from cropnav_gym.fileio import write_atomic, write_json_atomic
 from cropnav_gym.seeds import EVAL
@@ -538,6 +540,13 @@ def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
     _add_agent_argument(
         parser, "every protocol the stack drives (" + ", ".join(STACK_DRIVERS) + ")"
     )
+    parser.add_argument(
+        "--reference-out",
+        default=None,
+        metavar="DIR",
+        help="also write each protocol's runs as a reference result of cropnav evaluate into "
+        "DIR (paper and learned suites; the committed ones: references/)",
+    )
 
 
 def _run_experiment(args: argparse.Namespace) -> int:
@@ -574,6 +583,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
         only=tuple(args.only),
         max_steps=args.max_steps or settings.max_steps,
         agent=args.agent,
+        reference_out=args.reference_out,
     )
     out = Path(args.out or f"results/{'quick' if args.quick else args.suite}")
     _check_writable(out)
@@ -951,6 +961,7 @@ COMMANDS: dict[str, Command] = {
         _add_experiment_arguments,
         _run_experiment,
     ),
+    "evaluate": Command(EVALUATE_HELP, add_evaluate_arguments, run_evaluate),
     "envs": Command(
         "list every registered env id: its purpose, spaces, step limit and commands",
         _add_envs_arguments,

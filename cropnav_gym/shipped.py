@@ -1,8 +1,9 @@
 """The repository's configuration files, found from a source checkout and from a wheel.
 
 The scenarios (``envs/*.yaml``), the stack's configs (``agents/cropnav.yaml``,
-``agents/rules/*.yaml``) and the training recipes (``training/*.yaml``) have one home: the
-repository's top level, where the docs name them. A wheel carries those folders as package data,
+``agents/rules/*.yaml``), the training recipes (``training/*.yaml``) and the reference results
+of ``cropnav evaluate`` (``references/*.json``) have one home: the repository's top level,
+where the docs name them. A wheel carries those folders as package data,
 inside the package as ``cropnav_gym/_data/<folder>`` (pyproject.toml's ``package-dir``), so an
 installed copy finds the same files without a checkout. The trained agents (``agents/ppo_*/``,
 up to 18 MB each) are not package data: they come with the repository.
@@ -24,6 +25,7 @@ DATA = {
     "agents": ("*.yaml",),
     "agents/rules": ("*.yaml",),
     "training": ("*.yaml",),
+    "references": ("*.json",),  # cropnav evaluate's reference results
 }
 FOLDERS = tuple(DATA)
 

@@ -205,6 +205,18 @@ def rllib_driver(path: str) -> PolicyDriver:
 #: A stack with its own config: ``cropnav:<path of an AgentConfig YAML>``.
 STACK_PREFIX = "cropnav:"
 
+#: A user's own policy: ``policy:<module:factory or path/to/file.py:factory>``
+#: (:mod:`cropnav_gym.experiments.user_policy`).
+POLICY_PREFIX = "policy:"
+
+
+def user_policy_driver(spec: str) -> Driver:
+    """A user's policy (``module:factory`` or ``file.py:factory``) as a driver."""
+    from cropnav_gym.experiments.user_policy import UserPolicyDriver
+
+    return UserPolicyDriver(spec)
+
+
 #: The drivers that are the stack: name -> factory of the stack config's path (None: the
 #: defaults). Each applies its ablation or rule on top of that config.
 STACK_DRIVERS: dict[str, Callable[[str | None], Driver]] = {
@@ -227,6 +239,7 @@ PATH_DRIVERS: dict[str, tuple[str, Callable[[str], Driver]]] = {
     PPO_PREFIX: ("the path of a trained agent", ppo_driver),
     RLLIB_PREFIX: ("the run folder of an RLlib agent (cropnav train --engine rllib)", rllib_driver),
     STACK_PREFIX: ("the path of a stack config YAML", lambda path: StackDriver(config=path)),
+    POLICY_PREFIX: ("a policy's module:factory or file.py:factory", user_policy_driver),
 }
 
 

@@ -43,6 +43,7 @@ from cropnav_gym.experiments.drivers import make_driver
 from cropnav_gym.experiments.episode import run_episode
 from cropnav_gym.experiments.figures import comparison_figure, paths_figure, paths_geojson
 from cropnav_gym.experiments.protocols import Protocol, suite_protocols
+from cropnav_gym.experiments.references import check_suite, write_references
 from cropnav_gym.experiments.report import (
     BOOTSTRAP,
     COVERAGE,
@@ -128,6 +129,9 @@ class Settings:
     # the stack drivers' config YAML, a sparse override of AgentConfig's defaults (None: the
     # defaults); see drivers.STACK_DRIVERS
     agent: str | None = None
+    # a folder to write each protocol's runs into as a reference result (the paper and learned
+    # suites; experiments/references.py), None: none
+    reference_out: str | None = None
 
     @classmethod
     def quick(cls, suite: str = "paper") -> Settings:
@@ -211,6 +215,8 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
     )
     if settings.suite == "learned" and split is not EVAL:
         logger.warning("learned suite on the %s: not held out from training", split)
+    if settings.reference_out is not None:
+        check_suite(settings.suite)
     provenance = stack_provenance(settings.agent)  # a bad config fails before any run
     provenance["drivers"] = driver_provenance(protocols)
     # the figures and the video come after every run: a missing extra fails before the first
@@ -279,6 +285,16 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
     write_json_atomic(out / "summary.json", json_ready(meta))
     write_json_atomic(out / "provenance.json", json_ready(provenance))
     write_json_atomic(out / "runs.json", json_ready({"runs": runs}))
+    if settings.reference_out is not None:
+        written = write_references(
+            settings.suite,
+            protocols,
+            by_protocol,
+            settings.seeds,
+            settings.max_steps,
+            settings.reference_out,
+        )
+        logger.info("wrote %d reference results to %s", len(written), settings.reference_out)
 
     for protocol in protocols:
         field, mission, frame = _field(protocol, settings.seeds[0])
