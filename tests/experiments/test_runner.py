@@ -99,7 +99,10 @@ def test_experiment_writes_every_output_and_repeats(tmp_path: Path) -> None:
     paired = (out / "paired.md").read_text()
     for protocol in PAPER_PROTOCOLS:
         if protocol.name != "cropnav":
-            assert f"| {protocol.title} | CropNav w/ recovery | interventions / km |" in paired
+            assert (
+                f"| {protocol.title} | CropNav w/ recovery | **interventions / km** (primary) |"
+                in paired
+            )
     assert all(r["steps"] == 60 for r in runs)
     # same seeds, same table
     assert (out / "table.md").read_text() == (tmp_path / "b" / "table.md").read_text()
