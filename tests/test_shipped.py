@@ -86,6 +86,12 @@ def test_the_recipe_resolves_by_name_from_outside_the_repo(elsewhere):
     assert load_recipe("ppo", "CropNav-RowFollow-v0").env_kwargs["observation"] == "grid"
 
 
+def test_the_reference_results_ship_from_their_top_level_folder(elsewhere):
+    assert shipped.DATA["references"] == ("*.json",)
+    assert shipped.folder("references") == REPO / "references"
+    assert (REPO / "references" / "README.md").is_file()  # how they are written
+
+
 def test_an_unknown_shipped_folder_is_refused():
     with pytest.raises(ValueError, match="known: envs"):
         shipped.folder("runs")

@@ -190,7 +190,7 @@ def _evaluated(protocol: Protocol, mission: str, title: str) -> Protocol:
 
 
 def driver_protocols(
-    driver: str, task: str | None, references: list[Reference]
+    driver: str, task: str | None, references: list[Reference], label: str | None = None
 ) -> tuple[Protocol, ...]:
     """The driver's protocols, one per mission, their baselines naming reference protocols.
 
@@ -200,13 +200,15 @@ def driver_protocols(
     learning task runs the protocols of the committed agent of that task, without that agent's
     carried keywords (the task's own observation).
 
+    ``label`` is what the titles call the driver (None: its name).
+
     Raises:
         ReferenceError: the references have no protocol of the task.
     """
     from cropnav_gym.envs.tasks import LEARNING_TASKS
     from cropnav_gym.experiments.protocols import learned_protocols
 
-    label = driver.removeprefix(POLICY_PREFIX)
+    label = driver.removeprefix(POLICY_PREFIX) if label is None else label
     if task is None:
         return tuple(
             Protocol(
@@ -345,13 +347,14 @@ def evaluate(
         UsageError: a bad driver or task; ReferenceError: references missing or mismatched.
     """
     from cropnav_gym import shipped
+    from cropnav_gym.experiments.experiment import driver_provenance
 
     name = driver_name(driver)
     own_task = driver_task(name, task)
     suite = "paper" if own_task is None else "learned"
     folder = Path(references) if references is not None else shipped.folder("references")
     available = read_references(folder, suite)
-    protocols = driver_protocols(name, own_task, available)
+    protocols = driver_protocols(name, own_task, available, label=driver)
     if not protocols:
         raise UsageError(f"DRIVER: no protocol of the {suite} suite runs {driver}")
     chosen = _checked_references(protocols, available, seeds, max_steps, every_seed)
@@ -457,7 +460,7 @@ def evaluate(
             for c in comparisons
         ],
         "lanes": [dataclasses.asdict(c) for c in lanes],
-        "provenance": run_provenance(),
+        "provenance": {**run_provenance(), "drivers": driver_provenance(protocols)},
         "runs": runs,
     }
     write_json_atomic(out / "results.json", json_ready(record))

@@ -6,6 +6,7 @@ with exit code 2."""
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import shutil
 import sys
@@ -13,7 +14,6 @@ from pathlib import Path
 
 import pytest
 
-from cropnav_gym import shipped
 from cropnav_gym.cli import EXIT_USAGE, main
 from cropnav_gym.errors import UsageError
 from cropnav_gym.experiments.evaluate import STANDARD_FIRST_SEED, evaluate, standard_seeds
@@ -45,7 +45,6 @@ class Creep:
         RESETS.append(float(info["path_length"]))
 
     def predict(self, observation):
-        assert "lidar" in observation
         return np.array([0.2, 0.2], dtype=np.float32), None
 
 
@@ -210,6 +209,23 @@ def test_a_policy_module_from_the_working_directory_on_other_seeds(
     assert len(result.runs) == 2 * SEEDS  # it ran every seed asked for
 
 
+def test_a_policy_for_a_learning_task_runs_that_tasks_protocol(
+    references: Path, policy_file: Path, tmp_path: Path
+) -> None:
+    result = _evaluate(
+        f"{policy_file}:make", references, tmp_path / "out", task="CropNav-RowFollow-v0"
+    )
+    (protocol,) = result.protocols
+    assert protocol.env_id == "CropNav-RowFollow-v0" and protocol.lane
+    assert protocol.baselines == ("lanes/row-follower",)
+    # the task's own observation, not the committed agent's carried one
+    committed = json.loads((references / "learned__lanes__ppo_row_follow.json").read_text())
+    assert "observation" in committed["env_kwargs"]
+    assert not {"n_beams", "history", "scan_range", "observation"} & set(protocol.env_kwargs)
+    assert result.comparisons[0].baseline == "lanes/row-follower"
+    assert len(result.runs) == SEEDS
+
+
 def _refused(args: list[str], capsys: pytest.CaptureFixture) -> str:
     assert main(args) == EXIT_USAGE
     error = capsys.readouterr().err.strip()
@@ -308,7 +324,7 @@ def test_references_are_of_the_paper_and_learned_suites() -> None:
         check_suite("stress")
 
 
-def test_the_references_folder_ships() -> None:
-    assert "references" in shipped.FOLDERS
-    assert shipped.folder("references") == REPO / "references"
-    assert (REPO / "references" / "README.md").is_file()
+@pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")
+def test_engine_ray_without_the_extra_is_one_line(capsys: pytest.CaptureFixture) -> None:
+    assert main(["evaluate", "cropnav", "--engine", "ray"]) == EXIT_USAGE
+    assert "--engine ray needs the ray extra" in capsys.readouterr().err
