@@ -318,6 +318,18 @@ def test_a_policy_that_does_not_load_is_refused_before_any_run(
     assert not out.exists()
 
 
+def test_the_experiment_writes_its_runs_as_references(tmp_path: Path) -> None:
+    folder = tmp_path / "references"
+    argv = ["-q", "experiment", "paper", "--only", "cropnav", "--seeds", "1", "--max-steps"]
+    argv += ["20", "--no-video", "--workers", "1", "--out", str(tmp_path / "paper")]
+    assert main([*argv, "--reference-out", str(folder)]) == 0
+    (reference,) = read_references(folder, "paper")
+    assert reference.path.name == "paper__cropnav.json"
+    assert reference.seeds == (STANDARD_FIRST_SEED,) and reference.max_steps == 20
+    runs = json.loads((tmp_path / "paper" / "runs.json").read_text())["runs"]
+    assert reference.runs[0]["distance_m"] == runs[0]["distance_m"]
+
+
 def test_references_are_of_the_paper_and_learned_suites() -> None:
     check_suite("paper")
     with pytest.raises(UsageError, match=r"--reference-out: .* not 'stress'"):
