@@ -349,17 +349,18 @@ def _describe_space(space: gym.Space) -> str:
 
 def _run_envs(args: argparse.Namespace) -> int:
     del args
+    trainable = _recipe_env_ids()  # the ids training/ppo.yaml has a recipe for
     for env_id in [*cropnav_gym.ENV_IDS, *RL_ENV_IDS]:
         env = gym.make(env_id)
         try:
             observation, action = env.observation_space, env.action_space
         finally:
             env.close()
-        commands = (
-            "serpentine, render, train, experiment"
-            if env_id in DRIVABLE_IDS
-            else "train; its trained agents: experiment learned"
-        )
+        train = ["train (training/ppo.yaml)"] if env_id in trainable else []
+        if env_id in DRIVABLE_IDS:
+            commands = ", ".join(["serpentine", "render", *train, "experiment"])
+        else:
+            commands = ", ".join([*train, "its trained agents: experiment learned"])
         sys.stdout.write(
             f"{env_id}\n"
             f"  purpose      {ENV_PURPOSES[env_id]}\n"
@@ -447,19 +448,25 @@ def _run_render(args: argparse.Namespace) -> int:
 
 
 def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
+    from cropnav_gym.experiments.experiment import DEFAULT_SEEDS
     from cropnav_gym.experiments.protocols import SUITES
 
     parser.add_argument(
         "suite",
         choices=SUITES,
-        help="paper: Table I's four protocols; stress: the three serpentine protocols on every "
-        "scenario in --scenarios; learned: the trained agents in --agents beside the stack",
+        help="paper: Table I's five protocols (the paper's four, and the stack with the rules "
+        "beyond the paper); stress: the three serpentine protocols on every scenario in "
+        "--scenarios; learned: the trained agents in --agents, each beside its baselines; "
+        "sensitivity: the stack with each major realism parameter halved and doubled; rules: "
+        "each rule beyond the paper alone, paired with the paper's stack",
     )
     parser.add_argument(
         "--seeds",
         type=positive_int,
         default=None,
-        help="seeds per protocol (default: 30 for learned, else 10)",
+        help="seeds per protocol (default: "
+        + ", ".join(f"{suite} {count}" for suite, count in DEFAULT_SEEDS.items())
+        + "; --quick: 1)",
     )
     parser.add_argument(
         "--split",
@@ -589,8 +596,10 @@ def _run_experiment(args: argparse.Namespace) -> int:
     if args.quick:
         sys.stdout.write(f"{QUICK_BANNER}\n\n")
     sys.stdout.write(markdown_table(results.summaries))
+    paired = "paired.md, " if results.comparisons or results.lanes else ""
     sys.stdout.write(
-        f"\nwritten to {out}/: table.md, table.csv, summary.json, provenance.json, runs.json, "
+        f"\nwritten to {out}/: table.md, {paired}table.csv, summary.json, provenance.json, "
+        "runs.json, "
     )
     sys.stdout.write("figures/" + (", video.mp4\n" if settings.video else "\n"))
     return 0
@@ -646,19 +655,25 @@ def _folder_path(text: str) -> str:
     return text
 
 
+def _recipe_env_ids(recipe: str = "ppo") -> list[str]:
+    """The env ids ``recipe`` (a recipe file or its name in training/) has a recipe for: those
+    ``cropnav train`` can train with it."""
+    from cropnav_gym.config import load_yaml
+    from cropnav_gym.rl.recipe import resolve_recipe
+
+    return [str(env_id) for env_id in load_yaml(resolve_recipe(recipe))]
+
+
 def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``cropnav train`` options."""
-    # cropnav_gym.rl.train imports stable-baselines3 and torch only when training starts
-    from cropnav_gym.rl.train import cropnav_ids
-
     parser.add_argument(
         "recipe", help="recipe file (YAML keyed by env id), or its name in training/, e.g. ppo"
     )
     parser.add_argument(
         "--env-id",
         required=True,
-        help=f"the env id to train, the recipe's key: any of {', '.join(cropnav_ids())} "
-        "(cropnav envs describes them)",
+        help="the env id to train, a key of the recipe: training/ppo.yaml has "
+        f"{', '.join(_recipe_env_ids())} (cropnav envs describes them)",
     )
     parser.add_argument(
         "--out",
@@ -750,6 +765,7 @@ def _run_train(args: argparse.Namespace) -> int:
         resume=not args.no_resume,
         n_envs=args.n_envs,
         torch_threads=args.torch_threads,
+        progress=False if args.quiet else None,  # -q: no bar
     )
     sys.stdout.write(_train_summary(run_dir) + "\n")
     return 0
@@ -947,7 +963,8 @@ COMMANDS: dict[str, Command] = {
         _run_serpentine,
     ),
     "experiment": Command(
-        "run the paper's experiment (Table I, Figs. 3-6, a video) or the stress suite",
+        "run a suite of protocols over seeds: paper (Table I, Figs. 3-6, a video), stress, "
+        "learned, sensitivity or rules",
         _add_experiment_arguments,
         _run_experiment,
     ),

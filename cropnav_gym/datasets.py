@@ -44,6 +44,9 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
+#: [env steps] how often the collection's bar shows the running episode's step count.
+PROGRESS_STEPS = 250
+
 #: The namespace of every dataset this project writes.
 NAMESPACE = "cropnav"
 #: The command that installs Minari, from the repository root.
@@ -188,7 +191,8 @@ def _check_dataset_id(dataset_id: str) -> None:
 def collect(collection: Collection, *, progress: bool | None = None) -> MinariDataset:
     """Drive ``collection``'s episodes and write them as a Minari dataset; returns it loaded.
 
-    ``progress``: a tqdm bar over the episodes; None shows it on a terminal only.
+    ``progress``: a tqdm bar over the episodes on stderr, its postfix the running episode's
+    steps; None shows it on a terminal only. Without the bar each episode is logged (INFO).
 
     Raises:
         UsageError: a dataset with that id exists already (Minari never overwrites one).
@@ -207,21 +211,35 @@ def collect(collection: Collection, *, progress: bool | None = None) -> MinariDa
     benchmark = collection.env_id in ENV_IDS or collection.driver.startswith(PPO_PREFIX)
     steps = 0
     try:
-        for seed in tqdm(
+        bar = tqdm(
             collection.seeds,
             desc="episodes",
             unit="ep",
             disable=None if progress is None else not progress,
-        ):
+        )
+        for index, seed in enumerate(bar):
             observation, info = env.reset(seed=seed)
             driver.reset(info)
             done = False
+            episode_steps = 0
             while not done:
                 seen = _driver_view(env, observation, benchmark)
                 action = np.asarray(driver.act(seen, info), dtype=env.action_space.dtype)
                 observation, _, terminated, truncated, info = env.step(action)
                 done = terminated or truncated
                 steps += 1
+                episode_steps += 1
+                if episode_steps % PROGRESS_STEPS == 0:  # a long episode moves the bar too
+                    bar.set_postfix_str(f"seed {seed}: {episode_steps} steps")
+            if bar.disable:
+                logger.info(
+                    "episode %d of %d, seed %d: %d steps",
+                    index + 1,
+                    len(collection.seeds),
+                    seed,
+                    episode_steps,
+                )
+        logger.info("writing the dataset %s", collection.dataset_id)
         split = next(s for s in SPLITS.values() if collection.seeds[0] in s)
         with warnings.catch_warnings():
             # Minari asks for a code permalink and an author email, which a local collection
@@ -339,7 +357,12 @@ def add_dataset_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"the env id: one of {', '.join(ENV_IDS)} for the stack's drivers; a trained "
         "agent's own id (the default) for ppo:<folder>",
     )
-    collect_parser.add_argument("--episodes", type=positive_int, required=True)
+    collect_parser.add_argument(
+        "--episodes",
+        type=positive_int,
+        required=True,
+        help="episodes to drive, one per seed from --seed on",
+    )
     collect_parser.add_argument(
         "--seed", type=non_negative_int, help="first episode seed (default: the split's first)"
     )
@@ -401,7 +424,7 @@ def run_dataset(args: argparse.Namespace) -> int:
             max_episode_steps=args.max_steps,
             env_kwargs=args.env_kwargs,
         )
-        dataset = collect(collection)
+        dataset = collect(collection, progress=False if getattr(args, "quiet", False) else None)
         print(
             f"{collection.dataset_id}: {dataset.total_episodes} episodes, "
             f"{dataset.total_steps} steps of {collection.env_id}, seeds "

@@ -19,6 +19,7 @@ stable-baselines3 and torch are imported inside the functions: importing this mo
 from __future__ import annotations
 
 import logging
+import time
 from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -94,6 +95,9 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
+#: [s] how often training logs the steps reached when it shows no bar (not on a terminal).
+PROGRESS_INTERVAL = 30.0
+
 
 def train(
     recipe: str | Path,
@@ -106,6 +110,7 @@ def train(
     n_envs: int | None = None,
     callback: BaseCallback | None = None,
     torch_threads: int = 1,
+    progress: bool | None = None,
 ) -> Path:
     """Train ``env_id``'s recipe from ``recipe`` (a file, or a name in ``training/``).
 
@@ -123,6 +128,9 @@ def train(
             One by default: the policies are small MLPs, the env workers want the other
             cores, and two trainings side by side with torch's default (a thread per core,
             spinning while they wait) ran at a tenth of their speed.
+        progress: a tqdm bar over the env steps on stderr: True, False, or None for on a
+            terminal only. Without the bar, the steps reached are logged (INFO) every
+            :data:`PROGRESS_INTERVAL` seconds.
 
     Returns:
         The run folder.
@@ -161,7 +169,7 @@ def train(
         if state is None:  # also what a run that never reached a checkpoint left behind
             clear_run(run_dir)
         write_config(run_dir / "config.yml", env_id, config)
-        _train(run_dir, env_id, config, digest, state, eval_env, callback)
+        _train(run_dir, env_id, config, digest, state, eval_env, callback, progress)
     finally:
         eval_env.close()
     return run_dir
@@ -175,6 +183,7 @@ def _train(
     state: RunState | None,
     eval_env: VecEnv,
     callback: BaseCallback | None,
+    progress: bool | None = None,
 ) -> None:
     from stable_baselines3.common.callbacks import CallbackList
 
@@ -203,7 +212,7 @@ def _train(
             initial=model.num_timesteps,
             unit="step",
             desc=env_id,
-            disable=None,  # only on a terminal
+            disable=None if progress is None else not progress,
             mininterval=0.5,
         )
         run = _Run(run_dir, env_id, config, digest, eval_env, history, model.num_timesteps, bar)
@@ -305,6 +314,7 @@ class _Run:
         self.eval_env = eval_env
         self.history = history
         self.bar = bar
+        self.last_report = time.monotonic()  # [s] the last progress line, without the bar
         evaluations = history.evaluations
         self.last_evaluation = evaluations[-1]["timesteps"] if evaluations else 0  # [env steps]
         self.last_checkpoint = start  # [env steps]
@@ -330,6 +340,9 @@ class _Run:
             if episode is not None:
                 self.history.add_episode(num_timesteps, episode["r"], episode["l"])
         self.bar.update(num_timesteps - self.bar.n)
+        if self.bar.disable and time.monotonic() - self.last_report >= PROGRESS_INTERVAL:
+            self.last_report = time.monotonic()
+            logger.info("%s: %d of %d steps", self.env_id, num_timesteps, self.config.n_timesteps)
 
     def evaluate(self, model: PPO) -> None:
         """``n_eval_episodes`` deterministic episodes, the same seeds every time."""
