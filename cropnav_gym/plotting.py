@@ -9,6 +9,7 @@ inside the functions: importing this module costs nothing.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -73,7 +74,7 @@ def _figure_size(width: float, height: float) -> tuple[float, float]:
 VIEW_MARGIN = 3.0
 
 
-def _view(field: Field, *arrays: np.ndarray | None) -> tuple[float, float, float, float]:
+def field_view(field: Field, *arrays: np.ndarray | None) -> tuple[float, float, float, float]:
     """(xmin, ymin, xmax, ymax) of the plot: the plots and patches with :data:`VIEW_MARGIN`
     around them, widened to every point drawn (a path may leave the field), 2 % padding per axis."""
     boxes = []
@@ -111,6 +112,7 @@ def plot_field(
     interventions: np.ndarray | None = None,
     title: str | None = None,
     stalk_size: float = 0.3,
+    legend: bool = True,
 ) -> matplotlib.axes.Axes:
     """Draw the field top-down, with the mission and what the robot did on it.
 
@@ -126,6 +128,8 @@ def plot_field(
         interventions: (k, 2) where interventions happened [m].
         title: axes title.
         stalk_size: scatter marker area of a stalk [pt²].
+        legend: draw the legend below the axes (:func:`legend_below`); a figure of several
+            fields draws one for all of them instead.
 
     Returns:
         The axes; ``ax.figure`` is its figure.
@@ -141,11 +145,10 @@ def plot_field(
         raise ValueError(f"stalk_size: must be a positive marker area, got {stalk_size!r}")
 
     require_extra("matplotlib", "a field plot")
-    from matplotlib.patches import Circle, Patch, Polygon, Rectangle
-    from matplotlib.transforms import offset_copy
+    from matplotlib.patches import Circle, Polygon, Rectangle
 
     xmin, ymin, xmax, ymax = field.bounds
-    view = _view(field, mission, trajectory, recoveries, interventions)
+    view = field_view(field, mission, trajectory, recoveries, interventions)
     if ax is None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -241,21 +244,8 @@ def plot_field(
                 zorder=zorder,
             )
 
-    kinds = [spec.plot_terrain, spec.headland_terrain] + [p.kind for p in field.patches]
-    ground = [
-        Patch(color=TERRAIN_COLOURS[k], label=k.replace("_", " ")) for k in dict.fromkeys(kinds)
-    ]
-    handles, _ = ax.get_legend_handles_labels()
-    ax.legend(
-        handles=handles + ground,
-        loc="upper center",
-        # below the tick labels and axis label, whatever the axes' height
-        bbox_to_anchor=(0.5, 0.0),
-        bbox_transform=offset_copy(ax.transAxes, ax.figure, y=-34.0, units="points"),
-        ncol=min(len(handles) + len(ground), 8),
-        frameon=False,
-        fontsize="small",
-    )
+    if legend:
+        legend_below(ax, [field])
 
     ax.set_xlim(view[0], view[2])
     ax.set_ylim(view[1], view[3])
@@ -265,6 +255,46 @@ def plot_field(
     if title:
         ax.set_title(title)
     return ax
+
+
+def legend_below(
+    ax: matplotlib.axes.Axes,
+    fields: list[Field],
+    others: Sequence[matplotlib.axes.Axes] = (),
+) -> None:
+    """The legend of the lines and markers of ``ax`` (and of ``others``, each named once and
+    without its count) and of the ground of ``fields``, below ``ax`` (under its tick labels
+    and axis label, whatever its height)."""
+    from matplotlib.patches import Patch
+    from matplotlib.transforms import offset_copy
+
+    kinds = [
+        kind
+        for field in fields
+        for kind in (
+            field.spec.plot_terrain,
+            field.spec.headland_terrain,
+            *(patch.kind for patch in field.patches),
+        )
+    ]
+    ground = [
+        Patch(color=TERRAIN_COLOURS[k], label=k.replace("_", " ")) for k in dict.fromkeys(kinds)
+    ]
+    named: dict[str, Any] = {}
+    for axes in (ax, *others):
+        for handle, label in zip(*axes.get_legend_handles_labels(), strict=True):
+            named.setdefault(label.split(" (")[0] if len(others) else label, handle)
+    handles = list(named.values())
+    ax.legend(
+        handles=handles + ground,
+        labels=list(named) + [patch.get_label() for patch in ground],
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        bbox_transform=offset_copy(ax.transAxes, ax.figure, y=-34.0, units="points"),
+        ncol=min(len(handles) + len(ground), 8),
+        frameon=False,
+        fontsize="small",
+    )
 
 
 def save_figure(fig: matplotlib.figure.Figure, path: str | os.PathLike[str]) -> Path:

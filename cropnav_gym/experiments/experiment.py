@@ -41,7 +41,7 @@ from cropnav_gym.config import to_dict
 from cropnav_gym.errors import UsageError, require_extra
 from cropnav_gym.experiments.drivers import make_driver
 from cropnav_gym.experiments.episode import run_episode
-from cropnav_gym.experiments.figures import comparison_figure, paths_figure, paths_geojson
+from cropnav_gym.experiments.figures import comparison_figure, protocol_figures
 from cropnav_gym.experiments.protocols import Protocol, suite_protocols
 from cropnav_gym.experiments.report import (
     BOOTSTRAP,
@@ -63,7 +63,6 @@ from cropnav_gym.experiments.report import (
 from cropnav_gym.experiments.runner import Task, run_tasks
 from cropnav_gym.experiments.video import write_mp4
 from cropnav_gym.fileio import write_json_atomic, write_text_atomic
-from cropnav_gym.geo import LocalFrame
 from cropnav_gym.seeds import EVAL, SeedSplit, split_named, split_of
 
 logger = logging.getLogger(__name__)
@@ -281,15 +280,11 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
     write_json_atomic(out / "runs.json", json_ready({"runs": runs}))
 
     for protocol in protocols:
-        field, mission, frame = _field(protocol, settings.seeds[0])
         summary = next(s for s in summaries if s.protocol == protocol.name)
         target = out / "figures" / f"{_file_name(protocol)}.png"
-        paths_figure(field, mission, by_protocol[protocol.name], summary, target)
-        geojson = target.with_suffix(".geojson")
-        if frame is not None:
-            paths_geojson(frame, mission, by_protocol[protocol.name], geojson)
-        else:  # a generated field has no place on a map; a previous suite's map is not this one's
-            geojson.unlink(missing_ok=True)
+        protocol_figures(
+            protocol.env_id, protocol.env_kwargs, by_protocol[protocol.name], summary, target
+        )
     if any(s.paper_m_per_intervention is not None for s in summaries):
         comparison_figure(summaries, out / "figures" / "comparison.png")
     if settings.video:
@@ -389,18 +384,6 @@ def _paired_markdown(comparisons: list[Comparison], lanes: list[LaneComparison])
             "same lanes.\n\n" + markdown_lanes(lanes)
         )
     return text
-
-
-def _field(protocol: Protocol, seed: int) -> tuple[Any, np.ndarray, LocalFrame | None]:
-    """The field, mission path and geodetic frame (None without an origin) of ``seed``."""
-    env = gym.make(protocol.env_id, **protocol.env_kwargs)
-    try:
-        _, info = env.reset(seed=seed)
-        base = getattr(env.unwrapped, "base", env.unwrapped)  # the learning tasks wrap CropNavEnv
-        mission = info["mission_path"][: info["mission_path_count"]]
-        return base.field, mission, base.scenario.mission.frame()
-    finally:
-        env.close()
 
 
 def _video(protocols: tuple[Protocol, ...], settings: Settings, path: Path) -> Path:

@@ -1,22 +1,103 @@
 """The paper's figures from the runs: driven paths with recovery and intervention markers
 (Figs. 3–6), and our m/intervention beside the paper's; and the same paths on a map, as
-GeoJSON in latitude/longitude, for a field with a geodetic origin."""
+GeoJSON in latitude/longitude, for a field with a geodetic origin.
+
+A path is drawn over the field its run drove. Where a protocol's rows and mission are the same
+for every seed (a preset's fields: only the stalks, gaps and ground patches differ), every run's
+path goes over one field, as in the paper's Fig. 3; where they differ by seed (randomised
+fields, the single lanes), each run gets a panel of its own field, the first
+:data:`MAX_PANELS` runs of the protocol (:func:`protocol_figures`).
+"""
 
 from __future__ import annotations
 
 import math
 import textwrap
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import gymnasium as gym
 import numpy as np
 
 from cropnav_gym.errors import require_extra
 from cropnav_gym.experiments.report import COVERAGE, Summary, format_metres, json_ready
 from cropnav_gym.fileio import write_json_atomic
 from cropnav_gym.geo import LocalFrame, episode_geojson
-from cropnav_gym.plotting import counted, plot_field, save_figure
+from cropnav_gym.plotting import counted, field_view, legend_below, plot_field, save_figure
 from cropnav_gym.sim.field import Field
+
+if TYPE_CHECKING:
+    import matplotlib.figure
+
+#: The most runs a paths figure draws on fields that differ by seed, one panel each; the
+#: figure says how many of the protocol's runs it shows.
+MAX_PANELS = 6
+
+
+@dataclass(frozen=True)
+class RunField:
+    """What one run drove on: its seed's field, mission path and geodetic frame."""
+
+    seed: int
+    field: Field
+    mission: np.ndarray  # (m, 2) [m] the start point and the waypoints
+    frame: LocalFrame | None  # None: a generated field, which has no place on Earth
+
+    def same_layout(self, other: RunField) -> bool:
+        """The same rows and the same mission: a path of one lies on the other as it lay."""
+        return self.field.plots == other.field.plots and np.array_equal(self.mission, other.mission)
+
+
+def run_fields(env_id: str, env_kwargs: dict[str, Any], seeds: Sequence[int]) -> list[RunField]:
+    """The field, mission path and frame of each seed of ``env_id`` made with ``env_kwargs``
+    (a learning task's: its base env's), as its runs met them."""
+    env = gym.make(env_id, **env_kwargs)
+    fields = []
+    try:
+        for seed in seeds:
+            _, info = env.reset(seed=int(seed))
+            base = getattr(env.unwrapped, "base", env.unwrapped)  # the learning tasks wrap it
+            mission = np.array(info["mission_path"][: info["mission_path_count"]], dtype=float)
+            fields.append(RunField(int(seed), base.field, mission, base.scenario.mission.frame()))
+    finally:
+        env.close()
+    return fields
+
+
+def protocol_figures(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    runs: list[dict[str, Any]],
+    summary: Summary,
+    target: Path,
+) -> Path:
+    """A protocol's paths figure ``target`` and, on a field with a geodetic origin, its runs on a
+    map beside it (``target`` as ``.geojson``; removed otherwise, as a previous suite's is not
+    this one's).
+
+    The first :data:`MAX_PANELS` runs' fields tell whether the protocol's rows and mission
+    differ by seed: if not, :func:`paths_figure` draws every run over the first one's field;
+    if so, :func:`paths_panels` draws each of those runs over its own.
+    """
+    if not runs:
+        raise ValueError(f"{summary.protocol}: no runs to draw")
+    shown = run_fields(env_id, env_kwargs, [int(r["seed"]) for r in runs[:MAX_PANELS]])
+    shared = all(f.same_layout(shown[0]) for f in shown[1:])
+    if shared:
+        paths_figure(shown[0].field, shown[0].mission, runs, summary, target)
+    else:
+        paths_panels(shown, runs, summary, target)
+    geojson = target.with_suffix(".geojson")
+    if shown[0].frame is None:
+        geojson.unlink(missing_ok=True)
+    elif shared:
+        paths_geojson(shown[0].frame, shown[0].mission, runs, geojson)
+    else:  # every run with its own field's mission and frame
+        rest = run_fields(env_id, env_kwargs, [int(r["seed"]) for r in runs[len(shown) :]])
+        runs_geojson([*shown, *rest], runs, geojson)
+    return target
 
 
 def _events(runs: list[dict[str, Any]], key: str) -> np.ndarray:
@@ -38,31 +119,92 @@ def seed_list(seeds: list[int]) -> str:
     return ", ".join(map(str, seeds))
 
 
-def paths_figure(
-    field: Field, mission: np.ndarray, runs: list[dict[str, Any]], summary: Summary, path: Path
-) -> Path:
-    """Every run's driven path over the field of the first run's seed (the rows lie in the
-    same place for every seed; stalks, gaps and patches differ), as in the paper's Fig. 3."""
-    pieces = []
-    for r in runs:
-        pieces.extend([_trajectory(r), np.full((1, 2), np.nan)])
-    trajectory = np.vstack(pieces) if pieces else None
-    seeds = seed_list([int(r["seed"]) for r in runs])
-    title = (
+def _headline(summary: Summary, seeds: str) -> str:
+    return (
         f"{summary.title}: {summary.runs} runs (seeds {seeds})\n"
         f"{summary.distance_m:.0f} m, {counted(summary.recoveries, 'recovery', 'recoveries')}, "
         f"{counted(summary.interventions, 'intervention')}, "
         f"{format_metres(summary.m_per_intervention)} m/intervention"
     )
+
+
+def paths_figure(
+    field: Field, mission: np.ndarray, runs: list[dict[str, Any]], summary: Summary, path: Path
+) -> Path:
+    """Every run's driven path over one field, as in the paper's Fig. 3: for a protocol whose
+    rows and mission are the same for every seed (:meth:`RunField.same_layout`), drawn with
+    the first run's stalks, gaps and patches."""
+    pieces = []
+    for r in runs:
+        pieces.extend([_trajectory(r), np.full((1, 2), np.nan)])
+    trajectory = np.vstack(pieces) if pieces else None
     ax = plot_field(
         field,
         mission=mission,
         trajectory=trajectory,
         recoveries=_events(runs, "recovery_events"),
         interventions=_events(runs, "intervention_events"),
-        title=title,
+        title=_headline(summary, seed_list([int(r["seed"]) for r in runs])),
     )
     return save_figure(ax.figure, path)
+
+
+def paths_panels(
+    fields: Sequence[RunField], runs: list[dict[str, Any]], summary: Summary, path: Path
+) -> Path:
+    """:func:`panels_figure` written to ``path``."""
+    return save_figure(panels_figure(fields, runs, summary), path)
+
+
+def panels_figure(
+    fields: Sequence[RunField], runs: list[dict[str, Any]], summary: Summary
+) -> matplotlib.figure.Figure:
+    """One panel per run of ``fields`` (the first runs of the protocol, in order), each run's
+    path over its own field and mission; the title's totals are over every run."""
+    require_extra("matplotlib", "the paths figure")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    by_seed = {int(r["seed"]): r for r in runs}
+    drawn = [(f, by_seed[f.seed]) for f in fields]
+    aspects = []
+    for run_field, run in drawn:
+        xmin, ymin, xmax, ymax = field_view(run_field.field, _trajectory(run), run_field.mission)
+        aspects.append(float(np.clip((ymax - ymin) / max(xmax - xmin, 1e-9), 0.08, 1.0)))
+    width = 12.0
+    fig = Figure(
+        figsize=(width, sum(width * a + 0.45 for a in aspects) + 1.4),
+        dpi=150,
+        layout="constrained",
+    )
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(drawn), 1, squeeze=False, height_ratios=aspects)[:, 0]
+    for ax, (run_field, run) in zip(axes, drawn, strict=True):
+        plot_field(
+            run_field.field,
+            ax,
+            mission=run_field.mission,
+            trajectory=_trajectory(run),
+            recoveries=_events([run], "recovery_events"),
+            interventions=_events([run], "intervention_events"),
+            title=(
+                f"seed {run_field.seed}: {run['distance_m']:.0f} m, "
+                f"{counted(run['recoveries'], 'recovery', 'recoveries')}, "
+                f"{counted(run['interventions'], 'intervention')}"
+            ),
+            legend=False,
+        )
+        ax.title.set_fontsize("small")
+    shown = (
+        f"each run over its own field (the rows differ by seed); the first {len(drawn)} of "
+        f"{len(runs)} runs"
+        if len(drawn) < len(runs)
+        else "each run over its own field (the rows differ by seed)"
+    )
+    seeds = seed_list([int(r["seed"]) for r in runs])
+    fig.suptitle(f"{_headline(summary, seeds)}\n{shown}")
+    legend_below(axes[-1], [f.field for f, _ in drawn], others=axes[:-1])
+    return fig
 
 
 #: Run metrics a map's driven-path feature carries (the events are features of their own).
@@ -80,25 +222,48 @@ MAP_PROPERTIES = (
 )
 
 
+def _run_features(
+    frame: LocalFrame, mission: np.ndarray | None, run: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """A run's GeoJSON features (:func:`cropnav_gym.geo.episode_geojson`), each naming its
+    seed; the mission among them when ``mission`` is given."""
+    collection = episode_geojson(
+        frame,
+        _trajectory(run),
+        run["recovery_events"],
+        run["intervention_events"],
+        mission,
+        properties={key: run[key] for key in MAP_PROPERTIES if key in run},
+    )
+    for feature in collection["features"]:
+        feature["properties"].setdefault("seed", run["seed"])
+    return collection["features"]
+
+
 def paths_geojson(
     frame: LocalFrame, mission: np.ndarray, runs: list[dict[str, Any]], path: Path
 ) -> Path:
     """Every run's driven path, recoveries and interventions as one GeoJSON FeatureCollection
-    in WGS84 (:func:`cropnav_gym.geo.episode_geojson` per run; each feature names its run's
-    seed), with the mission of the first run's seed once."""
+    in WGS84 (each feature names its run's seed), with the mission, the same for every run,
+    once: for a protocol whose rows and mission are the same for every seed."""
     features = []
     for i, run in enumerate(runs):
-        collection = episode_geojson(
-            frame,
-            _trajectory(run),
-            run["recovery_events"],
-            run["intervention_events"],
-            mission if i == 0 else None,
-            properties={key: run[key] for key in MAP_PROPERTIES if key in run},
-        )
-        for feature in collection["features"]:
-            feature["properties"].setdefault("seed", run["seed"])
-        features.extend(collection["features"])
+        features.extend(_run_features(frame, mission if i == 0 else None, run))
+    collection = {"type": "FeatureCollection", "features": features}
+    return write_json_atomic(path, json_ready(collection))
+
+
+def runs_geojson(fields: Sequence[RunField], runs: list[dict[str, Any]], path: Path) -> Path:
+    """Every run's driven path, recoveries and interventions with its own mission (each feature
+    naming its seed), placed by its own field's frame: for a protocol whose fields differ by
+    seed, where no one mission is every run's. A field without a frame is refused."""
+    by_seed = {f.seed: f for f in fields}
+    features = []
+    for run in runs:
+        run_field = by_seed[int(run["seed"])]
+        if run_field.frame is None:
+            raise ValueError(f"seed {run_field.seed}: its field has no geodetic origin")
+        features.extend(_run_features(run_field.frame, run_field.mission, run))
     collection = {"type": "FeatureCollection", "features": features}
     return write_json_atomic(path, json_ready(collection))
 
