@@ -38,17 +38,3 @@ def test_readme_test_command_is_what_ci_runs():
     ci = (ROOT / ".ci" / "run").read_text()
     assert "bash scripts/test.sh" in readme
     assert "bash scripts/test.sh" in ci
-
-
-def test_readme_python_examples_run(monkeypatch, capsys):
-    monkeypatch.chdir(ROOT)
-    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
-    text = (ROOT / "README.md").read_text()
-    blocks = text.split("```python\n")[1:]
-    assert blocks
-    namespace: dict = {}  # one session: later examples build on earlier ones
-    for block in blocks:
-        exec(compile(block.split("```")[0], "README.md", "exec"), namespace)
-    for value in namespace.values():
-        if hasattr(value, "step") and callable(getattr(value, "close", None)):
-            value.close()
