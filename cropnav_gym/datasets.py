@@ -354,8 +354,9 @@ def add_dataset_arguments(parser: argparse.ArgumentParser) -> None:
     )
     collect_parser.add_argument(
         "--env-id",
-        help=f"the env id: one of {', '.join(ENV_IDS)} for the stack's drivers; a trained "
-        "agent's own id (the default) for ppo:<folder>",
+        help=f"the env id: one of {', '.join(ENV_IDS)} or "
+        f"{', '.join(_RAW_OBSERVATION_IDS)} for the stack's drivers; a trained agent's own id "
+        "(the default) for ppo:<folder>",
     )
     collect_parser.add_argument(
         "--episodes",

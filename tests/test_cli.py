@@ -250,13 +250,26 @@ def test_a_learning_task_id_is_refused_saying_which_ids_and_why(
 def test_the_help_of_each_command_says_which_ids_it_accepts(
     capsys: pytest.CaptureFixture,
 ) -> None:
-    expected = {"serpentine": DRIVABLE_IDS, "render": DRIVABLE_IDS, "train": ALL_IDS}
+    from cropnav_gym.config import load_yaml
+
+    recipes = list(load_yaml(Path(__file__).resolve().parents[1] / "training" / "ppo.yaml"))
+    expected = {"serpentine": DRIVABLE_IDS, "render": DRIVABLE_IDS, "train": recipes}
     for command, ids in expected.items():
         with pytest.raises(SystemExit):
             main([command, "--help"])
         # argparse wraps lines at hyphens too
         help_text = re.sub(r"-\s+", "-", " ".join(capsys.readouterr().out.split()))
         assert all(env_id in help_text for env_id in ids), command
+        if command == "train":  # it offers no id that has no recipe
+            assert not [i for i in ALL_IDS if i not in recipes and i in help_text]
+    assert main(["envs"]) == 0
+    offered, env_id = [], None  # the ids whose entry offers train
+    for line in capsys.readouterr().out.splitlines():
+        if not line.startswith(" "):
+            env_id = line
+        elif line.split()[0] == "commands" and "train (" in line:
+            offered.append(env_id)
+    assert sorted(offered) == sorted(recipes)
 
 
 @pytest.mark.parametrize(

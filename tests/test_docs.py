@@ -1,10 +1,17 @@
-"""The docs match the code: every scenario key is documented, every id is in the README."""
+"""The docs match the code: every scenario key is documented, every id is in the README, the
+experiment's help describes every suite (the code blocks: tests/test_doc_blocks.py)."""
 
 import dataclasses
+import re
 from pathlib import Path
 
+import pytest
+
 import cropnav_gym
+from cropnav_gym.cli import main
 from cropnav_gym.envs.scenario import RandomizeSpec, Scenario
+from cropnav_gym.experiments.experiment import DEFAULT_SEEDS
+from cropnav_gym.experiments.protocols import PAPER_PROTOCOLS, SUITES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,3 +45,14 @@ def test_readme_test_command_is_what_ci_runs():
     ci = (ROOT / ".ci" / "run").read_text()
     assert "bash scripts/test.sh" in readme
     assert "bash scripts/test.sh" in ci
+
+
+def test_experiment_help_describes_every_suite_and_its_seed_default(capsys):
+    with pytest.raises(SystemExit):
+        main(["experiment", "-h"])
+    text = " ".join(capsys.readouterr().out.split())
+    counts = {4: "four", 5: "five", 6: "six"}
+    assert f"Table I's {counts[len(PAPER_PROTOCOLS)]} protocols" in text
+    for suite in SUITES:
+        assert re.search(rf"\b{suite}: ", text), f"experiment -h does not describe {suite}"
+        assert f"{suite} {DEFAULT_SEEDS[suite]}" in text, f"{suite}'s seed default"
