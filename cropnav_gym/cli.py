@@ -231,7 +231,9 @@ def _add_serpentine_arguments(parser: argparse.ArgumentParser) -> None:
         "--driver",
         choices=list(DRIVERS),
         default="cropnav",
-        help="cropnav (the stack, default), its ablations no-recovery and gnss-only, or the "
+        help="cropnav (the stack, default), its ablations no-recovery and gnss-only, "
+        "cropnav-engineered (with the rules beyond the paper), cropnav-hold (in-row held "
+        "through a short loss of row points), row-follower (in-row mode throughout), or the "
         "ground-truth oracle",
     )
     _add_agent_argument(parser)

@@ -56,3 +56,15 @@ def test_experiment_help_describes_every_suite_and_its_seed_default(capsys):
     for suite in SUITES:
         assert re.search(rf"\b{suite}: ", text), f"experiment -h does not describe {suite}"
         assert f"{suite} {DEFAULT_SEEDS[suite]}" in text, f"{suite}'s seed default"
+
+
+def test_serpentine_help_describes_every_driver(capsys):
+    from cropnav_gym.experiments.drivers import DRIVERS
+
+    with pytest.raises(SystemExit):
+        main(["serpentine", "-h"])
+    text = capsys.readouterr().out
+    # the help after the choices' line, up to the next option; argparse wraps at hyphens too
+    described = text.split("--driver {")[-1].split("\n", 1)[1].split("--agent")[0]
+    described = re.sub(r"-\s+", "-", " ".join(described.split()))
+    assert [name for name in DRIVERS if name not in described] == [], described
