@@ -195,12 +195,9 @@ def panels_figure(
             legend=False,
         )
         ax.title.set_fontsize("small")
-    shown = (
-        f"each run over its own field (the rows differ by seed); the first {len(drawn)} of "
-        f"{len(runs)} runs"
-        if len(drawn) < len(runs)
-        else "each run over its own field (the rows differ by seed)"
-    )
+    shown = "each run over its own field (its rows or mission differ by seed)"
+    if len(drawn) < len(runs):
+        shown += f"; the first {len(drawn)} of {len(runs)} runs"
     seeds = seed_list([int(r["seed"]) for r in runs])
     fig.suptitle(f"{_headline(summary, seeds)}\n{shown}")
     legend_below(axes[-1], [f.field for f, _ in drawn], others=axes[:-1])
