@@ -1,10 +1,17 @@
-"""The docs match the code: every scenario key is documented, every id is in the README."""
+"""The docs match the code: every scenario key is documented, every id is in the README, the
+experiment's help describes every suite (the code blocks: tests/test_doc_blocks.py)."""
 
 import dataclasses
+import re
 from pathlib import Path
 
+import pytest
+
 import cropnav_gym
+from cropnav_gym.cli import main
 from cropnav_gym.envs.scenario import RandomizeSpec, Scenario
+from cropnav_gym.experiments.experiment import DEFAULT_SEEDS
+from cropnav_gym.experiments.protocols import PAPER_PROTOCOLS, SUITES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -40,15 +47,24 @@ def test_readme_test_command_is_what_ci_runs():
     assert "bash scripts/test.sh" in ci
 
 
-def test_readme_python_examples_run(monkeypatch, capsys):
-    monkeypatch.chdir(ROOT)
-    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
-    text = (ROOT / "README.md").read_text()
-    blocks = text.split("```python\n")[1:]
-    assert blocks
-    namespace: dict = {}  # one session: later examples build on earlier ones
-    for block in blocks:
-        exec(compile(block.split("```")[0], "README.md", "exec"), namespace)
-    for value in namespace.values():
-        if hasattr(value, "step") and callable(getattr(value, "close", None)):
-            value.close()
+def test_experiment_help_describes_every_suite_and_its_seed_default(capsys):
+    with pytest.raises(SystemExit):
+        main(["experiment", "-h"])
+    text = " ".join(capsys.readouterr().out.split())
+    counts = {4: "four", 5: "five", 6: "six"}
+    assert f"Table I's {counts[len(PAPER_PROTOCOLS)]} protocols" in text
+    for suite in SUITES:
+        assert re.search(rf"\b{suite}: ", text), f"experiment -h does not describe {suite}"
+        assert f"{suite} {DEFAULT_SEEDS[suite]}" in text, f"{suite}'s seed default"
+
+
+def test_serpentine_help_describes_every_driver(capsys):
+    from cropnav_gym.experiments.drivers import DRIVERS
+
+    with pytest.raises(SystemExit):
+        main(["serpentine", "-h"])
+    text = capsys.readouterr().out
+    # the help after the choices' line, up to the next option; argparse wraps at hyphens too
+    described = text.split("--driver {")[-1].split("\n", 1)[1].split("--agent")[0]
+    described = re.sub(r"-\s+", "-", " ".join(described.split()))
+    assert [name for name in DRIVERS if name not in described] == [], described
