@@ -9,7 +9,7 @@
 # Exits non-zero when a test fails and also when no test ran (pytest's exit code 5).
 set -euo pipefail
 RAY_TESTS=(tests/ray_backend tests/envs/test_env.py tests/envs/test_vector.py tests/envs/test_minari.py
-    tests/test_ecosystem.py tests/test_doc_blocks.py)
+    tests/test_ecosystem.py tests/test_doc_blocks.py::test_the_block_of_an_extra_runs_on_its_own)
 
 run_pytest() {
     local python=$1 status=0

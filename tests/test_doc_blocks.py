@@ -87,11 +87,27 @@ def test_every_fence_is_one_the_test_knows() -> None:
     assert len(readme) >= 6 and any(b.info == "python ray" for b in readme)
 
 
-@pytest.mark.parametrize("block", PYTHON_BLOCKS, ids=lambda block: block.name)
+MAIN_BLOCKS = [block for block in PYTHON_BLOCKS if RUN[block.info] is None]
+EXTRA_BLOCKS = [block for block in PYTHON_BLOCKS if RUN[block.info] is not None]
+
+
+@pytest.mark.parametrize("block", MAIN_BLOCKS, ids=lambda block: block.name)
 def test_the_block_runs_on_its_own(block: Block, tmp_path: Path) -> None:
+    run_block(block, tmp_path)
+
+
+# The Ray venv runs this test alone (scripts/test.sh's RAY_TESTS), not the main venv's blocks
+# again.
+@pytest.mark.parametrize("block", EXTRA_BLOCKS, ids=lambda block: block.name)
+def test_the_block_of_an_extra_runs_on_its_own(block: Block, tmp_path: Path) -> None:
     extra = RUN[block.info]
-    if extra is not None and importlib.util.find_spec(extra) is None:
+    if importlib.util.find_spec(extra) is None:
         pytest.skip(f"needs the {extra} extra: runs in the Ray venv (scripts/test.sh)")
+    run_block(block, tmp_path)
+
+
+def run_block(block: Block, tmp_path: Path) -> None:
+    """Run ``block`` in a fresh interpreter from ``tmp_path``, the repo's folders linked in."""
     for name in LINKED:
         (tmp_path / name).symlink_to(ROOT / name, target_is_directory=True)
     script = tmp_path / "block.py"
