@@ -35,7 +35,6 @@ import json
 import logging
 import os
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,7 +56,7 @@ from cropnav_gym.errors import (
 from cropnav_gym.experiments.drivers import DRIVERS, STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.episode import Episode, episode_metrics, run_episode
 from cropnav_gym.experiments.runner import ENGINES
-from cropnav_gym.fileio import write_atomic, write_json_atomic
+from cropnav_gym.fileio import file_problem, folder_problem, write_atomic, write_json_atomic
 from cropnav_gym.seeds import EVAL
 
 logger = logging.getLogger(__name__)
@@ -146,18 +145,19 @@ def _run_name(args: argparse.Namespace) -> str:
     return f"{args.env_id}_{args.driver}_seed{args.seed}"
 
 
-def _check_writable(folder: Path) -> None:
-    """Create ``folder`` and prove a file can be written there, before any long run."""
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-    except (FileExistsError, NotADirectoryError):
-        raise UsageError(
-            f"cannot write to {str(folder)!r}: it or a parent is not a folder"
-        ) from None
-    except OSError as error:
-        raise UsageError(f"cannot write to {str(folder)!r}: {error.strerror or error}") from None
+def _check_writable(folder: Path, *files: str | Path) -> None:
+    """Create ``folder`` and prove a file can be written there, before any long run; each of
+    ``files`` (relative to ``folder``: ``figures/``, ``video.mp4``) must be writable too, a
+    name ending in a slash as a folder."""
+    problem = folder_problem(folder)
+    if problem is not None:
+        raise UsageError(f"cannot write to {str(folder)!r}: {problem}")
+    for name in files:
+        path = folder / name
+        is_folder = str(name).endswith("/")
+        problem = folder_problem(path) if is_folder else file_problem(path)
+        if problem is not None:
+            raise UsageError(f"cannot write {str(path)!r}: {problem}")
 
 
 def _write_atomic(path: Path, write: Callable[[str], None]) -> None:

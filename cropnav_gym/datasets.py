@@ -23,9 +23,17 @@ datasets under ``~/.minari/datasets`` or ``$MINARI_DATASETS_PATH``.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import logging
+import os
 import re
+import shutil
+import signal
+import tempfile
+import time
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,6 +45,7 @@ from tqdm import tqdm
 from cropnav_gym.envs.registration import ENV_IDS
 from cropnav_gym.errors import UsageError, non_negative_int, positive_int
 from cropnav_gym.experiments.drivers import PPO_PREFIX, STACK_PREFIX, check_driver, make_driver
+from cropnav_gym.fileio import folder_problem
 from cropnav_gym.seeds import SPLITS, check_seeds, split_named
 
 if TYPE_CHECKING:
@@ -174,15 +183,129 @@ def _driver_view(env: gym.Env, observation: Any, benchmark: bool) -> Any:
 
 def _check_dataset_id(dataset_id: str) -> None:
     _minari()
-    from minari.dataset.minari_dataset import parse_dataset_id
+    from minari.dataset.minari_dataset import DATASET_ID_RE
 
-    try:
-        parse_dataset_id(dataset_id)
-    except ValueError:
+    match = DATASET_ID_RE.fullmatch(dataset_id)
+    if match is None or match.group("version") is None or not match.group("namespace"):
         raise UsageError(
-            f"--dataset-id: {dataset_id!r} is not a Minari id (namespace/env/name-vN, e.g. "
-            f"{default_dataset_id('CropNav-v0', 'cropnav')})"
-        ) from None
+            f"--dataset-id: {dataset_id!r} is not a Minari id with a namespace and a version "
+            f"(namespace/env/name-vN, e.g. {default_dataset_id('CropNav-v0', 'cropnav')})"
+        )
+
+
+#: The prefix of a collection's private folder in the Minari root: Minari lists only folders
+#: whose names do not start with a dot, so a dataset being written there is never seen.
+STAGING_PREFIX = ".cropnav-collect-"
+#: The file a collection holds locked while it runs: a staging folder whose lock is free was
+#: left by a collection that died (``kill -9``, a power cut) and is removed.
+STAGING_LOCK = "lock"
+#: [s] How long a new collection's folder may be without its lock file.
+STAGING_SETUP_TIME = 60.0
+
+
+def datasets_root() -> Path:
+    """Minari's local datasets folder: ``$MINARI_DATASETS_PATH``, else ``~/.minari/datasets``."""
+    configured = os.environ.get("MINARI_DATASETS_PATH")
+    if configured is not None and not configured.strip():
+        raise UsageError("MINARI_DATASETS_PATH is set but empty: unset it or name a folder")
+    return Path(configured) if configured else Path.home() / ".minari" / "datasets"
+
+
+def _root_named(root: Path) -> str:
+    where = "MINARI_DATASETS_PATH" if os.environ.get("MINARI_DATASETS_PATH") else "Minari's root"
+    return f"{where} {str(root)!r}"
+
+
+def _check_root(root: Path, *, write: bool) -> None:
+    """The Minari root is a folder (and, to ``write``, one this process can write in)."""
+    if root.exists() and not root.is_dir():
+        raise UsageError(f"{_root_named(root)} is not a folder")
+    if write:
+        problem = folder_problem(root)
+        if problem is not None:
+            raise UsageError(f"cannot write datasets to {_root_named(root)}: {problem}")
+    elif any(parent.exists() and not parent.is_dir() for parent in root.parents):
+        raise UsageError(f"{_root_named(root)}: a parent is not a folder")
+
+
+def remove_leftovers(root: Path) -> list[Path]:
+    """Remove the private folders of collections that died in ``root``; returns them.
+
+    A collection holds a lock on a file in its folder while it runs; the lock is freed by the
+    kernel when the process ends, however it ends. A folder whose lock can be taken, or
+    without a lock file, is a dead collection's and is removed with a warning naming it.
+    """
+    removed = []
+    for folder in sorted(root.glob(STAGING_PREFIX + "*")):
+        if not folder.is_dir() or _held(folder / STAGING_LOCK):
+            continue
+        shutil.rmtree(folder, ignore_errors=True)
+        if folder.exists():
+            logger.warning("cannot remove %s, an interrupted collection's folder", folder)
+            continue
+        logger.warning("removed %s, the folder of an interrupted collection", folder)
+        removed.append(folder)
+    return removed
+
+
+def _held(lock_path: Path) -> bool:
+    """Whether a running collection holds the lock at ``lock_path``."""
+    try:
+        import fcntl
+    except ImportError:  # Windows: a running collection's open files cannot be removed anyway
+        return False
+    try:
+        handle = os.open(lock_path, os.O_RDWR)
+    except OSError:  # no lock file: dead, unless it was made a moment ago and is being set up
+        return time.time() - lock_path.parent.stat().st_mtime < STAGING_SETUP_TIME
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(handle)  # closing it frees a lock taken here
+    return False
+
+
+@contextlib.contextmanager
+def _minari_root(root: Path) -> Iterator[None]:
+    """``MINARI_DATASETS_PATH`` set to ``root`` inside the block (Minari reads it at each call)."""
+    previous = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = previous
+
+
+@contextlib.contextmanager
+def _staging(root: Path) -> Iterator[Path]:
+    """A private Minari root inside ``root`` for one collection, locked while it runs and
+    removed after it, with ``MINARI_DATASETS_PATH`` pointing at it."""
+    folder = Path(tempfile.mkdtemp(dir=root, prefix=STAGING_PREFIX))
+    handle = os.open(folder / STAGING_LOCK, os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        try:
+            import fcntl
+        except ImportError:
+            pass
+        else:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with _minari_root(folder):
+            yield folder
+    finally:
+        os.close(handle)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _hook(point: str) -> None:
+    """Tests stop a collection at ``point`` (``$CROPNAV_DATASET_TEST_STOP``) to show that an
+    interrupted one leaves no dataset behind: the process kills itself there, as ``kill -9``."""
+    if os.environ.get("CROPNAV_DATASET_TEST_STOP") == point:
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def collect(collection: Collection, *, progress: bool | None = None) -> MinariDataset:
@@ -190,60 +313,117 @@ def collect(collection: Collection, *, progress: bool | None = None) -> MinariDa
 
     ``progress``: a tqdm bar over the episodes; None shows it on a terminal only.
 
+    The dataset is there whole or not at all: it is written in a private folder of the
+    Minari root (:data:`STAGING_PREFIX`, which Minari does not list) and moved into place by
+    one rename once complete. A collection that dies leaves only that folder, which the next
+    ``collect`` or ``list`` removes (:func:`remove_leftovers`).
+
     Raises:
-        UsageError: a dataset with that id exists already (Minari never overwrites one).
+        UsageError: the Minari root is not a writable folder, or something is at the
+            dataset's place already (Minari never overwrites a dataset; a damaged one is
+            named as such).
     """
     minari = _minari()
-    if collection.dataset_id in minari.list_local_datasets():
-        raise UsageError(
-            f"dataset {collection.dataset_id} exists already (Minari keeps each version): give "
-            "--dataset-id with the next version, or delete it with minari.delete_dataset"
-        )
+    root = datasets_root()
+    _check_root(root, write=True)
+    remove_leftovers(root)
+    _check_free(root, collection.dataset_id)
     driver = make_driver(collection.driver)
-    env = minari.DataCollector(
-        gym.make(collection.env_id, **collection.env_kwargs), record_infos=True
-    )
-    # a stack driver on a learning task reads the base env's observation (every sensor)
-    benchmark = collection.env_id in ENV_IDS or collection.driver.startswith(PPO_PREFIX)
-    steps = 0
-    try:
-        for seed in tqdm(
-            collection.seeds,
-            desc="episodes",
-            unit="ep",
-            disable=None if progress is None else not progress,
-        ):
-            observation, info = env.reset(seed=seed)
-            driver.reset(info)
-            done = False
-            while not done:
-                seen = _driver_view(env, observation, benchmark)
-                action = np.asarray(driver.act(seen, info), dtype=env.action_space.dtype)
-                observation, _, terminated, truncated, info = env.step(action)
-                done = terminated or truncated
-                steps += 1
-        split = next(s for s in SPLITS.values() if collection.seeds[0] in s)
-        with warnings.catch_warnings():
-            # Minari asks for a code permalink and an author email, which a local collection
-            # does not have; the description says what made the data.
-            warnings.filterwarnings("ignore", message=r".*(code_permalink|author_email)")
-            dataset = env.create_dataset(
-                dataset_id=collection.dataset_id,
-                eval_env=env.spec,
-                algorithm_name=driver.label,
-                author="cropnav-gym",
-                description=(
-                    f"{driver.label} on {collection.env_id}: {len(collection.seeds)} episodes, "
-                    f"seeds {collection.seeds[0]}–{collection.seeds[-1]} of the {split}, "
-                    f"recorded with cropnav dataset collect --driver {collection.driver}"
-                ),
-            )
-    finally:
-        env.close()
+    with _staging(root) as staging:
+        env = minari.DataCollector(
+            gym.make(collection.env_id, **collection.env_kwargs), record_infos=True
+        )
+        try:
+            steps = _drive(env, driver, collection, progress)
+            _hook("before-save")
+            split = next(s for s in SPLITS.values() if collection.seeds[0] in s)
+            with warnings.catch_warnings():
+                # Minari asks for a code permalink and an author email, which a local
+                # collection does not have; the description says what made the data.
+                warnings.filterwarnings("ignore", message=r".*(code_permalink|author_email)")
+                env.create_dataset(
+                    dataset_id=collection.dataset_id,
+                    eval_env=env.spec,
+                    algorithm_name=driver.label,
+                    author="cropnav-gym",
+                    description=(
+                        f"{driver.label} on {collection.env_id}: {len(collection.seeds)} "
+                        f"episodes, seeds {collection.seeds[0]}–{collection.seeds[-1]} of the "
+                        f"{split}, recorded with cropnav dataset collect --driver "
+                        f"{collection.driver}"
+                    ),
+                )
+        finally:
+            env.close()
+        _hook("before-move")
+        _publish(staging / collection.dataset_id, root, collection.dataset_id)
+    _hook("after-move")
     logger.info(
         "wrote %s: %d episodes, %d steps", collection.dataset_id, len(collection.seeds), steps
     )
-    return dataset
+    return minari.load_dataset(collection.dataset_id)
+
+
+def _drive(env: Any, driver: Any, collection: Collection, progress: bool | None) -> int:
+    """Run every episode of ``collection`` through the DataCollector ``env``; the steps."""
+    # a stack driver on a learning task reads the base env's observation (every sensor)
+    benchmark = collection.env_id in ENV_IDS or collection.driver.startswith(PPO_PREFIX)
+    steps = 0
+    for seed in tqdm(
+        collection.seeds,
+        desc="episodes",
+        unit="ep",
+        disable=None if progress is None else not progress,
+    ):
+        observation, info = env.reset(seed=seed)
+        driver.reset(info)
+        done = False
+        while not done:
+            seen = _driver_view(env, observation, benchmark)
+            action = np.asarray(driver.act(seen, info), dtype=env.action_space.dtype)
+            observation, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            steps += 1
+        _hook("after-episode")
+    return steps
+
+
+def _check_free(root: Path, dataset_id: str) -> None:
+    """Nothing is at ``dataset_id``'s place in ``root``: neither a dataset nor a damaged one."""
+    target = root / dataset_id
+    if not (target.exists() or target.is_symlink()):
+        return
+    if dataset_id in _minari().list_local_datasets():
+        raise UsageError(
+            f"dataset {dataset_id} exists already (Minari keeps each version): give "
+            "--dataset-id with the next version, or delete it with minari.delete_dataset"
+        )
+    raise UsageError(
+        f"dataset {dataset_id} exists already but is damaged or incomplete ({target} is not a "
+        "readable Minari dataset; cropnav dataset list names its problem): delete that "
+        "folder, or give --dataset-id with the next version"
+    )
+
+
+def _publish(staged: Path, root: Path, dataset_id: str) -> None:
+    """Move the complete dataset ``staged`` to ``dataset_id``'s place in ``root``: one
+    rename, so that the place holds the whole dataset or nothing."""
+    from minari.namespace import create_namespace, list_local_namespaces
+
+    target = root / dataset_id
+    namespace = dataset_id.rsplit("/", 1)[0]
+    with _minari_root(root):
+        if namespace not in list_local_namespaces():
+            create_namespace(namespace)
+        _check_free(root, dataset_id)  # a collection of the same id may have ended meanwhile
+    target.parent.mkdir(parents=True, exist_ok=True)
+    os.rename(staged, target)  # refuses a non-empty target; _check_free refused any other
+    if os.name == "posix":  # the rename made durable, as fileio.write_atomic does
+        handle = os.open(target.parent, os.O_RDONLY)
+        try:
+            os.fsync(handle)
+        finally:
+            os.close(handle)
 
 
 @dataclass(frozen=True)
@@ -311,15 +491,85 @@ def _steps(observations: Any) -> list[Any]:
 
 
 def local_datasets(prefix: str | None = NAMESPACE) -> list[DatasetCheck]:
-    """Every local Minari dataset whose id starts with ``prefix`` (None: all), checked."""
+    """Every local Minari dataset whose id starts with ``prefix`` (None: all), checked.
+
+    Folders that Minari itself passes over — a dataset without its ``data/`` files or
+    metadata (a collection cut short by an older release, a copy cut short), Minari's own
+    temporary folders of an interrupted ``DataCollector`` — are listed too, as damaged. The
+    folders of interrupted collections of this module are removed (:func:`remove_leftovers`).
+
+    Raises:
+        UsageError: the Minari root is not a folder.
+    """
     minari = _minari()
+    root = datasets_root()
+    _check_root(root, write=False)
+    if not root.is_dir():
+        return []
+    remove_leftovers(root)
+    with _minari_root(root), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"Misconfigured dataset")  # reported below
+        listed = set(minari.list_local_datasets(prefix=prefix))
     checks = []
-    for dataset_id in sorted(minari.list_local_datasets(prefix=prefix)):
+    for dataset_id in sorted(listed | set(_dataset_folders(root, prefix))):
+        if dataset_id not in listed:
+            problem = _folder_problem(root / dataset_id, dataset_id)
+            checks.append(DatasetCheck(dataset_id, None, 0, 0, (problem,)))
+            continue
         try:
-            checks.append(check_dataset(minari.load_dataset(dataset_id)))
+            with _minari_root(root):
+                checks.append(check_dataset(minari.load_dataset(dataset_id)))
         except Exception as err:  # a damaged file must not hide the others
-            checks.append(DatasetCheck(dataset_id, None, 0, 0, (f"cannot be loaded: {err}",)))
+            message = " ".join(str(err).split())[:200]
+            checks.append(DatasetCheck(dataset_id, None, 0, 0, (f"cannot be loaded: {message}",)))
     return checks
+
+
+#: A Minari dataset folder's name ends in its version.
+_VERSIONED = re.compile(r".+-v\d+$")
+
+
+def _dataset_folders(root: Path, prefix: str | None) -> list[str]:
+    """The ids of the folders under ``root`` that are, or were meant to be, datasets: those
+    holding ``data/`` or named ``<name>-vN``; and Minari's temporary collection folders
+    (``tmp*`` holding ``data/``) at the top, whatever ``prefix``."""
+    found = []
+
+    def walk(folder: Path) -> None:
+        for child in sorted(folder.iterdir()):
+            if not child.is_dir() or child.name.startswith("."):
+                continue
+            if (child / "data").is_dir() or _VERSIONED.fullmatch(child.name):
+                found.append(child.relative_to(root).as_posix())
+            else:
+                walk(child)
+
+    start = root / prefix if prefix else root
+    if start.is_dir():
+        walk(start)
+    if prefix:
+        found += [
+            child.name
+            for child in root.glob("tmp*")
+            if child.is_dir() and (child / "data").is_dir()
+        ]
+    return found
+
+
+def _folder_problem(folder: Path, dataset_id: str) -> str:
+    """Why Minari does not list the dataset folder ``folder``."""
+    if "/" not in dataset_id and dataset_id.startswith("tmp"):
+        return f"{folder} is the temporary folder of an interrupted Minari collection: delete it"
+    metadata = folder / "data" / "metadata.json"
+    if not metadata.is_file():
+        return f"incomplete: {metadata} is missing (an interrupted collection?): delete {folder}"
+    try:
+        recorded = json.loads(metadata.read_bytes()).get("dataset_id")
+    except (OSError, ValueError, AttributeError) as err:
+        return f"{metadata} is damaged ({err}): delete {folder}"
+    if recorded != dataset_id:
+        return f"{metadata} names {recorded!r}, not this folder's id: a dataset moved by hand"
+    return f"{folder} is not a dataset Minari can read"
 
 
 def add_dataset_arguments(parser: argparse.ArgumentParser) -> None:

@@ -67,3 +67,38 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+def folder_problem(folder: str | os.PathLike[str]) -> str | None:
+    """Why files cannot be written in ``folder``, which is created if missing; None if they can.
+
+    Checked before a long run, so that its results are not lost at the end: the folder (or a
+    parent) is a file, it cannot be created, it is not writable (``os.access``), or a probe
+    file cannot be made in it (a read-only file system, a full disk).
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        return "it or a parent is not a folder"
+    except OSError as error:
+        return f"it cannot be created: {error.strerror or error}"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return "it is read-only"
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as error:
+        return f"a file cannot be written there: {error.strerror or error}"
+    return None
+
+
+def file_problem(path: str | os.PathLike[str]) -> str | None:
+    """Why a file cannot be written at ``path`` (see :func:`folder_problem`); None if it can."""
+    path = Path(path)
+    if path.is_dir():
+        return "it is a folder"
+    if path.exists() and not path.is_file():
+        return "it is not a regular file"
+    problem = folder_problem(path.parent)
+    return None if problem is None else f"its folder {str(path.parent)!r}: {problem}"

@@ -17,6 +17,8 @@ id (``CropNav-v0`` unless another is named); the stack is told each episode's mi
 
 from __future__ import annotations
 
+import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,44 +42,75 @@ STACK_ENV_ID = "CropNav-v0"
 class TrainedRun:
     """What a trained agent's folder recorded about the env it was trained on."""
 
-    folder: Path  # the agent's folder, holding model.zip and config.yml
+    folder: Path  # the agent's folder, holding its config.yml
     env_id: str  # the registered id it was trained on
     env_kwargs: dict[str, Any]  # gym.make(env_id, **env_kwargs), as trained
+    model: Path  # the model zip: the one named, else the folder's model.zip
 
     @property
-    def model(self) -> Path:
-        return self.folder / MODEL_FILE
+    def config(self) -> Path:
+        return self.folder / CONFIG_FILE
 
 
 def trained_run(path: str | Path) -> TrainedRun:
-    """The recorded env of a trained agent: ``path`` is its folder or its ``model.zip``.
+    """The recorded env of a trained agent: ``path`` is its folder or a model zip in it.
+
+    A zip named is the model (``DIR/best_model.zip`` is that model, not ``DIR/model.zip``);
+    the recipe is the ``config.yml`` beside it.
 
     Raises:
         FileNotFoundError: no agent there (the committed agents come with the repository, not
             with the wheel).
-        ConfigError: its ``config.yml`` is not one recipe keyed by a registered env id.
+        ConfigError: its ``config.yml`` is missing, or not one recipe keyed by a registered env
+            id with a mapping of env kwargs.
     """
     path = Path(path)
-    folder = path.parent if path.suffix == ".zip" else path
-    if not (folder / MODEL_FILE).is_file():
+    is_zip = path.suffix == ".zip" and not path.is_dir()
+    folder, model = (path.parent, path) if is_zip else (path, path / MODEL_FILE)
+    if not model.is_file():
         raise FileNotFoundError(
-            f"no trained agent at {str(path)!r}: expected a folder holding {MODEL_FILE} and "
-            f"{CONFIG_FILE} (the committed agents/ppo_*/ come with the repository, not the "
-            "wheel; cropnav train writes runs/ppo/<env id>_seed<seed>/)"
+            f"no trained agent at {str(path)!r}: expected a model zip, or a folder holding "
+            f"{MODEL_FILE} and {CONFIG_FILE} (the committed agents/ppo_*/ come with the "
+            "repository, not the wheel; cropnav train writes runs/ppo/<env id>_seed<seed>/)"
         )
     config_path = folder / CONFIG_FILE
+    if not config_path.is_file():
+        raise ConfigError(
+            f"{config_path}: missing; a trained agent's folder records the env it was trained "
+            f"on there, beside {model.name}"
+        )
     config = load_yaml(config_path)
     if len(config) != 1:
         raise ConfigError(
             f"{config_path}: expected one recipe keyed by its env id, got {list(config)}"
         )
     env_id, recipe = next(iter(config.items()))
-    if env_id not in gym.registry:
+    if not isinstance(env_id, str) or env_id not in gym.registry:
         raise ConfigError(f"{config_path}: {env_id!r} is not a registered env id")
+    if recipe is not None and not isinstance(recipe, dict):
+        raise ConfigError(f"{config_path}: {env_id} must hold a recipe mapping")
     env_kwargs = (recipe or {}).get("env_kwargs") or {}
-    if not isinstance(env_kwargs, dict):
-        raise ConfigError(f"{config_path}: {env_id}.env_kwargs must be a mapping")
-    return TrainedRun(folder, env_id, dict(env_kwargs))
+    if not isinstance(env_kwargs, dict) or not all(isinstance(k, str) for k in env_kwargs):
+        raise ConfigError(f"{config_path}: {env_id}.env_kwargs must be a mapping of names")
+    _check_state(folder, env_id)
+    return TrainedRun(folder, env_id, dict(env_kwargs), model)
+
+
+def _check_state(folder: Path, env_id: str) -> None:
+    """A ``state.json`` beside the agent (a training run's) must name the same env id."""
+    state_path = folder / "state.json"
+    if not state_path.is_file():
+        return
+    try:
+        state = json.loads(state_path.read_bytes())
+    except (OSError, ValueError):
+        return  # damaged: it is training's record, which resume rebuilds; the model decides
+    recorded = state.get("env_id") if isinstance(state, dict) else None
+    if isinstance(recorded, str) and recorded != env_id:
+        raise ConfigError(
+            f"{folder / CONFIG_FILE}: names {env_id}, but the run's state.json says it trained "
+            f"on {recorded}: the folder mixes two runs' files"
+        )
 
 
 def load(
@@ -90,9 +123,9 @@ def load(
     """The agent at ``path`` and a new env it runs on.
 
     Args:
-        path: a trained agent's folder or its ``model.zip`` (the env id and kwargs come from its
-            ``config.yml``), or a stack config YAML (``agents/cropnav.yaml``, found from a
-            wheel too).
+        path: a trained agent's folder or a model zip in it (the env id and kwargs come from
+            the folder's ``config.yml``), or a stack config YAML (``agents/cropnav.yaml``,
+            found from a wheel too).
         env_id: for a stack config, the benchmark id to run it on (default ``CropNav-v0``); for
             a trained agent, None or the id it was trained on.
         render_mode: passed to ``gym.make``.
@@ -105,7 +138,9 @@ def load(
 
     Raises:
         FileNotFoundError: nothing at ``path``.
-        ConfigError: an env id the agent cannot run on, or a bad config.
+        ConfigError: an env id the agent cannot run on, an env kwarg the env does not take, a
+            bad config, a damaged model zip, or a model whose spaces are not its env's (a
+            ``config.yml`` of another task); the message names the file.
         UsageError: a trained agent without stable-baselines3 installed.
     """
     resolved = shipped.resolve(path)
@@ -126,9 +161,34 @@ def load(
         ) from None
     from cropnav_gym.rl.train import load_trained
 
-    agent = load_trained(run.model)
-    env = gym.make(run.env_id, render_mode=render_mode, **{**run.env_kwargs, **env_kwargs})
+    recorded = f"{run.config} ({run.env_id}.env_kwargs)"
+    env = _make(run.env_id, render_mode, run.env_kwargs, env_kwargs, recorded)
+    try:
+        agent = load_trained(run.model, env.observation_space, env.action_space)
+    except BaseException:
+        env.close()
+        raise
     return agent, env
+
+
+def _make(
+    env_id: str,
+    render_mode: str | None,
+    recorded: dict[str, Any],
+    given: dict[str, Any],
+    where: str,
+) -> gym.Env:
+    """``gym.make(env_id, **recorded, **given)``; a keyword the env does not take is a
+    ConfigError naming it and where it came from (``where``, or the call's keywords)."""
+    try:
+        return gym.make(env_id, render_mode=render_mode, **{**recorded, **given})
+    except TypeError as error:
+        match = re.search(r"keyword argument '(\w+)'", str(error))
+        name = match.group(1) if match else None
+        source = "load(...)'s env kwargs" if name in given or not recorded else where
+        if name is None:
+            raise ConfigError(f"{source}: {env_id} cannot be made with them ({error})") from None
+        raise ConfigError(f"{source}: {env_id} takes no keyword argument {name!r}") from None
 
 
 def _load_stack(
@@ -143,4 +203,4 @@ def _load_stack(
             f"whose observations are the robot's sensors; got {env_id!r}"
         )
     agent = load_agent(path)
-    return agent, gym.make(env_id, render_mode=render_mode, **env_kwargs)
+    return agent, _make(env_id, render_mode, {}, env_kwargs, "env_kwargs")

@@ -166,19 +166,22 @@ PPO_PREFIX = "ppo:"
 
 
 def ppo_driver(path: str) -> PolicyDriver:
-    """A trained agent (its model zip, or the folder holding ``model.zip``) as a driver.
+    """A trained agent (a model zip, or the folder holding ``model.zip``) as a driver.
 
-    Sets torch to one thread in this process: the policy sees one observation at a time, where
-    more threads only add overhead, and the runner's workers, one per core, would otherwise
-    each spin a thread per core against the others.
+    The agent is loaded as :func:`cropnav_gym.load` loads it, checked against the env its
+    ``config.yml`` records: a damaged zip or a model of another task is a ConfigError naming
+    the file, before any episode. Sets torch to one thread in this process: the policy sees
+    one observation at a time, where more threads only add overhead, and the runner's workers,
+    one per core, would otherwise each spin a thread per core against the others.
     """
     import torch
 
-    from cropnav_gym.rl.train import load_trained
+    from cropnav_gym.loading import load
 
     torch.set_num_threads(1)
-
-    return PolicyDriver(load_trained(path), f"PPO agent {Path(path).name}")
+    policy, env = load(path)
+    env.close()
+    return PolicyDriver(policy, f"PPO agent {Path(path).name}")
 
 
 RLLIB_PREFIX = "rllib:"
@@ -191,15 +194,69 @@ RLLIB_POLICY = "cropnav_gym.ray.train:RLlibPolicy"
 
 
 def rllib_driver(path: str) -> PolicyDriver:
-    """An RLlib run folder of ``cropnav train --engine rllib`` as a driver (the ray extra)."""
+    """An RLlib run folder of ``cropnav train --engine rllib`` as a driver (the ray extra).
+
+    Raises:
+        FileNotFoundError: no run folder at ``path``.
+        ConfigError: its ``rllib.json`` is damaged, names an unregistered env id, or the
+            folder has no policy checkpoint; the message names the file.
+    """
     import importlib
 
     import torch
 
+    check_rllib_run(Path(path))
     torch.set_num_threads(1)  # as ppo_driver: one observation at a time
     module, _, name = RLLIB_POLICY.partition(":")
     policy_class = getattr(importlib.import_module(module), name)
     return PolicyDriver(policy_class(path), f"RLlib PPO agent {Path(path).name}")
+
+
+#: The keys every ``rllib.json`` holds (``lidar_encoder`` may be left out).
+RLLIB_RUN_KEYS = ("env_steps", "iterations", "recipe_hash", "env_id", "env_kwargs")
+#: Where an RLlib run folder keeps its policy, below the folder.
+RLLIB_MODULE = ("checkpoint", "learner_group", "learner", "rl_module", "default_policy")
+
+
+def check_rllib_run(run: Path) -> None:
+    """Check what an RLlib run folder must hold before Ray reads it: ``rllib.json`` with the
+    registered env id and its env kwargs, and the policy module's checkpoint folder."""
+    import json
+
+    import gymnasium as gym
+
+    from cropnav_gym.config import ConfigError
+
+    state_path = run / RLLIB_RUN_FILE
+    if not state_path.is_file():
+        raise FileNotFoundError(f"{run}: no {RLLIB_RUN_FILE}, not a cropnav RLlib run folder")
+    try:
+        state = json.loads(state_path.read_bytes())
+    except (OSError, ValueError) as error:
+        raise ConfigError(f"{state_path}: not valid JSON ({error})") from None
+    if not isinstance(state, dict):
+        raise ConfigError(f"{state_path}: not a JSON object")
+    missing = sorted(set(RLLIB_RUN_KEYS) - set(state))
+    unknown = sorted(set(state) - {*RLLIB_RUN_KEYS, "lidar_encoder"})
+    if missing or unknown:
+        raise ConfigError(
+            f"{state_path}: not a cropnav RLlib run's record ("
+            + "; ".join(
+                f"{what}: {', '.join(keys)}"
+                for what, keys in (("missing", missing), ("unknown", unknown))
+                if keys
+            )
+            + ")"
+        )
+    env_id, env_kwargs = state.get("env_id"), state.get("env_kwargs")
+    if not isinstance(env_id, str) or env_id not in gym.registry:
+        raise ConfigError(f"{state_path}: env_id {env_id!r} is not a registered env id")
+    if not isinstance(env_kwargs, dict):
+        raise ConfigError(f"{state_path}: env_kwargs must be a mapping")
+    if not run.joinpath(*RLLIB_MODULE).is_dir():
+        raise ConfigError(
+            f"{run.joinpath(*RLLIB_MODULE)}: missing; the run has no policy checkpoint"
+        )
 
 
 #: A stack with its own config: ``cropnav:<path of an AgentConfig YAML>``.

@@ -480,16 +480,85 @@ def _is_zip(path: Path) -> bool:
         return False
 
 
-def load_trained(path: str | Path) -> PPO:
+def load_trained(
+    path: str | Path,
+    observation_space: gym.Space | None = None,
+    action_space: gym.Space | None = None,
+) -> PPO:
     """A trained agent, for evaluation: a model zip, or a folder holding ``model.zip``.
 
-    The returned model's ``predict(observation, state=None, episode_start=None,
+    The file named is the file loaded: ``path`` ending in ``.zip`` is that zip, whatever its
+    name. The model is checked before it is returned: a zip that is cut short, damaged, of
+    another algorithm or without its policy, and, where ``observation_space`` and
+    ``action_space`` are given (the env it is to drive), a policy made for other spaces, are
+    refused. The returned model's ``predict(observation, state=None, episode_start=None,
     deterministic=True)`` is the policy interface the CropNav stack's agent also has.
+
+    Raises:
+        FileNotFoundError: no such zip.
+        ConfigError: the zip is damaged, not a PPO model, or for other spaces; the message
+            names the file.
     """
     from stable_baselines3 import PPO
+    from stable_baselines3.common.save_util import load_from_zip_file
 
     path = Path(path)
     zip_path = path / "model.zip" if path.is_dir() else path
     if not zip_path.is_file():
         raise FileNotFoundError(f"no trained agent at {str(zip_path)!r}")
-    return PPO.load(zip_path, device="cpu")
+    try:
+        data, _, _ = load_from_zip_file(zip_path, device="cpu", print_system_info=False)
+    except Exception as error:  # see _damaged: any error is the file's damage
+        raise _damaged(zip_path, error) from None
+    problem = _model_data_problem(data)
+    if problem is not None:
+        raise ConfigError(f"{zip_path}: not a trained PPO agent ({problem})")
+    for what, wanted in (("observation", observation_space), ("action", action_space)):
+        recorded = data[f"{what}_space"]
+        if wanted is not None and recorded != wanted:
+            raise ConfigError(
+                f"{zip_path}: its policy is for {what}s {describe_space(recorded)}, the env "
+                f"gives {describe_space(wanted)}: the model and the env (its id, its env "
+                "kwargs) are of different tasks"
+            )
+    try:
+        return PPO.load(zip_path, device="cpu")
+    except Exception as error:  # see _damaged: any error is the file's damage
+        raise _damaged(zip_path, error) from None
+
+
+def _damaged(path: Path, error: Exception) -> ConfigError:
+    """The error for a model zip that stable-baselines3 or torch cannot read.
+
+    Their loaders meet damaged bytes with whatever the parser at hand raises ("No data found"
+    as an AssertionError, zlib and zipfile errors, torch's RuntimeError, JSON and pickle
+    errors, a KeyError for a missing member), so any exception while reading a model file is
+    the file's damage, reported with the file's name.
+    """
+    reason = " ".join(str(error).split())[:200]
+    return ConfigError(
+        f"{path}: not a readable model zip, damaged or cut short ({type(error).__name__}: {reason})"
+    )
+
+
+def _model_data_problem(data: Any) -> str | None:
+    """What is missing from a model zip's ``data`` for a PPO agent to act, or ``None``."""
+    if not isinstance(data, dict):
+        return "it holds no model data"
+    missing = [key for key in PPO_ONLY_KEYS if key not in data]
+    if missing:
+        return f"no {', '.join(missing)}: another algorithm's model"
+    for key in ("observation_space", "action_space", "policy_class"):
+        if not isinstance(data.get(key), gym.Space if key.endswith("space") else type):
+            return f"its {key} is missing or unreadable"
+    return None
+
+
+def describe_space(space: gym.Space) -> str:
+    """A space in a few words: its type and shape, or a Dict's keys and shapes."""
+    if isinstance(space, gym.spaces.Dict):
+        return "{" + ", ".join(f"{k}: {describe_space(v)}" for k, v in space.spaces.items()) + "}"
+    if isinstance(space, gym.spaces.Discrete):
+        return f"Discrete({space.n})"
+    shape = "x".join(str(n) for n in space.shape) if space.shape else "scalar"
+    return f"{type(space).__name__}({shape})"
