@@ -576,8 +576,10 @@ def _run_experiment(args: argparse.Namespace) -> int:
         agent=args.agent,
     )
     out = Path(args.out or f"results/{'quick' if args.quick else args.suite}")
-    _check_writable(out)
     _check_protocol_envs(settings)
+    from cropnav_gym.experiments.experiment import output_names
+
+    _check_writable(out, *output_names(settings))  # every file, before the first run
     if args.quick:
         logger.warning("%s", QUICK_BANNER)
     try:
@@ -740,7 +742,7 @@ def _run_train(args: argparse.Namespace) -> int:
         )
     from cropnav_gym.rl.train import train
 
-    _make_out_folder(args.out)
+    _check_run_folder(args)
     run_dir = train(
         args.recipe,
         args.env_id,
@@ -756,11 +758,21 @@ def _run_train(args: argparse.Namespace) -> int:
 
 
 def _make_out_folder(out: str) -> None:
-    """Create the training runs' folder ``out``; a UsageError says why it cannot be."""
-    try:
-        Path(out).mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise UsageError(f"cannot write to {out!r}: {error.strerror or error}") from None
+    """Create the training runs' folder ``out``; a UsageError says why it cannot be used."""
+    _check_writable(Path(out))
+
+
+def _check_run_folder(args: argparse.Namespace) -> None:
+    """The run folder ``cropnav train`` will write, and every file and folder in it, can be
+    written: checked before the first env step, not at the first checkpoint."""
+    from cropnav_gym.rl.artifacts import RUN_FILES, RUN_FOLDERS
+    from cropnav_gym.rl.train import load_recipe, resolve_recipe, run_folder
+
+    _make_out_folder(args.out)
+    path = resolve_recipe(args.recipe)
+    seed = load_recipe(path, args.env_id).seed if args.seed is None else args.seed
+    run_dir = run_folder(args.out, path.stem, args.env_id, seed)
+    _check_writable(run_dir, *RUN_FILES, *(f"{name}/" for name in RUN_FOLDERS))
 
 
 def _run_train_rllib(args: argparse.Namespace) -> int:
@@ -851,13 +863,20 @@ def _add_tune_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_tune(args: argparse.Namespace) -> int:
-    from cropnav_gym.experiments.tuning import describe, tune, write_tuned
+    from cropnav_gym.experiments.tuning import describe, search_path, tune, write_tuned
 
+    out = Path(args.out)
+    if search_path(out) == out:
+        raise UsageError(f"--out: {out} is where the search's record goes; name a .yaml file")
+    _check_writable(out.parent, out.name, search_path(out).name)  # before the search
     try:
         result = tune(seeds=args.seeds, factors=args.factors, workers=args.workers)
     except ValueError as error:
         raise UsageError(str(error)) from error
-    path = write_tuned(result, args.out)
+    try:
+        path = write_tuned(result, out)
+    except OSError as error:
+        raise UsageError(f"cannot write {str(out)!r}: {error.strerror or error}") from None
     print(describe(result))
     logger.info("tuned stack: %s (the search: %s)", path, path.with_suffix(".json"))
     return 0
@@ -897,12 +916,13 @@ def _add_zoo_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _run_zoo(args: argparse.Namespace) -> int:
     from cropnav_gym.loading import trained_run
-    from cropnav_gym.zoo import export_agent
+    from cropnav_gym.zoo import ALGO, check_agent, export_agent
 
     env_ids: dict[str, str] = {}
     for folder in args.agents:  # every folder checked before anything is written
         try:
             env_id = trained_run(folder).env_id
+            check_agent(folder)  # a damaged model.zip is refused, never published
         except FileNotFoundError as error:
             raise UsageError(str(error)) from None
         if env_id in env_ids:
@@ -911,8 +931,13 @@ def _run_zoo(args: argparse.Namespace) -> int:
                 "holds one run per env id here; export them to different --out folders"
             )
         env_ids[env_id] = folder
+    _check_writable(Path(args.out), f"{ALGO}/")
     for folder in args.agents:
-        print(f"{folder} -> {export_agent(folder, args.out, link=args.link)}")
+        try:
+            target = export_agent(folder, args.out, link=args.link, checked=True)
+        except OSError as error:
+            raise UsageError(f"cannot write to {args.out!r}: {error.strerror or error}") from None
+        print(f"{folder} -> {target}")
     for env_id in env_ids:
         print(
             f"python -m rl_zoo3.enjoy --algo ppo --env {env_id} --folder {args.out} "

@@ -393,7 +393,7 @@ def _check_free(root: Path, dataset_id: str) -> None:
     target = root / dataset_id
     if not (target.exists() or target.is_symlink()):
         return
-    if dataset_id in _minari().list_local_datasets():
+    if dataset_id in _listed(root, None):
         raise UsageError(
             f"dataset {dataset_id} exists already (Minari keeps each version): give "
             "--dataset-id with the next version, or delete it with minari.delete_dataset"
@@ -507,9 +507,7 @@ def local_datasets(prefix: str | None = NAMESPACE) -> list[DatasetCheck]:
     if not root.is_dir():
         return []
     remove_leftovers(root)
-    with _minari_root(root), warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=r"Misconfigured dataset")  # reported below
-        listed = set(minari.list_local_datasets(prefix=prefix))
+    listed = _listed(root, prefix)
     checks = []
     for dataset_id in sorted(listed | set(_dataset_folders(root, prefix))):
         if dataset_id not in listed:
@@ -523,6 +521,14 @@ def local_datasets(prefix: str | None = NAMESPACE) -> list[DatasetCheck]:
             message = " ".join(str(err).split())[:200]
             checks.append(DatasetCheck(dataset_id, None, 0, 0, (f"cannot be loaded: {message}",)))
     return checks
+
+
+def _listed(root: Path, prefix: str | None) -> set[str]:
+    """The ids of the datasets in ``root`` that Minari can read (its warnings about the others
+    are left out: :func:`local_datasets` reports those itself)."""
+    with _minari_root(root), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"Misconfigured dataset")
+        return set(_minari().list_local_datasets(prefix=prefix))
 
 
 #: A Minari dataset folder's name ends in its version.

@@ -28,17 +28,18 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from cropnav_gym.config import load_yaml
-from cropnav_gym.fileio import write_atomic, write_text_atomic
-from cropnav_gym.loading import trained_run
+from cropnav_gym.fileio import write_text_atomic
+from cropnav_gym.loading import TrainedRun, load, trained_run
 from cropnav_gym.rl.recipe import PPO_KEYS, load_recipe, resolve_recipe
 
-__all__ = ["ZOO_FLAGS", "export_agent", "zoo_hyperparams"]
+__all__ = ["ZOO_FLAGS", "check_agent", "export_agent", "zoo_hyperparams"]
 
 #: The recipe keys that are not zoo hyperparameters, and the zoo's way of setting each.
 ZOO_FLAGS = {
@@ -82,35 +83,74 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+def check_agent(folder: str | Path) -> None:
+    """Load the trained agent in ``folder`` as :func:`cropnav_gym.load` does, on the env its
+    ``config.yml`` records, and let it go: a damaged or mismatched agent is never exported.
+
+    Raises:
+        FileNotFoundError: no agent there.
+        ConfigError: a damaged ``config.yml`` or model zip, or a model of another task.
+    """
+    _, env = load(folder)
+    env.close()
+
+
 def export_agent(
-    folder: str | Path, out: str | Path, run_id: int = 1, *, link: bool = False
+    folder: str | Path,
+    out: str | Path,
+    run_id: int = 1,
+    *,
+    link: bool = False,
+    checked: bool = False,
 ) -> Path:
     """Write the trained agent in ``folder`` in the zoo's layout under ``out``.
 
     ``out/ppo/<env id>_<run_id>/`` gets the model as ``<env id>.zip`` and, in ``<env id>/``,
     the zoo's ``config.yml`` (the recipe's policy, no normalisation, the env kwargs the agent
     was trained with) and ``args.yml`` (the env id, the seed and the same env kwargs: the zoo's
-    enjoy reads them from either). An existing export of the same
-    env id and run id is replaced. ``link`` makes the model a relative symbolic link to the
-    agent's ``model.zip`` instead of a copy (the repository's ``agents/ppo/`` is such a view
-    of the committed agents, so that ``--folder agents`` finds them).
+    enjoy reads them from either). An existing export of the same env id and run id is
+    replaced. ``link`` makes the model a relative symbolic link to the agent's ``model.zip``
+    instead of a copy (the repository's ``agents/ppo/`` is such a view of the committed
+    agents, so that ``--folder agents`` finds them).
+
+    The agent is checked first (:func:`check_agent`; ``checked``: the caller has done so), and
+    the export is written in a hidden folder beside its place and renamed into it, so that the
+    place holds a whole export, the previous one or nothing, never a part.
 
     Returns:
         The run folder written.
+
+    Raises:
+        FileNotFoundError: no agent in ``folder``.
+        ConfigError: the agent is damaged (its model zip, its ``config.yml``) or its model is
+            not for the env it records.
     """
+    if not checked:
+        check_agent(folder)
     run = trained_run(folder)
-    recipe = load_yaml(run.folder / "config.yml")[run.env_id] or {}
+    recipe = load_yaml(run.config)[run.env_id] or {}
     target = Path(out) / ALGO / f"{run.env_id}_{run_id}"
-    stats = target / run.env_id
-    if target.exists():
-        shutil.rmtree(target)
-    stats.mkdir(parents=True)
-    model_path = target / f"{run.env_id}.zip"
-    if link:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
+    try:
+        _write_export(run, recipe, staging, target, link)
+        _replace_folder(staging, target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return target
+
+
+def _write_export(
+    run: TrainedRun, recipe: dict[str, Any], folder: Path, target: Path, link: bool
+) -> None:
+    """The export of ``run`` into ``folder``, which becomes ``target``."""
+    stats = folder / run.env_id
+    stats.mkdir()
+    model_path = folder / f"{run.env_id}.zip"
+    if link:  # relative to where the link will live, not to the staging folder
         model_path.symlink_to(os.path.relpath(run.model.resolve(), target.resolve()))
     else:
-        model = run.model.read_bytes()
-        write_atomic(model_path, lambda name: Path(name).write_bytes(model))
+        shutil.copyfile(run.model, model_path)
     config = {
         "policy": recipe.get("policy", "MlpPolicy"),
         "n_envs": 1,
@@ -127,4 +167,15 @@ def export_agent(
     }
     write_text_atomic(stats / "config.yml", yaml.safe_dump(config, sort_keys=False))
     write_text_atomic(stats / "args.yml", yaml.safe_dump(arguments, sort_keys=False))
-    return target
+
+
+def _replace_folder(new: Path, target: Path) -> None:
+    """Put the folder ``new`` at ``target``, moving a previous ``target`` aside first and
+    deleting it after, so that ``target`` is never a mix of the two."""
+    old = None
+    if target.exists() or target.is_symlink():
+        old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old."))
+        os.replace(target, old / target.name)
+    os.replace(new, target)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

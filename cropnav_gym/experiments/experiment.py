@@ -200,6 +200,35 @@ def _file_name(protocol: Protocol) -> str:
     return protocol.name.replace("/", "__")
 
 
+#: The files every suite writes at the top of its results folder.
+OUTPUT_FILES = (
+    "table.md",
+    "paired.md",
+    "table.csv",
+    "summary.json",
+    "provenance.json",
+    "runs.json",
+)
+#: The folder of the figures, inside the results folder.
+FIGURES = "figures"
+
+
+def output_names(settings: Settings) -> list[str]:
+    """Every file and folder :func:`run_experiment` writes, relative to its results folder (a
+    folder's name ends in ``/``): checked before the first run, so that a name taken by a
+    folder or a file does not lose the runs at the end."""
+    protocols = select(
+        suite_protocols(settings.suite, settings.scenarios, settings.agents), settings.only
+    )
+    names = [*OUTPUT_FILES, f"{FIGURES}/", f"{FIGURES}/comparison.png"]
+    for protocol in protocols:
+        stem = f"{FIGURES}/{_file_name(protocol)}"
+        names += [f"{stem}.png", f"{stem}.geojson"]
+    if settings.video:
+        names.append("video.mp4")
+    return names
+
+
 def run_experiment(settings: Settings, out: str | Path) -> Results:
     """Run the suite and write every output into ``out``."""
     out = Path(out)

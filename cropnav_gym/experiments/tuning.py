@@ -200,10 +200,21 @@ def sparse_override(config: AgentConfig, base: AgentConfig) -> dict[str, Any]:
     return diff(to_dict(config), to_dict(base))
 
 
+def search_path(path: str | Path) -> Path:
+    """Where :func:`write_tuned` records the search beside the tuned YAML ``path``."""
+    return Path(path).with_suffix(".json")
+
+
 def write_tuned(result: TuningResult, path: str | Path, base: AgentConfig | None = None) -> Path:
-    """The winner as an AgentConfig YAML at ``path``, and ``path`` with ``.json``: the search."""
+    """The winner as an AgentConfig YAML at ``path``, and ``path`` with ``.json``: the search.
+
+    Raises:
+        ValueError: ``path`` ends in ``.json``, where the search would overwrite the YAML.
+    """
     base = base or AgentConfig()
     path = Path(path)
+    if search_path(path) == path:
+        raise ValueError(f"--out: {path} is where the search's record goes; name a .yaml")
     ranked = sorted(result.scores, key=result.scores.__getitem__, reverse=True)
     header = [
         "# The CropNav stack with tuned MPC gains: the assist agent's second baseline.",
@@ -213,7 +224,7 @@ def write_tuned(result: TuningResult, path: str | Path, base: AgentConfig | None
         f"# learned field (train split), scored by mean episode return. Winner: "
         f"{result.best.label}",
         f"# ({result.scores[result.best]:.1f}; the paper's gains: "
-        f"{result.scores[_candidate()]:.1f}). Every candidate: {path.with_suffix('.json').name}.",
+        f"{result.scores[_candidate()]:.1f}). Every candidate: {search_path(path).name}.",
     ]
     body = yaml.safe_dump(sparse_override(result.best.config(base), base), sort_keys=False)
     text = "\n".join(header) + "\n" + (body if body.strip() != "{}" else "")
@@ -233,7 +244,7 @@ def write_tuned(result: TuningResult, path: str | Path, base: AgentConfig | None
             for c in ranked
         ],
     }
-    write_json_atomic(path.with_suffix(".json"), record)
+    write_json_atomic(search_path(path), record)
     return path
 
 

@@ -544,7 +544,7 @@ def _damaged(path: Path, error: Exception) -> ConfigError:
 def _model_data_problem(data: Any) -> str | None:
     """What is missing from a model zip's ``data`` for a PPO agent to act, or ``None``."""
     if not isinstance(data, dict):
-        return "it holds no model data"
+        return "it holds no readable model data: damaged or cut short"
     missing = [key for key in PPO_ONLY_KEYS if key not in data]
     if missing:
         return f"no {', '.join(missing)}: another algorithm's model"
