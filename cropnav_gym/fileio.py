@@ -73,18 +73,22 @@ def folder_problem(folder: str | os.PathLike[str]) -> str | None:
     """Why files cannot be written in ``folder``, which is created if missing; None if they can.
 
     Checked before a long run, so that its results are not lost at the end: the folder (or a
-    parent) is a file, it cannot be created, it is not writable (``os.access``), or a probe
-    file cannot be made in it (a read-only file system, a full disk).
+    parent) is a file, the folder it would be made in or the folder itself is not writable
+    (``os.access``), it cannot be created, or a probe file cannot be made in it (a read-only
+    file system, a full disk).
     """
     folder = Path(folder)
     try:
+        existing = next(p for p in (folder, *folder.parents) if p.exists() or p.is_symlink())
+        if not existing.is_dir():
+            return "it or a parent is not a folder"
+        if not os.access(existing, os.W_OK | os.X_OK):
+            return f"{str(existing)!r} is read-only" if existing != folder else "it is read-only"
         folder.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
         return "it or a parent is not a folder"
     except OSError as error:
         return f"it cannot be created: {error.strerror or error}"
-    if not os.access(folder, os.W_OK | os.X_OK):
-        return "it is read-only"
     try:
         with tempfile.TemporaryFile(dir=folder):
             pass
@@ -94,11 +98,26 @@ def folder_problem(folder: str | os.PathLike[str]) -> str | None:
 
 
 def file_problem(path: str | os.PathLike[str]) -> str | None:
-    """Why a file cannot be written at ``path`` (see :func:`folder_problem`); None if it can."""
+    """Why :func:`write_atomic` cannot write ``path`` (see :func:`folder_problem`); None if it
+    can. The probe is a temporary file named as ``write_atomic`` names its own, so that a name
+    too long for the file system is found too."""
     path = Path(path)
-    if path.is_dir():
-        return "it is a folder"
-    if path.exists() and not path.is_file():
-        return "it is not a regular file"
+    try:
+        if path.is_dir():
+            return "it is a folder"
+        if path.exists() and not path.is_file():
+            return "it is not a regular file"
+    except OSError as error:
+        return error.strerror or str(error)
     problem = folder_problem(path.parent)
-    return None if problem is None else f"its folder {str(path.parent)!r}: {problem}"
+    if problem is not None:
+        return f"its folder {str(path.parent)!r}: {problem}"
+    try:
+        handle, temp_name = tempfile.mkstemp(
+            dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"
+        )
+    except OSError as error:
+        return f"it cannot be written: {error.strerror or error}"
+    os.close(handle)
+    os.unlink(temp_name)
+    return None
