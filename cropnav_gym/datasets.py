@@ -16,6 +16,12 @@ Seeds come from the evaluation split (:mod:`cropnav_gym.seeds`) unless ``split="
 demonstrations that a learner trains on must come from the train split, as the project's own
 imitation's do; an evaluation-split dataset is for offline evaluation only.
 
+A dataset is there whole or not at all: :func:`collect` writes it in a hidden folder of the
+Minari root and renames it into place once complete; the folder of a collection that died
+(``kill -9``) is removed by the next ``collect`` or ``list``. :func:`local_datasets` lists
+what Minari itself passes over (a dataset folder without its files or metadata, Minari's own
+temporary folders) as damaged.
+
 Minari is an optional dependency (the ``datasets`` extra, also in ``dev``); Minari keeps its
 datasets under ``~/.minari/datasets`` or ``$MINARI_DATASETS_PATH``.
 """
