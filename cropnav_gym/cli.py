@@ -577,6 +577,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
     )
     out = Path(args.out or f"results/{'quick' if args.quick else args.suite}")
     _check_protocol_envs(settings)
+    _check_protocol_agents(settings)
     from cropnav_gym.experiments.experiment import output_names
 
     _check_writable(out, *output_names(settings))  # every file, before the first run
@@ -640,6 +641,28 @@ def _check_protocol_envs(settings: Any) -> None:
             message = " ".join(str(error).split())
             named = isinstance(scenario, str) and message.startswith(str(Path(scenario)))
             raise ConfigError(message if named else f"{where}: {message}") from None
+
+
+def _check_protocol_agents(settings: Any) -> None:
+    """Load each trained agent of the suite once, here, as its driver will: a damaged model or
+    config, or a model of another task, is reported in one line naming the file before the
+    workers start."""
+    from cropnav_gym.experiments.drivers import PPO_PREFIX, RLLIB_PREFIX, check_rllib_run
+    from cropnav_gym.experiments.experiment import select
+    from cropnav_gym.experiments.protocols import suite_protocols
+    from cropnav_gym.loading import load
+
+    protocols = select(
+        suite_protocols(settings.suite, settings.scenarios, settings.agents), settings.only
+    )
+    for driver in sorted({protocol.driver for protocol in protocols}):
+        try:
+            if driver.startswith(PPO_PREFIX):
+                load(driver[len(PPO_PREFIX) :])[1].close()
+            elif driver.startswith(RLLIB_PREFIX):
+                check_rllib_run(Path(driver[len(RLLIB_PREFIX) :]))
+        except FileNotFoundError as error:
+            raise UsageError(str(error)) from None
 
 
 def _folder_path(text: str) -> str:

@@ -84,6 +84,15 @@ def _one_line_error(result: subprocess.CompletedProcess[str], *named: str) -> st
     return line
 
 
+def _refuse_work(monkeypatch, module: str, name: str) -> None:
+    """Make the command's long work fail loudly: the output checks must come before it."""
+
+    def work(*args, **kwargs):
+        raise AssertionError(f"{name} ran before the outputs were checked")
+
+    monkeypatch.setattr(f"{module}.{name}", work)
+
+
 # ---- 2. agent folders and model files --------------------------------------------------------
 
 #: name -> how a copied agent folder is damaged; each load is one ConfigError naming the file.
@@ -233,6 +242,22 @@ def test_an_rllib_run_folder_is_checked_before_ray_reads_it(tmp_path, content, m
     assert str(tmp_path) in str(error.value)
 
 
+@pytest.mark.parametrize(
+    ("damaged", "content"), [("model.zip", MODEL[:30_000]), ("state.json", b"{cut")]
+)
+def test_the_learned_suite_checks_its_agents_before_the_first_run(
+    tmp_path, monkeypatch, capsys, damaged, content
+):
+    agents = tmp_path / "agents"
+    shutil.copytree(AGENTS, agents, symlinks=True)
+    (agents / "ppo_supervisor" / damaged).write_bytes(content)
+    _refuse_work(monkeypatch, "cropnav_gym.experiments.experiment", "run_tasks")
+    args = ["experiment", "learned", "--quick", "--agents", str(agents)]
+    assert main([*args, "--out", str(tmp_path / "out")]) == 2
+    (error,) = capsys.readouterr().err.strip().splitlines()
+    assert str(agents / "ppo_supervisor" / damaged) in error
+
+
 def test_the_cli_refuses_a_cut_model_zip_in_one_line_and_publishes_nothing(tmp_path):
     folder = _copy_agent(tmp_path)
     (folder / "model.zip").write_bytes(MODEL[:20_000])
@@ -371,15 +396,6 @@ def test_a_bad_minari_root_in_a_subprocess_is_one_line_without_a_traceback(tmp_p
 
 
 # ---- 4. where we write ------------------------------------------------------------------------
-
-
-def _refuse_work(monkeypatch, module: str, name: str) -> None:
-    """Make the command's long work fail loudly: the output checks must come before it."""
-
-    def work(*args, **kwargs):
-        raise AssertionError(f"{name} ran before the outputs were checked")
-
-    monkeypatch.setattr(f"{module}.{name}", work)
 
 
 def _quick_experiment(out: Path) -> list[str]:

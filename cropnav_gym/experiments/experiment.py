@@ -37,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 
 import cropnav_gym
-from cropnav_gym.config import to_dict
+from cropnav_gym.config import ConfigError, to_dict
 from cropnav_gym.errors import UsageError, require_extra
 from cropnav_gym.experiments.drivers import make_driver
 from cropnav_gym.experiments.episode import run_episode
@@ -376,6 +376,7 @@ def driver_provenance(protocols: Sequence[Protocol]) -> dict[str, dict[str, Any]
     it: a trained agent's folder, its model's sha256 and its run's recipe hash, seed and steps
     (``state.json``); a stack config's path and resolved digest."""
     from cropnav_gym.experiments.drivers import PPO_PREFIX, STACK_PREFIX
+    from cropnav_gym.rl.artifacts import read_json
     from cropnav_gym.stack.agent import AgentConfig
 
     records: dict[str, dict[str, Any]] = {}
@@ -384,8 +385,9 @@ def driver_provenance(protocols: Sequence[Protocol]) -> dict[str, dict[str, Any]
         if driver.startswith(PPO_PREFIX):
             path = Path(driver[len(PPO_PREFIX) :])
             folder = path if path.is_dir() else path.parent
-            state_file = folder / "state.json"
-            state = json.loads(state_file.read_text()) if state_file.is_file() else {}
+            state = read_json(folder / "state.json") or {}  # damaged: a ConfigError naming it
+            if not isinstance(state, dict):
+                raise ConfigError(f"{folder / 'state.json'}: not a JSON object")
             records[protocol.name] = {
                 "driver": driver,
                 "model_sha256": _file_digest(folder / "model.zip" if path.is_dir() else path),
