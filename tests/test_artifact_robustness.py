@@ -17,6 +17,7 @@ import sys
 import zipfile
 from pathlib import Path
 
+import minari
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -26,8 +27,6 @@ import cropnav_gym
 from cropnav_gym import fileio
 from cropnav_gym.cli import main
 from cropnav_gym.config import ConfigError
-
-pytest.importorskip("stable_baselines3")
 
 REPO = Path(__file__).resolve().parents[1]
 AGENTS = REPO / "agents"
@@ -269,8 +268,6 @@ def test_the_cli_refuses_a_cut_model_zip_in_one_line_and_publishes_nothing(tmp_p
 
 # ---- 3. datasets ------------------------------------------------------------------------------
 
-minari = pytest.importorskip("minari")
-
 COLLECT = ("dataset", "collect", "--driver", "oracle", "--env-id", "CropNav-v0")
 COLLECT += ("--episodes", "3", "--max-steps", "3", "--dataset-id", "cropnav/default/kill-v0")
 
@@ -298,6 +295,7 @@ def test_a_killed_collection_leaves_the_dataset_whole_or_not_at_all(tmp_path, mo
     assert line.startswith("cropnav/default/kill-v0") and line.endswith("ok")
     assert "3 episodes" in line and "9 steps" in line
     assert _leftovers(root) == []
+    assert len(list(minari.load_dataset("cropnav/default/kill-v0").iterate_episodes())) == 3
 
 
 @pytest.mark.parametrize(
