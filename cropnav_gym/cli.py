@@ -791,10 +791,13 @@ def _check_run_folder(args: argparse.Namespace) -> None:
     from cropnav_gym.rl.artifacts import RUN_FILES, RUN_FOLDERS
     from cropnav_gym.rl.train import load_recipe, resolve_recipe, run_folder
 
-    _make_out_folder(args.out)
     path = resolve_recipe(args.recipe)
-    seed = load_recipe(path, args.env_id).seed if args.seed is None else args.seed
-    run_dir = run_folder(args.out, path.stem, args.env_id, seed)
+    # the recipe as train() reads it: a bad recipe or seed is refused before any folder exists
+    config = load_recipe(
+        path, args.env_id, n_timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs
+    )
+    _make_out_folder(args.out)
+    run_dir = run_folder(args.out, path.stem, args.env_id, config.seed)
     _check_writable(run_dir, *RUN_FILES, *(f"{name}/" for name in RUN_FOLDERS))
 
 
