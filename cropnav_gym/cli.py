@@ -35,7 +35,6 @@ import json
 import logging
 import os
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,7 +58,7 @@ from cropnav_gym.experiments.episode import Episode, episode_metrics, run_episod
 from cropnav_gym.experiments.evaluate import HELP as EVALUATE_HELP
 from cropnav_gym.experiments.evaluate import add_evaluate_arguments, run_evaluate
 from cropnav_gym.experiments.runner import ENGINES
-from cropnav_gym.fileio import write_atomic, write_json_atomic
+from cropnav_gym.fileio import file_problem, folder_problem, write_atomic, write_json_atomic
 from cropnav_gym.seeds import EVAL
 
 logger = logging.getLogger(__name__)
@@ -148,18 +147,19 @@ def _run_name(args: argparse.Namespace) -> str:
     return f"{args.env_id}_{args.driver}_seed{args.seed}"
 
 
-def _check_writable(folder: Path) -> None:
-    """Create ``folder`` and prove a file can be written there, before any long run."""
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-    except (FileExistsError, NotADirectoryError):
-        raise UsageError(
-            f"cannot write to {str(folder)!r}: it or a parent is not a folder"
-        ) from None
-    except OSError as error:
-        raise UsageError(f"cannot write to {str(folder)!r}: {error.strerror or error}") from None
+def _check_writable(folder: Path, *files: str | Path) -> None:
+    """Create ``folder`` and prove a file can be written there, before any long run; each of
+    ``files`` (relative to ``folder``: ``figures/``, ``video.mp4``) must be writable too, a
+    name ending in a slash as a folder."""
+    problem = folder_problem(folder)
+    if problem is not None:
+        raise UsageError(f"cannot write to {str(folder)!r}: {problem}")
+    for name in files:
+        path = folder / name
+        is_folder = str(name).endswith("/")
+        problem = folder_problem(path) if is_folder else file_problem(path)
+        if problem is not None:
+            raise UsageError(f"cannot write {str(path)!r}: {problem}")
 
 
 def _write_atomic(path: Path, write: Callable[[str], None]) -> None:
@@ -595,8 +595,11 @@ def _run_experiment(args: argparse.Namespace) -> int:
         reference_out=args.reference_out,
     )
     out = Path(args.out or f"results/{'quick' if args.quick else args.suite}")
-    _check_writable(out)
     _check_protocol_envs(settings)
+    _check_protocol_agents(settings)
+    from cropnav_gym.experiments.experiment import output_names
+
+    _check_writable(out, *output_names(settings))  # every file, before the first run
     if args.quick:
         logger.warning("%s", QUICK_BANNER)
     try:
@@ -659,6 +662,28 @@ def _check_protocol_envs(settings: Any) -> None:
             message = " ".join(str(error).split())
             named = isinstance(scenario, str) and message.startswith(str(Path(scenario)))
             raise ConfigError(message if named else f"{where}: {message}") from None
+
+
+def _check_protocol_agents(settings: Any) -> None:
+    """Load each trained agent of the suite once, here, as its driver will: a damaged model or
+    config, or a model of another task, is reported in one line naming the file before the
+    workers start."""
+    from cropnav_gym.experiments.drivers import PPO_PREFIX, RLLIB_PREFIX, check_rllib_run
+    from cropnav_gym.experiments.experiment import select
+    from cropnav_gym.experiments.protocols import suite_protocols
+    from cropnav_gym.loading import load
+
+    protocols = select(
+        suite_protocols(settings.suite, settings.scenarios, settings.agents), settings.only
+    )
+    for driver in sorted({protocol.driver for protocol in protocols}):
+        try:
+            if driver.startswith(PPO_PREFIX):
+                load(driver[len(PPO_PREFIX) :])[1].close()
+            elif driver.startswith(RLLIB_PREFIX):
+                check_rllib_run(Path(driver[len(RLLIB_PREFIX) :]))
+        except FileNotFoundError as error:
+            raise UsageError(str(error)) from None
 
 
 def _folder_path(text: str) -> str:
@@ -767,7 +792,7 @@ def _run_train(args: argparse.Namespace) -> int:
         )
     from cropnav_gym.rl.train import train
 
-    _make_out_folder(args.out)
+    _check_run_folder(args)
     run_dir = train(
         args.recipe,
         args.env_id,
@@ -784,11 +809,24 @@ def _run_train(args: argparse.Namespace) -> int:
 
 
 def _make_out_folder(out: str) -> None:
-    """Create the training runs' folder ``out``; a UsageError says why it cannot be."""
-    try:
-        Path(out).mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise UsageError(f"cannot write to {out!r}: {error.strerror or error}") from None
+    """Create the training runs' folder ``out``; a UsageError says why it cannot be used."""
+    _check_writable(Path(out))
+
+
+def _check_run_folder(args: argparse.Namespace) -> None:
+    """The run folder ``cropnav train`` will write, and every file and folder in it, can be
+    written: checked before the first env step, not at the first checkpoint."""
+    from cropnav_gym.rl.artifacts import RUN_FILES, RUN_FOLDERS
+    from cropnav_gym.rl.train import load_recipe, resolve_recipe, run_folder
+
+    path = resolve_recipe(args.recipe)
+    # the recipe as train() reads it: a bad recipe or seed is refused before any folder exists
+    config = load_recipe(
+        path, args.env_id, n_timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs
+    )
+    _make_out_folder(args.out)
+    run_dir = run_folder(args.out, path.stem, args.env_id, config.seed)
+    _check_writable(run_dir, *RUN_FILES, *(f"{name}/" for name in RUN_FOLDERS))
 
 
 def _run_train_rllib(args: argparse.Namespace) -> int:
@@ -879,13 +917,20 @@ def _add_tune_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_tune(args: argparse.Namespace) -> int:
-    from cropnav_gym.experiments.tuning import describe, tune, write_tuned
+    from cropnav_gym.experiments.tuning import describe, search_path, tune, write_tuned
 
+    out = Path(args.out)
+    if search_path(out) == out:
+        raise UsageError(f"--out: {out} is where the search's record goes; name a .yaml file")
+    _check_writable(out.parent, out.name, search_path(out).name)  # before the search
     try:
         result = tune(seeds=args.seeds, factors=args.factors, workers=args.workers)
     except ValueError as error:
         raise UsageError(str(error)) from error
-    path = write_tuned(result, args.out)
+    try:
+        path = write_tuned(result, out)
+    except OSError as error:
+        raise UsageError(f"cannot write {str(out)!r}: {error.strerror or error}") from None
     print(describe(result))
     logger.info("tuned stack: %s (the search: %s)", path, path.with_suffix(".json"))
     return 0
@@ -925,12 +970,13 @@ def _add_zoo_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _run_zoo(args: argparse.Namespace) -> int:
     from cropnav_gym.loading import trained_run
-    from cropnav_gym.zoo import export_agent
+    from cropnav_gym.zoo import ALGO, check_agent, export_agent
 
     env_ids: dict[str, str] = {}
     for folder in args.agents:  # every folder checked before anything is written
         try:
             env_id = trained_run(folder).env_id
+            check_agent(folder)  # a damaged model.zip is refused, never published
         except FileNotFoundError as error:
             raise UsageError(str(error)) from None
         if env_id in env_ids:
@@ -939,8 +985,13 @@ def _run_zoo(args: argparse.Namespace) -> int:
                 "holds one run per env id here; export them to different --out folders"
             )
         env_ids[env_id] = folder
+    _check_writable(Path(args.out), f"{ALGO}/")
     for folder in args.agents:
-        print(f"{folder} -> {export_agent(folder, args.out, link=args.link)}")
+        try:
+            target = export_agent(folder, args.out, link=args.link, checked=True)
+        except OSError as error:
+            raise UsageError(f"cannot write to {args.out!r}: {error.strerror or error}") from None
+        print(f"{folder} -> {target}")
     for env_id in env_ids:
         print(
             f"python -m rl_zoo3.enjoy --algo ppo --env {env_id} --folder {args.out} "

@@ -37,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 
 import cropnav_gym
-from cropnav_gym.config import to_dict
+from cropnav_gym.config import ConfigError, to_dict
 from cropnav_gym.errors import UsageError, require_extra
 from cropnav_gym.experiments.drivers import make_driver
 from cropnav_gym.experiments.episode import run_episode
@@ -203,6 +203,35 @@ def _file_name(protocol: Protocol) -> str:
     return protocol.name.replace("/", "__")
 
 
+#: The files every suite writes at the top of its results folder.
+OUTPUT_FILES = (
+    "table.md",
+    "paired.md",
+    "table.csv",
+    "summary.json",
+    "provenance.json",
+    "runs.json",
+)
+#: The folder of the figures, inside the results folder.
+FIGURES = "figures"
+
+
+def output_names(settings: Settings) -> list[str]:
+    """Every file and folder :func:`run_experiment` writes, relative to its results folder (a
+    folder's name ends in ``/``): checked before the first run, so that a name taken by a
+    folder or a file does not lose the runs at the end."""
+    protocols = select(
+        suite_protocols(settings.suite, settings.scenarios, settings.agents), settings.only
+    )
+    names = [*OUTPUT_FILES, f"{FIGURES}/", f"{FIGURES}/comparison.png"]
+    for protocol in protocols:
+        stem = f"{FIGURES}/{_file_name(protocol)}"
+        names += [f"{stem}.png", f"{stem}.geojson"]
+    if settings.video:
+        names.append("video.mp4")
+    return names
+
+
 def run_experiment(settings: Settings, out: str | Path) -> Results:
     """Run the suite and write every output into ``out``."""
     out = Path(out)
@@ -358,6 +387,7 @@ def driver_provenance(protocols: Sequence[Protocol]) -> dict[str, dict[str, Any]
     it: a trained agent's folder, its model's sha256 and its run's recipe hash, seed and steps
     (``state.json``); a stack config's path and resolved digest."""
     from cropnav_gym.experiments.drivers import PPO_PREFIX, STACK_PREFIX
+    from cropnav_gym.rl.artifacts import read_json
     from cropnav_gym.stack.agent import AgentConfig
 
     records: dict[str, dict[str, Any]] = {}
@@ -366,8 +396,9 @@ def driver_provenance(protocols: Sequence[Protocol]) -> dict[str, dict[str, Any]
         if driver.startswith(PPO_PREFIX):
             path = Path(driver[len(PPO_PREFIX) :])
             folder = path if path.is_dir() else path.parent
-            state_file = folder / "state.json"
-            state = json.loads(state_file.read_text()) if state_file.is_file() else {}
+            state = read_json(folder / "state.json") or {}  # damaged: a ConfigError naming it
+            if not isinstance(state, dict):
+                raise ConfigError(f"{folder / 'state.json'}: not a JSON object")
             records[protocol.name] = {
                 "driver": driver,
                 "model_sha256": _file_digest(folder / "model.zip" if path.is_dir() else path),
