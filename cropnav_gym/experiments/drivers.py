@@ -217,6 +217,18 @@ def user_policy_driver(spec: str) -> Driver:
     return UserPolicyDriver(spec)
 
 
+def _oracle(name: str) -> Callable[[str | None], Driver]:
+    """The factory of the privileged oracle ``name`` of :mod:`cropnav_gym.experiments.oracles`
+    (imported when one is made: its drivers build on this module's)."""
+
+    def factory(config: str | None) -> Driver:
+        from cropnav_gym.experiments import oracles
+
+        return getattr(oracles, name)(config)
+
+    return factory
+
+
 #: The drivers that are the stack: name -> factory of the stack config's path (None: the
 #: defaults). Each applies its ablation or rule on top of that config.
 STACK_DRIVERS: dict[str, Callable[[str | None], Driver]] = {
@@ -226,12 +238,16 @@ STACK_DRIVERS: dict[str, Callable[[str | None], Driver]] = {
     "no-recovery": lambda config: StackDriver("no_recovery", config),
     "gnss-only": lambda config: StackDriver("gnss_only", config),
     "cropnav-engineered": lambda config: StackDriver("engineered", config),
+    # the learning tasks' privileged oracles that are the stack with one decision from truth
+    "oracle-supervisor": _oracle("SupervisorOracle"),
+    "oracle-assist": _oracle("AssistOracle"),
 }
 
 #: Driver names (``--driver`` and :attr:`Protocol.driver`) -> factories.
 DRIVERS: dict[str, Callable[[], Driver]] = {
     **{name: functools.partial(factory, None) for name, factory in STACK_DRIVERS.items()},
     "oracle": OracleDriver,
+    "oracle-row-follow": functools.partial(_oracle("RowFollowOracle"), None),
 }
 
 #: Drivers named by a prefix and a path -> (what the path is, factory).

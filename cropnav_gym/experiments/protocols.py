@@ -3,6 +3,7 @@ learned suite: each trained agent beside its baselines on the same seeds."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import logging
 from collections.abc import Callable
@@ -178,6 +179,29 @@ def assist_baselines(agents: Path) -> tuple[Baseline, ...]:
     return (PAPER_STACK,)
 
 
+#: Each learning task's privileged oracle (:mod:`cropnav_gym.experiments.oracles`): the task's
+#: decision taken from the simulator's truth. The learned suite runs it beside the task's
+#: baselines on the same fields and seeds, paired with the paper's stack (the row follower's
+#: with the stack as a row follower): how far the stack is from what the decision could reach.
+TASK_ORACLES: dict[str, Baseline] = {
+    "CropNav-Supervisor-v0": Baseline(
+        "oracle-supervisor",
+        "privileged oracle: CropNav stack, its mode from the truth",
+        "oracle-supervisor",
+    ),
+    "CropNav-RowFollow-v0": Baseline(
+        "oracle-row-follow",
+        "privileged oracle: the stack's MPC on the true lane",
+        "oracle-row-follow",
+    ),
+    "CropNav-Assist-v0": Baseline(
+        "oracle-assist",
+        "privileged oracle: CropNav stack, its residual from the truth",
+        "oracle-assist",
+    ),
+}
+
+
 def task_baselines(task: LearningTask, agents: Path) -> tuple[Baseline, ...]:
     """A mission task's baselines: its declared hook (``LearningTask.baselines``, e.g.
     :func:`supervisor_baselines`) called with the agents folder — the paper's stack first, then
@@ -194,7 +218,9 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
     RLlib run folder with ``rllib.json``, as ``cropnav train --engine rllib`` writes) on
     the paper's serpentine and on randomised fields, each beside its baselines
     (:func:`task_baselines`) on the same fields and seeds (an agent's env passes the seed to the
-    base env it wraps), and the row followers on single lanes (:func:`lane_protocols`)."""
+    base env it wraps), and the row followers on single lanes (:func:`lane_protocols`). After
+    a field's agents comes the privileged oracle of each of their tasks (:data:`TASK_ORACLES`),
+    paired with the paper's stack: the task's headroom."""
     import cropnav_gym
 
     folder = Path(agents)
@@ -237,6 +263,18 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
                     baselines=tuple(f"{name}/{b.key}" for b in baselines[task.id]),
                 )
             )
+        for env_id in missions:
+            if env_id in baselines and env_id in TASK_ORACLES:
+                oracle = TASK_ORACLES[env_id]
+                protocols.append(
+                    Protocol(
+                        f"{name}/{oracle.key}",
+                        f"{name}: {oracle.title}",
+                        base_id,
+                        oracle.driver,
+                        baselines=(f"{name}/{PAPER_STACK.key}",),
+                    )
+                )
     lane_ids = {task.id for task in tasks_of("lanes")}
     followers = [path for path in trained if env_ids[path] in lane_ids]
     if followers:
@@ -264,7 +302,9 @@ def lane_protocols(followers: list[Path]) -> list[Protocol]:
     the MPC, no GNSS approach, no recovery) beside each trained row follower. Both run the same
     base env (the row-following scenario, an episode ending at the first intervention) from the
     same start, so a seed gives both the same field, lane and start. ``followers`` are trained
-    agents of tasks whose episodes are "lanes", each run with its carried env kwargs."""
+    agents of tasks whose episodes are "lanes", each run with its carried env kwargs. Last,
+    the row follower's privileged oracle (:data:`TASK_ORACLES`) on the same lanes, paired with
+    the stack as a row follower."""
     from cropnav_gym.rl.row_follow_env import ROW_FOLLOW_SCENARIOS
 
     lanes = LEARNING_TASKS[ROW_FOLLOW]
@@ -293,7 +333,15 @@ def lane_protocols(followers: list[Path]) -> list[Protocol]:
         )
         for path, task in zip(followers, tasks, strict=True)
     ]
-    return [stack, *learned]
+    oracle = TASK_ORACLES[ROW_FOLLOW]
+    headroom = dataclasses.replace(
+        stack,
+        name=f"lanes/{oracle.key}",
+        title=f"lanes: {oracle.title}",
+        driver=oracle.driver,
+        baselines=(ROW_FOLLOWER,),
+    )
+    return [stack, *learned, headroom]
 
 
 def _carried_kwargs(task: LearningTask, path: Path) -> tuple[tuple[str, Any], ...]:
