@@ -113,6 +113,19 @@ class TrueMpc:
     (:class:`TrueLane`), the terrain's true μ, ν (``info["mu"]``, ``info["nu"]``) and the
     mission's progress (``info["progress"]``); the mission path from the reset ``info``."""
 
+    #: The keys of ``info`` it reads.
+    reads = (
+        "pose",
+        "lane_offset",
+        "plot",
+        "lane",
+        "mu",
+        "nu",
+        "progress",
+        "mission_path",
+        "mission_path_count",
+    )
+
     def __init__(self, config: AgentConfig) -> None:
         from cropnav_gym.stack.control.mpc import Mpc
         from cropnav_gym.stack.model import SkidSteer
@@ -180,6 +193,10 @@ class SupervisorOracle(StackDriver):
 
     The stack does everything else from the observations, as in the task.
     """
+
+    #: The keys of ``info`` it reads: the stack's (the mission, whether the person stepped in)
+    #: and the truth of its rule.
+    reads = ("mission", "mission_count", "intervention", "distance", "mu", "in_row", "lane_offset")
 
     def __init__(self, config: str | None = None) -> None:
         super().__init__("full", config)
@@ -250,6 +267,8 @@ class RowFollowOracle(Driver):
     of another lane, which the lanes' episodes do not reach) it follows the mission path.
     """
 
+    reads = TrueMpc.reads  # the keys of ``info`` it reads
+
     def __init__(self, config: str | None = None) -> None:
         agent_config = AgentConfig() if config is None else AgentConfig.from_yaml(config)
         self.controller = TrueMpc(agent_config)
@@ -274,6 +293,9 @@ class AssistOracle(StackDriver):
     [-1, 1]. While the stack recovers the residual is zero: the recovery is the supervisor's
     decision, not the assist task's.
     """
+
+    #: The keys of ``info`` it reads: the stack's, and the truth of its controller.
+    reads = ("mission", "mission_count", "intervention", *TrueMpc.reads)
 
     def __init__(
         self, config: str | None = None, residual_scale: float = ASSIST_RESIDUAL_SCALE

@@ -167,10 +167,14 @@ def test_learned_suite_runs_a_trained_agent_beside_the_stack(tmp_path: Path) -> 
         "serpentine/cropnav",
         "serpentine/cropnav-hold",
         "serpentine/ppo_supervisor",
+        "serpentine/oracle-supervisor",
         "random/cropnav",
         "random/cropnav-hold",
         "random/ppo_supervisor",
+        "random/oracle-supervisor",
     ]
+    oracle = protocols[3]  # the task's headroom: paired with the paper's stack
+    assert oracle.env_id == "CropNav-Serpentine-v0" and oracle.baselines == ("serpentine/cropnav",)
     learned = protocols[2]
     assert learned.env_kwargs == {
         "preset": "serpentine",
@@ -205,8 +209,11 @@ def test_learned_suite_runs_a_row_follower_beside_the_stack_on_the_same_lanes(
         "random/cropnav",
         "lanes/row-follower",
         "lanes/ppo_row_follow",
+        "lanes/oracle-row-follow",
     ]
-    stack_lane, learned_lane = protocols[2:]
+    stack_lane, learned_lane, oracle_lane = protocols[2:]
+    assert oracle_lane.env_kwargs == stack_lane.env_kwargs and oracle_lane.lane
+    assert oracle_lane.baselines == ("lanes/row-follower",)
     assert stack_lane.env_kwargs["intervention"] == "terminate"
     assert stack_lane.env_kwargs["max_episode_steps"] == 2500  # the RowFollow env's limit
     assert learned_lane.env_kwargs == {"history": 2}  # its observation, not its training rules
@@ -240,16 +247,22 @@ def test_learned_suite_writes_paired_comparisons_on_evaluation_seeds(tmp_path: P
     assert pairs == [
         ("serpentine/ppo_supervisor", "serpentine/cropnav"),
         ("serpentine/ppo_supervisor", "serpentine/cropnav-hold"),
+        ("serpentine/oracle-supervisor", "serpentine/cropnav"),
         ("random/ppo_supervisor", "random/cropnav"),
         ("random/ppo_supervisor", "random/cropnav-hold"),
+        ("random/oracle-supervisor", "random/cropnav"),
         ("lanes/ppo_row_follow", "lanes/row-follower"),
+        ("lanes/oracle-row-follow", "lanes/row-follower"),
     ]
     assert all(c.seeds == settings.seeds for c in results.comparisons)
-    assert [(c.agent, c.lanes) for c in results.lanes] == [("lanes/ppo_row_follow", 2)]
+    assert [(c.agent, c.lanes) for c in results.lanes] == [
+        ("lanes/ppo_row_follow", 2),
+        ("lanes/oracle-row-follow", 2),
+    ]
     out = results.folder
     summary = json.loads((out / "summary.json").read_text())
     assert summary["seed_split"] == {"name": "eval", "start": 1_000_000, "stop": 2**31}
-    assert len(summary["comparisons"]) == 5 and len(summary["lanes"]) == 1
+    assert len(summary["comparisons"]) == 8 and len(summary["lanes"]) == 2
     first = summary["comparisons"][0]
     assert [d["metric"] for d in first["differences"]] == [
         "interventions_per_km",
