@@ -106,6 +106,7 @@ def _evaluate(driver: str, references: Path, out: Path, **kwargs):
 def test_the_references_hold_the_protocol_env_seeds_and_runs(references: Path) -> None:
     names = sorted(p.name for p in references.glob("*.json"))
     assert names == [
+        "learned__lanes__oracle-row-follow.json",  # a reference the evaluated agent is shown beside
         "learned__lanes__ppo_row_follow.json",
         "learned__lanes__row-follower.json",
         "paper__cropnav.json",
@@ -164,6 +165,7 @@ def test_a_committed_agent_runs_its_tasks_lanes(references: Path, tmp_path: Path
     table = result.table
     assert "| row follower | lanes | both completed |" in table
     assert "lanes: CropNav stack as a row follower" in table
+    assert "lanes: privileged oracle" in table  # the task's headroom, shown beside, not run
 
 
 def test_a_policy_file_drives_table_i_missions_through_the_cli(
