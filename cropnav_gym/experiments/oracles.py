@@ -115,6 +115,7 @@ class TrueMpc:
 
     #: The keys of ``info`` it reads.
     reads = (
+        "intervention",
         "pose",
         "lane_offset",
         "plot",
@@ -155,6 +156,10 @@ class TrueMpc:
 
         if self.path is None:
             raise RuntimeError("call reset(info) with the info of env.reset() first")
+        if info["intervention"]:
+            # the person carried the robot: its last sample and solution are of another place
+            self.lane.reset()
+            self.mpc.reset()
         pose = tuple(float(v) for v in info["pose"])
         lane = self.lane.update(info)
         path = self.path
@@ -181,7 +186,7 @@ class SupervisorOracle(StackDriver):
     paper's rule (§II.D) with the truth in place of the estimates:
 
     1. a recovery it started runs until the supervisor ends it (its path driven back, or the
-       timeout);
+       timeout), or a person carries the robot (an intervention restarts the stack);
     2. a failure starts one: the terrain's true μ (``info["mu"]``) below ``μ_failure``, or the
        true traction over the last :data:`TRACTION_WINDOW` — the chassis' true travel
        (``info["distance"]``) over the travel the stack commanded — below ``μ_failure`` while
@@ -221,6 +226,10 @@ class SupervisorOracle(StackDriver):
         if info.get("intervention"):
             self.agent.carried()
             self._travel.clear()  # the person carried it: that travel is not the robot's
+            if self.requested is Mode.RECOVERY:
+                # the person restarted it there: the recovery it asked for ends with the carry
+                self.requested = None
+                self.requested = self.decide(info)
         elif self._steps:
             period = self.agent.config.control_period
             self._travel.append((self._command * period, distance - self._distance))
@@ -295,7 +304,7 @@ class AssistOracle(StackDriver):
     """
 
     #: The keys of ``info`` it reads: the stack's, and the truth of its controller.
-    reads = ("mission", "mission_count", "intervention", *TrueMpc.reads)
+    reads = ("mission", "mission_count", *TrueMpc.reads)
 
     def __init__(
         self, config: str | None = None, residual_scale: float = ASSIST_RESIDUAL_SCALE

@@ -212,6 +212,9 @@ def test_the_supervisor_oracle_recovers_when_the_truth_says_stuck(random_field: 
     assert requests[window:] == [Mode.RECOVERY] * 10
     assert driver.agent.supervisor.mode is Mode.RECOVERY
     assert driver.recoveries == 1  # requested on while it runs: one recovery
+    # a person who carries it restarts it: the recovery asked for ends there
+    driver.act(observation, {**info, "intervention": 1})
+    assert driver.requested is not Mode.RECOVERY
     # the terrain's true μ below μ_failure starts one at the first decision
     observation, info = random_field.reset(seed=SEED)
     driver.reset(info)
