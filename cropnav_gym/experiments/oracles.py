@@ -41,11 +41,6 @@ ASSIST_TASK = "CropNav-Assist-v0"
 #: What every oracle's label starts with: tables and plots show it as privileged.
 PRIVILEGED = "privileged oracle (reads the simulator's truth)"
 
-#: [m] The true lane offset up to which the supervisor oracle takes the robot to be well
-#: inside its lane: the narrowest lanes of the suites' fields (0.70 m) leave the 0.353 m
-#: chassis this much either side of the centre before it reaches a row's line. Fixed from the
-#: geometry before any run.
-INROW_OFFSET_MAX = 0.17
 #: [s] The window over which the supervisor oracle measures the true traction: the MHE's window
 #: (10 intervals at the 5 Hz GNSS rate), over which the stack's μ̂ is estimated.
 TRACTION_WINDOW = 2.0
@@ -192,20 +187,23 @@ class SupervisorOracle(StackDriver):
        (``info["distance"]``) over the travel the stack commanded — below ``μ_failure`` while
        it commanded at least ``min_command`` on average (the failure detector's threshold and
        condition on μ̂, the same ratio);
-    3. in-row when the robot is truly between two rows (``info["in_row"]``) and well inside
-       the lane (|``info["lane_offset"]``| ≤ :data:`INROW_OFFSET_MAX`);
+    3. in-row when the robot is truly between two rows of a plot, inside their length
+       (``info["in_row"]``), the truth the LiDAR in-row classifier estimates;
     4. out-row otherwise.
 
-    The stack does everything else from the observations, as in the task.
+    The rule has no term for the lane offset: the paper's has none, and in the rows the
+    perception path is what brings an off-centre robot back to the centre, where the waypoint
+    path would track the stack's canopy-biased GNSS estimate. The stack does everything else
+    from the observations, as in the task.
     """
 
     #: The keys of ``info`` it reads: the stack's (the mission, whether the person stepped in)
     #: and the truth of its rule.
-    reads = ("mission", "mission_count", "intervention", "distance", "mu", "in_row", "lane_offset")
+    reads = ("mission", "mission_count", "intervention", "distance", "mu", "in_row")
 
     def __init__(self, config: str | None = None) -> None:
         super().__init__("full", config)
-        truth = ", its mode from the true in-row state, lane offset and traction"
+        truth = ", its mode from the true in-row state and traction"
         self.label = f"{PRIVILEGED}: {self.label.replace(' (observations only)', truth)}"
         self.decision_steps = LEARNING_TASKS[SUPERVISOR_TASK].decision_steps
         agent_config = self.agent.config
@@ -249,8 +247,7 @@ class SupervisorOracle(StackDriver):
             return Mode.RECOVERY
         if self.failing(info):
             return Mode.RECOVERY
-        offset = float(info["lane_offset"])
-        if info["in_row"] and abs(offset) <= INROW_OFFSET_MAX:
+        if info["in_row"]:
             return Mode.IN_ROW
         return Mode.OUT_ROW
 

@@ -19,7 +19,6 @@ from cropnav_gym.experiments.drivers import STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.evaluate import driver_protocols
 from cropnav_gym.experiments.oracles import (
     ASSIST_RESIDUAL_SCALE,
-    INROW_OFFSET_MAX,
     PRIVILEGED,
     AssistOracle,
     RowFollowOracle,
@@ -158,8 +157,7 @@ def test_the_supervisor_oracle_requests_the_true_in_row_state_and_reads_only_its
             assert requests[k] is requests[k - k % period], k  # held through the decision
             continue
         truth = step["before"]
-        inside = truth["in_row"] and abs(truth["lane_offset"]) <= INROW_OFFSET_MAX
-        assert requests[k] is (Mode.IN_ROW if inside else Mode.OUT_ROW), k
+        assert requests[k] is (Mode.IN_ROW if truth["in_row"] else Mode.OUT_ROW), k
     assert requests[0] is Mode.OUT_ROW and Mode.IN_ROW in requests  # it drove into the rows
     assert recording.modes == [mode.value for mode in requests]  # the stack took each request
 
@@ -188,7 +186,7 @@ def test_the_supervisor_oracle_decides_at_the_tasks_period(random_field: gym.Env
     driver.reset(info)
     requests = []
     for k in range(12):  # the truth it reads flips every step
-        truth = {**info, "in_row": k % 2 == 1, "lane_offset": 0.0}
+        truth = {**info, "in_row": k % 2 == 1}
         action = driver.act(observation, truth)
         requests.append(driver.requested)
         observation, *_, info = random_field.step(action)
