@@ -33,10 +33,8 @@ from cropnav_gym.experiments.drivers import Driver, StackDriver
 from cropnav_gym.stack.agent import AgentConfig
 from cropnav_gym.stack.supervisor import Mode
 
-#: The learning tasks the oracles are for.
+#: The learning task whose decision period the supervisor oracle decides at.
 SUPERVISOR_TASK = "CropNav-Supervisor-v0"
-ROW_FOLLOW_TASK = "CropNav-RowFollow-v0"
-ASSIST_TASK = "CropNav-Assist-v0"
 
 #: What every oracle's label starts with: tables and plots show it as privileged.
 PRIVILEGED = "privileged oracle (reads the simulator's truth)"
@@ -269,8 +267,8 @@ class SupervisorOracle(StackDriver):
 class RowFollowOracle(Driver):
     """The row follower task's oracle: the stack's MPC tracking the true lane's centre line
     from the true pose with the true μ, ν (:class:`TrueMpc` in in-row mode throughout), the
-    decision the learned row follower takes from its scan. Beside every plot (before the rows
-    of another lane, which the lanes' episodes do not reach) it follows the mission path.
+    decision the learned row follower takes from its scan. Beside every plot, where no lane is
+    true (the lanes' episodes stay in theirs), it follows the mission path.
     """
 
     reads = TrueMpc.reads  # the keys of ``info`` it reads
