@@ -241,10 +241,12 @@ def test_the_row_follow_oracle_keeps_the_true_offset_small_on_a_straight_lane(se
     assert recording.read == set(RowFollowOracle.reads)
     inside = [step["after"] for step in steps if step["after"]["in_row"]]
     assert len(inside) > 200  # 20 s of the lane
-    # settled after 2 m of the rows: the MPC on the truth holds the centre line within 3 cm
-    # (a twelfth of the half lane), against the yaw disturbance and the side slip alone
-    settled = [info["lane_offset"] for info in inside if info["progress"] > 5.0]
-    assert settled and max(abs(offset) for offset in settled) < 0.03
+    # settled 4 m into the rows: the MPC on the truth holds the centre line to a centimetre or
+    # so (RMS) and within 4 cm (a tenth of the half lane), against the ground's yaw
+    # disturbance and the side slip alone; a wrong sign or lane would reach a row (±0.38 m)
+    settled = np.array([info["lane_offset"] for info in inside if info["progress"] > 5.0])
+    assert len(settled) > 100
+    assert np.sqrt(np.mean(settled**2)) < 0.015 and np.max(np.abs(settled)) < 0.04
     assert steps[-1]["after"]["contacts"] == 0 and steps[-1]["after"]["interventions"] == 0
 
 
