@@ -1,7 +1,13 @@
 """The seed split: which episode seeds training may see and which are kept for evaluation.
 
 A seed fixes a whole episode (the field, the noise, the leaves), so a learned agent evaluated on
-a seed it was trained on is graded on a field it has seen. The seeds are split once, here:
+a seed it was trained on is graded on a field it has seen. Within the episode every random
+process draws from a stream of its own, keyed by its name under one root drawn from the seed
+(:mod:`cropnav_gym.streams`, whose ``STREAMS`` names each stream and what it drives: the field's
+planting and terrain, the mission's lanes and start, the robot's traction drift, motors and
+rough-ground yaw, each sensor's errors, the GNSS bias apart from its fix, the LiDAR's leaves
+on the window apart from its noise), so two drivers on one seed meet the same disturbances. The
+seeds are split once, here:
 
 - **train** ``[0, 1 000 000)``: training and validation — a PPO run's envs, its periodic
   evaluation episodes (``seed + VALIDATION_SEED_OFFSET``), the imitation's episodes

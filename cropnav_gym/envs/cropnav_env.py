@@ -32,15 +32,16 @@ from cropnav_gym.sensors import (
 from cropnav_gym.sim.field import Field
 from cropnav_gym.sim.mission import MAX_WAYPOINTS, Mission
 from cropnav_gym.sim.world import StepTruth, World
+from cropnav_gym.streams import EpisodeStreams
 
 #: [m] The least bound of world coordinates in the observation space; a field that reaches
 #: farther widens it (:func:`coordinate_range`).
 COORD_RANGE = 1.0e4
 
-#: The order in which the sensors read within a step. Every sensor draws from the episode's
-#: one generator, so this order is part of every seed's episode: the IMU first (its samples
-#: are the step's physics substeps), then the others as they always have. A sensor not named
-#: here reads after these, in the order of the scenario's ``sensors``.
+#: The order in which the sensors read within a step: the IMU first (its samples are the
+#: step's physics substeps), then the others. Each sensor draws from streams of its own
+#: (:mod:`cropnav_gym.streams`), so the order moves no reading. A sensor not named here reads
+#: after these, in the order of the scenario's ``sensors``.
 READ_ORDER: tuple[str, ...] = ("imu", "gnss", "lidar", "compass", "odometry")
 #: The observation's key that is not a sensor's: the next two waypoints.
 MISSION_KEY = "mission"
@@ -191,6 +192,10 @@ class CropNavEnv(gym.Env):
     The robot stands 2 m before the first waypoint, facing along the first lane, with a small
     random lateral offset (σ 5 cm) and heading error (σ 0.05 rad). The field itself (every stalk,
     gap and patch), the GNSS bias, the compass offset and the IMU biases are drawn from the seed.
+    Every random process draws from a stream of its own, keyed by its name under one root
+    drawn from the seed (:mod:`cropnav_gym.streams`): the same seed gives the same field, start
+    and disturbances at the same simulated time whatever the policy does, and a change of one
+    process's parameter changes that process alone.
 
     ## Episode End
 
@@ -276,7 +281,7 @@ class CropNavEnv(gym.Env):
             to_latlon=None if frame is None else frame.latlon_of,
         )
         #: Every sensor by its field name in the scenario's ``sensors``, in that order: the
-        #: order of the observation's keys and of the resets' draws.
+        #: order of the observation's keys; each sensor's stream is keyed by its name.
         self.sensors: dict[str, Sensor] = {}
         for field in dataclasses.fields(base.sensors):
             if field.name == MISSION_KEY:
@@ -290,6 +295,8 @@ class CropNavEnv(gym.Env):
         self.field: Field | None = None
         self.world: World | None = None
         self.mission: Mission | None = None
+        #: The episode's random streams (:mod:`cropnav_gym.streams`), rooted at the reset.
+        self.streams: EpisodeStreams | None = None
         self._renderer = None
         self._overlay: dict[str, Any] = {}
 
@@ -297,15 +304,18 @@ class CropNavEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
-        rng = self.np_random
+        # one draw of np_random roots the episode: reset(seed=s) fixes it, reset() goes on
+        self.streams = streams = EpisodeStreams.drawn_from(self.np_random)
         scenario = self.base_scenario
         if scenario.randomize is not None:
-            scenario = scenario.randomize.draw(scenario, rng)
+            scenario = scenario.randomize.draw(scenario, streams.component("scenario.randomize"))
             self._rebuild_sensors(scenario)
         self.scenario = scenario
-        self.field = Field(scenario.field, rng)
+        self.field = Field(scenario.field, streams.component("field"))
         self.world = World(self.field, scenario.robot, scenario.physics_rate)
-        self.mission = mission = Mission.build(scenario.mission, self.field, rng)
+        self.mission = mission = Mission.build(
+            scenario.mission, self.field, streams.component("mission")
+        )
         waypoints, path_points = mission.waypoints, mission.path.points
         if len(waypoints) > MAX_WAYPOINTS:
             raise ConfigError(
@@ -324,9 +334,9 @@ class CropNavEnv(gym.Env):
         bounded = np.clip(waypoints, -self.coord_range, self.coord_range)
         following = np.minimum(np.arange(1, len(bounded) + 1), len(bounded) - 1)
         self._mission_obs = np.hstack([bounded, bounded[following]]).astype(np.float32)
-        self.world.reset(self.mission.start, rng)
-        for sensor in self.sensors.values():
-            sensor.reset(rng)
+        self.world.reset(self.mission.start, streams.component("robot"))
+        for name, sensor in self.sensors.items():
+            sensor.reset(streams.sensor(name))
         self._progress = 0.0
         self._stuck_since = (0.0, 0.0)
         self._distance = 0.0
@@ -348,7 +358,7 @@ class CropNavEnv(gym.Env):
         left = min(max(left, -1.0), 1.0) * self._wheel_max
         right = min(max(right, -1.0), 1.0) * self._wheel_max
         scenario = self.scenario
-        truth = self.world.step(left, right, scenario.control_period, self.np_random)
+        truth = self.world.step(left, right, scenario.control_period)
         self._distance += truth.distance
         self._sense(truth)
 

@@ -98,8 +98,11 @@ class Sensor(Protocol):
         ...
 
     def reset(self, rng: np.random.Generator) -> None:
-        """Starts an episode: draws the episode's errors from ``rng`` (the env's generator,
-        which every sensor shares, so the order of their draws is part of the episode)."""
+        """Starts an episode: draws the episode's errors from ``rng``, the sensor's own
+        generator (``sensors.<key>`` of :mod:`cropnav_gym.streams`): no other sensor or
+        process draws from it, so what it draws moves nothing else of the episode. A sensor
+        with several processes splits it into one stream each
+        (:func:`cropnav_gym.streams.split`)."""
         ...
 
     def measure(self, context: SenseContext) -> None:

@@ -14,6 +14,7 @@ import numpy as np
 from cropnav_gym.config import bounded, check_limits
 from cropnav_gym.geometry import wrap_angle
 from cropnav_gym.sensors.base import ReadingClock, ReadingRange, SenseContext, SensorSetup
+from cropnav_gym.streams import split
 
 __all__ = ["Compass", "CompassSensor", "CompassSpec", "wrap_angle"]
 
@@ -60,14 +61,18 @@ class Compass:
         self.offset = 0.0
         self._rng: np.random.Generator | None = None
 
+    #: The processes' streams (:data:`cropnav_gym.streams.STREAMS`): the offset, the noise.
+    STREAMS = ("sensors.compass.offset", "sensors.compass.noise")
+
     def reset(self, rng: np.random.Generator) -> None:
         """Starts an episode and draws its offset.
 
         Args:
-            rng: The generator all of this sensor's randomness is drawn from.
+            rng: The compass's generator: one draw of it roots the streams of its processes
+                (:attr:`STREAMS`); the noise draws one normal per reading.
         """
-        self._rng = rng
-        self.offset = float(rng.uniform(-self.spec.offset_max, self.spec.offset_max))
+        offset, self._rng = split(rng, self.STREAMS)
+        self.offset = float(offset.uniform(-self.spec.offset_max, self.spec.offset_max))
 
     def measure(self, heading: float) -> float:
         """One compass reading.

@@ -16,6 +16,7 @@ import numpy as np
 from cropnav_gym.config import FieldError, Ref, bounded, check_limits
 from cropnav_gym.readings import GNSS_LATLON_SIZE, GNSS_SIZE, GnssField, GnssGeoField
 from cropnav_gym.sensors.base import ReadingClock, ReadingRange, SenseContext, SensorSetup
+from cropnav_gym.streams import split
 
 __all__ = [
     "FIX_FLOAT",
@@ -161,12 +162,17 @@ class Gnss:
             FIX_FLOAT: spec.float_std,
             FIX_SINGLE: spec.single_std,
         }
-        self._rng: np.random.Generator | None = None
+        self._bias_rng: np.random.Generator | None = None
+        self._fix_rng: np.random.Generator | None = None
         self._state = np.zeros(2)
         self._time = 0.0
         self.bias = np.zeros(2)
         self.tau = spec.bias_tau_min
         self.fix = FIX_RTK
+
+    #: The processes' streams (:data:`cropnav_gym.streams.STREAMS`): the multipath bias,
+    #: and the fix (position noise, fix jitter, dropouts).
+    STREAMS = ("sensors.gnss.bias", "sensors.gnss.fix")
 
     def reset(self, rng: np.random.Generator, time: float = 0.0) -> None:
         """Starts an episode.
@@ -175,15 +181,24 @@ class Gnss:
         how long the episode has run.
 
         Args:
-            rng: The generator all of this sensor's randomness is drawn from.
+            rng: The receiver's generator: one draw of it roots the streams of its processes
+                (:attr:`STREAMS`), each of which draws a fixed count per epoch.
             time: Simulated time of the episode start [s].
         """
-        self._rng = rng
+        bias, self._fix_rng = split(rng, self.STREAMS)
+        self._bias_rng = bias
         self._time = float(time)
-        self.tau = float(rng.uniform(self.spec.bias_tau_min, self.spec.bias_tau_max))
-        self._state = rng.standard_normal(2)
+        self.tau = float(bias.uniform(self.spec.bias_tau_min, self.spec.bias_tau_max))
+        self._state = bias.standard_normal(2)
         self.bias = np.zeros(2)
         self.fix = FIX_RTK
+
+    @property
+    def state(self) -> np.ndarray:
+        """``(2,)`` the unit Gauss–Markov state ``b`` of the latest epoch (ground truth): the
+        bias is ``bias_std · e · b``. It runs on the epochs' clock alone, so two robots of one
+        seed meet the same ``b`` at the same epoch wherever they drive."""
+        return self._state.copy()
 
     def measure(
         self, time: float, true_xy: tuple[float, float], exposure: float
@@ -202,8 +217,8 @@ class Gnss:
             RuntimeError: If called before ``reset``.
             ValueError: If ``time`` goes backwards or ``exposure`` is outside ``[0, 1]``.
         """
-        rng = self._rng
-        if rng is None:
+        bias_rng, fix_rng = self._bias_rng, self._fix_rng
+        if bias_rng is None or fix_rng is None:
             raise RuntimeError("Gnss.measure called before Gnss.reset")
         if not 0.0 <= exposure <= 1.0:
             raise ValueError(f"Gnss.measure exposure must be in [0, 1], got {exposure}")
@@ -211,14 +226,16 @@ class Gnss:
         if dt < 0.0:
             raise ValueError(f"Gnss.measure time went backwards: {time} < {self._time}")
         spec = self.spec
-        # Drawn unconditionally so that the random stream does not depend on which branch runs.
-        normals = rng.standard_normal(5)
-        dropout_draw = rng.random()
+        # Drawn unconditionally, a fixed count per epoch on each stream, so that neither
+        # stream depends on which branch runs
+        kicks = bias_rng.standard_normal(2)
+        normals = fix_rng.standard_normal(3)  # east, north noise; the fix logic's jitter
+        dropout_draw = fix_rng.random()
 
         # Exact discretisation of the Gauss–Markov process over dt: any epoch spacing gives the
         # same statistics.
         decay = math.exp(-dt / self.tau)
-        self._state = decay * self._state + math.sqrt(1.0 - decay * decay) * normals[:2]
+        self._state = decay * self._state + math.sqrt(1.0 - decay * decay) * kicks
         self._time = float(time)
         self.bias = (spec.bias_std * exposure) * self._state
 
@@ -226,13 +243,13 @@ class Gnss:
             self.fix = FIX_NONE
             return None
 
-        self.fix = self._next_fix(exposure * math.exp(self._FIX_JITTER * normals[4]))
+        self.fix = self._next_fix(exposure * math.exp(self._FIX_JITTER * normals[2]))
         noise_std = self._fix_std[self.fix]
         true_std = math.hypot(spec.bias_std * exposure, noise_std)
         reported_std = max(spec.rtk_std, spec.reported_std_optimism * true_std)
         top = self.coord_range
-        east = float(true_xy[0] + self.bias[0] + noise_std * normals[2])
-        north = float(true_xy[1] + self.bias[1] + noise_std * normals[3])
+        east = float(true_xy[0] + self.bias[0] + noise_std * normals[0])
+        north = float(true_xy[1] + self.bias[1] + noise_std * normals[1])
         return GnssReading(
             east=min(max(east, -top), top),
             north=min(max(north, -top), top),

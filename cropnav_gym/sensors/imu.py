@@ -14,6 +14,7 @@ import numpy as np
 
 from cropnav_gym.config import bounded, check_limits
 from cropnav_gym.sensors.base import ReadingRange, SenseContext, SensorSetup
+from cropnav_gym.streams import split
 
 __all__ = ["Imu", "ImuSensor", "ImuSpec"]
 
@@ -90,14 +91,18 @@ class Imu:
         self._offset = self._truth_offset()
         self._rng: np.random.Generator | None = None
 
+    #: The processes' streams (:data:`cropnav_gym.streams.STREAMS`): the biases, the noise.
+    STREAMS = ("sensors.imu.bias", "sensors.imu.noise")
+
     def reset(self, rng: np.random.Generator) -> None:
         """Starts an episode and draws its biases.
 
         Args:
-            rng: The generator all of this sensor's randomness is drawn from.
+            rng: The IMU's generator: one draw of it roots the streams of its processes
+                (:attr:`STREAMS`); the noise draws six normals per sample.
         """
-        self._rng = rng
-        self.bias = self._bias_std * rng.standard_normal(6)
+        bias, self._rng = split(rng, self.STREAMS)
+        self.bias = self._bias_std * bias.standard_normal(6)
         self._offset = self._truth_offset()
 
     def _truth_offset(self) -> np.ndarray:

@@ -18,6 +18,7 @@ import numpy as np
 from cropnav_gym.config import Ref, bounded, check_limits
 from cropnav_gym.geometry import MAX_BEAMS, MAX_RANGE, LidarGeometry, StalkSet
 from cropnav_gym.sensors.base import ReadingClock, ReadingRange, SenseContext, SensorSetup
+from cropnav_gym.streams import split
 
 __all__ = [
     "MAX_BEAMS",
@@ -302,16 +303,15 @@ def _apply_noise(
 ) -> None:
     """Noisy, cluttered, clipped readings of the true ranges, into ``ranges``.
 
-    ``noise`` holds one standard normal per real return, in beam order; ``uniform`` one
-    uniform per beam. A beam is a leaf return when its uniform u < leaf_prob, and then
-    u / leaf_prob, itself uniform on [0, 1), places the leaf between the sensor and the stalk.
+    ``noise`` holds one standard normal per beam, used where the beam has a real return;
+    ``uniform`` one uniform per beam. A beam is a leaf return when its uniform u < leaf_prob,
+    and then u / leaf_prob, itself uniform on [0, 1), places the leaf between the sensor and
+    the stalk.
     """
-    returned = 0
     for k in range(truth.shape[0]):
         reading = truth[k]
         if reading < range_max:
-            reading += noise_std * noise[returned]
-            returned += 1
+            reading += noise_std * noise[k]
         u = uniform[k]
         if u < leaf_prob:
             top = min(truth[k], leaf_range_max)
@@ -338,21 +338,33 @@ class Lidar:
         self.angles = np.linspace(-spec.fov / 2.0, spec.fov / 2.0, spec.n_beams)
         self._cos = np.cos(self.angles)
         self._sin = np.sin(self.angles)
-        self._rng: np.random.Generator | None = None
+        self._noise_rng: np.random.Generator | None = None
+        self._leaves_rng: np.random.Generator | None = None
+        self._occlusion_rng: np.random.Generator | None = None
+
+    #: The processes' streams (:data:`cropnav_gym.streams.STREAMS`): the range noise, the
+    #: leaf returns and the leaves on the window.
+    STREAMS = ("sensors.lidar.noise", "sensors.lidar.leaves", "sensors.lidar.occlusion")
 
     def reset(self, rng: np.random.Generator) -> None:
         """Starts an episode.
 
         Args:
-            rng: The generator all of this sensor's randomness is drawn from.
+            rng: The sensor's generator: one draw of it roots the streams of its processes
+                (:attr:`STREAMS`), each of which draws on its own clock.
         """
-        self._rng = rng
+        self._noise_rng, self._leaves_rng, self._occlusion_rng = split(rng, self.STREAMS)
         self._time = 0.0  # [s] simulated time of the last scan
         self._occluded_until = -math.inf  # [s] when the current leaf falls off the window
         self._occluded_beams = slice(0, 0)
         #: Every occlusion begun since the reset, as (onset [s], duration [s]): ground truth,
         #: including those that came and went between two scans the caller took.
         self.occlusions: list[tuple[float, float]] = []
+        #: Every candidate onset of the leaf process so far, as (onset [s], clutter [-],
+        #: taken): ground truth of the thinning (:meth:`measure`), the same times whoever
+        #: drives.
+        self.candidates: list[tuple[float, float, bool]] = []
+        self._candidate = self._next_candidate(0.0)
 
     def true_ranges(
         self, pose: tuple[float, float, float], centres: np.ndarray, radii: np.ndarray
@@ -414,10 +426,14 @@ class Lidar:
         Leaves on the window are a process in simulated time, whatever the call rate: while
         none is on, one settles at the rate ``clutter · occlusion_rate`` per second (a Poisson
         process), and stays ``occlusion_duration`` seconds, blanking a sector of
-        ``occlusion_width`` to ``range_max``. A call advances the process from the previous
-        scan's time to ``time`` (the clutter taken as this call's over the interval), so
-        occlusions that begin and end between two calls happen too, unseen, as they would
-        between the scans a caller skips.
+        ``occlusion_width`` to ``range_max``. It runs by thinning: candidate onsets come at
+        the largest rate ``occlusion_rate`` from the process's own stream, each with a uniform
+        u, a duration, a width and a bearing drawn whether or not it is taken, and a candidate
+        is taken when the window is clear and u < clutter. So the candidates fall at the same
+        times whoever drives, and two robots in the same clutter meet the same leaves. A call
+        advances the process from the previous scan's time to ``time`` (the clutter taken as
+        this call's over the interval), so occlusions that begin and end between two calls
+        happen too, unseen, as they would between the scans a caller skips.
 
         Args:
             pose: ``(x, y, theta)`` of the body centre in the world [m, m, rad].
@@ -434,23 +450,24 @@ class Lidar:
             RuntimeError: If called before ``reset``.
             ValueError: If ``clutter`` is outside ``[0, 1]`` or ``time`` goes backwards.
         """
-        if self._rng is None:
+        if self._noise_rng is None:
             raise RuntimeError("Lidar.measure called before Lidar.reset")
         if not 0.0 <= clutter <= 1.0:
             raise ValueError(f"Lidar.measure clutter must be in [0, 1], got {clutter}")
         return self._noisy(self.true_ranges(pose, centres, radii), clutter, time)
 
     def _noisy(self, truth: np.ndarray, clutter: float, time: float | None) -> np.ndarray:
-        if self._rng is None:
+        if self._noise_rng is None:
             raise RuntimeError("Lidar.measure called before Lidar.reset")
         if not 0.0 <= clutter <= 1.0:
             raise ValueError(f"Lidar.measure clutter must be in [0, 1], got {clutter}")
         spec = self.spec
-        rng = self._rng
-        returned = int(np.count_nonzero(truth < spec.range_max))
-        # float32 draws: half the cost of float64, and the scan is float32 anyway
-        noise = rng.standard_normal(returned, dtype=np.float32)
-        uniform = rng.random(spec.n_beams, dtype=np.float32)
+        leaves = self._leaves_rng
+        assert leaves is not None  # reset() sets the three together
+        # float32 draws: half the cost of float64, and the scan is float32 anyway. One of
+        # each per beam, whatever is in view: the streams draw on the scan's clock alone.
+        noise = self._noise_rng.standard_normal(spec.n_beams, dtype=np.float32)
+        uniform = leaves.random(spec.n_beams, dtype=np.float32)
         ranges = np.empty(spec.n_beams, dtype=np.float32)
         _apply_noise(
             truth,
@@ -471,33 +488,43 @@ class Lidar:
             ranges[self._occluded_beams] = spec.range_max
         return ranges
 
-    def _advance_occlusion(self, now: float, clutter: float) -> None:
-        """Run the leaf-on-the-window process from the last scan's time to ``now``."""
+    def _next_candidate(self, after: float) -> tuple[float, float, float, float, float] | None:
+        """The leaf process's next candidate after ``after`` [s]: (onset [s], acceptance
+        uniform, duration [s], width [rad], bearing [rad]), five draws whether or not it is
+        taken; None when the process has no leaves (``occlusion_rate`` 0)."""
         spec = self.spec
-        rate = clutter * spec.occlusion_rate  # [1/s] onsets while the window is clear
-        t = self._time
+        if spec.occlusion_rate <= 0.0:
+            return None
+        rng = self._occlusion_rng
+        assert rng is not None  # drawn from reset() on
+        onset = after + float(rng.exponential(1.0 / spec.occlusion_rate))
+        accept = float(rng.random())
+        duration = float(rng.uniform(*spec.occlusion_duration))
+        width = float(rng.uniform(*spec.occlusion_width))
+        bearing = float(rng.normal(0.0, spec.occlusion_bearing_std))
+        return onset, accept, duration, width, bearing
+
+    def _advance_occlusion(self, now: float, clutter: float) -> None:
+        """Run the leaf-on-the-window process from the last scan's time to ``now``: every
+        candidate onset by ``now`` is taken when the window is clear and its uniform is below
+        ``clutter`` (thinning a Poisson process of rate ``occlusion_rate`` to
+        ``clutter · occlusion_rate``)."""
+        spec = self.spec
         self._time = now
-        if rate <= 0.0:
-            return
-        rng = self._rng
-        if rng is None:  # measure() checks this before it gets here
-            raise RuntimeError("Lidar.measure called before Lidar.reset")
         beams_per_rad = (spec.n_beams - 1) / spec.fov
-        while True:
-            t = max(t, self._occluded_until)  # no new leaf while one is on
-            # memoryless: a wait that runs past `now` is drawn afresh from `now` next call
-            onset = t + rng.exponential(1.0 / rate)
-            if onset > now:
-                return
-            duration = rng.uniform(*spec.occlusion_duration)
-            width = rng.uniform(*spec.occlusion_width) * beams_per_rad
-            bearing = rng.normal(0.0, spec.occlusion_bearing_std)
-            centre = (bearing + 0.5 * spec.fov) * beams_per_rad
-            low = max(0, round(centre - 0.5 * width))
-            self._occluded_beams = slice(low, min(spec.n_beams, round(centre + 0.5 * width)))
-            self._occluded_until = onset + duration
-            self.occlusions.append((onset, duration))
-            t = onset
+        while self._candidate is not None and self._candidate[0] <= now:
+            onset, accept, duration, width, bearing = self._candidate
+            # no new leaf while one is on: the rate holds while the window is clear
+            taken = onset >= self._occluded_until and accept < clutter
+            self.candidates.append((onset, clutter, taken))
+            if taken:
+                centre = (bearing + 0.5 * spec.fov) * beams_per_rad
+                half = 0.5 * width * beams_per_rad
+                low = max(0, round(centre - half))
+                self._occluded_beams = slice(low, min(spec.n_beams, round(centre + half)))
+                self._occluded_until = onset + duration
+                self.occlusions.append((onset, duration))
+            self._candidate = self._next_candidate(onset)
 
     @property
     def occluded(self) -> bool:

@@ -13,6 +13,7 @@ import numpy as np
 
 from cropnav_gym.config import bounded, check_limits
 from cropnav_gym.sensors.base import ReadingClock, ReadingRange, SenseContext, SensorSetup
+from cropnav_gym.streams import split
 
 __all__ = ["Odometry", "OdometrySensor", "OdometrySpec"]
 
@@ -59,14 +60,19 @@ class Odometry:
         self.scale = np.ones(2)
         self._rng: np.random.Generator | None = None
 
+    #: The processes' streams (:data:`cropnav_gym.streams.STREAMS`): the scale errors, the
+    #: noise.
+    STREAMS = ("sensors.odometry.scale", "sensors.odometry.noise")
+
     def reset(self, rng: np.random.Generator) -> None:
         """Starts an episode and draws the wheels' scale errors.
 
         Args:
-            rng: The generator all of this sensor's randomness is drawn from.
+            rng: The encoders' generator: one draw of it roots the streams of its processes
+                (:attr:`STREAMS`); the noise draws two normals per reading.
         """
-        self._rng = rng
-        self.scale = 1.0 + self.spec.scale_error_std * rng.standard_normal(2)
+        scale, self._rng = split(rng, self.STREAMS)
+        self.scale = 1.0 + self.spec.scale_error_std * scale.standard_normal(2)
 
     def measure(self, wheel_left: float, wheel_right: float) -> np.ndarray:
         """One encoder reading.

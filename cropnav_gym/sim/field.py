@@ -14,6 +14,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from cropnav_gym.config import REQUIRED, FieldError, Ref, bounded, check_limits, one_of
+from cropnav_gym.streams import split
 
 CurveKind = Literal["straight", "sine", "arc"]
 
@@ -250,14 +251,26 @@ class Site(NamedTuple):
 class Field:
     """A generated field: stalk arrays, plot geometry, terrain and canopy queries."""
 
+    #: The processes' streams (:data:`cropnav_gym.streams.STREAMS`): the planting, the random
+    #: terrain patches.
+    STREAMS = ("field.planting", "field.terrain")
+
     def __init__(self, spec: FieldSpec, rng: np.random.Generator) -> None:
+        """Plants the field.
+
+        Args:
+            spec: The field's parameters.
+            rng: The field's generator: one draw of it roots the streams of the planting and
+                of the random terrain patches (:attr:`STREAMS`).
+        """
         self.spec = spec
         self.plots = self._layout(spec)
-        centres, radii, row_ids = self._plant(spec, self.plots, rng)
+        planting, terrain = split(rng, self.STREAMS)
+        centres, radii, row_ids = self._plant(spec, self.plots, planting)
         self.centres = centres  # (n, 2) stalk positions [m]
         self.radii = radii  # (n,) stalk radii [m]
         self.row_ids = row_ids  # (n,) global row index
-        self.patches = spec.terrain_patches + self._random_patches(spec, rng)
+        self.patches = spec.terrain_patches + self._random_patches(spec, terrain)
         margin = spec.headland
         self.bounds = (
             min(p.x0 for p in self.plots) - margin,

@@ -13,6 +13,7 @@ import numpy as np
 from cropnav_gym.config import FieldError, bounded, check_limits
 from cropnav_gym.geo import GeoFileError, LocalFrame, Waypoints, read_waypoints
 from cropnav_gym.sim.field import MAX_PLOTS, MAX_ROWS_PER_PLOT, Field
+from cropnav_gym.streams import split
 
 Pattern = Literal["serpentine", "skip", "random"]
 
@@ -272,21 +273,28 @@ class Mission:
     path: MissionPath  # start position followed by the waypoints
     waypoint_s: np.ndarray  # (w,) arc length of each waypoint along the path [m]
 
+    #: The processes' streams (:data:`cropnav_gym.streams.STREAMS`): the random lanes, the
+    #: start pose.
+    STREAMS = ("mission.lanes", "mission.start")
+
     @classmethod
     def build(cls, spec: MissionSpec, field: Field, rng: np.random.Generator) -> Mission:
+        """The mission of ``spec`` on ``field``; one draw of ``rng`` (the mission's generator)
+        roots the streams of its random lanes and of its start pose (:attr:`STREAMS`)."""
+        lanes_rng, start_rng = split(rng, cls.STREAMS)
         if spec.waypoints_file:
             lanes, wps = file_waypoints(spec, field)
         else:
-            lanes = plan_lanes(spec, field, rng)
+            lanes = plan_lanes(spec, field, lanes_rng)
             wps = waypoints(spec, field, lanes)
         direction = wps[1] - wps[0]
         heading = math.atan2(direction[1], direction[0])
         ux, uy = math.cos(heading), math.sin(heading)
-        lateral = rng.normal(0.0, spec.start_lateral_std) if spec.start_lateral_std else 0.0
+        lateral = start_rng.normal(0.0, spec.start_lateral_std) if spec.start_lateral_std else 0.0
         x = wps[0, 0] - spec.start_distance * ux - lateral * uy
         y = wps[0, 1] - spec.start_distance * uy + lateral * ux
         theta = heading + (
-            rng.normal(0.0, spec.start_heading_std) if spec.start_heading_std else 0.0
+            start_rng.normal(0.0, spec.start_heading_std) if spec.start_heading_std else 0.0
         )
         path_points = np.vstack(
             [[wps[0, 0] - spec.start_distance * ux, wps[0, 1] - spec.start_distance * uy], wps]

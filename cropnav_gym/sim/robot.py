@@ -36,6 +36,7 @@ import pymunk
 from cropnav_gym.config import Ref, bounded, check_limits
 from cropnav_gym.sim import chipmunk
 from cropnav_gym.sim.field import Terrain
+from cropnav_gym.streams import split
 
 GRAVITY = 9.81  # [m/s²]
 
@@ -110,6 +111,8 @@ class Robot:
         self.yaw_state = 0.0  # unit Gauss–Markov state of the rough-ground yaw disturbance
         self.motor_gains = (1.0, 1.0)  # this episode's left, right motor gains
         self._terrain: Terrain | None = None
+        self._traction_rng: np.random.Generator | None = None
+        self._yaw_rng: np.random.Generator | None = None
         # μ, ν of the ground (terrain and drift), before the speed and turn effects
         self._ground = (spec.mu_nominal, spec.nu_nominal)
         # The coefficients Eq. (1) would need to reproduce the last substep's motion (ground
@@ -130,16 +133,32 @@ class Robot:
         self.wheel_left = self.wheel_right = 0.0
         self.command_left = self.command_right = 0.0
 
+    #: The processes' streams (:data:`cropnav_gym.streams.STREAMS`): the traction drift, the
+    #: motors' mismatch, the rough-ground yaw disturbance.
+    STREAMS = ("robot.traction", "robot.motors", "robot.yaw")
+
     def reset(self, rng: np.random.Generator) -> None:
+        """Starts an episode: one draw of ``rng`` roots the streams of the robot's processes
+        (:attr:`STREAMS`); each draws its start now, then a fixed count per step (traction)
+        or per physics substep (yaw)."""
         spec = self.spec
-        self.variation = tuple(rng.standard_normal(2).tolist())
-        self.yaw_state = float(rng.standard_normal())
-        errors = np.clip(spec.motor_gain_std * rng.standard_normal(2), -0.5, 0.5)
+        traction, motors, yaw = split(rng, self.STREAMS)
+        self._traction_rng, self._yaw_rng = traction, yaw
+        self.variation = tuple(traction.standard_normal(2).tolist())
+        self.yaw_state = float(yaw.standard_normal())
+        errors = np.clip(spec.motor_gain_std * motors.standard_normal(2), -0.5, 0.5)
         self.motor_gains = (1.0 + float(errors[0]), 1.0 + float(errors[1]))
         self._terrain = None
 
-    def set_terrain(self, terrain: Terrain, dt: float, rng: np.random.Generator) -> None:
-        """True μ, ν and traction limits for the next ``dt`` seconds on ``terrain``."""
+    def set_terrain(self, terrain: Terrain, dt: float) -> None:
+        """True μ, ν and traction limits for the next ``dt`` seconds on ``terrain``.
+
+        Raises:
+            RuntimeError: If called before :meth:`reset`.
+        """
+        rng = self._traction_rng
+        if rng is None:
+            raise RuntimeError("Robot.set_terrain called before Robot.reset")
         spec = self.spec
         decay = math.exp(-dt / spec.traction_tau)
         kick = math.sqrt(1.0 - decay * decay)
@@ -180,16 +199,20 @@ class Robot:
         tau = self.spec.motor_tau
         return 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
 
-    def run(
-        self, space: pymunk.Space, n: int, dt: float, rng: np.random.Generator
-    ) -> list[tuple[float, float, float]]:
+    def run(self, space: pymunk.Space, n: int, dt: float) -> list[tuple[float, float, float]]:
         """Advance the motors, the ground's velocity and the physics by ``n`` substeps of ``dt``.
 
         Before each substep the lagged wheel speeds set the control body's velocity: the
         ground velocity of Eq. (1) along the current heading, with the effects of the module
         docstring. Returns the chassis' (vx, vy, θ) before the first substep and after each one
         (n + 1 rows).
+
+        Raises:
+            RuntimeError: If called before :meth:`reset`.
         """
+        rng = self._yaw_rng
+        if rng is None:
+            raise RuntimeError("Robot.run called before Robot.reset")
         spec = self.spec
         raw = chipmunk.handles(space, self.body, self.control)
         gain = self.lag_gain(dt)

@@ -63,6 +63,8 @@ class World:
         self._near = StalkSet(np.zeros(0), np.zeros(0), np.zeros(0))
 
     def reset(self, pose: tuple[float, float, float], rng: np.random.Generator) -> None:
+        """Starts an episode at ``pose``; ``rng`` is the robot's generator (its processes
+        split it into streams of their own, :meth:`Robot.reset`)."""
         self.robot.reset(rng)
         self.place(pose)
         self.contacts = 0
@@ -75,18 +77,16 @@ class World:
         self.space.reindex_shapes_for_body(self.robot.body)
         self._update_site()
 
-    def step(
-        self, left: float, right: float, duration: float, rng: np.random.Generator
-    ) -> StepTruth:
+    def step(self, left: float, right: float, duration: float) -> StepTruth:
         """Drive with wheel-speed commands [m/s] for ``duration`` seconds, rounded to a whole
         number of physics substeps (at least one)."""
         robot = self.robot
         n = max(1, round(duration / self.physics_dt))
         dt = self.physics_dt
-        robot.set_terrain(self.site.terrain, duration, rng)
+        robot.set_terrain(self.site.terrain, duration)
         robot.command(left, right)
         contacts_before = self.contacts
-        trace = np.array(robot.run(self.space, n, dt, rng))
+        trace = np.array(robot.run(self.space, n, dt))
         distance, yaw_rates, accels = _substep_kinematics(trace, dt)
         self._ticks += n
         # a count of substeps, not a running sum: no drift over hour-long episodes, so that the

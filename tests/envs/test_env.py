@@ -520,7 +520,7 @@ def test_sensor_schedules_hold_over_a_long_episode():
     env.reset(seed=0)
     world = env.unwrapped.world
     for _ in range(24_000):
-        world.step(0.0, 0.0, 0.1, env.unwrapped.np_random)
+        world.step(0.0, 0.0, 0.1)
     assert world.time == 2400.0
     ages = []
     for _ in range(10):

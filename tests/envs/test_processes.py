@@ -116,8 +116,14 @@ def test_traction_drifts_at_its_correlation_time(control_period):
     lag = round(4.0 / control_period)
     spreads, correlations = [], []
     for seed in range(3):  # three 25-minute stands: a correlation needs many τ
+        # μ nominal 0.8: μ = 0.8·(1 + 0.05·z) never reaches the clip at 1 (the default 0.97
+        # does at z > 0.62, a quarter of the time, which flattens the peaks and raises the
+        # measured correlation above the process's own)
+        # and no person who carries it, every 30 s, a metre along the path into the grass
+        # of the headland, whose μ is another: it stands in the row for the whole stand
+        robot = {"traction_variation": variation, "traction_tau": tau, "mu_nominal": 0.8}
         env = standing_in_a_row(
-            control_period, seed, robot={"traction_variation": variation, "traction_tau": tau}
+            control_period, seed, robot=robot, intervention={"stuck_window": 3600.0}
         )
         mu = np.array([info["mu"] for info in stand(env, 1500.0)])
         relative = mu / np.mean(mu) - 1.0

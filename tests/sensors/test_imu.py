@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from cropnav_gym.sensors import Imu, ImuSpec
+from cropnav_gym.streams import split
 
 SPEC = ImuSpec()
 NOISE_STD = np.repeat([SPEC.gyro_noise_std, SPEC.accel_noise_std], 3)
@@ -70,14 +71,15 @@ def test_biases_are_drawn_per_episode_with_the_spec_std() -> None:
 
 
 def test_one_rng_call_per_measure() -> None:
-    """Exactly k × 6 float32 normals are drawn: the stream after matches a direct draw."""
+    """Exactly k × 6 float32 normals are drawn from the noise stream: the stream after
+    matches a direct draw, and the biases come from a stream of their own."""
     imu = Imu()
     imu.reset(np.random.default_rng(5))
     imu.measure(np.zeros(9), np.zeros((9, 2)))
-    reference = np.random.default_rng(5)
-    reference.standard_normal(6)
-    reference.standard_normal((9, 6), dtype=np.float32)
-    assert imu._rng.standard_normal() == reference.standard_normal()
+    bias, noise = split(np.random.default_rng(5), Imu.STREAMS)
+    np.testing.assert_array_equal(imu.bias, imu._bias_std * bias.standard_normal(6))
+    noise.standard_normal((9, 6), dtype=np.float32)
+    assert imu._rng.standard_normal() == noise.standard_normal()
 
 
 def test_same_seed_gives_identical_samples() -> None:

@@ -51,6 +51,7 @@ class Odometer:
         self._clock = ReadingClock(spec.rate)
         self.rng = None
         self.times: list[float] = []  # when it read
+        self.draws: list[float] = []  # one uniform of its own stream per reading
         self._start = (0.0, 0.0)
         self._reading = np.zeros(1, np.float32)
 
@@ -58,9 +59,10 @@ class Odometer:
         return ReadingRange.uniform(0.0, self.spec.range_max, (1,))
 
     def reset(self, rng: np.random.Generator) -> None:
-        self.rng = rng  # draws nothing: the other sensors' draws stay as they were
+        self.rng = rng  # its own stream: what it draws moves no other sensor's readings
         self._clock.reset()
         self.times = []
+        self.draws = []
         self._start = None
 
     def measure(self, context: SenseContext) -> None:
@@ -69,6 +71,7 @@ class Odometer:
         time = self._clock.newest(context.time)
         if time is not None:
             self.times.append(time)
+            self.draws.append(float(self.rng.random()))
             x, y, _ = context.pose
             distance = math.hypot(x - self._start[0], y - self._start[1])
             self._reading = np.array([min(distance, self.spec.range_max)], np.float32)
@@ -94,7 +97,9 @@ def test_a_new_sensor_plugs_in_through_its_spec():
     assert odometer.setup.coord_range == plugged.coord_range
     obs, _ = plugged.reset(seed=4)
     reference, _ = plain.reset(seed=4)
-    assert odometer.rng is plugged.np_random
+    # the sensor's own generator, keyed by its name under the episode's root
+    assert odometer.rng is not plugged.np_random
+    own = plugged.streams.sensor("odometer")
     # the observation's keys in the suite's order, the new sensor's before the mission
     assert list(obs) == ["lidar", "gnss", "compass", "imu", "odometry", "odometer", "mission"]
     action = np.array([0.8, 0.8], np.float32)
@@ -102,9 +107,10 @@ def test_a_new_sensor_plugs_in_through_its_spec():
         obs, *_ = plugged.step(action)
         reference, *_ = plain.step(action)
         assert obs in plugged.observation_space
-        for key, value in reference.items():  # it reads last and draws nothing
+        for key, value in reference.items():  # it draws, from a stream of its own
             np.testing.assert_array_equal(obs[key], value)
     np.testing.assert_allclose(odometer.times, np.arange(3) * 0.5)  # 2 Hz over 1.2 s
+    np.testing.assert_array_equal(odometer.draws, own.random(3))
     x, y, _ = plugged.world.pose
     start = plugged.mission.start
     moved = math.hypot(x - start[0], y - start[1])

@@ -16,6 +16,7 @@ from cropnav_gym.sensors import (
     Odometry,
     OdometrySpec,
 )
+from cropnav_gym.streams import split
 
 
 def test_odometry_saturates_at_its_full_scale():
@@ -26,13 +27,13 @@ def test_odometry_saturates_at_its_full_scale():
 
 
 def test_odometry_noise_draws_as_before_saturation():
-    # the same generator gives scale · speed + std · z, z the generator's normals
+    # the same streams give scale · speed + std · z, z the noise stream's normals
     spec = OdometrySpec(noise_std=0.1, scale_error_std=0.05)
     odometry = Odometry(spec)
     odometry.reset(np.random.default_rng(3))
-    rng = np.random.default_rng(3)
-    scale = 1.0 + 0.05 * rng.standard_normal(2)
-    expected = scale * np.array([0.4, 0.6]) + 0.1 * rng.standard_normal(2)
+    scale_rng, noise_rng = split(np.random.default_rng(3), Odometry.STREAMS)
+    scale = 1.0 + 0.05 * scale_rng.standard_normal(2)
+    expected = scale * np.array([0.4, 0.6]) + 0.1 * noise_rng.standard_normal(2)
     np.testing.assert_array_equal(odometry.measure(0.4, 0.6), expected.astype(np.float32))
 
 

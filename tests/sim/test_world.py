@@ -29,10 +29,9 @@ def world_on(terrain: str = "soil", robot: RobotSpec = STEADY, **field) -> World
     return World(Field(spec, np.random.default_rng(0)), robot)
 
 
-def drive(world: World, left: float, right: float, seconds: float, seed: int = 0) -> None:
-    rng = np.random.default_rng(seed)
+def drive(world: World, left: float, right: float, seconds: float) -> None:
     for _ in range(round(seconds / 0.1)):
-        world.step(left, right, 0.1, rng)
+        world.step(left, right, 0.1)
 
 
 def lagged_distance(v: float, t: float, tau: float) -> float:
@@ -131,13 +130,12 @@ def test_commands_inside_the_deadband_do_not_move_the_robot():
 def test_rough_ground_yaw_disturbance_grows_with_speed_and_is_correlated():
     robot = dataclasses.replace(STEADY, yaw_disturbance=0.1, yaw_disturbance_tau=0.3)
     world = world_on(robot=robot)
-    rng = np.random.default_rng(4)
     runs = []
     for episode in range(8):  # 8 × 40 s at 0.6 m/s along the 30 m headland
         world.reset((-29.0, 0.38, 0.0), np.random.default_rng(episode))
         rates = []
         for _ in range(400):
-            rates.extend(world.step(0.6, 0.6, 0.1, rng).yaw_rates)
+            rates.extend(world.step(0.6, 0.6, 0.1).yaw_rates)
         runs.append(np.array(rates[50:]))  # once the motors are up to speed
     rates = np.concatenate(runs)
     speed = robot.mu_nominal * 0.6
@@ -196,10 +194,9 @@ def test_traction_varies_slowly_around_nominal():
     robot = RobotSpec(mu_nominal=0.8, traction_variation=0.05, traction_tau=5.0)
     world = world_on(robot=robot)
     world.reset((-25.0, 0.38, 0.0), np.random.default_rng(1))
-    rng = np.random.default_rng(2)
     mus = []
     for _ in range(6000):
-        world.step(0.0, 0.0, 0.1, rng)
+        world.step(0.0, 0.0, 0.1)
         mus.append(world.robot.mu)
     mus = np.array(mus) / 0.8 - 1.0
     assert np.mean(mus) == pytest.approx(0.0, abs=0.02)
@@ -212,7 +209,7 @@ def test_traction_varies_slowly_around_nominal():
 def test_imu_truth_matches_motion():
     world = world_on()
     world.reset((-20.0, 0.38, 0.0), np.random.default_rng(0))
-    truth = world.step(0.5, 0.5, 0.1, np.random.default_rng(0))
+    truth = world.step(0.5, 0.5, 0.1)
     mu = STEADY.mu_nominal
     # first substep: the lag passes 1 − e^(−dt/τ) of the 0.5 m/s command within 10 ms
     gain = 1.0 - math.exp(-0.01 / STEADY.motor_tau)
@@ -225,7 +222,7 @@ def test_imu_truth_matches_motion():
 def test_acceleration_is_limited_by_traction():
     world = world_on()
     world.reset((-20.0, 0.38, 0.0), np.random.default_rng(0))
-    truth = world.step(1.2, 1.2, 0.1, np.random.default_rng(0))
+    truth = world.step(1.2, 1.2, 0.1)
     # the lag asks for ≈ 10 m/s² in the first substep; the tyres give at most grip·g
     assert truth.accels[0, 0] == pytest.approx(TERRAINS["soil"].grip * 9.81, rel=1e-6)
 
@@ -236,10 +233,9 @@ def test_direct_chipmunk_calls_match_the_public_api(monkeypatch):
     def trajectory() -> list:
         world = world_on(robot=RobotSpec(), emergence=1.0, long_gap_rate=0.0)
         world.reset((28.0, 0.38 + 0.76, math.radians(5.0)), np.random.default_rng(0))
-        rng = np.random.default_rng(1)
         out = []
         for k in range(80):  # drives, turns and rubs along row 2
-            truth = world.step(0.6, 0.5 + 0.2 * math.sin(k / 7), 0.1, rng)
+            truth = world.step(0.6, 0.5 + 0.2 * math.sin(k / 7), 0.1)
             out.append((*world.pose, world.contacts, *truth.accels[-1]))
         return out
 
