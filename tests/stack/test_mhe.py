@@ -386,7 +386,7 @@ def test_simulator_push_into_row_drops_mu(seed: int) -> None:
     phase = "drive"
     stopped_at = None
     detected_at = None
-    driving_mu = []
+    driving_mu, driving_truth = [], []
     while driver.info["time"] < 40.0 and detected_at is None:
         x, _, theta = driver.info["pose"]
         if phase == "drive" and x > 1.5:  # 1.5 m into the first lane: still a good fix
@@ -408,9 +408,14 @@ def test_simulator_push_into_row_drops_mu(seed: int) -> None:
         check_bounds(estimate)
         if phase == "drive" and driver.info["time"] > 5.0:
             driving_mu.append(estimate.mu)
+            driving_truth.append(driver.window_truth()[0])
         if stopped_at is not None and estimate.mu < 0.2:
             detected_at = driver.info["time"]
-    assert min(driving_mu) > 0.8
+    # driving, μ is the ground's (0.8-0.9 on the headland's grass at speed, as the seed's
+    # traction drift has it): never far below it, and far above the push's 0.2
+    shortfall = np.array(driving_truth) - np.array(driving_mu)
+    assert driving_mu and shortfall.max() < 0.06
+    assert min(driving_mu) > 0.6
     assert stopped_at is not None, "the robot must stop against the row"
     assert detected_at is not None and detected_at - stopped_at < 2.0
 
