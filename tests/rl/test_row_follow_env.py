@@ -143,12 +143,17 @@ def test_the_speed_cap_limits_the_progress_reward_only():
     capped.reset(seed=2)
     free.reset(seed=2)
     full = np.array([0.8, 0.8], np.float32)  # 0.96 m/s
+    info_free = {"progress": 0.0}
     for _ in range(15):
+        before = info_free["progress"]
         *_, info_capped = capped.step(full)
         *_, info_free = free.step(full)
     # the same drive; only the progress term is cut, to 0.3 m/s over the 0.1 s step
     np.testing.assert_array_equal(info_capped["pose"], info_free["pose"])
-    assert info_free["rewards"]["progress"] > 0.08  # near 0.96 m/s, less slip
+    # uncapped, the term is the progress gained: near 0.96 m/s, less slip and the start's
+    # heading error, well over the cap's 0.03
+    gained = info_free["progress"] - before
+    assert info_free["rewards"]["progress"] == pytest.approx(gained) and gained > 0.06
     assert info_capped["rewards"]["progress"] == pytest.approx(0.03)
     assert info_capped["rewards"]["centring"] == info_free["rewards"]["centring"]
 
