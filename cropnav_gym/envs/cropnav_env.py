@@ -32,7 +32,7 @@ from cropnav_gym.sensors import (
 from cropnav_gym.sim.field import Field
 from cropnav_gym.sim.mission import MAX_WAYPOINTS, Mission
 from cropnav_gym.sim.world import StepTruth, World
-from cropnav_gym.streams import EpisodeStreams
+from cropnav_gym.streams import EpisodeStreams, draw_root
 
 #: [m] The least bound of world coordinates in the observation space; a field that reaches
 #: farther widens it (:func:`coordinate_range`).
@@ -206,6 +206,19 @@ class CropNavEnv(gym.Env):
     ``intervention="place"`` it is counted and the robot is put back on the path 1 m ahead of its
     best progress.
 
+    After the end (``terminated``), as Gymnasium's own envs do, ``step`` warns once, goes on
+    simulating and pays nothing more: every reward term is 0, no intervention happens or
+    counts, and ``terminated`` stays True until ``reset()``. Vector envs reset a sub-env after
+    its end and never step past it.
+
+    ## Copies
+
+    ``copy.deepcopy`` and ``pickle`` carry the episode as its root seed and the actions since
+    the reset, and the copy replays them: it continues bit for bit as the original would (the
+    pymunk space's cached contacts and joint impulses, which pymunk's own copy drops, are
+    rebuilt exactly by the replay). A copy costs as many steps as the episode has run. What was
+    changed from outside the env's methods (its world's internals) is not carried.
+
     ## Arguments
 
     - ``scenario``: a preset name, a YAML path or a dict overriding the id's preset
@@ -266,6 +279,7 @@ class CropNavEnv(gym.Env):
             raise ValueError(
                 f"render_mode: {render_mode!r} is not one of {self.metadata['render_modes']}"
             )
+        self._init_args = {"scenario": base, "render_mode": render_mode}
         self.base_scenario = base
         self.scenario = base
         self.render_mode = render_mode
@@ -299,13 +313,27 @@ class CropNavEnv(gym.Env):
         self.streams: EpisodeStreams | None = None
         self._renderer = None
         self._overlay: dict[str, Any] = {}
+        #: The clipped wheel-speed commands [m/s] of every step since the reset: what a copy
+        #: replays.
+        self._actions: list[tuple[float, float]] = []
+        self._ended = False  # the episode has terminated: steps pay nothing more
+        self._warned_ended = False
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         # one draw of np_random roots the episode: reset(seed=s) fixes it, reset() goes on
-        self.streams = streams = EpisodeStreams.drawn_from(self.np_random)
+        obs, info = self._begin(draw_root(self.np_random))
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _begin(self, root: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Starts the episode of ``root``: its field, mission, robot and sensors."""
+        self.streams = streams = EpisodeStreams(root)
+        self._actions = []
+        self._ended = self._warned_ended = False
         scenario = self.base_scenario
         if scenario.randomize is not None:
             scenario = scenario.randomize.draw(scenario, streams.component("scenario.randomize"))
@@ -343,11 +371,7 @@ class CropNavEnv(gym.Env):
         self._interventions = 0
         self._overlay = {}
         self._sense(None)
-        obs = self._observation()
-        info = self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
-        if self.render_mode == "human":
-            self.render()
-        return obs, info
+        return self._observation(), self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
 
     def step(
         self, action: np.ndarray
@@ -357,6 +381,22 @@ class CropNavEnv(gym.Env):
         left, right = (float(v) for v in real_action(action, (2,)).tolist())
         left = min(max(left, -1.0), 1.0) * self._wheel_max
         right = min(max(right, -1.0), 1.0) * self._wheel_max
+        if self._ended and not self._warned_ended:
+            self._warned_ended = True
+            gym.logger.warn(
+                "step() called after the episode has ended (terminated = True): it pays nothing "
+                "more; call reset() to start the next episode"
+            )
+        self._actions.append((left, right))
+        result = self._advance(left, right)
+        if self.render_mode == "human":
+            self.render()
+        return result
+
+    def _advance(
+        self, left: float, right: float
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """One step with wheel-speed commands ``left``, ``right`` [m/s], already clipped."""
         scenario = self.scenario
         truth = self.world.step(left, right, scenario.control_period)
         self._distance += truth.distance
@@ -375,6 +415,11 @@ class CropNavEnv(gym.Env):
             "intervention": 0.0,
             "completion": 0.0,
         }
+        if self._ended:
+            # after the end: no person, no reward; the episode stays ended until reset()
+            obs = self._observation()
+            info = self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
+            return obs, 0.0, True, False, info
         terminated = False
         reason = self._intervention_reason(off_path, x, y)
         if reason != INTERVENTION_NONE:
@@ -387,11 +432,43 @@ class CropNavEnv(gym.Env):
         if self._progress >= path.length - rules.goal_tolerance:
             rewards["completion"] = weights.completion
             terminated = True
+        self._ended = terminated
         obs = self._observation()
         info = self._info(rewards, reason)
-        if self.render_mode == "human":
-            self.render()
         return obs, float(sum(rewards.values())), terminated, False, info
+
+    @property
+    def ended(self) -> bool:
+        """Whether the episode has terminated: a step now pays nothing (Episode End)."""
+        return self._ended
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The env as its construction, its generator and the episode's root and actions
+        (Copies): pymunk's copy of a space drops its cached contacts and joint impulses."""
+        return {
+            "init": self._init_args,
+            "spec": self.spec,
+            "np_random": self._np_random,
+            "np_random_seed": self._np_random_seed,
+            "episode": None if self.streams is None else (self.streams.root, list(self._actions)),
+            "overlay": self._overlay,
+            "warned_ended": self._warned_ended,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Builds the env afresh and replays its episode: bit for bit the original's."""
+        self.__init__(**state["init"])
+        self.spec = state["spec"]
+        self._np_random = state["np_random"]
+        self._np_random_seed = state["np_random_seed"]
+        if state["episode"] is not None:
+            root, actions = state["episode"]
+            self._begin(root)
+            for left, right in actions:
+                self._advance(left, right)
+            self._actions = actions
+        self._overlay = state["overlay"]
+        self._warned_ended = state["warned_ended"]
 
     def _intervention_reason(self, off_path: float, x: float, y: float) -> int:
         """This step's intervention code (:data:`INTERVENTION_REASONS`)."""

@@ -223,9 +223,10 @@ class RowFollowEnv(gym.Env):
         return self._stacked(), {**info, "rewards": {**info["rewards"], "centring": 0.0}}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        ended = self.base.ended  # after the end a step pays nothing, centring included
         observation, _, terminated, truncated, info = self.base.step(action)
         self.raw_observation = observation
-        rewards = {**info["rewards"], "centring": self.centring(info)}
+        rewards = {**info["rewards"], "centring": 0.0 if ended else self.centring(info)}
         if self.speed_cap is not None:
             step = self.speed_cap * self.base.base_scenario.control_period
             rewards["progress"] = min(rewards["progress"], step)

@@ -1,5 +1,6 @@
 """The Gymnasium contract on every registered id, determinism, vectorisation, and bad input."""
 
+import copy
 import itertools
 import math
 import pickle
@@ -532,3 +533,118 @@ def test_sensor_schedules_hold_over_a_long_episode():
 def test_imu_rate_must_fit_the_physics():
     with pytest.raises(ConfigError, match=r"sensors\.imu\.rate"):
         gym.make("CropNav-v0", scenario={"sensors": {"imu": {"rate": 30.0}}})
+
+
+#: The simulated person steps in after 1 s whatever the driver does (10 m of progress needed
+#: in it), and the episode terminates there: every id reaches its end within a few steps.
+QUICK_END = {"intervention": {"stuck_window": 1.0, "stuck_progress": 10.0}}
+
+
+def _idle_action(env):
+    """An action every id takes: the learning tasks' first (the supervisor's in-row mode)."""
+    space = env.action_space
+    if isinstance(space, gym.spaces.Discrete):
+        return 0
+    return np.zeros(space.shape, space.dtype)
+
+
+@pytest.mark.parametrize("env_id", CHECKED_IDS)
+def test_a_step_after_the_end_pays_nothing_more(env_id, caplog):
+    # the choice: as Gymnasium's own envs, a step past terminated warns once and pays 0
+    # (the row-follow task always terminates at an intervention, and takes no mode)
+    mode = {} if env_id == "CropNav-RowFollow-v0" else {"intervention": "terminate"}
+    env = gym.make(env_id, scenario=QUICK_END, **mode)
+    env.reset(seed=3)
+    action = _idle_action(env)
+    for _ in range(60):
+        _, reward, terminated, truncated, info = env.step(action)
+        if terminated:
+            break
+    assert terminated and not truncated
+    assert info["rewards"]["intervention"] < 0
+    interventions = info["interventions"]
+    with pytest.warns(UserWarning, match="after the episode has ended"):
+        _, reward, terminated, truncated, info = env.step(action)
+    for _ in range(3):
+        assert reward == 0.0 and terminated and not truncated
+        assert all(value == 0.0 for value in info["rewards"].values()), info["rewards"]
+        assert info["interventions"] == interventions and info["intervention"] == 0
+        _, reward, terminated, truncated, info = env.step(action)
+    env.reset(seed=4)  # a reset starts afresh: the next end pays again
+    for _ in range(60):
+        _, reward, terminated, _, info = env.step(action)
+        if terminated:
+            break
+    assert terminated and reward < 0
+    env.close()
+
+
+def test_the_completion_is_paid_once():
+    env = gym.make("CropNav-v0", scenario={"field": {"row_length": 4.0}})
+    info, total = drive_with_oracle(env, seed=0)
+    assert info["is_success"] and info["rewards"]["completion"] == 50.0
+    assert total == pytest.approx(info["path_length"] + 50.0, abs=2.0)
+    oracle = OraclePursuit()
+    oracle.reset(info)
+    for _ in range(5):
+        _, reward, terminated, _, info = env.step(oracle.act(info))
+        assert terminated and info["is_success"]
+        assert reward == 0.0 and info["rewards"]["completion"] == 0.0
+    env.close()
+
+
+def _copied(env, how):
+    if how == "deepcopy":
+        return copy.deepcopy(env)
+    return pickle.loads(pickle.dumps(env))
+
+
+def _drive_into_a_row(env, info):
+    """The oracle into the first lane, a turn on the spot and a push into the row: the actions
+    before the copy and the 15 after it, so that the copy meets the stalks (pymunk's own copy
+    drops the cached contacts and joint impulses, and a copy taken here parted from the
+    original in the last bit of the pose within 11 steps)."""
+    oracle = OraclePursuit()
+    oracle.reset(info)
+    for _ in range(80):
+        *_, info = env.step(oracle.act(info))
+    turn, push = np.array([-0.3, 0.3], np.float32), np.array([0.5, 0.5], np.float32)
+    return [turn] * 5 + [push] * 12, [push] * 15
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+@pytest.mark.parametrize("env_id", CHECKED_IDS)
+def test_a_copy_mid_episode_continues_bit_for_bit(env_id, how):
+    env = gym.make(env_id)
+    env.action_space.seed(5)
+    _, info = env.reset(seed=5)
+    if env_id in RL_ENV_IDS:  # the stack (or a residual on it) drives: any actions
+        actions = [env.action_space.sample() for _ in range(27)]
+        before, after = actions[:12], actions[12:]
+    else:
+        before, after = _drive_into_a_row(env, info)
+    for action in before:
+        env.step(action)
+    clone = _copied(env, how)
+    assert clone.unwrapped is not env.unwrapped
+    for action in after:
+        a = env.step(action)
+        b = clone.step(action)
+        if isinstance(a[0], dict):
+            for key in a[0]:
+                np.testing.assert_array_equal(a[0][key], b[0][key], err_msg=key)
+        else:  # the learning tasks' feature vectors
+            np.testing.assert_array_equal(a[0], b[0])
+        assert a[1:4] == b[1:4]
+        assert a[4].keys() == b[4].keys()
+        for key, value in a[4].items():
+            if isinstance(value, dict):
+                assert value == b[4][key], key
+            else:
+                np.testing.assert_array_equal(value, b[4][key], err_msg=key)
+    # and the generators came too: the next episodes are the same
+    for _ in range(2):
+        first, second = env.reset(), clone.reset()
+        np.testing.assert_array_equal(first[1]["pose"], second[1]["pose"])
+    env.close()
+    clone.close()
