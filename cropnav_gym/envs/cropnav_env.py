@@ -32,15 +32,16 @@ from cropnav_gym.sensors import (
 from cropnav_gym.sim.field import Field
 from cropnav_gym.sim.mission import MAX_WAYPOINTS, Mission
 from cropnav_gym.sim.world import StepTruth, World
+from cropnav_gym.streams import EpisodeStreams, draw_root
 
 #: [m] The least bound of world coordinates in the observation space; a field that reaches
 #: farther widens it (:func:`coordinate_range`).
 COORD_RANGE = 1.0e4
 
-#: The order in which the sensors read within a step. Every sensor draws from the episode's
-#: one generator, so this order is part of every seed's episode: the IMU first (its samples
-#: are the step's physics substeps), then the others as they always have. A sensor not named
-#: here reads after these, in the order of the scenario's ``sensors``.
+#: The order in which the sensors read within a step: the IMU first (its samples are the
+#: step's physics substeps), then the others. Each sensor draws from streams of its own
+#: (:mod:`cropnav_gym.streams`), so the order moves no reading. A sensor not named here reads
+#: after these, in the order of the scenario's ``sensors``.
 READ_ORDER: tuple[str, ...] = ("imu", "gnss", "lidar", "compass", "odometry")
 #: The observation's key that is not a sensor's: the next two waypoints.
 MISSION_KEY = "mission"
@@ -191,6 +192,10 @@ class CropNavEnv(gym.Env):
     The robot stands 2 m before the first waypoint, facing along the first lane, with a small
     random lateral offset (σ 5 cm) and heading error (σ 0.05 rad). The field itself (every stalk,
     gap and patch), the GNSS bias, the compass offset and the IMU biases are drawn from the seed.
+    Every random process draws from a stream of its own, keyed by its name under one root
+    drawn from the seed (:mod:`cropnav_gym.streams`): the same seed gives the same field, start
+    and disturbances at the same simulated time whatever the policy does, and a change of one
+    process's parameter changes that process alone.
 
     ## Episode End
 
@@ -200,6 +205,19 @@ class CropNavEnv(gym.Env):
     progress in 30 s) or lost (over 2 m from the mission path, or outside the field); with
     ``intervention="place"`` it is counted and the robot is put back on the path 1 m ahead of its
     best progress.
+
+    After the end (``terminated``), as Gymnasium's own envs do, ``step`` warns once, goes on
+    simulating and pays nothing more: every reward term is 0, no intervention happens or
+    counts, and ``terminated`` stays True until ``reset()``. Vector envs reset a sub-env after
+    its end and never step past it.
+
+    ## Copies
+
+    ``copy.deepcopy`` and ``pickle`` carry the episode as its root seed and the actions since
+    the reset, and the copy replays them: it continues bit for bit as the original would (the
+    pymunk space's cached contacts and joint impulses, which pymunk's own copy drops, are
+    rebuilt exactly by the replay). A copy costs as many steps as the episode has run. What was
+    changed from outside the env's methods (its world's internals) is not carried.
 
     ## Arguments
 
@@ -261,6 +279,7 @@ class CropNavEnv(gym.Env):
             raise ValueError(
                 f"render_mode: {render_mode!r} is not one of {self.metadata['render_modes']}"
             )
+        self._init_args = {"scenario": base, "render_mode": render_mode}
         self.base_scenario = base
         self.scenario = base
         self.render_mode = render_mode
@@ -276,7 +295,7 @@ class CropNavEnv(gym.Env):
             to_latlon=None if frame is None else frame.latlon_of,
         )
         #: Every sensor by its field name in the scenario's ``sensors``, in that order: the
-        #: order of the observation's keys and of the resets' draws.
+        #: order of the observation's keys; each sensor's stream is keyed by its name.
         self.sensors: dict[str, Sensor] = {}
         for field in dataclasses.fields(base.sensors):
             if field.name == MISSION_KEY:
@@ -290,22 +309,41 @@ class CropNavEnv(gym.Env):
         self.field: Field | None = None
         self.world: World | None = None
         self.mission: Mission | None = None
+        #: The episode's random streams (:mod:`cropnav_gym.streams`), rooted at the reset.
+        self.streams: EpisodeStreams | None = None
         self._renderer = None
         self._overlay: dict[str, Any] = {}
+        #: The clipped wheel-speed commands [m/s] of every step since the reset: what a copy
+        #: replays.
+        self._actions: list[tuple[float, float]] = []
+        self._ended = False  # the episode has terminated: steps pay nothing more
+        self._warned_ended = False
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
-        rng = self.np_random
+        # one draw of np_random roots the episode: reset(seed=s) fixes it, reset() goes on
+        obs, info = self._begin(draw_root(self.np_random))
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _begin(self, root: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Starts the episode of ``root``: its field, mission, robot and sensors."""
+        self.streams = streams = EpisodeStreams(root)
+        self._actions = []
+        self._ended = self._warned_ended = False
         scenario = self.base_scenario
         if scenario.randomize is not None:
-            scenario = scenario.randomize.draw(scenario, rng)
+            scenario = scenario.randomize.draw(scenario, streams.component("scenario.randomize"))
             self._rebuild_sensors(scenario)
         self.scenario = scenario
-        self.field = Field(scenario.field, rng)
+        self.field = Field(scenario.field, streams.component("field"))
         self.world = World(self.field, scenario.robot, scenario.physics_rate)
-        self.mission = mission = Mission.build(scenario.mission, self.field, rng)
+        self.mission = mission = Mission.build(
+            scenario.mission, self.field, streams.component("mission")
+        )
         waypoints, path_points = mission.waypoints, mission.path.points
         if len(waypoints) > MAX_WAYPOINTS:
             raise ConfigError(
@@ -324,20 +362,16 @@ class CropNavEnv(gym.Env):
         bounded = np.clip(waypoints, -self.coord_range, self.coord_range)
         following = np.minimum(np.arange(1, len(bounded) + 1), len(bounded) - 1)
         self._mission_obs = np.hstack([bounded, bounded[following]]).astype(np.float32)
-        self.world.reset(self.mission.start, rng)
-        for sensor in self.sensors.values():
-            sensor.reset(rng)
+        self.world.reset(self.mission.start, streams.component("robot"))
+        for name, sensor in self.sensors.items():
+            sensor.reset(streams.sensor(name))
         self._progress = 0.0
         self._stuck_since = (0.0, 0.0)
         self._distance = 0.0
         self._interventions = 0
         self._overlay = {}
         self._sense(None)
-        obs = self._observation()
-        info = self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
-        if self.render_mode == "human":
-            self.render()
-        return obs, info
+        return self._observation(), self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
 
     def step(
         self, action: np.ndarray
@@ -347,8 +381,24 @@ class CropNavEnv(gym.Env):
         left, right = (float(v) for v in real_action(action, (2,)).tolist())
         left = min(max(left, -1.0), 1.0) * self._wheel_max
         right = min(max(right, -1.0), 1.0) * self._wheel_max
+        if self._ended and not self._warned_ended:
+            self._warned_ended = True
+            gym.logger.warn(
+                "step() called after the episode has ended (terminated = True): it pays nothing "
+                "more; call reset() to start the next episode"
+            )
+        self._actions.append((left, right))
+        result = self._advance(left, right)
+        if self.render_mode == "human":
+            self.render()
+        return result
+
+    def _advance(
+        self, left: float, right: float
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """One step with wheel-speed commands ``left``, ``right`` [m/s], already clipped."""
         scenario = self.scenario
-        truth = self.world.step(left, right, scenario.control_period, self.np_random)
+        truth = self.world.step(left, right, scenario.control_period)
         self._distance += truth.distance
         self._sense(truth)
 
@@ -365,6 +415,11 @@ class CropNavEnv(gym.Env):
             "intervention": 0.0,
             "completion": 0.0,
         }
+        if self._ended:
+            # after the end: no person, no reward; the episode stays ended until reset()
+            obs = self._observation()
+            info = self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
+            return obs, 0.0, True, False, info
         terminated = False
         reason = self._intervention_reason(off_path, x, y)
         if reason != INTERVENTION_NONE:
@@ -377,11 +432,43 @@ class CropNavEnv(gym.Env):
         if self._progress >= path.length - rules.goal_tolerance:
             rewards["completion"] = weights.completion
             terminated = True
+        self._ended = terminated
         obs = self._observation()
         info = self._info(rewards, reason)
-        if self.render_mode == "human":
-            self.render()
         return obs, float(sum(rewards.values())), terminated, False, info
+
+    @property
+    def ended(self) -> bool:
+        """Whether the episode has terminated: a step now pays nothing (Episode End)."""
+        return self._ended
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The env as its construction, its generator and the episode's root and actions
+        (Copies): pymunk's copy of a space drops its cached contacts and joint impulses."""
+        return {
+            "init": self._init_args,
+            "spec": self.spec,
+            "np_random": self._np_random,
+            "np_random_seed": self._np_random_seed,
+            "episode": None if self.streams is None else (self.streams.root, list(self._actions)),
+            "overlay": self._overlay,
+            "warned_ended": self._warned_ended,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Builds the env afresh and replays its episode: bit for bit the original's."""
+        self.__init__(**state["init"])
+        self.spec = state["spec"]
+        self._np_random = state["np_random"]
+        self._np_random_seed = state["np_random_seed"]
+        if state["episode"] is not None:
+            root, actions = state["episode"]
+            self._begin(root)
+            for left, right in actions:
+                self._advance(left, right)
+            self._actions = actions
+        self._overlay = state["overlay"]
+        self._warned_ended = state["warned_ended"]
 
     def _intervention_reason(self, off_path: float, x: float, y: float) -> int:
         """This step's intervention code (:data:`INTERVENTION_REASONS`)."""
