@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import reprlib
 import types
 import typing
 from collections.abc import Collection
@@ -24,6 +23,7 @@ import numpy as np
 import yaml
 
 from cropnav_gym import shipped
+from cropnav_gym.errors import UnreadableFileError, read_user_text, short_repr
 
 T = TypeVar("T")
 
@@ -31,16 +31,6 @@ T = TypeVar("T")
 LIMITS = "limits"
 #: The "default" of a field that has none: the key must be given.
 REQUIRED: Any = dataclasses.MISSING
-
-_short = reprlib.Repr()
-_short.maxstring = _short.maxother = 60
-_short.maxlist = _short.maxtuple = 6
-_short.maxdict = 4
-
-
-def short_repr(value: Any) -> str:
-    """``repr(value)`` cut to a line, for messages about values of any size."""
-    return _short.repr(value)
 
 
 class ConfigError(ValueError):
@@ -452,6 +442,56 @@ def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]
     return out
 
 
+#: [bytes] Largest YAML file read: a scenario, a stack config or a recipe is a few kB.
+MAX_YAML_BYTES = 2**21
+#: Most values a YAML file may hold once its aliases are expanded: an alias repeats what its
+#: anchor holds, so that a file of a few lines can stand for billions of values ("billion
+#: laughs") that every later walk over the data would visit.
+MAX_YAML_VALUES = 1_000_000
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """``yaml.safe_load``'s loader, refusing a key given twice in one mapping (YAML forbids
+    it; PyYAML keeps the last silently, and a section written twice loses its first half)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, yaml.Node] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # "<<: *base": the keys given beside it override the merged ones
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.setdefault(key, key_node)
+            except TypeError:
+                continue  # an unhashable key: the constructor names it
+            if first is not key_node:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping",
+                    node.start_mark,
+                    f"found the key {short_repr(key)} a second time (first at line "
+                    f"{first.start_mark.line + 1})",
+                    key_node.start_mark,
+                )
+        return super().construct_mapping(node, deep=deep)
+
+
+def _count_values(data: Any, limit: int) -> bool:
+    """Whether ``data`` holds at most ``limit`` values, each alias counted as often as it is
+    used (a self-referring list never ends: more than any limit)."""
+    stack, count = [data], 0
+    while stack:
+        value = stack.pop()
+        count += 1
+        if count > limit:
+            return False
+        if isinstance(value, dict):
+            stack.extend(value.keys())
+            stack.extend(value.values())
+        elif isinstance(value, list | tuple | set):
+            stack.extend(value)
+    return True
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping from a UTF-8 file.
 
@@ -461,27 +501,39 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     Raises:
         ConfigFileNotFoundError: the file does not exist.
         ConfigError: naming the file, when the path is empty or a directory, the file cannot
-            be read, is not UTF-8, is not valid YAML or does not hold a mapping.
+            be read, is larger than :data:`MAX_YAML_BYTES`, is not UTF-8 text, is not valid
+            YAML (a key given twice in one mapping included), nests too deeply, holds more than
+            :data:`MAX_YAML_VALUES` values once its aliases are expanded or does not hold a
+            mapping.
     """
     if not str(path):
         raise ConfigError("config file: the path is empty")
-    path = shipped.resolve(path)
-    if path.is_dir():
+    try:
+        path = shipped.resolve(path)
+        folder, missing = path.is_dir(), not path.exists()
+    except (OSError, ValueError) as err:  # a path too long, or holding a NUL character
+        raise ConfigError(f"config file {short_repr(str(path))}: unusable path: {err}") from None
+    if folder:
         raise ConfigError(f"{path}: is a directory, not a YAML file")
-    if not path.exists():
+    if missing:
         raise ConfigFileNotFoundError(f"config file not found: {path}")
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as err:
-        raise ConfigError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot be read: {err.strerror or err}") from None
+        text = read_user_text(path, MAX_YAML_BYTES)
+    except UnreadableFileError as err:
+        raise ConfigError(f"{path}: {err}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid YAML: nested too deeply") from None
+    if not _count_values(data, MAX_YAML_VALUES):
+        raise ConfigError(
+            f"{path}: holds more than {MAX_YAML_VALUES:,} values once its aliases are "
+            "expanded (an alias repeating itself?)"
+        )
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: the top level must be a mapping")
+        raise ConfigError(f"{path}: the top level must be a mapping, got {type(data).__name__}")
     return data

@@ -22,10 +22,11 @@ from __future__ import annotations
 
 import csv
 import functools
+import io
 import itertools
 import json
 import math
-import struct
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +34,9 @@ from typing import Any
 
 import numpy as np
 from pyproj import CRS, Geod, Transformer
-from pyproj.exceptions import CRSError
+from pyproj.exceptions import ProjError
+
+from cropnav_gym.errors import UnreadableFileError, read_user_text, short_repr
 
 #: [m] Farthest a waypoint may lie from the origin (or from the first waypoint): a field is
 #: far smaller, so a point beyond it almost always means latitude and longitude swapped.
@@ -51,6 +54,12 @@ WGS84_NAMES = frozenset(
     }
 )
 
+#: [bytes] Largest waypoint file, GeoJSON map or shapefile part read: a map of 200 rows of
+#: 2 km logged every metre is ≈ 12 MB of GeoJSON.
+MAX_FILE_BYTES = 32 * 2**20
+#: [bytes] Largest ``.prj`` read (a coordinate system's WKT is under a kilobyte or two).
+MAX_PRJ_BYTES = 2**16
+
 _GEOD = Geod(ellps="WGS84")
 
 
@@ -58,12 +67,12 @@ class GeoFileError(ValueError):
     """A waypoint or map file that cannot be read as WGS84 points; the message says why."""
 
 
-def _read_text(path: Path) -> str:
+def _read_text(path: Path, max_bytes: int = MAX_FILE_BYTES) -> str:
     """The text of ``path`` (UTF-8, a byte-order mark allowed), not empty."""
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as error:
-        raise GeoFileError(f"cannot read it: {error.strerror or error}") from None
+        text = read_user_text(path, max_bytes)
+    except UnreadableFileError as error:
+        raise GeoFileError(str(error)) from None
     if not text.strip():
         raise GeoFileError("the file is empty")
     return text
@@ -158,19 +167,19 @@ def read_waypoints(path: str | Path, origin: tuple[float, float] | None = None) 
         origin: (lat, lon) [deg] the points must lie near; None: near the first point.
 
     Raises:
-        GeoFileError: the file is missing, empty or malformed, names another CRS, has a
-            coordinate out of range or a point over :data:`MAX_DISTANCE` from the origin
-            (latitude and longitude swapped, most likely).
+        GeoFileError: the file is missing, empty, over :data:`MAX_FILE_BYTES`, not UTF-8 text
+            or malformed, names another CRS, has a coordinate out of range or a point over
+            :data:`MAX_DISTANCE` from the origin (latitude and longitude swapped, most likely).
     """
     path = Path(path)
-    text = _read_text(path)
     suffix = path.suffix.lower()
+    if suffix not in (".csv", ".geojson", ".json"):
+        raise GeoFileError(f"unknown format {suffix!r}: expected .csv, .geojson or .json")
+    text = _read_text(path)
     if suffix == ".csv":
         lat, lon, labels = _read_csv(text)
-    elif suffix in (".geojson", ".json"):
-        lat, lon, labels = _read_geojson(text)
     else:
-        raise GeoFileError(f"unknown format {suffix!r}: expected .csv, .geojson or .json")
+        lat, lon, labels = _read_geojson(text)
     if not lat:
         raise GeoFileError("holds no points")
     _check_coordinates(lat, lon, labels, origin)
@@ -182,14 +191,20 @@ _LON_NAMES = ("lon", "lng", "long", "longitude")
 
 
 def _read_csv(text: str) -> tuple[list[float], list[float], list[str]]:
-    rows = [row for row in csv.reader(text.splitlines()) if any(cell.strip() for cell in row)]
+    try:
+        rows = [row for row in csv.reader(io.StringIO(text)) if any(cell.strip() for cell in row)]
+    except csv.Error as error:  # a field over csv's size limit, a stray quote or line break
+        raise GeoFileError(f"not a CSV file: {error}") from None
+    if not rows:
+        raise GeoFileError("holds no header: its first line must name a lat and a lon column")
     header = [cell.strip().lower() for cell in rows[0]]
     try:
         i_lat = next(header.index(n) for n in _LAT_NAMES if n in header)
         i_lon = next(header.index(n) for n in _LON_NAMES if n in header)
     except StopIteration:
         raise GeoFileError(
-            f"the header {rows[0]} must name a lat and a lon column (and optionally label)"
+            f"the header {short_repr(rows[0])} (its first line) must name a lat and a lon "
+            "column, comma-separated (and optionally label)"
         ) from None
     i_label = header.index("label") if "label" in header else None
     lat, lon, labels = [], [], []
@@ -199,7 +214,7 @@ def _read_csv(text: str) -> tuple[list[float], list[float], list[str]]:
             lon.append(float(row[i_lon]))
         except (IndexError, ValueError):
             raise GeoFileError(
-                f"line {line}: expected numbers for lat and lon, got {row}"
+                f"line {line}: expected numbers for lat and lon, got {short_repr(row)}"
             ) from None
         labels.append(row[i_label].strip() if i_label is not None and i_label < len(row) else "")
     return lat, lon, labels
@@ -230,45 +245,44 @@ class Line:
 
 def read_line_features(path: str | Path) -> list[Line]:
     """The lines of a GeoJSON file as :func:`read_lines` reads them, each with its feature's
-    properties and index; or of an ESRI shapefile (``.shp``, as planters export), each part of
-    each polyline a line, its record's fields the properties, in the coordinate system its
-    ``.prj`` declares (WGS84, or any other PROJ knows: UTM, a state plane), converted to WGS84.
+    properties and index; or of an ESRI shapefile (``.shp``, as planters export, with its
+    ``.shx``, ``.dbf`` and ``.prj`` beside it), each part of each polyline a line, its record's
+    fields the properties, in the coordinate system its ``.prj`` declares (WGS84, or any other
+    PROJ knows: UTM, a state plane), converted to WGS84.
 
     Raises:
-        GeoFileError: as :func:`read_lines`, and properties that are not an object.
+        GeoFileError: as :func:`read_lines`; a feature that is not an object, without a
+            geometry or with properties that are not an object; a shapefile without its
+            companions, cut short or damaged, or of other shapes than polylines.
     """
     path = Path(path)
-    if path.suffix.lower() == ".shp":
+    suffix = path.suffix.lower()
+    if suffix == ".shp":
         return _read_shapefile_lines(path)
-    text = _read_text(path)
-    data = _geojson_object(text)
-    if data.get("type") == "FeatureCollection":
-        features = data.get("features")
-        if not isinstance(features, list):
-            raise GeoFileError("a FeatureCollection needs a list of features")
-    elif data.get("type") == "Feature":
-        features = [data]
-    else:
-        features = [{"geometry": data}]
+    if suffix in (".shx", ".dbf", ".prj", ".cpg"):
+        raise GeoFileError(f"a shapefile's {suffix} part: name its .shp file")
     lines: list[Line] = []
-    for i, feature in enumerate(features):
-        geometry = (feature or {}).get("geometry") or {}
-        properties = (feature or {}).get("properties") or {}
-        if not isinstance(properties, dict):
-            raise GeoFileError(f"feature {i}: properties must be an object, got {properties!r}")
+    for i, (geometry, properties) in enumerate(_features(_geojson_object(_read_text(path)))):
         kind = geometry.get("type")
+        coordinates = geometry.get("coordinates")
         if kind == "LineString":
-            parts = [geometry.get("coordinates")]
-        elif kind == "MultiLineString" and isinstance(geometry.get("coordinates"), list):
-            parts = geometry["coordinates"]
+            parts = [coordinates]
+        elif kind == "MultiLineString":
+            if not isinstance(coordinates, list):
+                raise GeoFileError(
+                    f"feature {i}: a MultiLineString's coordinates are a list of lines, got "
+                    f"{short_repr(coordinates)}"
+                )
+            parts = coordinates
         else:
-            raise GeoFileError(f"feature {i}: expected a LineString, got type {kind!r}")
+            raise GeoFileError(f"feature {i}: expected a LineString, got type {short_repr(kind)}")
         for part in parts:
-            positions = _positions(part, f"line {len(lines) + 1}")
+            where = f"line {len(lines) + 1}"
+            positions = _positions(part, where)
             if len(positions) < 2:
-                raise GeoFileError(f"line {len(lines) + 1}: needs two or more points")
+                raise GeoFileError(f"{where}: needs two or more points, got {len(positions)}")
             lon, lat = (list(v) for v in zip(*positions, strict=True))
-            _check_coordinates(lat, lon, [f"line {len(lines) + 1}"] * len(lat), None)
+            _check_coordinates(lat, lon, [where] * len(lat), None)
             lines.append(Line(np.array(lat), np.array(lon), properties, i))
     if not lines:
         raise GeoFileError("holds no lines")
@@ -277,126 +291,293 @@ def read_line_features(path: str | Path) -> list[Line]:
 
 #: pyshp's shape types of lines: POLYLINE, POLYLINEZ, POLYLINEM (their z and m are ignored)
 _SHAPEFILE_LINES = {3: "POLYLINE", 13: "POLYLINEZ", 23: "POLYLINEM"}
+_NULL_SHAPE = 0
+
+
+def _companion(path: Path, suffix: str) -> Path | None:
+    """The file beside a shapefile's ``.shp`` with ``suffix`` (either case), if there is one."""
+    for candidate in (path.with_suffix(suffix), path.with_suffix(suffix.upper())):
+        if candidate.is_file():
+            return candidate
+    return None
 
 
 def _read_shapefile_lines(path: Path) -> list[Line]:
     """The lines of a shapefile (see :func:`read_line_features`)."""
     import shapefile  # pyshp
 
-    prj = path.with_suffix(".prj")
-    if not prj.is_file():
+    if not path.is_file():
+        _read_text(path)  # names why: missing, a directory, not a file
+    shx, dbf = _companion(path, ".shx"), _companion(path, ".dbf")
+    if shx is None or dbf is None:
+        missing = [f"{path.stem}{s}" for s, found in ((".shx", shx), (".dbf", dbf)) if not found]
         raise GeoFileError(
-            f"no {prj.name} beside it: a shapefile's coordinate system is in its .prj file, "
-            "without which its coordinates cannot be placed"
+            f"no {' or '.join(missing)} beside it: a shapefile is its .shp with its .shx (the "
+            "index) and its .dbf (the records), all three needed"
+        )
+    prj = _companion(path, ".prj")
+    if prj is None:
+        raise GeoFileError(
+            f"no {path.stem}.prj beside it: a shapefile's coordinate system is in its .prj "
+            "file, without which its coordinates cannot be placed"
         )
     try:
-        crs = CRS.from_wkt(prj.read_text(encoding="utf-8", errors="replace"))
-    except CRSError as error:
-        raise GeoFileError(f"{prj.name}: not a coordinate system PROJ knows: {error}") from None
-    try:
-        reader = shapefile.Reader(str(path))
-    except (shapefile.ShapefileException, OSError, struct.error, ValueError) as error:
-        # (a truncated file fails in pyshp's header unpacking: struct.error)
-        raise GeoFileError(f"cannot read it as a shapefile: {error}") from None
-    with reader:
-        if reader.shapeType not in _SHAPEFILE_LINES:
-            raise GeoFileError(
-                f"expected polylines (one per row), got shape type {reader.shapeTypeName}"
-            )
+        crs = CRS.from_wkt(_read_text(prj, MAX_PRJ_BYTES))
         to_wgs84 = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
-        lines: list[Line] = []
-        for i, item in enumerate(reader.iterShapeRecords()):
-            shape, properties = item.shape, dict(item.record.as_dict())
-            if not shape.points:  # a null shape: a record without a line
-                continue
-            bounds = [*shape.parts, len(shape.points)]
-            for start, stop in itertools.pairwise(bounds):
-                points = np.asarray(shape.points[start:stop], dtype=np.float64)
-                if len(points) < 2:
-                    raise GeoFileError(f"line {len(lines) + 1}: needs two or more points")
-                lon, lat = to_wgs84.transform(points[:, 0], points[:, 1])
-                lat, lon = np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
-                _check_coordinates(
-                    list(lat), list(lon), [f"line {len(lines) + 1}"] * len(lat), None
-                )
-                lines.append(Line(lat, lon, properties, i))
+    except GeoFileError as error:
+        raise GeoFileError(f"{prj.name}: {error}") from None
+    except ProjError as error:  # CRSError among them
+        raise GeoFileError(f"{prj.name}: not a coordinate system PROJ knows: {error}") from None
+    for part in (path, shx, dbf):
+        size = part.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise GeoFileError(
+                f"{part.name} is {size:,} bytes, more than the {MAX_FILE_BYTES:,} read"
+            )
+    shapes, records, indexed = _shapefile_contents(shapefile, path, shx, dbf)
+    if not len(shapes) == len(records) == indexed:
+        raise GeoFileError(
+            f"its parts disagree: {len(shapes)} shapes in {path.name}, {indexed} in its .shx "
+            f"and {len(records)} records in its .dbf (a part cut short, or from another "
+            "shapefile?)"
+        )
+    lines: list[Line] = []
+    for i, ((starts, points), properties) in enumerate(zip(shapes, records, strict=True)):
+        if not points:  # a null shape: a record without a line
+            continue
+        if starts[:1] != [0] or any(b <= a for a, b in itertools.pairwise(starts)):
+            raise GeoFileError(f"record {i + 1}: its parts {short_repr(starts)} are damaged")
+        if starts[-1] >= len(points):
+            raise GeoFileError(f"record {i + 1}: a part starts past its {len(points)} points")
+        for start, stop in itertools.pairwise([*starts, len(points)]):
+            where = f"line {len(lines) + 1}"
+            xy = np.asarray(points[start:stop], dtype=np.float64)
+            if len(xy) < 2:
+                raise GeoFileError(f"{where}: needs two or more points, got {len(xy)}")
+            lon, lat = to_wgs84.transform(xy[:, 0], xy[:, 1])
+            lat, lon = np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
+            _check_coordinates(list(lat), list(lon), [where] * len(lat), None)
+            lines.append(Line(lat, lon, properties, i))
     if not lines:
         raise GeoFileError("holds no lines")
     return lines
 
 
-def _read_geojson(text: str) -> tuple[list[float], list[float], list[str]]:
-    data = _geojson_object(text)
-    kind = data.get("type")
-    if kind == "FeatureCollection":
-        features = data.get("features")
-        if not isinstance(features, list):
-            raise GeoFileError("a FeatureCollection needs a list of features")
-    elif kind == "Feature":
-        features = [data]
-    elif kind in ("Point", "LineString"):
-        features = [{"type": "Feature", "geometry": data, "properties": {}}]
-    else:
+def _shapefile_contents(
+    shapefile: Any, shp: Path, shx: Path, dbf: Path
+) -> tuple[list[tuple[list[int], list[tuple[float, float]]]], list[dict[str, Any]], int]:
+    """Each shape of a polyline shapefile as (its parts' first points, its (x, y) points),
+    each record's fields, and the number of shapes its index holds.
+
+    The shapes are read from the ``.shp`` to its end, not through the index, so that the
+    index is checked against them rather than trusted.
+
+    Raises:
+        GeoFileError: the parts cannot be read (cut short, damaged, random bytes), or hold
+            other shapes than polylines.
+    """
+    indexed = _shx_count(shx)
+    try:
+        with (
+            warnings.catch_warnings(),
+            open(shp, "rb") as shp_file,
+            open(dbf, "rb") as dbf_file,
+        ):
+            # a header that declares another size than the file's: cut short or padded
+            warnings.simplefilter("error", shapefile.PossiblyCorruptFileHeader)
+            reader = shapefile.Reader(shp=shp_file, dbf=dbf_file, encodingErrors="replace")
+            with reader:
+                kind = reader.shapeType
+                if kind not in _SHAPEFILE_LINES:
+                    name = shapefile.SHAPETYPE_LOOKUP.get(kind, short_repr(kind))
+                    raise GeoFileError(f"expected polylines (one per row), got shape type {name}")
+                shapes = []
+                for k, shape in enumerate(reader.iterShapes()):
+                    if shape.shapeType not in (kind, _NULL_SHAPE):
+                        raise GeoFileError(
+                            f"record {k + 1} is of shape type {short_repr(shape.shapeType)}, "
+                            f"not the {_SHAPEFILE_LINES[kind]} its header declares (damaged?)"
+                        )
+                    points = getattr(shape, "points", None) or []
+                    starts = [int(v) for v in getattr(shape, "parts", None) or []]
+                    shapes.append((starts, [(float(x), float(y)) for x, y, *_ in points]))
+                records = [dict(record.as_dict()) for record in reader.iterRecords()]
+    except GeoFileError:
+        raise
+    except Exception as error:
+        # pyshp parses the binary parts as they come: a damaged one fails anywhere in it, with
+        # whatever Python error its parsing meets (struct.error, KeyError, its own ...)
         raise GeoFileError(
-            f"expected a FeatureCollection of Points or one LineString, got type {kind!r}"
+            f"cannot read it as a shapefile (cut short or damaged?): "
+            f"{type(error).__name__}: {short_repr(str(error))}"
+        ) from None
+    return shapes, records, indexed
+
+
+def _shx_count(shx: Path) -> int:
+    """The number of shapes a shapefile's index holds: 8 bytes each after its 100-byte header,
+    whose bytes 24 to 28 give the file's length in 16-bit words.
+
+    Raises:
+        GeoFileError: the index is cut short, padded or damaged.
+    """
+    size = shx.stat().st_size
+    with open(shx, "rb") as handle:
+        header = handle.read(100)
+    declared = int.from_bytes(header[24:28], "big") * 2 if len(header) == 100 else -1
+    count, rest = divmod(size - 100, 8)
+    if declared != size or count < 0 or rest:
+        raise GeoFileError(
+            f"its {shx.name} is damaged: {size:,} bytes where its header declares "
+            f"{max(declared, 0):,}, and an index of 100 + 8 × shapes (cut short?)"
         )
-    geometries = [(f.get("geometry") or {}, f.get("properties") or {}) for f in features]
-    kinds = {g.get("type") for g, _ in geometries}
+    return count
+
+
+def _read_geojson(text: str) -> tuple[list[float], list[float], list[str]]:
+    features = _features(_geojson_object(text))
     lat, lon, labels = [], [], []
-    if kinds == {"LineString"} and len(geometries) == 1:
-        for point in _positions(geometries[0][0].get("coordinates"), "the LineString"):
+    if len(features) == 1 and features[0][0].get("type") == "LineString":
+        for point in _positions(features[0][0].get("coordinates"), "the LineString"):
             lon.append(point[0])
             lat.append(point[1])
             labels.append("")
         return lat, lon, labels
-    if kinds - {"Point"}:
-        raise GeoFileError(
-            f"expected Point features or one LineString, got {sorted(map(str, kinds))}"
-        )
-    for i, (geometry, properties) in enumerate(geometries):
+    for i, (geometry, properties) in enumerate(features):
+        kind = geometry.get("type")
+        if kind != "Point":
+            raise GeoFileError(
+                f"feature {i}: expected a Point (or the file one LineString), got type "
+                f"{short_repr(kind)}"
+            )
         (point,) = _positions([geometry.get("coordinates")], f"feature {i}")
         lon.append(point[0])
         lat.append(point[1])
-        labels.append(str(properties.get("label", properties.get("name", ""))))
+        label = properties.get("label", properties.get("name", ""))
+        labels.append(label if isinstance(label, str) else short_repr(label))
     return lat, lon, labels
 
 
 def _geojson_object(text: str) -> dict[str, Any]:
     """The GeoJSON object a file's text holds, in WGS84 (any other CRS refused)."""
     try:
-        data = json.loads(text)
+        data = json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as error:
         raise GeoFileError(f"not valid JSON: {error}") from None
+    except RecursionError:
+        raise GeoFileError("not GeoJSON: nested too deeply") from None
+    except ValueError as error:  # NaN or Infinity, an integer of thousands of digits
+        raise GeoFileError(f"not valid JSON: {error}") from None
     if not isinstance(data, dict):
-        raise GeoFileError("expected a GeoJSON object")
+        raise GeoFileError(f"expected a GeoJSON object, got {type(data).__name__}")
     _check_crs(data)
     return data
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number JSON holds")
+
+
+#: GeoJSON's geometry types (RFC 7946 §3.1).
+_GEOMETRY_TYPES = (
+    "Point",
+    "MultiPoint",
+    "LineString",
+    "MultiLineString",
+    "Polygon",
+    "MultiPolygon",
+    "GeometryCollection",
+)
+
+
+def _features(data: dict[str, Any]) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    """(geometry, properties) of each feature of a GeoJSON object, in file order: those of a
+    FeatureCollection, a Feature's own, or a bare geometry's with no properties.
+
+    Raises:
+        GeoFileError: naming the feature whose structure is not GeoJSON's: not an object, of
+            another type, without a geometry, a geometry or properties not an object.
+    """
+    kind = data.get("type")
+    if kind == "FeatureCollection":
+        features = data.get("features")
+        if not isinstance(features, list):
+            raise GeoFileError(
+                f"a FeatureCollection needs a list of features, got {short_repr(features)}"
+            )
+    elif kind == "Feature":
+        features = [data]
+    elif kind in _GEOMETRY_TYPES:
+        return [(data, {})]
+    else:
+        raise GeoFileError(
+            f"expected a GeoJSON FeatureCollection, Feature or geometry, got type "
+            f"{short_repr(kind)}"
+        )
+    found = []
+    for i, feature in enumerate(features):
+        if not isinstance(feature, dict):
+            raise GeoFileError(f"feature {i}: expected an object, got {short_repr(feature)}")
+        if feature.get("type", "Feature") != "Feature":
+            raise GeoFileError(
+                f"feature {i}: expected type 'Feature', got {short_repr(feature.get('type'))}"
+            )
+        geometry = feature.get("geometry")
+        if geometry is None:
+            raise GeoFileError(f"feature {i}: has no geometry")
+        if not isinstance(geometry, dict):
+            raise GeoFileError(
+                f"feature {i}: its geometry must be an object, got {short_repr(geometry)}"
+            )
+        properties = feature.get("properties")
+        if properties is None:
+            properties = {}
+        if not isinstance(properties, dict):
+            raise GeoFileError(
+                f"feature {i}: properties must be an object, got {short_repr(properties)}"
+            )
+        found.append((geometry, properties))
+    return found
 
 
 def _check_crs(data: dict[str, Any]) -> None:
     crs = data.get("crs")
     if crs is None:
         return
-    name = crs.get("properties", {}).get("name") if isinstance(crs, dict) else None
+    properties = crs.get("properties") if isinstance(crs, dict) else None
+    name = properties.get("name") if isinstance(properties, dict) else None
     if not isinstance(name, str) or name.strip().lower() not in WGS84_NAMES:
         raise GeoFileError(
-            f"its crs {json.dumps(crs)} is not WGS84: GeoJSON holds WGS84 longitude/latitude "
+            f"its crs {short_repr(crs)} is not WGS84: GeoJSON holds WGS84 longitude/latitude "
             "(RFC 7946); reproject the file to EPSG:4326 / CRS84"
         )
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 def _positions(coordinates: Any, where: str) -> list[tuple[float, float]]:
     if not isinstance(coordinates, list):
-        raise GeoFileError(f"{where}: expected a list of coordinates")
+        raise GeoFileError(
+            f"{where}: expected a list of [lon, lat] positions, got {short_repr(coordinates)}"
+        )
     points = []
     for position in coordinates:
         if (
             not isinstance(position, list)
             or len(position) < 2
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in position)
+            or not all(_is_number(v) for v in position)
         ):
-            raise GeoFileError(f"{where}: expected [lon, lat] positions, got {position!r}")
-        points.append((float(position[0]), float(position[1])))
+            raise GeoFileError(
+                f"{where}: expected [lon, lat] positions, got {short_repr(position)}"
+            )
+        try:
+            points.append((float(position[0]), float(position[1])))
+        except OverflowError:  # an integer past any float
+            raise GeoFileError(
+                f"{where}: a coordinate out of range in {short_repr(position)}"
+            ) from None
     return points
 
 
@@ -407,26 +588,37 @@ def _check_coordinates(
     origin: tuple[float, float] | None,
 ) -> None:
     def name(i: int) -> str:
-        return f"point {i + 1}" + (f" ({labels[i]})" if labels[i] else "")
+        label = labels[i] if len(labels[i]) <= 60 else f"{labels[i][:57]}..."
+        return f"point {i + 1}" + (f" ({label})" if label else "")
 
-    for i, (la, lo) in enumerate(zip(lat, lon, strict=True)):
-        if not (math.isfinite(la) and math.isfinite(lo)):
-            raise GeoFileError(f"{name(i)}: coordinates must be finite, got ({la}, {lo})")
-        if not -90.0 <= la <= 90.0:
-            hint = " (latitude and longitude swapped?)" if -90.0 <= lo <= 90.0 else ""
-            raise GeoFileError(f"{name(i)}: latitude {la} beyond ±90{hint}")
-        if not -180.0 <= lo <= 180.0:
-            raise GeoFileError(f"{name(i)}: longitude {lo} beyond ±180")
+    lat_a = np.asarray(lat, dtype=np.float64)
+    lon_a = np.asarray(lon, dtype=np.float64)
+    bad = np.flatnonzero(~(np.isfinite(lat_a) & np.isfinite(lon_a)))
+    if bad.size:
+        i = int(bad[0])
+        raise GeoFileError(f"{name(i)}: coordinates must be finite, got ({lat[i]}, {lon[i]})")
+    bad = np.flatnonzero(np.abs(lat_a) > 90.0)
+    if bad.size:
+        i = int(bad[0])
+        hint = " (latitude and longitude swapped?)" if abs(lon[i]) <= 90.0 else ""
+        raise GeoFileError(f"{name(i)}: latitude {lat[i]} beyond ±90{hint}")
+    bad = np.flatnonzero(np.abs(lon_a) > 180.0)
+    if bad.size:
+        i = int(bad[0])
+        raise GeoFileError(f"{name(i)}: longitude {lon[i]} beyond ±180")
     ref_lat, ref_lon = origin if origin is not None else (lat[0], lon[0])
     what = "the origin" if origin is not None else "the first point"
-    for i, (la, lo) in enumerate(zip(lat, lon, strict=True)):
-        far = distance(ref_lat, ref_lon, la, lo)
-        if far > MAX_DISTANCE:
-            raise GeoFileError(
-                f"{name(i)} ({la}, {lo}) lies {far / 1000.0:.1f} km from {what} "
-                f"({ref_lat}, {ref_lon}), more than {MAX_DISTANCE / 1000.0:.0f} km "
-                "(latitude and longitude swapped?)"
-            )
+    far = np.asarray(
+        _GEOD.inv(np.full(lat_a.shape, ref_lon), np.full(lat_a.shape, ref_lat), lon_a, lat_a)[2]
+    )
+    bad = np.flatnonzero(~(far <= MAX_DISTANCE))
+    if bad.size:
+        i = int(bad[0])
+        raise GeoFileError(
+            f"{name(i)} ({lat[i]}, {lon[i]}) lies {far[i] / 1000.0:.1f} km from {what} "
+            f"({ref_lat}, {ref_lon}), more than {MAX_DISTANCE / 1000.0:.0f} km "
+            "(latitude and longitude swapped?)"
+        )
 
 
 def episode_geojson(

@@ -316,11 +316,15 @@ def test_the_geodesy_sits_below_the_env_and_the_stack(module):
         imported
     )
     if module == "geo.py":
-        assert {m.split(".")[0] for m in imported} <= {
+        # of the package, only the errors a user can fix (and the reader of their files)
+        assert {m for m in imported if m.startswith("cropnav_gym")} <= {"cropnav_gym.errors"}
+        assert {m.split(".")[0] for m in imported if not m.startswith("cropnav_gym")} <= {
             "__future__",
             "csv",
             "functools",
+            "io",
             "json",
+            "warnings",
             "math",
             "collections",
             "dataclasses",

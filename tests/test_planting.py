@@ -113,13 +113,13 @@ def test_maps_the_layout_cannot_hold_are_refused(tmp_path):
     curved = [*rows[:2], np.array([[0.0, 1.52], [30.0, 1.9], [60.0, 1.52]]), *rows[3:]]
     expect_error(
         write_map(tmp_path / "curved.geojson", curved, frame),
-        r"scenario\.field\.planting_map: .*row 1 is not on the arc of radius",
+        r"scenario\.field\.planting_map: .*row \d+ is not on the arc of radius",
     )
     arc = Field(
         FieldSpec(rows_per_plot=(3,), curve="arc", curve_radius=64.5), np.random.default_rng(0)
     )
     sparse = write_map(tmp_path / "sparse.geojson", rows_of(arc, points=5), frame)
-    expect_error(sparse, r"row 1 is not on the arc of radius 64\.5 m .*\(a point \d+\.\d+ m off")
+    expect_error(sparse, r"row \d is not on the arc of radius 64\.5 m .*\(a point \d+\.\d+ m off")
     arc_rows = rows_of(arc, points=41)
     staggered = [arc_rows[0], arc_rows[1] + [[1.0, 0.0]], arc_rows[2]]
     expect_error(
@@ -390,5 +390,6 @@ def test_shapefiles_that_cannot_be_placed_or_read_are_refused(tmp_path):
     (tmp_path / "points.prj").write_text((tmp_path / "ok.prj").read_text())
     expect_error(tmp_path / "points.shp", r"expected polylines .*got shape type POINT")
     (tmp_path / "broken.shp").write_bytes(b"\0" * 10)
-    (tmp_path / "broken.prj").write_text((tmp_path / "ok.prj").read_text())
+    for suffix in (".shx", ".dbf", ".prj"):
+        (tmp_path / f"broken{suffix}").write_bytes((tmp_path / f"ok{suffix}").read_bytes())
     expect_error(tmp_path / "broken.shp", r"cannot read it as a shapefile")

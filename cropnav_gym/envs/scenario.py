@@ -19,7 +19,6 @@ field too large to build and a file that is not a YAML mapping all raise
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,9 +32,11 @@ from cropnav_gym.config import (
     FieldError,
     bounded,
     check_limits,
+    check_range,
     deep_merge,
     drawn,
     from_dict,
+    limits_of,
     load_yaml,
     short_repr,
     to_dict,
@@ -278,6 +279,12 @@ class Scenario:
                 "sensors.imu.rate",
                 "must divide physics_rate and give a whole number of samples per control_period",
             )
+        for key, value in (
+            ("field.planting_map", self.field.planting_map),
+            ("mission.waypoints_file", self.mission.waypoints_file),
+        ):
+            if isinstance(value, str) and not value.strip():
+                raise FieldError(key, "the path is empty: name a file, or leave the key out")
         if self.field.planting_map or self.field.rows_from == "waypoints":
             self._check_planting_map()
         if self.sensors.gnss.report == "latlon" and self.mission.frame() is None:
@@ -317,6 +324,7 @@ class Scenario:
             self.mission.waypoints_file,
             self.field.row_spacing,
             self.mission.waypoint_margin,
+            self.field.plant_spacing,
         )
         assert found is not None  # a planting map or rows from the waypoints
         plan, source = found
@@ -350,14 +358,17 @@ def _layout_plan(
     waypoints_file: str | None,
     row_spacing: float,
     margin: float,
+    plant_spacing: float,
 ) -> tuple[PlantingMap, str] | None:
     """The layout the field's files give and where it comes from (for messages): the
-    planting map's, or with ``rows_from: waypoints`` the rows around the recorded mission;
-    None when the field's keys lay the rows.
+    planting map's, or with ``rows_from: waypoints`` the rows around the recorded mission
+    (``row_spacing`` apart, ``margin`` inside the waypoints); None when the field's keys lay
+    the rows.
 
     Raises:
-        FieldError: keyed by its dotted path: the file's problem, or rows from waypoints
-            with a planting map too or without a waypoint file.
+        FieldError: keyed by its dotted path: the file's problem, a layout that no field
+            holds (:func:`_check_fits`, planted ``plant_spacing`` apart), or rows from
+            waypoints with a planting map too or without a waypoint file.
     """
     if rows_from == "waypoints":
         if planting_map:
@@ -374,6 +385,7 @@ def _layout_plan(
             plan = rows_from_waypoints(waypoints_file, row_spacing, margin)
         except FieldError as err:
             raise FieldError(f"mission.{err.key}", err.reason) from None
+        _check_fits(plan, "mission.waypoints_file", waypoints_file, plant_spacing)
         return plan, f"the rows around the waypoints {waypoints_file} (field.rows_from)"
     if not planting_map:
         return None
@@ -381,7 +393,35 @@ def _layout_plan(
         plan = read_planting_map(planting_map)
     except FieldError as err:
         raise FieldError(f"field.{err.key}", err.reason) from None
+    _check_fits(plan, "field.planting_map", planting_map, plant_spacing)
     return plan, f"the planting map {planting_map}"
+
+
+def _check_fits(plan: PlantingMap, key: str, path: str, plant_spacing: float) -> None:
+    """Check that a field holds the layout the file ``path`` gives, planted ``plant_spacing``
+    apart: the limits of the keys it sets (rows of at most 2 km, say) and of the seeds planted.
+
+    Raises:
+        FieldError: keyed ``key`` (the file's), naming the file and the limit its layout
+            breaks: the user never wrote the key the limit belongs to.
+    """
+
+    def fail(what: str) -> FieldError:
+        return FieldError(key, f"{path}: no field holds its layout: {what}")
+
+    try:
+        spec = from_dict(FieldSpec, plan.field_keys(), "field")
+    except ConfigError as err:
+        raise fail(str(err)) from None
+    try:
+        # the seeds' limit (the jitter's follows the spacing: the field's own is checked later)
+        dataclasses.replace(spec, plant_spacing=plant_spacing, plant_jitter=0.0)
+    except FieldError as err:
+        raise fail(f"at field.plant_spacing {plant_spacing:g} it {err.reason}") from None
+    try:
+        MissionSpec(origin=plan.origin, row_bearing=plan.bearing)
+    except FieldError as err:
+        raise fail(f"mission.{err.key}: {err.reason}") from None
 
 
 def _planted(plan: PlantingMap) -> dict[str, Any]:
@@ -470,14 +510,20 @@ def load_scenario(
         if not str(override):
             raise ConfigError("scenario: the path is empty")
         path = Path(override)
-        if not path.exists() and isinstance(override, str):
-            path = shipped.scenario_file(override) or path
-        if path.suffix not in (".yaml", ".yml") and not path.exists():
+        if not _exists(path) and isinstance(override, str):
+            path = _shipped_scenario(override) or path
+        if path.suffix not in (".yaml", ".yml") and not _exists(path):
             raise ConfigError(
-                f"scenario: {str(override)!r} is neither a preset ({', '.join(PRESETS)}), "
-                f"a scenario of envs/ ({', '.join(shipped.scenario_names())}) nor a YAML file"
+                f"scenario: {short_repr(str(override))} is neither a preset "
+                f"({', '.join(PRESETS)}), a scenario of envs/ "
+                f"({', '.join(shipped.scenario_names())}) nor a YAML file"
             )
         data = load_yaml(path)
+        if not data:
+            raise ConfigError(
+                f"{path}: holds no keys (an empty file?): write the keys that differ from its "
+                f"base preset, or base: {preset} alone for the preset as it is"
+            )
         _relative_to(path.parent, data)
         base = data.pop("base", preset)
         _check_preset(f"{path}: base", base)
@@ -491,6 +537,22 @@ def load_scenario(
     raise ConfigError(
         f"scenario: expected a preset name, YAML path or dict, got {type(override).__name__}"
     )
+
+
+def _exists(path: Path) -> bool:
+    """Whether ``path`` exists; False for a path the system refuses (too long, say), which
+    :func:`cropnav_gym.config.load_yaml` then names."""
+    try:
+        return path.exists()
+    except OSError:
+        return False
+
+
+def _shipped_scenario(name: str) -> Path | None:
+    try:
+        return shipped.scenario_file(name)
+    except (OSError, ValueError):  # a name no file can have
+        return None
 
 
 def _relative_to(folder: Path, data: dict[str, Any]) -> None:
@@ -520,34 +582,41 @@ def _plant_from_map(merged: dict[str, Any], data: dict[str, Any]) -> None:
     if not isinstance(field, dict) or not isinstance(mission, dict):
         return  # from_dict names what is wrong
     path, rows_from = field.get("planting_map"), field.get("rows_from", "keys")
-    if rows_from != "waypoints" and (not isinstance(path, str) or not path):
-        return
+    waypoints_file = mission.get("waypoints_file")
+    if rows_from != "waypoints" and (not isinstance(path, str) or not path.strip()):
+        return  # no map, or a key of the wrong type or empty: from_dict names it
     given_field = data.get("field") if isinstance(data.get("field"), dict) else {}
     if rows_from == "waypoints" and "row_spacing" not in given_field:
         raise ConfigError(
             "scenario.field.rows_from: waypoints needs field.row_spacing, given: the waypoints "
             "hold the lanes the robot drove, not how far apart the rows are"
         )
+    row_spacing = _within(FieldSpec, "row_spacing", field.get("row_spacing"))
+    margin = _within(MissionSpec, "waypoint_margin", mission.get("waypoint_margin"))
+    plant_spacing = _within(FieldSpec, "plant_spacing", field.get("plant_spacing"))
+    if row_spacing is None or margin is None or plant_spacing is None:
+        return  # a value out of its limits: from_dict names it, before the map is read
+    if waypoints_file is not None and not isinstance(waypoints_file, str):
+        return
     try:
         found = _layout_plan(
             str(rows_from),
             path if isinstance(path, str) else None,
-            mission.get("waypoints_file"),
-            float(field.get("row_spacing", 0.0)),
-            float(mission.get("waypoint_margin", 0.0)),
+            waypoints_file,
+            row_spacing,
+            margin,
+            plant_spacing,
         )
     except FieldError as err:
         raise ConfigError(f"scenario.{err.key}: {err.reason}") from None
-    except (TypeError, ValueError):
-        return  # a key of the wrong type: from_dict names it
     if found is None:
         return
     plan, source = found
     for key, value in _planted(plan).items():
         section, name = key.split(".")
         given = data.get(section, {}).get(name) if isinstance(data.get(section), dict) else None
-        if given is not None and key == "mission.origin" and isinstance(given, list | tuple):
-            far = geo.distance(*plan.origin, *given) if len(given) == 2 else math.inf
+        if key == "mission.origin" and _is_lat_lon(given):
+            far = geo.distance(*plan.origin, *given)
             if far > _ORIGIN_TOLERANCE:
                 raise ConfigError(
                     f"scenario.{key}: {short_repr(given)} is {far:.3g} m from the start of "
@@ -560,6 +629,34 @@ def _plant_from_map(merged: dict[str, Any], data: dict[str, Any]) -> None:
             )
         if isinstance(merged.get(section), dict):
             merged[section][name] = list(value) if isinstance(value, tuple) else value
+
+
+def _is_lat_lon(value: Any) -> bool:
+    """Whether ``value`` is a [lat, lon] pair of degrees."""
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        return False
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+        return False
+    return abs(value[0]) <= 90.0 and abs(value[1]) <= 180.0
+
+
+def _within(cls: type, name: str, value: Any) -> float | None:
+    """``value`` as a float when it lies within the limits field ``name`` of ``cls`` declares,
+    else None."""
+    limits = limits_of(cls, name)
+    assert limits is not None and isinstance(limits.low, float) and isinstance(limits.high, float)
+    try:
+        check_range(
+            name,
+            value,
+            limits.low,
+            limits.high,
+            low_open=limits.low_open,
+            high_open=limits.high_open,
+        )
+    except FieldError:
+        return None
+    return float(value)
 
 
 def _check_preset(key: str, name: Any) -> None:

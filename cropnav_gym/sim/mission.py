@@ -47,8 +47,8 @@ class MissionSpec:
     start_lateral_std: float = bounded(0.05, 0.0, 1.0)
     # [rad] random heading error of the start pose
     start_heading_std: float = bounded(0.05, 0.0, 1.0)
-    # CSV or GeoJSON of recorded lat/lon waypoints (entry, exit of each lane); overrides the
-    # pattern and lanes; relative to the scenario file's folder
+    # CSV or GeoJSON of recorded lat/lon waypoints (entry, exit of each lane, at most 64 points:
+    # 32 lanes); overrides the pattern and lanes; relative to the scenario file's folder
     waypoints_file: str | None = None
     # [deg] [lat, lon] of the field frame's origin (the first row's start); none = the first
     # waypoint of the file
@@ -152,8 +152,9 @@ def file_waypoints(spec: MissionSpec, field: Field) -> tuple[list[int], np.ndarr
 
     Raises:
         FieldError: keyed ``waypoints_file``, naming the file and what is wrong with it: the
-            file's own problems (:func:`cropnav_gym.geo.read_waypoints`), fewer than two
-            distinct points, a point outside the field, an odd count, a pair not along a lane.
+            file's own problems (:func:`cropnav_gym.geo.read_waypoints`), more than
+            :data:`MAX_WAYPOINTS` points, fewer than two distinct points, a point outside the
+            field, an odd count, a pair not along a lane.
     """
     path = spec.waypoints_file
     if path is None:
@@ -169,6 +170,11 @@ def file_waypoints(spec: MissionSpec, field: Field) -> tuple[list[int], np.ndarr
         label = points.labels[i]
         return f"point {i + 1}" + (f" ({label})" if label else "")
 
+    if len(xy) > MAX_WAYPOINTS:
+        raise fail(
+            f"holds {len(xy)} waypoints, more than the {MAX_WAYPOINTS} ({MAX_WAYPOINTS // 2} "
+            "lanes) an episode carries: split the mission into several files"
+        )
     if len(np.unique(np.round(xy, 3), axis=0)) < 2:
         raise fail(f"needs at least two distinct points, got {len(xy)}")
     xmin, ymin, xmax, ymax = field.bounds

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cropnav_gym.config import FieldError
+from cropnav_gym.config import FieldError, short_repr
 from cropnav_gym.geo import (
     MAX_DISTANCE,
     GeoFileError,
@@ -39,11 +39,17 @@ from cropnav_gym.geo import (
     read_line_features,
     read_waypoints,
 )
-from cropnav_gym.sim.field import MAX_ROWS_PER_PLOT
+from cropnav_gym.sim.field import MAX_PLOTS, MAX_ROWS_PER_PLOT
+from cropnav_gym.sim.mission import MAX_WAYPOINTS
 
 #: [m] How far a map's vertices may stray from the straight, evenly spaced rows they are
 #: read into (a planter's RTK guidance holds rows to about 2.5 cm).
 TOLERANCE = 0.05
+#: [m] Shortest row a map may hold: a row of a field's slanted edge may be short, a row of
+#: no length is a mistake.
+MIN_ROW_LENGTH = 1.0
+#: Most rows a map may hold: the most a field holds.
+MAX_ROWS = MAX_PLOTS * MAX_ROWS_PER_PLOT
 
 
 @dataclass(frozen=True)
@@ -86,8 +92,10 @@ def read_planting_map(path: str | Path) -> PlantingMap:
 
     Raises:
         FieldError: keyed ``planting_map``, naming the file and the problem: those of
-            :func:`cropnav_gym.geo.read_lines`, fewer than two rows, a plot of one row, or rows
-            that are not straight (or on one shared arc), evenly spaced and of one length.
+            :func:`cropnav_gym.geo.read_line_features`, fewer than two rows or more than
+            :data:`MAX_ROWS`, a plot of one row, a row under :data:`MIN_ROW_LENGTH` or turning
+            back on itself, or rows that are not straight (or on one shared arc), parallel and
+            evenly spaced.
     """
 
     def fail(reason: str) -> FieldError:
@@ -99,6 +107,11 @@ def read_planting_map(path: str | Path) -> PlantingMap:
         raise fail(str(err)) from None
     if len(features) < 2:
         raise fail(f"needs two or more rows, got {len(features)}")
+    if len(features) > MAX_ROWS:
+        raise fail(
+            f"holds {len(features)} rows, more than a field's {MAX_ROWS} ({MAX_PLOTS} plots of "
+            f"{MAX_ROWS_PER_PLOT})"
+        )
     lines = [(line.lat, line.lon) for line in features]
     plan = _fit(lines, float(lines[0][0][0]), float(lines[0][1][0]), fail)
     # again in the tangent plane at the origin found: the planes of points metres apart turn
@@ -129,25 +142,23 @@ def _row_gaps(
         length = abs(float(row[-1, 0] - row[0, 0]))
         shape = "gaps: a list of [start_m, end_m] along the row from its first point"
         if not isinstance(given, list):
-            raise fail(f"row {i + 1}: {shape}, got {given!r}")
+            raise fail(f"row {i + 1}: {shape}, got {short_repr(given)}")
         for gap in given:
-            if (
-                not isinstance(gap, list)
-                or len(gap) != 2
-                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in gap)
-            ):
-                raise fail(f"row {i + 1}: {shape}, got {gap!r}")
-            start, end = (float(v) for v in gap)
+            values = [_finite(v) for v in gap] if isinstance(gap, list) else []
+            if len(values) != 2 or None in values:
+                raise fail(f"row {i + 1}: {shape}, got {short_repr(gap)}")
+            start, end = values
             if not (0.0 <= start < end <= length + TOLERANCE):
                 raise fail(
-                    f"row {i + 1}: gap {gap} must have 0 <= start < end <= the row's length "
-                    f"{length:.2f} m"
+                    f"row {i + 1}: gap {short_repr(gap)} must have 0 <= start < end <= the "
+                    f"row's length {length:.2f} m"
                 )
             # along the rows from the field's start, whichever way the row was drawn
             sign = 1.0 if row[-1, 0] >= row[0, 0] else -1.0
             ends = sorted(float(row[0, 0]) + sign * v for v in (start, end))
-            low, high = (min(max(v, 0.0), plan.row_length) for v in ends)
-            gaps.append((int(rank[i]), round(low, 3), round(high, 3)))
+            low, high = (round(min(max(v, 0.0), plan.row_length), 3) for v in ends)
+            if high > low:  # a gap under a millimetre plants as none
+                gaps.append((int(rank[i]), low, high))
     return tuple(sorted(gaps))
 
 
@@ -167,26 +178,43 @@ def _fit(
                 f"row {i + 1} lies {far / 1000.0:.1f} km from the first row, more than "
                 f"{MAX_DISTANCE / 1000.0:.0f} km (latitude and longitude swapped?)"
             )
-    # the rows' direction: the first row's, each row counted whichever way it was drawn
-    reference = rows[0][-1] - rows[0][0]
+    # the rows' direction: the first row's as it was drawn (the first with a length), each
+    # row counted whichever way it was drawn
+    steps = [row[-1] - row[0] for row in rows]
+    long = [step for step in steps if float(np.linalg.norm(step)) >= MIN_ROW_LENGTH]
+    reference = long[0] if long else steps[0]
     total = np.zeros(2)
-    for row in rows:
-        step = row[-1] - row[0]
+    for step in steps:
         total += step if step @ reference >= 0.0 else -step
-    if np.linalg.norm(total) < TOLERANCE:
+    if np.linalg.norm(total) < MIN_ROW_LENGTH:
         raise fail("its rows have no length")
     bearing = math.degrees(math.atan2(total[0], total[1])) % 360.0
     frame = LocalFrame(first_lat, first_lon, bearing)
     rows = []
-    for lat, lon in lines:
+    for i, (lat, lon) in enumerate(lines):
         row = frame.to_local(lat, lon)
-        rows.append(row[::-1] if row[-1, 0] < row[0, 0] else row)
+        row = row[::-1] if row[-1, 0] < row[0, 0] else row
+        length = float(row[-1, 0] - row[0, 0])
+        if length < MIN_ROW_LENGTH:
+            raise fail(
+                f"row {i + 1} is {length:.2f} m long along the rows, under the "
+                f"{MIN_ROW_LENGTH:g} m a row needs (its points on one spot, or across the rows?)"
+            )
+        back = np.diff(row[:, 0])
+        if float(np.min(back)) < -TOLERANCE:
+            k = int(np.argmin(back))
+            raise fail(
+                f"row {i + 1} turns back on itself: its point {k + 2} lies "
+                f"{-float(back[k]):.2f} m behind the one before it along the rows"
+            )
+        rows.append(row)
     # a row's place is the line through its ends: the generator's curves leave them on it
     offsets = np.array([0.5 * float(row[0, 1] + row[-1, 1]) for row in rows])
     radius = _shared_arc(rows, offsets)
     if radius is None:
         # a straight row's place is better told by all its points than by its ends alone
         offsets = np.array([float(np.mean(row[:, 1])) for row in rows])
+    offs = []
     for i, row in enumerate(rows):
         # the line between two points of the map is straight: check the middle of each
         # segment as well, so that an arc needs points close enough to follow it
@@ -194,18 +222,19 @@ def _fit(
         along = points[:, 0] - row[0, 0]
         length = float(row[-1, 0] - row[0, 0])
         expected = 0.0 if radius is None else _arc_offset(along, length, radius)
-        off = float(np.max(np.abs(points[:, 1] - offsets[i] - expected)))
-        if off > TOLERANCE:
-            shape = (
-                "straight and parallel to the others"
-                if radius is None
-                else (f"on the arc of radius {radius:.1f} m that the other rows follow")
-            )
-            raise fail(
-                f"row {i + 1} is not {shape} (a point {off:.2f} m off, over {TOLERANCE} m): "
-                "only straight parallel rows or rows sharing one arc (the generator's "
-                "curve: arc) can be read"
-            )
+        offs.append(float(np.max(np.abs(points[:, 1] - offsets[i] - expected))))
+    worst = int(np.argmax(offs))  # a row slanted tilts the rows' mean direction: name it
+    if offs[worst] > TOLERANCE:
+        shape = (
+            "straight and parallel to the others"
+            if radius is None
+            else (f"on the arc of radius {radius:.1f} m that the other rows follow")
+        )
+        raise fail(
+            f"row {worst + 1} is not {shape} (a point {offs[worst]:.2f} m off, over "
+            f"{TOLERANCE} m): only straight parallel rows or rows sharing one arc (the "
+            "generator's curve: arc) can be read"
+        )
     order = np.argsort(offsets)
     starts = np.array([float(np.min(rows[i][:, 0])) for i in order])
     ends = np.array([float(np.max(rows[i][:, 0])) for i in order])
@@ -302,6 +331,11 @@ def rows_from_waypoints(path: str | Path, row_spacing: float, margin: float) -> 
     count = len(points.lat)
     if count < 2 or count % 2:
         raise fail(f"rows from waypoints need entry/exit pairs: an even count, got {count}")
+    if count > MAX_WAYPOINTS:
+        raise fail(
+            f"holds {count} waypoints, more than the {MAX_WAYPOINTS} ({MAX_WAYPOINTS // 2} "
+            "lanes) an episode carries"
+        )
     east = LocalFrame(float(points.lat[0]), float(points.lon[0]))
     xy = east.to_local(points.lat, points.lon)
     pairs = xy.reshape(-1, 2, 2)
@@ -371,4 +405,21 @@ def _shared_arc(rows: list[np.ndarray], offsets: np.ndarray) -> float | None:
             if abs(b) >= 0.5 * biggest:
                 centre = ((s - half) ** 2 + b * b - half * half) / (2.0 * b)
                 radii.append(math.copysign(math.hypot(half, centre), b))
-    return float(np.median(radii)) if radii else None
+    if not radii:
+        return None
+    radius = float(np.median(radii))
+    longest = max(float(row[-1, 0] - row[0, 0]) for row in rows)
+    # no circle of this radius passes through both ends of every row: the rows bend on no
+    # shared arc (one row slanted, say), which the check for straight rows then names
+    return radius if abs(radius) > 0.5 * longest else None
+
+
+def _finite(value: object) -> float | None:
+    """``value`` as a finite float, or None when it is no number or none that a float holds."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
