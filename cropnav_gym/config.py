@@ -447,7 +447,7 @@ MAX_YAML_BYTES = 2**21
 #: Most values a YAML file may hold once its aliases are expanded: an alias repeats what its
 #: anchor holds, so that a file of a few lines can stand for billions of values ("billion
 #: laughs") that every later walk over the data would visit.
-MAX_YAML_VALUES = 1_000_000
+MAX_YAML_VALUES = 100_000
 
 
 class _StrictLoader(yaml.SafeLoader):

@@ -209,14 +209,19 @@ def _read_csv(text: str) -> tuple[list[float], list[float], list[str]]:
     i_label = header.index("label") if "label" in header else None
     lat, lon, labels = [], [], []
     for line, row in enumerate(rows[1:], start=2):
+        if len(row) < len(header):
+            raise GeoFileError(
+                f"line {line}: {len(row)} values where the header names {len(header)} columns "
+                f"(cut short?): {short_repr(row)}"
+            )
         try:
             lat.append(float(row[i_lat]))
             lon.append(float(row[i_lon]))
-        except (IndexError, ValueError):
+        except ValueError:
             raise GeoFileError(
                 f"line {line}: expected numbers for lat and lon, got {short_repr(row)}"
             ) from None
-        labels.append(row[i_label].strip() if i_label is not None and i_label < len(row) else "")
+        labels.append(row[i_label].strip() if i_label is not None else "")
     return lat, lon, labels
 
 
@@ -376,7 +381,7 @@ def _shapefile_contents(
         GeoFileError: the parts cannot be read (cut short, damaged, random bytes), or hold
             other shapes than polylines.
     """
-    indexed = _shx_count(shx)
+    indexed = _shx_count(shp, shx)
     try:
         with (
             warnings.catch_warnings(),
@@ -414,22 +419,48 @@ def _shapefile_contents(
     return shapes, records, indexed
 
 
-def _shx_count(shx: Path) -> int:
-    """The number of shapes a shapefile's index holds: 8 bytes each after its 100-byte header,
-    whose bytes 24 to 28 give the file's length in 16-bit words.
+def _shx_count(shp: Path, shx: Path) -> int:
+    """The number of shapes a shapefile's index (``.shx``) holds, each entry checked against
+    the record of the ``.shp`` it points at: after a 100-byte header (file code 9994 in bytes
+    0 to 4, the file's length in 16-bit words in bytes 24 to 28, then the ``.shp``'s own
+    version, shape type and bounding box), 8 bytes per record, its offset and length in
+    16-bit words, as each ``.shp`` record's 8-byte header gives them.
 
     Raises:
-        GeoFileError: the index is cut short, padded or damaged.
+        GeoFileError: the index is cut short, padded, damaged or another shapefile's.
     """
-    size = shx.stat().st_size
-    with open(shx, "rb") as handle:
-        header = handle.read(100)
-    declared = int.from_bytes(header[24:28], "big") * 2 if len(header) == 100 else -1
-    count, rest = divmod(size - 100, 8)
-    if declared != size or count < 0 or rest:
+    index, shapes = shx.read_bytes(), shp.read_bytes()
+
+    def word(data: bytes, at: int) -> int:
+        return int.from_bytes(data[at : at + 4], "big") * 2  # 16-bit words, in bytes
+
+    if len(shapes) < 100 or word(shapes, 0) != 2 * 9994:
+        raise GeoFileError("cannot read it as a shapefile: no .shp header (cut short or damaged?)")
+    count, rest = divmod(len(index) - 100, 8)
+    if count < 0 or rest or word(index, 0) != 2 * 9994 or word(index, 24) != len(index):
         raise GeoFileError(
-            f"its {shx.name} is damaged: {size:,} bytes where its header declares "
-            f"{max(declared, 0):,}, and an index of 100 + 8 × shapes (cut short?)"
+            f"its {shx.name} is damaged: {len(index):,} bytes, not a 100-byte header that "
+            "declares them followed by 8 bytes per shape (cut short?)"
+        )
+    if index[28:100] != shapes[28:100]:  # the version, shape type and bounding box
+        raise GeoFileError(
+            f"its {shx.name} is damaged or another shapefile's: its header differs from "
+            f"{shp.name}'s (shape type, bounding box)"
+        )
+    at = 100
+    for k in range(count):
+        offset, length = word(index, 100 + 8 * k), word(index, 104 + 8 * k)
+        if offset != at or at + 8 > len(shapes) or word(shapes, at + 4) != length:
+            raise GeoFileError(
+                f"its {shx.name} does not index {shp.name}: entry {k + 1} gives a record of "
+                f"{length} bytes at byte {offset}, where the record at byte {at} differs "
+                "(damaged, or another shapefile's index?)"
+            )
+        at += 8 + length
+    if at != len(shapes):
+        raise GeoFileError(
+            f"its {shx.name} indexes {count} records ending at byte {at:,}, but {shp.name} is "
+            f"{len(shapes):,} bytes (damaged, or another shapefile's index?)"
         )
     return count
 
@@ -518,7 +549,7 @@ def _features(data: dict[str, Any]) -> list[tuple[dict[str, Any], dict[str, Any]
     for i, feature in enumerate(features):
         if not isinstance(feature, dict):
             raise GeoFileError(f"feature {i}: expected an object, got {short_repr(feature)}")
-        if feature.get("type", "Feature") != "Feature":
+        if feature.get("type") != "Feature":
             raise GeoFileError(
                 f"feature {i}: expected type 'Feature', got {short_repr(feature.get('type'))}"
             )

@@ -407,21 +407,19 @@ def _check_fits(plan: PlantingMap, key: str, path: str, plant_spacing: float) ->
     """
 
     def fail(what: str) -> FieldError:
-        return FieldError(key, f"{path}: no field holds its layout: {what}")
+        return FieldError(key, f"{path}: no field holds its layout {what}")
 
+    # the user's plant spacing, for the seeds' limit (and no jitter: its limit follows the
+    # spacing, and the field's own is checked with it later)
+    planting = {"plant_spacing": plant_spacing, "plant_jitter": 0.0}
     try:
-        spec = from_dict(FieldSpec, plan.field_keys(), "field")
+        from_dict(FieldSpec, {**plan.field_keys(), **planting}, "field")
     except ConfigError as err:
-        raise fail(str(err)) from None
-    try:
-        # the seeds' limit (the jitter's follows the spacing: the field's own is checked later)
-        dataclasses.replace(spec, plant_spacing=plant_spacing, plant_jitter=0.0)
-    except FieldError as err:
-        raise fail(f"at field.plant_spacing {plant_spacing:g} it {err.reason}") from None
+        raise fail(f"(planted field.plant_spacing {plant_spacing:g} apart): {err}") from None
     try:
         MissionSpec(origin=plan.origin, row_bearing=plan.bearing)
     except FieldError as err:
-        raise fail(f"mission.{err.key}: {err.reason}") from None
+        raise fail(f"in mission.{err.key}: {err.reason}") from None
 
 
 def _planted(plan: PlantingMap) -> dict[str, Any]:
