@@ -86,7 +86,9 @@ def read_user_text(path: str | Path, max_bytes: int) -> str:
         raise UnreadableFileError(f"the file is more than the {max_bytes:,} bytes read")
     for bom, name in _OTHER_BOMS:
         if data.startswith(bom):
-            raise UnreadableFileError(f"the file is {name} text: save it as UTF-8")
+            raise UnreadableFileError(
+                f"not UTF-8 text: {name} (its byte-order mark says): save it as UTF-8"
+            )
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as error:

@@ -286,9 +286,9 @@ def read_line_features(path: str | Path) -> list[Line]:
             positions = _positions(part, where)
             if len(positions) < 2:
                 raise GeoFileError(f"{where}: needs two or more points, got {len(positions)}")
-            lon, lat = (list(v) for v in zip(*positions, strict=True))
+            lon, lat = positions[:, 0].copy(), positions[:, 1].copy()
             _check_coordinates(lat, lon, [where] * len(lat), None)
-            lines.append(Line(np.array(lat), np.array(lon), properties, i))
+            lines.append(Line(lat, lon, properties, i))
     if not lines:
         raise GeoFileError("holds no lines")
     return lines
@@ -470,8 +470,8 @@ def _read_geojson(text: str) -> tuple[list[float], list[float], list[str]]:
     lat, lon, labels = [], [], []
     if len(features) == 1 and features[0][0].get("type") == "LineString":
         for point in _positions(features[0][0].get("coordinates"), "the LineString"):
-            lon.append(point[0])
-            lat.append(point[1])
+            lon.append(float(point[0]))
+            lat.append(float(point[1]))
             labels.append("")
         return lat, lon, labels
     for i, (geometry, properties) in enumerate(features):
@@ -482,8 +482,8 @@ def _read_geojson(text: str) -> tuple[list[float], list[float], list[str]]:
                 f"{short_repr(kind)}"
             )
         (point,) = _positions([geometry.get("coordinates")], f"feature {i}")
-        lon.append(point[0])
-        lat.append(point[1])
+        lon.append(float(point[0]))
+        lat.append(float(point[1]))
         label = properties.get("label", properties.get("name", ""))
         labels.append(label if isinstance(label, str) else short_repr(label))
     return lat, lon, labels
@@ -588,12 +588,27 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-def _positions(coordinates: Any, where: str) -> list[tuple[float, float]]:
+def _positions(coordinates: Any, where: str) -> np.ndarray:
+    """(n, 2) [lon, lat] of a GeoJSON list of positions (a third number, a height, ignored).
+
+    Raises:
+        GeoFileError: naming the first position that is not a list of two or more numbers,
+            or a number no float holds.
+    """
     if not isinstance(coordinates, list):
         raise GeoFileError(
             f"{where}: expected a list of [lon, lat] positions, got {short_repr(coordinates)}"
         )
-    points = []
+    if not coordinates:
+        return np.zeros((0, 2))
+    # one pass over the types, then numpy: a map holds hundreds of thousands of positions
+    if all(type(position) is list and len(position) >= 2 for position in coordinates):
+        kinds = {type(value) for position in coordinates for value in position}
+        if kinds <= {int, float}:
+            try:
+                return np.array([position[:2] for position in coordinates], dtype=np.float64)
+            except OverflowError:
+                pass  # an integer past any float: named below
     for position in coordinates:
         if (
             not isinstance(position, list)
@@ -604,12 +619,12 @@ def _positions(coordinates: Any, where: str) -> list[tuple[float, float]]:
                 f"{where}: expected [lon, lat] positions, got {short_repr(position)}"
             )
         try:
-            points.append((float(position[0]), float(position[1])))
-        except OverflowError:  # an integer past any float
+            float(position[0]), float(position[1])
+        except OverflowError:
             raise GeoFileError(
                 f"{where}: a coordinate out of range in {short_repr(position)}"
             ) from None
-    return points
+    return np.array([position[:2] for position in coordinates], dtype=np.float64)
 
 
 def _check_coordinates(

@@ -308,7 +308,10 @@ class Scenario:
             try:
                 self.mission.check_lanes(lanes)
             except FieldError as err:
-                raise FieldError(f"mission.{err.key}", err.reason) from None
+                # the lanes of a map's field are the map's: say where they come from
+                source = self.field.planting_map
+                given = f" ({lanes} lanes between the rows of {source})" if source else ""
+                raise FieldError(f"mission.{err.key}", f"{err.reason}{given}") from None
         else:
             self.randomize.check(self)
 

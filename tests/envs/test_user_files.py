@@ -236,8 +236,8 @@ def test_a_malformed_geojson_map_is_refused_naming_it(tmp_path, case):
 
 
 ENCODED = {
-    "utf-16": ("utf-16", "UTF-16 text: save it as UTF-8"),
-    "utf-32": ("utf-32", "UTF-32 text: save it as UTF-8"),
+    "utf-16": ("utf-16", "not UTF-8 text: UTF-16 .*: save it as UTF-8"),
+    "utf-32": ("utf-32", "not UTF-8 text: UTF-32 .*: save it as UTF-8"),
     "latin-1": ("latin-1", r"not UTF-8 text \(invalid .* at byte \d+, line \d+\)"),
     "cp1252": ("cp1252", "not UTF-8 text"),
     "shift_jis": ("shift_jis", "not UTF-8 text"),
@@ -647,7 +647,7 @@ def test_a_malformed_scenario_file_is_refused_naming_it(tmp_path, case):
     ("content", "what"),
     [
         ("base: serpentine # maïs\n".encode("latin-1"), "not UTF-8 text"),
-        ("base: serpentine\n".encode("utf-16"), "UTF-16 text"),
+        ("base: serpentine\n".encode("utf-16"), "not UTF-8 text: UTF-16"),
         (b"base: serpentine\n#" + b"x" * MAX_YAML_BYTES, r"bytes, more than the 2,097,152 read"),
     ],
 )
