@@ -44,7 +44,7 @@ from cropnav_gym.config import (
 )
 from cropnav_gym.sensors import CompassSpec, GnssSpec, ImuSpec, LidarSpec, OdometrySpec
 from cropnav_gym.sim.field import Field, FieldSpec, RowGap, TerrainPatch
-from cropnav_gym.sim.mission import MissionSpec, file_waypoints
+from cropnav_gym.sim.mission import MAX_WAYPOINTS, MissionSpec, file_waypoints
 from cropnav_gym.sim.planting import PlantingMap, read_planting_map, rows_from_waypoints
 from cropnav_gym.sim.robot import RobotSpec
 
@@ -308,8 +308,14 @@ class Scenario:
             try:
                 self.mission.check_lanes(lanes)
             except FieldError as err:
-                # the lanes of a map's field are the map's: say where they come from
                 source = self.field.planting_map
+                if source and err.key == "n_lanes" and not self.mission.n_lanes:
+                    # every lane of the map's field, by default: the map's rows are too many
+                    raise FieldError(
+                        "field.planting_map",
+                        f"{source}: its {lanes} lanes (between its rows) are too many to drive "
+                        f"all: {err.reason} (set mission.n_lanes, at most {MAX_WAYPOINTS // 2})",
+                    ) from None
                 given = f" ({lanes} lanes between the rows of {source})" if source else ""
                 raise FieldError(f"mission.{err.key}", f"{err.reason}{given}") from None
         else:

@@ -359,6 +359,22 @@ def test_geometry_the_layout_cannot_take_is_refused_naming_the_map(tmp_path, cas
     assert not message.startswith("scenario.field.row_length"), message
 
 
+def test_a_map_of_more_lanes_than_a_mission_drives_names_the_map_until_the_lanes_are_set(tmp_path):
+    path = tmp_path / "rows.geojson"
+    path.write_text(json.dumps(_map_of(_rows(40, length=30.0))))
+    refused(
+        map_scenario(path),
+        tmp_path,
+        MAP_KEY,
+        path,
+        r"its 39 lanes .*set mission\.n_lanes, at most 32",
+    )
+    mission = {"mission": {"n_lanes": 33}}  # the user's own key: named as theirs
+    message = make({**map_scenario(path), **mission}, tmp_path)
+    assert message is not None and message.startswith("scenario.mission.n_lanes: 33 lanes"), message
+    assert make({**map_scenario(path), "mission": {"n_lanes": 3}}, tmp_path) is None
+
+
 def test_swapped_latitude_and_longitude_are_named(tmp_path):
     swapped = json.loads(json.dumps(MAP))
     for feature in swapped["features"]:
