@@ -26,6 +26,7 @@ import io
 import itertools
 import json
 import math
+import re
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -266,6 +267,10 @@ def read_line_features(path: str | Path) -> list[Line]:
         return _read_shapefile_lines(path)
     if suffix in (".shx", ".dbf", ".prj", ".cpg"):
         raise GeoFileError(f"a shapefile's {suffix} part: name its .shp file")
+    if suffix not in (".geojson", ".json"):
+        raise GeoFileError(
+            f"unknown format {suffix!r}: expected GeoJSON (.geojson, .json) or a shapefile (.shp)"
+        )
     lines: list[Line] = []
     for i, (geometry, properties) in enumerate(_features(_geojson_object(_read_text(path)))):
         kind = geometry.get("type")
@@ -577,7 +582,9 @@ def _check_crs(data: dict[str, Any]) -> None:
         return
     properties = crs.get("properties") if isinstance(crs, dict) else None
     name = properties.get("name") if isinstance(properties, dict) else None
-    if not isinstance(name, str) or name.strip().lower() not in WGS84_NAMES:
+    # "urn:ogc:def:crs:EPSG:6.6:4326": the registry's version changes nothing
+    plain = re.sub(r"^(urn:ogc:def:crs:(?:epsg|ogc)):[\d.]*:", r"\1::", str(name).strip().lower())
+    if not isinstance(name, str) or plain not in WGS84_NAMES:
         raise GeoFileError(
             f"its crs {short_repr(crs)} is not WGS84: GeoJSON holds WGS84 longitude/latitude "
             "(RFC 7946); reproject the file to EPSG:4326 / CRS84"

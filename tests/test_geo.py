@@ -324,6 +324,7 @@ def test_the_geodesy_sits_below_the_env_and_the_stack(module):
             "functools",
             "io",
             "json",
+            "re",
             "warnings",
             "math",
             "collections",

@@ -671,7 +671,24 @@ def _check_preset(key: str, name: Any) -> None:
         raise ConfigError(f"{key}: unknown preset {short_repr(name)}; known: {', '.join(PRESETS)}")
 
 
+def _without_empty_sections(cls: type, data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` less the sections of ``cls`` given as null: ``field:`` with every key under it
+    commented out changes nothing, rather than putting the section's defaults in place of the
+    preset's (a section that may be null itself, ``randomize``, keeps its null)."""
+    hints = type_hints(cls)
+    kept = {}
+    for key, value in data.items():
+        hint = hints.get(key) if isinstance(key, str) else None
+        if value is None and dataclasses.is_dataclass(hint):
+            continue
+        if isinstance(value, dict) and dataclasses.is_dataclass(hint):
+            value = _without_empty_sections(hint, value)  # type: ignore[arg-type]
+        kept[key] = value
+    return kept
+
+
 def _merge(base: Scenario, data: dict[str, Any], where: str) -> Scenario:
+    data = _without_empty_sections(Scenario, data)
     merged = deep_merge(base.to_dict(), data)
     try:
         _plant_from_map(merged, data)

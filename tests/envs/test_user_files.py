@@ -267,6 +267,19 @@ def test_utf8_with_a_byte_order_mark_is_read(tmp_path):
     assert make(scenario, tmp_path) is None
 
 
+def test_a_map_names_its_crs_in_any_of_wgs84s_names_or_another_format_is_refused(tmp_path):
+    path = tmp_path / "rows.geojson"
+    for name in ("urn:ogc:def:crs:EPSG:6.6:4326", "urn:ogc:def:crs:OGC:1.3:CRS84", " EPSG:4326 "):
+        path.write_text(json.dumps({**MAP, "crs": {"type": "name", "properties": {"name": name}}}))
+        assert make(map_scenario(path), tmp_path) is None, name
+    mercator = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::3857"}}
+    path.write_text(json.dumps({**MAP, "crs": mercator}))
+    refused(map_scenario(path), tmp_path, MAP_KEY, path, "is not WGS84")
+    other = tmp_path / "rows.csv"
+    other.write_text(MISSION)
+    refused(map_scenario(other), tmp_path, MAP_KEY, other, "unknown format '.csv': expected GeoJ")
+
+
 def test_a_binary_an_oversized_or_an_odd_file_is_refused(tmp_path):
     path = tmp_path / "rows.geojson"
     path.write_bytes(json.dumps(MAP).encode().replace(b" ", b"\0", 1))
@@ -657,6 +670,18 @@ def test_a_malformed_scenario_file_is_refused_naming_it(tmp_path, case):
     path.write_text(text)
     message = refused(str(path), tmp_path, "", path, what)
     assert message.startswith(str(path)), message
+
+
+def test_a_section_left_empty_keeps_the_presets_keys(tmp_path):
+    """``field:`` with its keys commented out changes nothing (not the section's defaults)."""
+    path = tmp_path / "scenario.yaml"
+    path.write_text("base: default\nfield:\n#  row_length: 60\nsensors:\n  gnss:\n")
+    env = gym.make("CropNav-v0", scenario=str(path))
+    try:
+        field = env.unwrapped.scenario.field
+        assert (field.rows_per_plot, field.row_length) == ((6,), 40.0)  # the default preset's
+    finally:
+        env.close()
 
 
 @pytest.mark.parametrize(
