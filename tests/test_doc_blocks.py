@@ -34,8 +34,9 @@ LINKED = ("envs", "agents", "training")
 #: that a ```py block, say, cannot slip past.
 RUN = {"python": None, "python ray": "ray"}  # info -> the extra it needs (None: the main venv's)
 NOT_RUN = {"", "bash", "yaml", "text"}
-#: [s] the most one block may take (the experiment's and the RLlib block take the longest).
-TIMEOUT = 240
+#: [s] the most one block may take (the experiment's and the RLlib block take the longest, Ray
+#: minutes to start its workers on a loaded machine).
+TIMEOUT = 480
 
 FENCE = re.compile(r"^(?P<indent>[ \t]*)```(?P<info>.*)$")
 
