@@ -154,6 +154,10 @@ class PolicyDriver(Driver):
 
     def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
         self._recoveries = int(info.get("recoveries", self._recoveries))
+        return self.predict(observation)
+
+    def predict(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """The policy's deterministic action for ``observation``."""
         action, _ = self.policy.predict(observation, deterministic=True)
         return np.asarray(action)
 

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from cropnav_gym.experiments.drivers import Driver
+from cropnav_gym.experiments.drivers import PolicyDriver
 
 #: What a policy spec looks like, for messages.
 SPEC_FORM = "module:factory or path/to/file.py:factory"
@@ -116,29 +116,18 @@ def source_digest(spec: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-class UserPolicyDriver(Driver):
+class UserPolicyDriver(PolicyDriver):
     """A user's policy (:func:`load_policy`) driving; recoveries are the env's count, as for
-    a trained agent."""
+    a trained agent. Its ``predict`` takes the observation alone and may return the action or
+    stable-baselines3's ``(action, state)``."""
 
     def __init__(self, spec: str) -> None:
-        self.policy = load_policy(spec)
         target, _, name = spec.rpartition(":")
-        self.label = f"policy {Path(target).stem if _is_file(target) else target}:{name}"
-        self._recoveries = 0
+        label = f"policy {Path(target).stem if _is_file(target) else target}:{name}"
+        super().__init__(load_policy(spec), label)
 
-    def reset(self, info: dict[str, Any]) -> None:
-        self._recoveries = int(info.get("recoveries", 0))
-        reset = getattr(self.policy, "reset", None)
-        if callable(reset):
-            reset(info)
-
-    def act(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
-        self._recoveries = int(info.get("recoveries", self._recoveries))
+    def predict(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         action = self.policy.predict(observation)
         if isinstance(action, tuple):  # stable-baselines3's (action, state)
             action = action[0]
         return np.asarray(action)
-
-    @property
-    def recoveries(self) -> int:
-        return self._recoveries
