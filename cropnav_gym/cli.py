@@ -235,8 +235,9 @@ def _add_serpentine_arguments(parser: argparse.ArgumentParser) -> None:
         default="cropnav",
         help="cropnav (the stack, default), its ablations no-recovery and gnss-only, "
         "cropnav-engineered (with the rules beyond the paper), cropnav-hold (in-row held "
-        "through a short loss of row points), row-follower (in-row mode throughout), or the "
-        "ground-truth oracle",
+        "through a short loss of row points), row-follower (in-row mode throughout), the "
+        "ground-truth oracle, or a learning task's privileged oracle (oracle-supervisor, "
+        "oracle-row-follow, oracle-assist: its decision from the simulator's truth)",
     )
     _add_agent_argument(parser)
     parser.add_argument(
