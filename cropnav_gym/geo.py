@@ -635,8 +635,8 @@ def _positions(coordinates: Any, where: str) -> np.ndarray:
 
 
 def _check_coordinates(
-    lat: Sequence[float],
-    lon: Sequence[float],
+    lat: Sequence[float] | np.ndarray,
+    lon: Sequence[float] | np.ndarray,
     labels: Sequence[str],
     origin: tuple[float, float] | None,
 ) -> None:

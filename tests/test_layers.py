@@ -13,12 +13,21 @@ ALLOWED = {
     "geometry.py": ("cropnav_gym.config",),
     # the layout of the readings, which the sensors produce and the stack reads
     "readings.py": (),
-    "sim": ("cropnav_gym.config", "cropnav_gym.geometry", "cropnav_gym.geo", "cropnav_gym.sim"),
+    # the random streams' registry and keying, below every layer that draws
+    "streams.py": (),
+    "sim": (
+        "cropnav_gym.config",
+        "cropnav_gym.geometry",
+        "cropnav_gym.geo",
+        "cropnav_gym.sim",
+        "cropnav_gym.streams",
+    ),
     "sensors": (
         "cropnav_gym.config",
         "cropnav_gym.geometry",
         "cropnav_gym.readings",
         "cropnav_gym.sensors",
+        "cropnav_gym.streams",
     ),
     "stack": (
         "cropnav_gym.config",
@@ -40,6 +49,7 @@ ALLOWED = {
         "cropnav_gym.seeds",
         "cropnav_gym.shipped",
         "cropnav_gym.sim",
+        "cropnav_gym.streams",
         "cropnav_gym.sensors",
         "cropnav_gym.stack",
         "cropnav_gym.envs",

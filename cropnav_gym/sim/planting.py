@@ -145,9 +145,10 @@ def _row_gaps(
             raise fail(f"row {i + 1}: {shape}, got {short_repr(given)}")
         for gap in given:
             values = [_finite(v) for v in gap] if isinstance(gap, list) else []
-            if len(values) != 2 or None in values:
+            finite = [v for v in values if v is not None]
+            if len(values) != 2 or len(finite) != 2:
                 raise fail(f"row {i + 1}: {shape}, got {short_repr(gap)}")
-            start, end = values
+            start, end = finite
             if not (0.0 <= start < end <= length + TOLERANCE):
                 raise fail(
                     f"row {i + 1}: gap {short_repr(gap)} must have 0 <= start < end <= the "
