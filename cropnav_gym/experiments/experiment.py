@@ -12,6 +12,9 @@ and a video into one results folder.
                       per trained agent or stack config driving a protocol what identifies
                       it (model sha256, recipe hash, seed, steps; config digest)
       runs.json       every run's metrics, events and driven path
+      runs/           each run as it finished, with its protocol's behaviour key: a suite
+                      interrupted, or run again into the same folder, reuses the runs whose
+                      key holds (run_store.py; --fresh discards them)
       figures/        one paths figure per protocol (Figs. 3-6), comparison.png; beside
                       each, for a field with a geodetic origin (a planting map, a waypoint
                       file, mission.origin), the same runs on a map: <protocol>.geojson
@@ -27,6 +30,7 @@ import importlib.metadata
 import json
 import logging
 import platform
+import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -61,6 +65,7 @@ from cropnav_gym.experiments.report import (
     summarise,
     verdict,
 )
+from cropnav_gym.experiments.run_store import RUNS, RunStore, normalised, protocol_key
 from cropnav_gym.experiments.runner import Task, run_tasks
 from cropnav_gym.experiments.video import write_mp4
 from cropnav_gym.fileio import write_json_atomic, write_text_atomic
@@ -131,6 +136,8 @@ class Settings:
     # a folder to write each protocol's runs into as a reference result (the paper and learned
     # suites; experiments/references.py), None: none
     reference_out: str | None = None
+    # discard the runs stored in the results folder (run_store.py) instead of reusing them
+    fresh: bool = False
 
     @classmethod
     def quick(cls, suite: str = "paper") -> Settings:
@@ -223,13 +230,47 @@ def output_names(settings: Settings) -> list[str]:
     protocols = select(
         suite_protocols(settings.suite, settings.scenarios, settings.agents), settings.only
     )
-    names = [*OUTPUT_FILES, f"{FIGURES}/", f"{FIGURES}/comparison.png"]
+    names = [*OUTPUT_FILES, f"{FIGURES}/", f"{FIGURES}/comparison.png", f"{RUNS}/"]
     for protocol in protocols:
         stem = f"{FIGURES}/{_file_name(protocol)}"
         names += [f"{stem}.png", f"{stem}.geojson"]
     if settings.video:
         names.append("video.mp4")
     return names
+
+
+def _run_or_reuse(tasks: list[Task], settings: Settings, out: Path) -> list[dict[str, Any]]:
+    """Every task's record, in task order: the runs stored in ``out`` whose protocol still
+    behaves as when they ran (run_store.py), and the others run now, each stored as it ends."""
+    if settings.fresh:
+        shutil.rmtree(out / RUNS, ignore_errors=True)
+    protocols = {task.protocol.name: task.protocol for task in tasks}
+    keys = {
+        name: protocol_key(protocol, settings.seeds, settings.max_steps, settings.agent)
+        for name, protocol in protocols.items()
+    }
+    store = RunStore(out, keys)
+    records = {(t.protocol.name, t.seed): store.load(t.protocol.name, t.seed) for t in tasks}
+    todo = [t for t in tasks if records[t.protocol.name, t.seed] is None]
+    if len(todo) < len(tasks):
+        logger.info(
+            "reusing %d stored runs of %d from %s (--fresh runs them again)",
+            len(tasks) - len(todo),
+            len(tasks),
+            out / RUNS,
+        )
+    if todo:
+        fresh = run_tasks(
+            todo,
+            settings.workers,
+            engine=settings.engine,
+            address=settings.ray_address,
+            ship_package=settings.ray_ship_package,
+            on_result=store.save,
+        )
+        for task, record in zip(todo, fresh, strict=True):
+            records[task.protocol.name, task.seed] = normalised(record)
+    return [records[t.protocol.name, t.seed] for t in tasks]  # type: ignore[misc]
 
 
 def run_experiment(settings: Settings, out: str | Path) -> Results:
@@ -266,13 +307,7 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
         split,
         len(tasks),
     )
-    runs = run_tasks(
-        tasks,
-        settings.workers,
-        engine=settings.engine,
-        address=settings.ray_address,
-        ship_package=settings.ray_ship_package,
-    )
+    runs = _run_or_reuse(tasks, settings, out)
     by_protocol = {p.name: [r for r in runs if r["protocol"] == p.name] for p in protocols}
     summaries = [summarise(p, by_protocol[p.name]) for p in protocols]
     comparisons, lanes = comparisons_of(protocols, by_protocol)

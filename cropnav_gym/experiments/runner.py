@@ -41,12 +41,16 @@ class Task:
     agent: str | None = None  # the stack drivers' config YAML (None: the defaults)
 
 
+#: Called with each finished run's record as it arrives (e.g. to store it on disk).
+ResultHook = Callable[[dict[str, Any]], None]
+
 #: Per-process cache: (env id, its keywords) -> env and (driver name, stack config) -> driver.
 _ENVS: dict[tuple[str, str], gym.Env] = {}
 _DRIVERS: dict[tuple[str, str | None], Driver] = {}
 
 
-def _env(protocol: Protocol) -> gym.Env:
+def cached_env(protocol: Protocol) -> gym.Env:
+    """This process's env of ``protocol`` (made on first use, then reused)."""
     key = (protocol.env_id, repr(sorted(protocol.env_kwargs.items())))
     if key not in _ENVS:
         import cropnav_gym  # noqa: F401  (registers the ids in a fresh worker)
@@ -55,7 +59,8 @@ def _env(protocol: Protocol) -> gym.Env:
     return _ENVS[key]
 
 
-def _driver(name: str, agent: str | None = None) -> Driver:
+def cached_driver(name: str, agent: str | None = None) -> Driver:
+    """This process's driver ``name`` with stack config ``agent`` (made on first use)."""
     if (name, agent) not in _DRIVERS:
         _DRIVERS[name, agent] = make_driver(name, agent)
     return _DRIVERS[name, agent]
@@ -65,9 +70,9 @@ def run_task(task: Task) -> dict[str, Any]:
     """One run: the episode's metrics plus the protocol's name and the driven path."""
     protocol = task.protocol
     episode = run_episode(
-        _env(protocol),
+        cached_env(protocol),
         task.seed,
-        _driver(protocol.driver, task.agent),
+        cached_driver(protocol.driver, task.agent),
         task.max_steps,
         progress=False,
     )
@@ -105,11 +110,13 @@ def run_tasks(
     engine: str = "local",
     address: str | None = None,
     ship_package: bool = False,
+    on_result: ResultHook | None = None,
 ) -> list[dict[str, Any]]:
     """Run every task on ``engine`` (a key of :data:`ENGINES`), results in task order.
 
     ``address`` is a Ray cluster's (``ray`` only; None starts Ray on this machine);
-    ``ship_package`` uploads this package to Ray's workers (``ray`` only).
+    ``ship_package`` uploads this package to Ray's workers (``ray`` only); ``on_result`` is
+    called with each record as it arrives (in the order the runs finish).
     """
     if engine not in ENGINES:
         raise ValueError(f"engine: one of {', '.join(ENGINES)}, got {engine!r}")
@@ -118,9 +125,14 @@ def run_tasks(
             raise ValueError("address: only the ray engine joins a cluster")
         if ship_package:
             raise ValueError("ship_package: only the ray engine ships the package")
-        return run_tasks_local(tasks, workers, progress)
+        return run_tasks_local(tasks, workers, progress, on_result)
     return _engine(engine)(
-        tasks, workers=workers, progress=progress, address=address, ship_package=ship_package
+        tasks,
+        workers=workers,
+        progress=progress,
+        address=address,
+        ship_package=ship_package,
+        on_result=on_result,
     )
 
 
@@ -139,9 +151,13 @@ def _engine(name: str) -> Callable[..., list[dict[str, Any]]]:
 
 
 def run_tasks_local(
-    tasks: list[Task], workers: int | None = None, progress: bool | None = None
+    tasks: list[Task],
+    workers: int | None = None,
+    progress: bool | None = None,
+    on_result: ResultHook | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every task (in ``workers`` processes; 1 = in this process), results in task order.
+    """Run every task (in ``workers`` processes; 1 = in this process), results in task order;
+    ``on_result`` is called with each record as it arrives.
 
     The workers are spawned: a script that calls this must guard its top level with
     ``if __name__ == "__main__":``, as :mod:`multiprocessing` requires.
@@ -154,7 +170,7 @@ def run_tasks_local(
         if workers == 1 or len(tasks) == 1:
             for index, task in enumerate(tasks):
                 results[index] = run_task(task)
-                report_progress(bar, results[index])
+                report_progress(bar, results[index], on_result)
         else:
             # spawn: fresh interpreters, nothing of the parent's solvers or threads inherited
             context = multiprocessing.get_context("spawn")
@@ -163,7 +179,7 @@ def run_tasks_local(
                 for future in as_completed(futures):
                     index = futures[future]
                     results[index] = future.result()
-                    report_progress(bar, results[index])
+                    report_progress(bar, results[index], on_result)
     return [result for result in results if result is not None]
 
 
@@ -174,8 +190,11 @@ def progress_bar(total: int, desc: str, progress: bool | None) -> tqdm:
     )
 
 
-def report_progress(bar: tqdm, record: dict[str, Any]) -> None:
-    """One finished run on the progress bar: the count and the run's headline metrics."""
+def report_progress(bar: tqdm, record: dict[str, Any], on_result: ResultHook | None = None) -> None:
+    """One finished run on the progress bar (the count and the run's headline metrics), then
+    handed to ``on_result``."""
+    if on_result is not None:
+        on_result(record)
     bar.update(1)
     bar.set_postfix_str(
         f"{record['protocol']} seed {record['seed']}: {record['distance_m']:.0f} m, "

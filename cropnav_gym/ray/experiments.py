@@ -18,6 +18,7 @@ from typing import Any
 import ray
 
 from cropnav_gym.experiments.runner import (
+    ResultHook,
     Task,
     default_workers,
     progress_bar,
@@ -38,8 +39,10 @@ def run_tasks(
     progress: bool | None = None,
     address: str | None = None,
     ship_package: bool = False,
+    on_result: ResultHook | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every task on Ray; results in task order.
+    """Run every task on Ray; results in task order, each also handed to ``on_result`` as it
+    arrives.
 
     ``workers`` is the number of CPUs a local Ray is started with (default: one per CPU this
     process may use); with ``address``, the cluster's own CPUs decide and ``workers`` must be
@@ -55,13 +58,15 @@ def run_tasks(
     if started:
         logger.info("ray: %s CPUs", ray.cluster_resources().get("CPU"))
     try:
-        return _gather(tasks, progress)
+        return _gather(tasks, progress, on_result)
     finally:
         if started:
             ray.shutdown()
 
 
-def _gather(tasks: list[Task], progress: bool | None) -> list[dict[str, Any]]:
+def _gather(
+    tasks: list[Task], progress: bool | None, on_result: ResultHook | None
+) -> list[dict[str, Any]]:
     index_of = {_run_task.remote(task): i for i, task in enumerate(tasks)}
     results: list[dict[str, Any] | None] = [None] * len(tasks)
     pending = list(index_of)
@@ -71,5 +76,5 @@ def _gather(tasks: list[Task], progress: bool | None) -> list[dict[str, Any]]:
             for ref in done:
                 record = ray.get(ref)
                 results[index_of[ref]] = record
-                report_progress(bar, record)
+                report_progress(bar, record, on_result)
     return [result for result in results if result is not None]

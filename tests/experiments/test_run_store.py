@@ -1,0 +1,96 @@
+"""A suite stores each run as it ends and, run again into the same folder, reuses the runs whose
+protocol still behaves the same: an interrupted suite resumes, a changed one reruns."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from cropnav_gym.experiments import experiment
+from cropnav_gym.experiments.experiment import Settings, run_experiment
+from cropnav_gym.experiments.run_store import RUNS, behaviour_digest
+from cropnav_gym.experiments.runner import run_tasks as real_run_tasks
+
+SETTINGS = Settings(
+    seeds=(1_000_000, 1_000_001), max_steps=20, video=False, workers=1, only=("cropnav",)
+)
+
+
+class Counting:
+    """run_tasks that counts the tasks it is given and can stop after ``fail_after`` runs."""
+
+    def __init__(self, fail_after: int | None = None) -> None:
+        self.ran: list[tuple[str, int]] = []
+        self.fail_after = fail_after
+
+    def __call__(self, tasks, *args, on_result=None, **kwargs):
+        def hook(record):
+            on_result(record)
+            self.ran.append((record["protocol"], record["seed"]))
+            if self.fail_after is not None and len(self.ran) >= self.fail_after:
+                raise KeyboardInterrupt  # the suite killed mid-way
+
+        return real_run_tasks(tasks, *args, on_result=hook, **kwargs)
+
+
+def test_a_second_run_reuses_every_stored_run_and_writes_the_same_tables(tmp_path, monkeypatch):
+    first = run_experiment(SETTINGS, tmp_path)
+    stored = sorted(p.name for p in (tmp_path / RUNS / "cropnav").iterdir())
+    assert stored == ["1000000.json", "1000001.json"]
+    counting = Counting()
+    monkeypatch.setattr(experiment, "run_tasks", counting)
+    again = run_experiment(SETTINGS, tmp_path)
+    assert counting.ran == []
+    assert again.runs == first.runs
+    assert again.summaries == first.summaries
+
+
+def test_an_interrupted_suite_resumes_with_the_runs_it_had_not_finished(tmp_path, monkeypatch):
+    monkeypatch.setattr(experiment, "run_tasks", Counting(fail_after=1))
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(SETTINGS, tmp_path)
+    assert len(list((tmp_path / RUNS / "cropnav").iterdir())) == 1
+    assert not (tmp_path / "table.md").exists()
+    resumed = Counting()
+    monkeypatch.setattr(experiment, "run_tasks", resumed)
+    results = run_experiment(SETTINGS, tmp_path)
+    assert len(resumed.ran) == 1
+    monkeypatch.setattr(experiment, "run_tasks", real_run_tasks)
+    whole = run_experiment(dataclasses.replace(SETTINGS, fresh=True), tmp_path / "whole")
+    assert [_without_timing(r) for r in results.runs] == [_without_timing(r) for r in whole.runs]
+
+
+def _without_timing(record):
+    return {k: v for k, v in record.items() if k not in ("steps_per_s", "wall_time_s")}
+
+
+def test_runs_of_another_behaviour_step_limit_or_damaged_files_run_again(tmp_path, monkeypatch):
+    run_experiment(SETTINGS, tmp_path)
+    folder = tmp_path / RUNS / "cropnav"
+    (folder / "1000000.json").write_text("{not json")
+    stored = json.loads((folder / "1000001.json").read_text())
+    stored["key"]["behaviour"] = "0" * 64  # as if the driver had changed since
+    (folder / "1000001.json").write_text(json.dumps(stored))
+    counting = Counting()
+    monkeypatch.setattr(experiment, "run_tasks", counting)
+    run_experiment(SETTINGS, tmp_path)
+    assert sorted(counting.ran) == [("cropnav", 1_000_000), ("cropnav", 1_000_001)]
+    counting.ran.clear()
+    run_experiment(dataclasses.replace(SETTINGS, max_steps=25), tmp_path)
+    assert len(counting.ran) == 2
+    counting.ran.clear()
+    run_experiment(dataclasses.replace(SETTINGS, max_steps=25, fresh=True), tmp_path)
+    assert len(counting.ran) == 2
+
+
+def test_the_behaviour_key_tells_drivers_and_seeds_apart():
+    from cropnav_gym.experiments.protocols import suite_protocols
+
+    named = {p.name: p for p in suite_protocols("paper")}
+    cropnav = behaviour_digest(named["cropnav"], 1_000_000)
+    assert behaviour_digest(named["cropnav"], 1_000_000) == cropnav
+    assert behaviour_digest(named["cropnav"], 1_000_001) != cropnav
+    # the ablations drive alike in the headland: the default steps reach the first row
+    assert behaviour_digest(named["gnss_only"], 1_000_000) != cropnav
