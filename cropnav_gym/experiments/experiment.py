@@ -47,7 +47,7 @@ from cropnav_gym.experiments.drivers import make_driver
 from cropnav_gym.experiments.episode import run_episode
 from cropnav_gym.experiments.figures import comparison_figure, protocol_figures
 from cropnav_gym.experiments.protocols import Protocol, suite_protocols
-from cropnav_gym.experiments.references import check_suite, write_references
+from cropnav_gym.experiments.references import check_suite, run_provenance, write_references
 from cropnav_gym.experiments.report import (
     BOOTSTRAP,
     COVERAGE,
@@ -65,6 +65,7 @@ from cropnav_gym.experiments.report import (
     summarise,
     verdict,
 )
+from cropnav_gym.experiments.results_page import results_page
 from cropnav_gym.experiments.run_store import RUNS, RunStore, normalised, protocol_key
 from cropnav_gym.experiments.runner import Task, run_tasks
 from cropnav_gym.experiments.video import write_mp4
@@ -138,6 +139,9 @@ class Settings:
     reference_out: str | None = None
     # discard the runs stored in the results folder (run_store.py) instead of reusing them
     fresh: bool = False
+    # a Markdown page to write the summary and comparisons to, with where they came from
+    # (results_page.py; e.g. docs/results/paper.md), None: none
+    results_page: str | None = None
 
     @classmethod
     def quick(cls, suite: str = "paper") -> Settings:
@@ -348,6 +352,17 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
     write_json_atomic(out / "summary.json", json_ready(meta))
     write_json_atomic(out / "provenance.json", json_ready(provenance))
     write_json_atomic(out / "runs.json", json_ready({"runs": runs}))
+    if settings.results_page is not None:
+        body = markdown_table(summaries) + paired
+        page = results_page(
+            settings.suite,
+            seeds,
+            str(split),
+            body,
+            run_provenance(),
+            provenance["agent"]["sha256"],
+        )
+        write_text_atomic(Path(settings.results_page), page)
     if settings.reference_out is not None:
         written = write_references(
             settings.suite,

@@ -41,10 +41,19 @@ def test_a_second_run_reuses_every_stored_run_and_writes_the_same_tables(tmp_pat
     assert stored == ["1000000.json", "1000001.json"]
     counting = Counting()
     monkeypatch.setattr(experiment, "run_tasks", counting)
-    again = run_experiment(SETTINGS, tmp_path)
+    page = tmp_path / "docs" / "paper.md"
+    again = run_experiment(dataclasses.replace(SETTINGS, results_page=str(page)), tmp_path)
     assert counting.ran == []
     assert again.runs == first.runs
     assert again.summaries == first.summaries
+    # the results page: where the figures came from, then the table as table.md has it
+    text = page.read_text()
+    assert text.startswith("# Table I")
+    for row in ("| command |", "| commit |", "| machine |", "| seeds | 2 per protocol"):
+        assert row in text
+    table = (tmp_path / "table.md").read_text()
+    summary = table[table.index("| protocol |") : table.index("## Every run")].strip()
+    assert summary in text
 
 
 def test_an_interrupted_suite_resumes_with_the_runs_it_had_not_finished(tmp_path, monkeypatch):
