@@ -20,6 +20,7 @@ from cropnav_gym.envs.cropnav_env import (
 )
 from cropnav_gym.envs.registration import RL_ENV_IDS
 from cropnav_gym.envs.scenario import load_scenario
+from cropnav_gym.experiments.drivers import OracleDriver
 from cropnav_gym.oracle import OraclePursuit
 from cropnav_gym.readings import GNSS_POSITION, GnssField
 from cropnav_gym.sensors import FIX_NONE, FIX_RTK
@@ -39,7 +40,8 @@ def test_gymnasium_env_checker(env_id):
 
 @pytest.mark.parametrize("env_id", CHECKED_IDS)
 def test_sb3_env_checker(env_id):
-    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    from stable_baselines3.common import env_checker as sb3_env_checker
+
     env = gym.make(env_id)
     sb3_env_checker.check_env(env, warn=True)
     env.close()
@@ -53,45 +55,35 @@ def test_registered_with_a_step_limit(env_id):
     assert isinstance(env, gym.wrappers.TimeLimit)
 
 
-def rollout(env_id, seed, steps=200, **kwargs):
-    env = gym.make(env_id, **kwargs)
-    env.action_space.seed(seed)
-    obs, info = env.reset(seed=seed)
-    record = [obs, info["pose"]]
-    for _ in range(steps):
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        record += [obs, reward, info["pose"], info["contacts"]]
-        if terminated or truncated:
-            break
-    env.close()
-    return record
-
-
 def assert_same(a, b):
-    assert len(a) == len(b)
-    for x, y in zip(a, b, strict=True):
-        if isinstance(x, dict):
-            assert x.keys() == y.keys()
-            for key in x:
-                np.testing.assert_array_equal(x[key], y[key])
-        else:
-            np.testing.assert_array_equal(x, y)
+    """Two random-action rollouts: the same observations, rewards, poses and contacts."""
+    assert a.steps == b.steps
+    np.testing.assert_array_equal(a.rewards, b.rewards)
+    for x, y in zip(a.observations, b.observations, strict=True):
+        assert x.keys() == y.keys()
+        for key in x:
+            np.testing.assert_array_equal(x[key], y[key])
+    for x, y in zip(a.infos, b.infos, strict=True):
+        np.testing.assert_array_equal(x["pose"], y["pose"])
+        assert x.get("contacts") == y.get("contacts")
 
 
 @pytest.mark.parametrize("env_id", CHECKED_IDS)
-def test_same_seed_same_rollout(env_id):
+def test_same_seed_same_rollout(env_id, make_env, drive):
     steps = 40 if env_id in RL_ENV_IDS else 200  # a learning task's step can be 5 of the base's
-    assert_same(rollout(env_id, 7, steps), rollout(env_id, 7, steps))
+    a, b = (drive(make_env(env_id), "random", steps, seed=7) for _ in range(2))
+    assert_same(a, b)
 
 
-def test_other_seed_other_episode():
-    a, b = rollout("CropNav-v0", 1, steps=5), rollout("CropNav-v0", 2, steps=5)
-    assert not np.array_equal(a[0]["lidar"], b[0]["lidar"])
+def test_other_seed_other_episode(make_env, drive):
+    a, b = (drive(make_env(), "random", 5, seed=seed) for seed in (1, 2))
+    assert not np.array_equal(a.observations[0]["lidar"], b.observations[0]["lidar"])
 
 
 @pytest.mark.parametrize("env_id", list(RL_ENV_IDS))
-def test_other_seed_other_start_for_the_learning_tasks(env_id):
-    assert not np.array_equal(rollout(env_id, 7, 1)[1], rollout(env_id, 8, 1)[1])
+def test_other_seed_other_start_for_the_learning_tasks(env_id, make_env, drive):
+    a, b = (drive(make_env(env_id), "random", 1, seed=seed) for seed in (7, 8))
+    assert not np.array_equal(a.infos[0]["pose"], b.infos[0]["pose"])
 
 
 def test_reset_without_seed_continues_the_generator():
@@ -358,20 +350,9 @@ def test_async_vector_env_matches_sync():
     sync_env.close()
 
 
-def drive_with_oracle(env, seed):
-    _, info = env.reset(seed=seed)
-    oracle = OraclePursuit()
-    oracle.reset(info)
-    total = 0.0
-    while True:
-        _, reward, terminated, truncated, info = env.step(oracle.act(info))
-        total += reward
-        if terminated or truncated:
-            return info, total
-
-
-def test_oracle_completes_a_mission():
-    info, total = drive_with_oracle(gym.make("CropNav-v0"), seed=0)
+def test_oracle_completes_a_mission(make_env, drive):
+    run = drive(make_env(), OracleDriver())
+    info, total = run.info, run.total_reward
     assert info["is_success"]
     assert info["interventions"] == 0
     assert info["rewards"]["completion"] > 0
@@ -579,9 +560,10 @@ def test_a_step_after_the_end_pays_nothing_more(env_id, caplog):
     env.close()
 
 
-def test_the_completion_is_paid_once():
-    env = gym.make("CropNav-v0", scenario={"field": {"row_length": 4.0}})
-    info, total = drive_with_oracle(env, seed=0)
+def test_the_completion_is_paid_once(make_env, drive):
+    env = make_env(scenario={"field": {"row_length": 4.0}})
+    run = drive(env, OracleDriver())
+    info, total = run.info, run.total_reward
     assert info["is_success"] and info["rewards"]["completion"] == 50.0
     assert total == pytest.approx(info["path_length"] + 50.0, abs=2.0)
     oracle = OraclePursuit()
@@ -590,7 +572,6 @@ def test_the_completion_is_paid_once():
         _, reward, terminated, _, info = env.step(oracle.act(info))
         assert terminated and info["is_success"]
         assert reward == 0.0 and info["rewards"]["completion"] == 0.0
-    env.close()
 
 
 def _copied(env, how):

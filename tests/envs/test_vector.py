@@ -52,23 +52,14 @@ def assert_plain(info: dict) -> None:
             assert type(value) in (int, float, bool), (key, type(value))
 
 
-def episode_infos(env_id: str, steps: int, **kwargs) -> list[dict]:
-    env = gym.make(env_id, **kwargs)
-    env.action_space.seed(0)
-    _, info = env.reset(seed=0)
-    infos = [info]
-    for _ in range(steps):
-        *_, terminated, truncated, info = env.step(env.action_space.sample())
-        infos.append(info)
-        if terminated or truncated:
-            infos.append(env.reset()[1])
-    env.close()
-    return infos
+def episode_infos(run) -> list[dict]:
+    """Every info of a rollout: the resets' and the steps'."""
+    return [*run.infos, *(info for _, info in run.resets)]
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)
-def test_info_is_one_structure_at_reset_and_every_step(env_id):
-    infos = episode_infos(env_id, 30)
+def test_info_is_one_structure_at_reset_and_every_step(env_id, make_env, drive):
+    infos = episode_infos(drive(make_env(env_id), "random", 30, until_done=False))
     first = structure(infos[0])
     for info in infos:
         assert structure(info) == first
@@ -80,18 +71,15 @@ def test_info_is_one_structure_at_reset_and_every_step(env_id):
     assert first["mission_path"] == (np.ndarray, (MAX_WAYPOINTS + 1, 2), np.dtype(np.float64))
 
 
-def test_info_keeps_its_structure_through_interventions():
+def test_info_keeps_its_structure_through_interventions(make_env, drive):
     # a stuck robot in "place" mode, then a lost one: both reasons, as codes, same structure
-    infos = episode_infos("CropNav-v0", 60, scenario={"intervention": {"stuck_window": 1.0}})
+    env = make_env(scenario={"intervention": {"stuck_window": 1.0}})
+    infos = episode_infos(drive(env, "random", 60, until_done=False))
     reasons = {info["intervention"] for info in infos}
     assert {INTERVENTION_NONE, INTERVENTION_STUCK} <= reasons
     assert all(structure(info) == structure(infos[0]) for info in infos)
-    env = gym.make("CropNav-v0", intervention="terminate")
-    env.reset(seed=0)
-    for _ in range(100):  # reverse off the mission path
-        *_, terminated, _, info = env.step(np.array([-1.0, -1.0], np.float32))
-        if terminated:
-            break
+    reverse = np.array([-1.0, -1.0], np.float32)  # off the mission path
+    info = drive(make_env(intervention="terminate"), reverse, 100).info
     assert info["intervention"] == INTERVENTION_LOST
     assert INTERVENTION_REASONS[info["intervention"]] == "lost"
     assert structure(info) == structure(infos[0])
