@@ -152,18 +152,7 @@ def rollout(
     if steps is None and not until_done:
         raise ValueError("drive: steps=None needs until_done=True")
     reset = getattr(policy, "reset", None)
-    act: Callable[[Any, dict[str, Any]], Any]
-    if isinstance(policy, str):
-        if policy != "random":
-            raise ValueError(f"drive: unknown policy {policy!r} (a driver, a function, 'random')")
-        env.action_space.seed(seed)
-        act = lambda observation, info: env.action_space.sample()  # noqa: E731
-    elif hasattr(policy, "act"):
-        act = policy.act
-    elif callable(policy):
-        act = policy
-    else:
-        act = lambda observation, info: policy  # noqa: E731
+    act = _actor(env, policy, seed)
     observation, info = env.reset(seed=seed, options=options)
     if reset is not None:
         reset(info)
@@ -186,6 +175,20 @@ def rollout(
             if reset is not None:
                 reset(info)
     return run
+
+
+def _actor(env: gym.Env, policy: Policy, seed: int | None) -> Callable[[Any, dict[str, Any]], Any]:
+    """``policy`` as a function of the observation and the last info."""
+    if isinstance(policy, str):
+        if policy != "random":
+            raise ValueError(f"drive: unknown policy {policy!r} (a driver, a function, 'random')")
+        env.action_space.seed(seed)
+        return lambda observation, info: env.action_space.sample()
+    if hasattr(policy, "act"):
+        return policy.act
+    if callable(policy):
+        return policy
+    return lambda observation, info: policy
 
 
 @pytest.fixture(scope="session")

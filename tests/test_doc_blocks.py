@@ -40,6 +40,8 @@ TIMEOUT = 480
 
 FENCE = re.compile(r"^(?P<indent>[ \t]*)```(?P<info>.*)$")
 
+pytestmark = pytest.mark.usefixtures("headless")  # the blocks' interpreters inherit it
+
 
 @dataclass(frozen=True)
 class Block:
@@ -116,8 +118,6 @@ def run_block(block: Block, tmp_path: Path) -> None:
     env = {
         **os.environ,
         "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-        "SDL_VIDEODRIVER": "dummy",
-        "MPLBACKEND": "Agg",
     }
     try:
         done = subprocess.run(

@@ -60,9 +60,12 @@ def assert_same(a, b):
     assert a.steps == b.steps
     np.testing.assert_array_equal(a.rewards, b.rewards)
     for x, y in zip(a.observations, b.observations, strict=True):
-        assert x.keys() == y.keys()
-        for key in x:
-            np.testing.assert_array_equal(x[key], y[key])
+        if isinstance(x, dict):
+            assert x.keys() == y.keys()
+            for key in x:
+                np.testing.assert_array_equal(x[key], y[key])
+        else:
+            np.testing.assert_array_equal(x, y)
     for x, y in zip(a.infos, b.infos, strict=True):
         np.testing.assert_array_equal(x["pose"], y["pose"])
         assert x.get("contacts") == y.get("contacts")

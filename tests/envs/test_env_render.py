@@ -6,10 +6,7 @@ import pytest
 
 import cropnav_gym  # noqa: F401
 
-
-@pytest.fixture(autouse=True)
-def headless(monkeypatch):
-    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+pytestmark = pytest.mark.usefixtures("headless")
 
 
 def test_rgb_array_frame():
@@ -52,7 +49,6 @@ def test_bad_render_mode_is_refused():
 
 
 def test_record_video(tmp_path):
-    pytest.importorskip("moviepy")
     env = gym.make("CropNav-v0", render_mode="rgb_array")
     env = gym.wrappers.RecordVideo(
         env, str(tmp_path), episode_trigger=lambda _: True, video_length=20, disable_logger=True

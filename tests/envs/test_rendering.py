@@ -17,10 +17,7 @@ VIEW = 12.0  # [m]
 SCALE = WIDTH / VIEW  # [px/m]
 HEADLAND = (-4.0, -3.0)  # [m] a spot south-west of the rows of the default field, on grass
 
-
-@pytest.fixture(autouse=True)
-def _headless(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+pytestmark = pytest.mark.usefixtures("headless")
 
 
 @pytest.fixture(scope="module")

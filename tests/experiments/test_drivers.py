@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
-import gymnasium as gym
 import pytest
 
 from cropnav_gym.experiments.drivers import INROW_HOLD, check_driver, make_driver
@@ -14,30 +14,22 @@ from cropnav_gym.stack.supervisor import Mode, Supervisor, SupervisorConfig
 DT = 0.1  # [s] the control period
 
 
-def _modes(driver_name: str, steps: int) -> list[str]:
+def _modes(make_env: Any, drive: Any, driver_name: str, steps: int) -> list[str]:
     """The stack's mode on each step of a lane protocol's episode (seed 3)."""
     stack = lane_protocols([])[0]
-    env = gym.make(stack.env_id, **stack.env_kwargs)
-    driver = make_driver(driver_name)
-    observation, info = env.reset(seed=3)
-    driver.reset(info)
-    modes = []
-    try:
-        for _ in range(steps):
-            observation, _, terminated, truncated, info = env.step(driver.act(observation, info))
-            modes.append(driver.agent.telemetry.mode)
-            if terminated or truncated:
-                break
-    finally:
-        env.close()
-    return modes
+    env = make_env(stack.env_id, **stack.env_kwargs)
+
+    def mode(env: Any, driver: Any) -> str:
+        return driver.agent.telemetry.mode
+
+    return drive(env, make_driver(driver_name), steps, seed=3, record=mode).records
 
 
-def test_the_row_follower_stays_in_row_from_the_start() -> None:
+def test_the_row_follower_stays_in_row_from_the_start(make_env: Any, drive: Any) -> None:
     # from 1 m before the rows the full stack starts out-row (no rows seen yet) ...
-    assert _modes("cropnav", 5)[0] == Mode.OUT_ROW.value
+    assert _modes(make_env, drive, "cropnav", 5)[0] == Mode.OUT_ROW.value
     # ... the row follower drives in-row mode on every step
-    modes = _modes("row-follower", 60)
+    modes = _modes(make_env, drive, "row-follower", 60)
     assert len(modes) == 60 and set(modes) == {Mode.IN_ROW.value}
     assert make_driver("row-follower").recoveries == 0
 

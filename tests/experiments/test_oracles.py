@@ -54,18 +54,13 @@ def _watched(info: dict[str, Any], read: set[str]) -> Watched:
     return watched
 
 
-def _drive(env: gym.Env, driver: Any, steps: int, seed: int = SEED) -> Iterator[dict[str, Any]]:
-    """Drive ``steps`` steps (fewer if the episode ends); yields each step's record: the info the
-    driver saw, its action and the info after the step."""
-    observation, info = env.reset(seed=seed)
-    driver.reset(info)
-    for _ in range(steps):
-        action = driver.act(observation, info)
-        before = info
-        observation, _, terminated, truncated, info = env.step(action)
-        yield {"before": before, "action": action, "after": info}
-        if terminated or truncated:
-            return
+def _steps(run: Any) -> list[dict[str, Any]]:
+    """Each step of a rollout (``drive``'s): the info the driver saw, its action and the info
+    after the step."""
+    return [
+        {"before": before, "action": action, "after": after}
+        for before, action, after in zip(run.infos, run.actions, run.infos[1:], strict=False)
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -137,10 +132,10 @@ class Recording:
 
 
 @pytest.fixture(scope="module")
-def supervised(random_field: gym.Env) -> tuple[Recording, list[dict[str, Any]]]:
+def supervised(random_field: gym.Env, drive: Any) -> tuple[Recording, list[dict[str, Any]]]:
     """200 steps (20 s) of the supervisor oracle on a random field: it enters the rows."""
     recording = Recording(make_driver("oracle-supervisor"))
-    return recording, list(_drive(random_field, recording, 200))
+    return recording, _steps(drive(random_field, recording, 200, seed=SEED))
 
 
 def test_the_supervisor_oracle_requests_the_true_in_row_state_and_reads_only_its_truth(
@@ -224,19 +219,15 @@ def test_the_supervisor_oracle_recovers_when_the_truth_says_stuck(random_field: 
 
 
 @pytest.mark.parametrize("seed", [3, 1_000_001])
-def test_the_row_follow_oracle_keeps_the_true_offset_small_on_a_straight_lane(seed: int) -> None:
+def test_the_row_follow_oracle_keeps_the_true_offset_small_on_a_straight_lane(
+    seed: int, make_env: Any, drive: Any
+) -> None:
     # the default field's straight lanes; it starts 1 m before the rows, σ 0.1 m off the centre
-    env = gym.make(
-        "CropNav-v0",
-        scenario=ROW_FOLLOW_SCENARIOS[False],
-        intervention="terminate",
-        max_episode_steps=400,
+    env = make_env(
+        scenario=ROW_FOLLOW_SCENARIOS[False], intervention="terminate", max_episode_steps=400
     )
     recording = Recording(make_driver("oracle-row-follow"))
-    try:
-        steps = list(_drive(env, recording, 400, seed))
-    finally:
-        env.close()
+    steps = _steps(drive(env, recording, 400, seed=seed))
     assert isinstance(recording.driver, RowFollowOracle)
     assert recording.read == set(RowFollowOracle.reads)
     inside = [step["after"] for step in steps if step["after"]["in_row"]]
@@ -254,7 +245,7 @@ def test_the_row_follow_oracle_keeps_the_true_offset_small_on_a_straight_lane(se
 
 
 def test_the_assist_oracle_corrects_within_the_tasks_bounds_as_the_task_applies_them(
-    random_field: gym.Env,
+    random_field: gym.Env, drive: Any
 ) -> None:
     scale = inspect.signature(AssistEnv).parameters["residual_scale"].default
     assert scale == ASSIST_RESIDUAL_SCALE  # the task's own bound
@@ -269,7 +260,7 @@ def test_the_assist_oracle_corrects_within_the_tasks_bounds_as_the_task_applies_
             return action
 
     recording = Residuals(driver)
-    steps = list(_drive(random_field, recording, 150))
+    steps = _steps(drive(random_field, recording, 150, seed=SEED))
     assert recording.read == set(AssistOracle.reads)
     residuals_array = np.array(residuals)
     assert np.all(np.abs(residuals_array) <= 1.0)

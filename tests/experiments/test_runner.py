@@ -25,9 +25,8 @@ GNSS_ONLY, CROPNAV = (
 )
 
 
-def test_episode_metrics_match_the_envs_own_counters() -> None:
-    env = gym.make("CropNav-Serpentine-v0")
-    offsets = []
+def test_episode_metrics_match_the_envs_own_counters(make_env: Any, drive: Any) -> None:
+    env = make_env("CropNav-Serpentine-v0")
     steps_seen = []
     episode = run_episode(
         env,
@@ -39,16 +38,9 @@ def test_episode_metrics_match_the_envs_own_counters() -> None:
     )
     assert steps_seen == list(range(1, 151))
     # replay with the same seed: the oracle is deterministic, so the same steps come back
-    observation, info = env.reset(seed=3)
-    oracle = make_driver("oracle")
-    oracle.reset(info)
-    total = 0.0
-    for _ in range(150):
-        observation, reward, _, _, info = env.step(oracle.act(observation, info))
-        total += reward
-        if info["in_row"]:
-            offsets.append(info["lane_offset"])
-    env.close()
+    replay = drive(env, make_driver("oracle"), 150, seed=3)
+    info, total = replay.info, replay.total_reward
+    offsets = [step["lane_offset"] for step in replay.infos[1:] if step["in_row"]]
     metrics = episode_metrics("CropNav-Serpentine-v0", 3, episode)
     assert metrics["return"] == pytest.approx(total) and total > 5.0  # ≈ 1 per metre
     assert metrics["steps"] == episode.steps == 150
@@ -149,10 +141,11 @@ def test_cli_stress_needs_its_scenarios(tmp_path: Path, capsys: pytest.CaptureFi
 
 def untrained_agent(folder: Path, env_id: str, **env_kwargs: Any) -> None:
     """An agent folder as `cropnav train` writes it, with an untrained policy (any will do)."""
-    ppo = pytest.importorskip("stable_baselines3").PPO
+    from stable_baselines3 import PPO
+
     folder.mkdir(parents=True)
     env = gym.make(env_id, **env_kwargs)
-    ppo("MlpPolicy", env, n_steps=64, seed=0).save(folder / "model.zip")
+    PPO("MlpPolicy", env, n_steps=64, seed=0).save(folder / "model.zip")
     env.close()
     recipe = {env_id: {"n_timesteps": 64, "env_kwargs": env_kwargs}}
     (folder / "config.yml").write_text(yaml.safe_dump(recipe))

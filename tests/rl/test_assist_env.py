@@ -7,32 +7,23 @@ import pytest
 
 import cropnav_gym  # noqa: F401
 from cropnav_gym.envs.cropnav_env import CropNavEnv
+from cropnav_gym.experiments.drivers import make_driver
 from cropnav_gym.rl.features import FEATURE_NAMES
 from cropnav_gym.rl.stack_task import MODE_NAMES
-from cropnav_gym.stack.agent import CropNavAgent
 
 N_FEATURES = len(FEATURE_NAMES)
 
 
-def baseline(seed, steps):
+def baseline(drive, seed, steps):
     """The stack alone on the Assist env's base env: its actions and the true poses."""
     env = CropNavEnv(preset="random_field", intervention="terminate")
-    obs, info = env.reset(seed=seed)
-    agent = CropNavAgent()
-    agent.reset(info)
-    actions, poses = [], []
-    for _ in range(steps):
-        action = agent.act(obs)
-        obs, _, terminated, _, info = env.step(action)
-        actions.append(action)
-        poses.append(info["pose"])
-        if terminated:
-            break
-    return actions, poses
+    run = drive(env, make_driver("cropnav"), steps, seed=seed)
+    env.close()
+    return run.actions, [info["pose"] for info in run.infos[1:]]
 
 
-def test_zero_residual_reproduces_the_stack_exactly():
-    actions, poses = baseline(seed=3, steps=400)
+def test_zero_residual_reproduces_the_stack_exactly(drive):
+    actions, poses = baseline(drive, seed=3, steps=400)
     assert len(actions) == 400
     env = gym.make("CropNav-Assist-v0")
     obs, _ = env.reset(seed=3)

@@ -9,23 +9,15 @@ import pytest
 
 import cropnav_gym  # noqa: F401
 from cropnav_gym.envs.cropnav_env import INTERVENTION_REASONS
-from cropnav_gym.oracle import OraclePursuit
+from cropnav_gym.experiments.drivers import OracleDriver
 
 
 @pytest.fixture(scope="module")
-def oracle_run():
+def oracle_run(drive):
     """The ground-truth pure-pursuit driver through one lane of a randomised field."""
     env = gym.make("CropNav-RowFollow-v0")
-    _, info = env.reset(seed=2)
-    start = info
-    oracle = OraclePursuit()
-    oracle.reset(info)
-    steps = []
-    while True:
-        _, reward, terminated, truncated, info = env.step(oracle.act(info))
-        steps.append((reward, info))
-        if terminated or truncated:
-            return env.unwrapped, start, steps
+    run = drive(env, OracleDriver(), seed=2)
+    return env.unwrapped, run.infos[0], list(zip(run.rewards, run.infos[1:], strict=True))
 
 
 def test_the_robot_starts_before_the_rows_of_the_mission_lane(oracle_run):

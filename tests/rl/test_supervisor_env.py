@@ -9,6 +9,7 @@ import pytest
 
 import cropnav_gym  # noqa: F401
 from cropnav_gym.envs.cropnav_env import INTERVENTION_REASONS
+from cropnav_gym.experiments.drivers import make_driver
 from cropnav_gym.rl.features import FEATURE_NAMES, MODES
 from cropnav_gym.rl.stack_task import MODE_NAMES
 from cropnav_gym.stack.agent import AgentConfig, CropNavAgent
@@ -20,22 +21,19 @@ FEATURE = {name: i for i, name in enumerate(FEATURE_NAMES)}
 SLIPPERY = {"robot": {"mu_nominal": 0.12}}
 
 
-def baseline(seed, steps, scenario=None):
-    """The stack with its own supervisor on the base env: its modes and true poses."""
-    env = gym.make("CropNav-v0", scenario=scenario)
-    obs, info = env.reset(seed=seed)
-    agent = CropNavAgent()
-    agent.reset(info)
-    modes, poses = [], []
-    for _ in range(steps):
-        action, _ = agent.predict(obs)
-        obs, _, terminated, _, info = env.step(action)
-        if info["intervention"]:
-            agent.carried()  # as the experiment's person does
-        modes.append(MODES.index(Mode(agent.telemetry.mode)))
-        poses.append(info["pose"])
-        assert not terminated
-    return modes, poses, agent.supervisor.recoveries
+def baseline(make_env, drive, seed, steps, scenario=None):
+    """The stack with its own supervisor on the base env (carried back after an intervention,
+    as the experiment's person does): its modes and true poses."""
+    stack = make_driver("cropnav")
+    run = drive(
+        make_env(scenario=scenario),
+        stack,
+        steps,
+        seed=seed,
+        record=lambda env, stack: MODES.index(Mode(stack.agent.telemetry.mode)),
+    )
+    assert run.steps == steps and not run.done
+    return run.records, [info["pose"] for info in run.infos[1:]], stack.recoveries
 
 
 def make(scenario=None, **kwargs):
@@ -53,8 +51,10 @@ def make(scenario=None, **kwargs):
     [(None, 1, {IN_ROW, OUT_ROW}), (SLIPPERY, 0, {OUT_ROW, RECOVERY})],
     ids=["lane-entry", "recoveries"],
 )
-def test_hand_built_choices_reproduce_the_baseline_trajectory(scenario, seed, needs):
-    modes, poses, recoveries = baseline(seed, 400, scenario)
+def test_hand_built_choices_reproduce_the_baseline_trajectory(
+    scenario, seed, needs, make_env, drive
+):
+    modes, poses, recoveries = baseline(make_env, drive, seed, 400, scenario)
     assert needs <= set(modes)  # the stretch exercises the switches under test
     if RECOVERY in needs:
         assert recoveries >= 2
