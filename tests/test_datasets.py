@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import minari
 import numpy as np
 import pytest
 
@@ -12,8 +13,6 @@ from cropnav_gym.cli import main
 from cropnav_gym.datasets import check_dataset, collect, default_dataset_id, plan
 from cropnav_gym.errors import UsageError
 from cropnav_gym.seeds import EVAL, TRAIN
-
-minari = pytest.importorskip("minari")
 
 REPO = Path(__file__).resolve().parents[1]
 STEPS = 12  # per episode: short, truncated episodes

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import pytest
 
 from cropnav_gym.config import load_yaml
 
@@ -51,7 +50,8 @@ def test_the_readme_names_every_recipe_key_that_stops_the_zoo():
 
 
 def test_sb3_contribs_recurrent_ppo_learns_and_acts_on_a_learning_task():
-    sb3_contrib = pytest.importorskip("sb3_contrib")
+    import sb3_contrib
+
     env = gym.make("CropNav-RowFollow-v0", max_episode_steps=20)
     try:
         model = sb3_contrib.RecurrentPPO(

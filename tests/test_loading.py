@@ -15,8 +15,6 @@ from cropnav_gym.config import ConfigError
 from cropnav_gym.errors import UsageError
 from cropnav_gym.stack.agent import CropNavAgent
 
-pytest.importorskip("stable_baselines3")
-
 REPO = Path(__file__).resolve().parents[1]
 AGENTS = sorted(path.parent for path in (REPO / "agents").glob("ppo_*/model.zip"))
 STEPS = 4

@@ -30,7 +30,6 @@ TINY_RECIPE: dict[str, Any] = {
 def test_training_off_a_terminal_logs_the_steps_it_reached(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
-    pytest.importorskip("stable_baselines3")
     from cropnav_gym.rl import train as training
 
     monkeypatch.setattr(training, "PROGRESS_INTERVAL", 0.0)  # a line at every step
@@ -50,8 +49,6 @@ def test_cropnav_q_hides_the_progress_bars(
 ) -> None:
     """-q reaches the training and the dataset collection as progress=False; without it, the
     bar shows on a terminal only (None)."""
-    pytest.importorskip("stable_baselines3")
-    pytest.importorskip("minari")
     import cropnav_gym.datasets as datasets
     import cropnav_gym.rl.train as training
 
@@ -78,7 +75,6 @@ def test_cropnav_q_hides_the_progress_bars(
 def test_collection_off_a_terminal_logs_each_episode(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
-    pytest.importorskip("minari")
     from cropnav_gym.datasets import collect, plan
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))

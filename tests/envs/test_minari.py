@@ -1,14 +1,13 @@
 """Minari records episodes of every registered id, infos included."""
 
 import gymnasium as gym
+import minari
 import numpy as np
 import pytest
 
 import cropnav_gym
 from cropnav_gym.envs.registration import RL_ENV_IDS
 from cropnav_gym.sim.mission import MAX_WAYPOINTS
-
-minari = pytest.importorskip("minari")
 
 ALL_IDS = [*cropnav_gym.ENV_IDS, *RL_ENV_IDS]
 STEPS = 6  # per episode: short episodes, each truncated

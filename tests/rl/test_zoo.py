@@ -1,7 +1,6 @@
 """rl-baselines3-zoo: its train reads the recipes (-conf cropnav_gym.zoo), its enjoy runs the
 committed agents exported by ``cropnav zoo export``."""
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -15,11 +14,10 @@ from cropnav_gym.loading import trained_run
 from cropnav_gym.rl.recipe import PPO_KEYS
 from cropnav_gym.zoo import ZOO_FLAGS, export_agent, zoo_hyperparams
 
-# Not importorskip: importing rl_zoo3 patches Gymnasium's TimeLimit for the whole process (its
-# gym_patches add "TimeLimit.truncated" to every truncated step's info), which would leak into
-# every test collected after this one. The zoo runs in subprocesses here.
-if importlib.util.find_spec("rl_zoo3") is None:
-    pytest.skip("rl-zoo3 is not installed", allow_module_level=True)
+# The zoo runs in subprocesses: importing rl_zoo3 patches Gymnasium's TimeLimit for the whole
+# process (its gym_patches add "TimeLimit.truncated" to every truncated step's info), which
+# would leak into every test collected after this one. The dev extra installs it
+# (tests/test_dependencies.py).
 ROOT = Path(__file__).resolve().parents[2]
 
 

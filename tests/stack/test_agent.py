@@ -119,8 +119,8 @@ def test_gnss_only_drifts_under_the_canopy_and_collides(full_run):
 
 
 def test_sb3_evaluate_policy_accepts_the_agent():
-    evaluation = pytest.importorskip("stable_baselines3.common.evaluation")
-    vec_env = pytest.importorskip("stable_baselines3.common.vec_env")
+    from stable_baselines3.common import evaluation, vec_env
+
     env = vec_env.DummyVecEnv([lambda: gym.make("CropNav-v0")])
     env.seed(2)
     mean_reward, _ = evaluation.evaluate_policy(CropNavAgent(), env, n_eval_episodes=1)

@@ -15,7 +15,7 @@ from cropnav_gym.experiments.drivers import STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.experiment import config_digest
 from cropnav_gym.stack.agent import AgentConfig
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
@@ -107,7 +107,7 @@ def test_provenance_identifies_each_trained_agent_and_stack_config(tmp_path) -> 
 
     tuned = tmp_path / "tuned.yaml"
     tuned.write_text("mpc:\n  r: [1.0, 0.2]\n")
-    agent = Path(__file__).resolve().parents[1] / "agents" / "ppo_supervisor"
+    agent = Path(__file__).resolve().parents[2] / "agents" / "ppo_supervisor"
     protocols = [
         Protocol("a/stack", "the stack", "CropNav-v0", "cropnav"),
         Protocol("a/tuned", "tuned", "CropNav-v0", f"cropnav:{tuned}"),

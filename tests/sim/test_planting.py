@@ -263,7 +263,7 @@ def test_row_gaps_beyond_the_field_are_refused():
         load_scenario("serpentine", {"field": {"row_gaps": [{"row": 1, "start": 3, "end": 2}]}})
 
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 MISSION = str(REPO / "envs" / "midwest_corn_mission.csv")
 
 
