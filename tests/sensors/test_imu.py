@@ -77,7 +77,7 @@ def test_one_rng_call_per_measure() -> None:
     imu.reset(np.random.default_rng(5))
     imu.measure(np.zeros(9), np.zeros((9, 2)))
     bias, noise = split(np.random.default_rng(5), Imu.STREAMS)
-    np.testing.assert_array_equal(imu.bias, imu._bias_std * bias.standard_normal(6))
+    np.testing.assert_array_equal(imu.bias, BIAS_STD * bias.standard_normal(6))
     noise.standard_normal((9, 6), dtype=np.float32)
     assert imu._rng.standard_normal() == noise.standard_normal()
 
