@@ -7,7 +7,7 @@ takes as long as it takes on a loaded machine); each property sets its own ``max
 ``HYPOTHESIS_PROFILE=explore`` draws fresh examples on every run instead, to hunt for new
 failures locally.
 
-The helpers, as Gymnasium's own tests share theirs:
+The shared helpers, one copy each instead of one per test file:
 
 - ``make_env`` (fixture): ``make_env(env_id, **kwargs)`` is ``gym.make``, and every env it made
   is closed when the test ends, passed or failed.
