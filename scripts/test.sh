@@ -2,7 +2,8 @@
 # The test suite: sets up .venv with the rl and dev extras and runs pytest from the repo root,
 # then sets up .venv-ray (the ray extra, pinned by constraints-ray.txt: gymnasium 1.2.2, which
 # ray[rllib] requires) and runs there the tests of the Ray backend and the env tests that the
-# other gymnasium version could break (RAY_TESTS below).
+# other gymnasium version could break (RAY_TESTS below), and tests/test_dependencies.py on the
+# ray extra (a broken Ray fails there instead of skipping the Ray tests).
 #     bash scripts/test.sh [PYTEST_ARGS...]    # e.g. -m "not slow", -k cli, tests/sim
 # With PYTEST_ARGS only the main venv's run takes them, and the Ray venv is left alone;
 # CROPNAV_SKIP_RAY=1 skips the Ray venv in any case.
@@ -28,6 +29,7 @@ run_pytest "$VENV/bin/python" "$@" || status=$?
 if [[ $# -eq 0 && ${CROPNAV_SKIP_RAY:-0} != 1 ]]; then
     printf '\n[test.sh] the Ray backend, in .venv-ray (gymnasium 1.2.2)\n' >&2
     source scripts/_venv.sh "rl,dev,ray" .venv-ray constraints-ray.txt
-    run_pytest "$VENV/bin/python" "${RAY_TESTS[@]}" || status=$?
+    CROPNAV_TEST_EXTRAS=ray run_pytest "$VENV/bin/python" "${RAY_TESTS[@]}" tests/test_dependencies.py \
+        || status=$?
 fi
 exit "$status"

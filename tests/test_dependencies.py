@@ -4,6 +4,8 @@ here instead of turning the tests that need a package into skips.
 
 The extras are read from pyproject.toml, the extras they name (``cropnav-gym[plot]``,
 ``minari[create,hdf5]``) followed through the installed packages' own metadata.
+``CROPNAV_TEST_EXTRAS`` names other extras to check (scripts/test.sh sets it to ``ray`` in the
+Ray venv, where the Ray tests would otherwise skip on a broken Ray).
 """
 
 from __future__ import annotations
@@ -11,15 +13,18 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 import importlib.util
+import os
 import tomllib
 from pathlib import Path
 
 from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
 
 ROOT = Path(__file__).resolve().parents[1]
-EXTRAS = ("dev", "rl")
-#: Distributions whose import name is not their name with "-" as "_", lower-cased.
-IMPORT_NAMES = {"box2d": "Box2D"}
+EXTRAS = tuple(os.environ.get("CROPNAV_TEST_EXTRAS", "dev,rl").split(","))
+#: What each extra must bring through the extras it names: dev's cropnav-gym[datasets] and its
+#: minari[create,hdf5], rl's cropnav-gym[plot], ray's ray[rllib].
+FOLLOWED = {"dev": {"minari", "jax", "h5py"}, "rl": {"matplotlib"}, "ray": {"pandas"}}
 #: Modules whose import changes the process for the tests after it: found, not imported here
 #: (rl_zoo3 patches Gymnasium's TimeLimit; tests/rl/test_zoo.py runs it in subprocesses).
 NOT_IMPORTED = {"rl_zoo3"}
@@ -64,15 +69,27 @@ def with_their_extras(requirements: list[Requirement]) -> list[Requirement]:
 
 
 def import_name(distribution: str) -> str:
-    name = distribution.lower()
-    return IMPORT_NAMES.get(name, name.replace("-", "_"))
+    """The module a distribution installs, from the installed packages' metadata: the one of
+    its name (``rl-zoo3``: ``rl_zoo3``, ``box2d``: ``Box2D``), else its one public module
+    (``pyyaml``: ``yaml``)."""
+    name = canonicalize_name(distribution).replace("-", "_")
+    modules = sorted(
+        module
+        for module, distributions in importlib.metadata.packages_distributions().items()
+        if any(canonicalize_name(d) == canonicalize_name(distribution) for d in distributions)
+    )
+    for module in modules:
+        if module.lower() == name:
+            return module
+    public = [module for module in modules if not module.startswith("_")]
+    return public[0] if len(public) == 1 else name
 
 
 def test_every_dependency_of_the_extras_is_installed_and_imports() -> None:
     requirements = with_their_extras(project_requirements(EXTRAS))
     names = {requirement.name for requirement in requirements}
-    # one of each extra's own, one its extras name (plot), two through minari's extras
-    assert {"stable-baselines3", "pytest", "matplotlib", "h5py", "jax"} <= names
+    for extra in EXTRAS:  # the extras they name are followed
+        assert FOLLOWED.get(extra, set()) <= names, extra
     broken = []
     for requirement in requirements:
         try:
