@@ -1,7 +1,8 @@
 """The layers point one way: shared geometry and config below the simulator and the sensors,
 the stack on geometry and config alone (it takes the LiDAR's beam geometry,
 ``cropnav_gym.geometry.LidarGeometry``, not the simulator's sensor spec), the learning tasks'
-table below registration, and the learning layer below the experiments and the command line."""
+table below registration, the learning layer below the experiments, and the command line
+(the ``cropnav_gym.cli`` package) on top of everything."""
 
 import ast
 from pathlib import Path
@@ -108,6 +109,37 @@ def test_the_known_arrows_still_exist():
         assert module in imports(PACKAGE / relative), (relative, module)
 
 
+#: The command line, the top layer: nothing outside its package imports it.
+CLI = "cropnav_gym.cli"
+
+
+def _is_cli(module: str) -> bool:
+    return module == CLI or module.startswith(CLI + ".")
+
+
+def test_nothing_below_the_command_line_imports_it():
+    wrong = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        relative = path.relative_to(PACKAGE).as_posix()
+        if relative.startswith("cli/"):
+            continue
+        wrong.extend(f"{relative} imports {module}" for module in imports(path) if _is_cli(module))
+    assert not wrong, "back-arrows: " + "; ".join(wrong)
+
+
+def test_the_commands_do_not_import_the_dispatch():
+    # cropnav_gym/cli/__init__.py imports every command's module: a command importing the
+    # package face would close a cycle; the commands share the package's other modules
+    files = sorted((PACKAGE / "cli").glob("*.py"))
+    assert len(files) > 2
+    wrong = [
+        path.name
+        for path in files
+        if path.name not in ("__init__.py", "__main__.py") and CLI in imports(path)
+    ]
+    assert not wrong, f"these import {CLI} itself: {wrong}"
+
+
 def test_a_back_arrow_is_caught(tmp_path):
     # the check above sees an arrow like the one the stack once had (the simulator's LiDAR)
     module = tmp_path / "agent.py"
@@ -115,3 +147,9 @@ def test_a_back_arrow_is_caught(tmp_path):
     (found,) = imports(module)
     assert found == "cropnav_gym.sensors.lidar"
     assert not found.startswith(ALLOWED["stack"])
+    # and one into the command line, written the way a module would write it
+    module.write_text("from cropnav_gym import cli\nfrom cropnav_gym.cli.output import aligned\n")
+    assert {name for name in imports(module) if _is_cli(name)} == {
+        "cropnav_gym.cli",
+        "cropnav_gym.cli.output",
+    }

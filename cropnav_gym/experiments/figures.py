@@ -1,6 +1,12 @@
 """The paper's figures from the runs: driven paths with recovery and intervention markers
 (Figs. 3–6), and our m/intervention beside the paper's; and the same paths on a map, as
-GeoJSON in latitude/longitude, for a field with a geodetic origin.
+GeoJSON in latitude/longitude, for a field with a geodetic origin. One run alone, as
+``cropnav serpentine`` draws it, goes through the same functions (:func:`run_figure`,
+:func:`run_geojson`).
+
+A run is its record: its metrics (those of
+:func:`~cropnav_gym.experiments.episode.episode_metrics`), its ``recovery_events`` and
+``intervention_events``, and its ``trajectory``.
 
 A path is drawn over the field its run drove. Where a protocol's rows and mission are the same
 for every seed (a preset's fields: only the stalks, gaps and ground patches differ), every run's
@@ -128,23 +134,51 @@ def _headline(summary: Summary, seeds: str) -> str:
     )
 
 
+def run_title(run: dict[str, Any]) -> str:
+    """A run's figure title: its env, seed and driver, then its metrics."""
+    per = run["m_per_intervention"]
+    return (
+        f"{run['env_id']} seed {run['seed']}: {run['driver']}\n"
+        f"{run['distance_m']:.0f} m, "
+        f"{counted(run['recoveries'], 'recovery', 'recoveries')}, "
+        f"{counted(run['interventions'], 'intervention')}, "
+        f"{per if isinstance(per, str) else f'{per:.0f}'} m/intervention, "
+        f"{counted(run['contacts'], 'plant contact')}, "
+        f"success: {'yes' if run['success'] else 'no'}"
+    )
+
+
+def run_figure(field: Field, mission: np.ndarray, run: dict[str, Any], path: Path) -> Path:
+    """One run's driven path, recoveries and interventions over the field it drove, titled by
+    :func:`run_title` (``cropnav serpentine``'s plot)."""
+    return _draw_paths(field, mission, [run], run_title(run), path)
+
+
 def paths_figure(
     field: Field, mission: np.ndarray, runs: list[dict[str, Any]], summary: Summary, path: Path
 ) -> Path:
     """Every run's driven path over one field, as in the paper's Fig. 3: for a protocol whose
     rows and mission are the same for every seed (:meth:`RunField.same_layout`), drawn with
     the first run's stalks, gaps and patches."""
+    title = _headline(summary, seed_list([int(r["seed"]) for r in runs]))
+    return _draw_paths(field, mission, runs, title, path)
+
+
+def _draw_paths(
+    field: Field, mission: np.ndarray, runs: list[dict[str, Any]], title: str, path: Path
+) -> Path:
+    """``runs``' paths (one line, broken between runs) and events over ``field``, to ``path``."""
     pieces = []
     for r in runs:
         pieces.extend([_trajectory(r), np.full((1, 2), np.nan)])
-    trajectory = np.vstack(pieces) if pieces else None
+    trajectory = np.vstack(pieces[:-1]) if pieces else None  # no break after the last run
     ax = plot_field(
         field,
         mission=mission,
         trajectory=trajectory,
         recoveries=_events(runs, "recovery_events"),
         interventions=_events(runs, "intervention_events"),
-        title=_headline(summary, seed_list([int(r["seed"]) for r in runs])),
+        title=title,
     )
     return save_figure(ax.figure, path)
 
@@ -219,22 +253,46 @@ MAP_PROPERTIES = (
 )
 
 
-def _run_features(
-    frame: LocalFrame, mission: np.ndarray | None, run: dict[str, Any]
-) -> list[dict[str, Any]]:
-    """A run's GeoJSON features (:func:`cropnav_gym.geo.episode_geojson`), each naming its
-    seed; the mission among them when ``mission`` is given."""
-    collection = episode_geojson(
+def run_collection(
+    frame: LocalFrame,
+    mission: np.ndarray | None,
+    run: dict[str, Any],
+    keys: Sequence[str] = MAP_PROPERTIES,
+) -> dict[str, Any]:
+    """A run as a GeoJSON FeatureCollection (:func:`cropnav_gym.geo.episode_geojson`): its
+    driven path carrying the run's ``keys``, its events, and the mission when ``mission`` is
+    given."""
+    return episode_geojson(
         frame,
         _trajectory(run),
         run["recovery_events"],
         run["intervention_events"],
         mission,
-        properties={key: run[key] for key in MAP_PROPERTIES if key in run},
+        properties={key: run[key] for key in keys if key in run},
     )
-    for feature in collection["features"]:
+
+
+def run_geojson(
+    frame: LocalFrame,
+    mission: np.ndarray,
+    run: dict[str, Any],
+    path: Path,
+    keys: Sequence[str] = MAP_PROPERTIES,
+) -> Path:
+    """One run's :func:`run_collection`, with its mission, written to ``path``
+    (``cropnav serpentine``'s map)."""
+    return write_json_atomic(path, json_ready(run_collection(frame, mission, run, keys)))
+
+
+def _run_features(
+    frame: LocalFrame, mission: np.ndarray | None, run: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """A run's GeoJSON features (:func:`run_collection`), each naming its seed, so that the
+    runs of one map can be told apart."""
+    features = run_collection(frame, mission, run)["features"]
+    for feature in features:
         feature["properties"].setdefault("seed", run["seed"])
-    return collection["features"]
+    return features
 
 
 def paths_geojson(
