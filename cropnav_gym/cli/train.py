@@ -9,6 +9,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from cropnav_gym.cli.arguments import folder_path
 from cropnav_gym.cli.extras import installed
@@ -132,15 +133,22 @@ def run(args: argparse.Namespace) -> int:
         args.recipe,
         args.env_id,
         args.out,
-        timesteps=args.timesteps,
-        seed=args.seed,
-        resume=not args.no_resume,
-        n_envs=args.n_envs,
+        **_overrides(args),
         torch_threads=args.torch_threads,
         progress=False if args.quiet else None,  # -q: no bar
     )
     sys.stdout.write(train_summary(run_dir) + "\n")
     return 0
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """What the options change of the recipe's run, as either engine takes it."""
+    return {
+        "timesteps": args.timesteps,
+        "seed": args.seed,
+        "n_envs": args.n_envs,
+        "resume": not args.no_resume,
+    }
 
 
 def check_run_folder(args: argparse.Namespace) -> None:
@@ -175,10 +183,7 @@ def run_rllib(args: argparse.Namespace) -> int:
         args.recipe,
         args.env_id,
         args.out,
-        timesteps=args.timesteps,
-        seed=args.seed,
-        n_envs=args.n_envs,
-        resume=not args.no_resume,
+        **_overrides(args),
         address=args.ray_address,
         ship_package=args.ray_ship_package,
         lidar_encoder=args.lidar_encoder,
