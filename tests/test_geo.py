@@ -289,6 +289,9 @@ def test_the_example_field_comes_in_from_its_files_and_goes_back_on_the_map(tmp_
     assert start[0] == pytest.approx(-5.0, abs=0.3)
     assert start[1] == pytest.approx(0.38, abs=0.3)
     assert driven["properties"]["seed"] == 1_000_000
+    # the driven path carries every metric of the run's JSON
+    metrics = json.loads(out.with_name("run.json").read_text())
+    assert driven["properties"] == {"kind": "driven_path", **metrics}
     # without a geodetic origin, no map
     plain = tmp_path / "plain"
     assert main(["serpentine", "--max-steps", "5", "--out", str(plain)]) == 0

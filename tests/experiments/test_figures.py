@@ -117,3 +117,82 @@ def test_the_map_of_runs_on_fields_that_differ_by_seed_gives_each_run_its_own_mi
         lon, lat = np.array(feature["geometry"]["coordinates"]).T
         local = np.asarray(run_field.frame.to_local(lat, lon)).reshape(-1, 2)
         np.testing.assert_allclose(local, run_field.mission, atol=1e-3)
+
+
+#: One run's record, as ``cropnav serpentine`` hands it to the figures: its metrics, its events
+#: and its driven path (put back once: a NaN row).
+ONE_RUN = {
+    "env_id": "CropNav-v0",
+    "seed": 3,
+    "driver": "ground-truth oracle",
+    "distance_m": 12.4,
+    "recoveries": 1,
+    "interventions": 1,
+    "m_per_intervention": 12.4,
+    "contacts": 2,
+    "success": False,
+    "recovery_events": [{"x": 5.0, "y": 0.4, "time": 2.0}],
+    "intervention_events": [{"x": 9.0, "y": 0.4, "time": 4.0, "reason": "stuck"}],
+}
+ONE_TRAJECTORY = np.array(
+    [[0.0, 0.38], [5.0, 0.4], [9.0, 0.4], [np.nan, np.nan], [9.5, 0.38], [12.0, 0.38]]
+)
+
+
+def test_one_run_is_drawn_over_its_field_titled_with_its_metrics(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    import gymnasium as gym
+
+    env = gym.make("CropNav-v0")
+    _, info = env.reset(seed=3)
+    mission = info["mission_path"][: info["mission_path_count"]]
+    drawn = []
+    monkeypatch.setattr(figures, "save_figure", lambda fig, path: drawn.append(fig) or path)
+    record = {**ONE_RUN, "trajectory": ONE_TRAJECTORY}
+    figures.run_figure(env.unwrapped.field, mission, record, tmp_path / "run.png")
+    env.close()
+    (ax,) = drawn[0].axes
+    assert ax.get_title() == (
+        "CropNav-v0 seed 3: ground-truth oracle\n12 m, 1 recovery, 1 intervention, "
+        "12 m/intervention, 2 plant contacts, success: no"
+    )
+    lines = {line.get_label(): np.asarray(line.get_xydata()) for line in ax.get_lines()}
+    np.testing.assert_array_equal(lines["trajectory"], ONE_TRAJECTORY)  # NaN break and all
+    np.testing.assert_array_equal(lines["mission"], mission)
+    markers = {c.get_label(): c.get_offsets() for c in ax.collections if c.get_label()}
+    np.testing.assert_array_equal(markers["recovery (1)"], [[5.0, 0.4]])
+    np.testing.assert_array_equal(markers["intervention (1)"], [[9.0, 0.4]])
+    assert figures.run_title({**ONE_RUN, "m_per_intervention": "inf", "success": True}).endswith(
+        "inf m/intervention, 2 plant contacts, success: yes"
+    )
+
+
+def test_one_run_s_map_is_its_episode_with_the_metrics_asked_for(tmp_path: Path) -> None:
+    from cropnav_gym.geo import LocalFrame, episode_geojson
+
+    frame, mission = LocalFrame(*ORIGIN), np.array([[0.0, 0.38], [20.0, 0.38]])
+    record = {**ONE_RUN, "trajectory": ONE_TRAJECTORY}
+    keys = tuple(ONE_RUN)
+    written = json.loads(
+        figures.run_geojson(frame, mission, record, tmp_path / "m", keys).read_text()
+    )
+    # what cropnav serpentine wrote before its map went through the figures: the episode's
+    # collection, the driven path carrying every metric, the events no more than their own
+    expected = episode_geojson(
+        frame,
+        ONE_TRAJECTORY,
+        ONE_RUN["recovery_events"],
+        ONE_RUN["intervention_events"],
+        mission,
+        properties=ONE_RUN,
+    )
+    assert written == json.loads(json.dumps(expected))
+    kinds = [f["properties"]["kind"] for f in written["features"]]
+    assert kinds == ["driven_path", "mission", "recovery", "intervention"]
+    assert len(written["features"][0]["geometry"]["coordinates"]) == 2  # two stretches
+    # by default, a map's driven path carries the map's few metrics, not the events again
+    default = figures.run_collection(frame, mission, record)
+    assert set(default["features"][0]["properties"]) == {"kind"} | (
+        set(figures.MAP_PROPERTIES) & set(ONE_RUN)
+    )
