@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 from pathlib import Path
@@ -389,6 +390,31 @@ def test_bugs_keep_their_traceback(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(COMMANDS, "envs", cli.Command("broken", lambda parser: None, broken))
     with pytest.raises(RuntimeError, match="a bug"):
         main(["envs"])
+
+
+@pytest.mark.parametrize(
+    ("flags", "level"), [([], logging.INFO), (["-v"], logging.DEBUG), (["-q"], logging.WARNING)]
+)
+def test_verbosity_sets_the_package_log_level(
+    flags: list[str], level: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    package_logger = logging.getLogger("cropnav_gym")
+    monkeypatch.setattr(package_logger, "level", package_logger.level)  # restored afterwards
+    seen = []
+
+    def record(args: object) -> int:
+        seen.append(package_logger.level)
+        return 0
+
+    monkeypatch.setitem(COMMANDS, "envs", cli.Command("records", lambda parser: None, record))
+    assert main([*flags, "envs"]) == 0
+    assert seen == [level]
+
+
+def test_quiet_and_verbose_together_are_one_line_exit_2(capsys: pytest.CaptureFixture) -> None:
+    assert main(["-q", "-v", "envs"]) == 2
+    line = one_line_error(capsys, "envs")
+    assert "-v/--verbose" in line and "-q/--quiet" in line
 
 
 def test_every_command_has_help(capsys: pytest.CaptureFixture) -> None:
