@@ -204,6 +204,19 @@ def test_unwritable_out_path_exits_2(
     assert len(err.strip().splitlines()) == 1
 
 
+def test_an_unwritable_results_page_exits_2_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    out = tmp_path / "out"
+    page = blocker / "paper.md"
+    args = ["experiment", "paper", "--quick", "--no-video", "--out", str(out)]
+    assert main([*args, "--results-page", str(page)]) == 2
+    assert "blocker" in one_line_error(capsys, "experiment")
+    assert not list(out.rglob("*.json"))  # refused before the first run
+
+
 def one_line_error(capsys: pytest.CaptureFixture, command: str) -> str:
     err = capsys.readouterr().err
     assert "Traceback" not in err

@@ -132,6 +132,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also write each protocol's runs as a reference result of cropnav evaluate into "
         "DIR (paper and learned suites; the committed ones: references/)",
     )
+    parser.add_argument(
+        "--results-page",
+        default=None,
+        metavar="FILE",
+        help="also write the summary and comparisons as a Markdown page headed by this command, "
+        "the date, the commit and the machine (the committed ones: docs/results/SUITE.md)",
+    )
+    parser.add_argument(
+        "--fresh",
+        action="store_true",
+        help="run every protocol again: without it, the runs stored in OUT/runs/ by an earlier "
+        "or interrupted run of the same protocols (same first 30 s of driving) are reused",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -169,11 +182,16 @@ def run(args: argparse.Namespace) -> int:
         max_steps=args.max_steps or settings.max_steps,
         agent=args.agent,
         reference_out=args.reference_out,
+        results_page=args.results_page,
+        fresh=args.fresh,
     )
     out = Path(args.out or f"results/{'quick' if args.quick else args.suite}")
     check_protocol_envs(settings)
     check_protocol_agents(settings)
     check_writable(out, *output_names(settings))  # every file, before the first run
+    if args.results_page is not None:
+        page = Path(args.results_page)
+        check_writable(page.parent, page.name)
     if args.quick:
         logger.warning("%s", QUICK_BANNER)
     try:
@@ -188,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
     paired = "paired.md, " if results.comparisons or results.lanes else ""
     sys.stdout.write(
         f"\nwritten to {out}/: table.md, {paired}table.csv, summary.json, provenance.json, "
-        "runs.json, "
+        "runs.json, runs/, "
     )
     sys.stdout.write("figures/" + (", video.mp4\n" if settings.video else "\n"))
     return 0
