@@ -11,8 +11,7 @@ agent and the env it runs on (:mod:`cropnav_gym.loading`).
 
 from cropnav_gym.envs.registration import ENV_IDS, register_envs
 from cropnav_gym.loading import load
-
-__version__ = "0.1.0"
+from cropnav_gym.version import __version__
 
 register_envs()
 

@@ -159,12 +159,12 @@ def load(
             f"{run.folder} is a stable-baselines3 agent, which needs the rl extra: run "
             'pip install -c constraints.txt -e ".[rl]" from the repository root'
         ) from None
-    from cropnav_gym.rl.train import load_trained
+    from cropnav_gym.rl.artifacts import _load_trained
 
     recorded = f"{run.config} ({run.env_id}.env_kwargs)"
     env = _make(run.env_id, render_mode, run.env_kwargs, env_kwargs, recorded)
     try:
-        agent = load_trained(run.model, env.observation_space, env.action_space)
+        agent = _load_trained(run.model, env.observation_space, env.action_space)
     except BaseException:
         env.close()
         raise

@@ -1,12 +1,18 @@
 """The layers point one way: shared geometry and config below the simulator and the sensors,
 the stack on geometry and config alone (it takes the LiDAR's beam geometry,
-``cropnav_gym.geometry.LidarGeometry``, not the simulator's sensor spec), the learning tasks'
-table below registration, and the learning layer below the experiments and the command line."""
+``cropnav_gym.geometry.LidarGeometry``, not the simulator's sensor spec), the envs (the
+learning tasks' included) on the stack, the id records below the learning tasks' table, training
+below the experiments and the command line; and no import cycle among the package's modules."""
 
 import ast
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / "cropnav_gym"
+#: The package face, ``cropnav_gym/__init__.py``: it imports the loader, which reaches training,
+#: so a layer below the loader that imports it closes a cycle. Allowed only where named.
+FACE = "cropnav_gym"
 
 #: Layer -> the project modules (prefixes) its files may import.
 ALLOWED = {
@@ -35,27 +41,37 @@ ALLOWED = {
         "cropnav_gym.readings",
         "cropnav_gym.stack",
     ),
-    # the learning tasks' table, read by registration: entry points are strings, not imports
-    "envs/tasks.py": (),
-    "envs/registration.py": ("cropnav_gym.envs",),
-    # the learning layer: everything below it, never the experiments or the command line
-    "rl": (
-        "cropnav_gym.config",
-        "cropnav_gym.errors",
-        "cropnav_gym.fileio",
-        "cropnav_gym.geometry",
-        "cropnav_gym.plotting",
-        "cropnav_gym.readings",
-        "cropnav_gym.seeds",
-        "cropnav_gym.shipped",
-        "cropnav_gym.sim",
-        "cropnav_gym.streams",
-        "cropnav_gym.sensors",
-        "cropnav_gym.stack",
-        "cropnav_gym.envs",
-        "cropnav_gym.rl",
-    ),
+    # the one table of ids, which the package face reads: it imports no env, only names them
+    "envs/registration.py": (),
+    # the learning tasks' table, on the records: importing it loads no env
+    "envs/tasks/__init__.py": ("cropnav_gym.envs.registration",),
+    # the package's version, read from its metadata below every layer that records it
+    "version.py": (),
 }
+#: The env layer: the base env, its scenarios and rendering, and the learning tasks' envs,
+#: which wrap the stack; never the trainer, the experiments or the command line.
+ALLOWED["envs"] = (
+    "cropnav_gym.config",
+    "cropnav_gym.errors",
+    "cropnav_gym.fileio",
+    "cropnav_gym.geo",
+    "cropnav_gym.geometry",
+    "cropnav_gym.readings",
+    "cropnav_gym.seeds",
+    "cropnav_gym.shipped",
+    "cropnav_gym.sim",
+    "cropnav_gym.streams",
+    "cropnav_gym.sensors",
+    "cropnav_gym.stack",
+    "cropnav_gym.envs",
+)
+#: The learning layer (training): everything below it, never the experiments or the command line.
+ALLOWED["rl"] = (
+    *ALLOWED["envs"],
+    "cropnav_gym.plotting",
+    "cropnav_gym.rl",
+    "cropnav_gym.version",
+)
 #: The layers above the learning layer and the experiments: the Ray backend (an optional
 #: extra) may import everything but the command line, which sits on top of it.
 _BELOW_CLI = (
@@ -65,6 +81,8 @@ _BELOW_CLI = (
     "cropnav_gym.loading",
     "cropnav_gym.oracle",
     "cropnav_gym.ray",
+    "cropnav_gym.version",
+    FACE,
 )
 ALLOWED["ray"] = _BELOW_CLI
 
@@ -73,18 +91,128 @@ ALLOWED["ray"] = _BELOW_CLI
 KNOWN: set[tuple[str, str]] = set()
 
 
-def imports(path: Path) -> set[str]:
-    names = set()
+def _named(node: ast.AST) -> set[str]:
+    """The dotted names one statement imports: ``import a.b`` names ``a.b``, ``from a import b``
+    names ``a.b`` (a module, or a name defined in the module ``a``)."""
+    if isinstance(node, ast.Import):
+        return {alias.name for alias in node.names}
+    if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+        return {f"{node.module}.{alias.name}" for alias in node.names}
+    return set()
+
+
+def _module_name(path: Path, package: Path) -> str:
+    parts = path.relative_to(package.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def modules_of(package: Path) -> set[str]:
+    """The dotted names of every module of ``package``, its ``__init__`` files' packages too."""
+    return {_module_name(path, package) for path in package.rglob("*.py")}
+
+
+def _resolved(names: set[str], modules: set[str]) -> set[str]:
+    """The modules of ``modules`` that ``names`` import: a name defined in a module is that
+    module's (``cropnav_gym.load`` is the package face's); names outside the package are left
+    out."""
+    found = set()
+    for name in names:
+        while name not in modules and "." in name:
+            name = name.rsplit(".", 1)[0]
+        if name in modules:
+            found.add(name)
+    return found
+
+
+MODULES = modules_of(PACKAGE)
+
+
+def all_imports(path: Path) -> set[str]:
+    """Every dotted name ``path`` imports, at module level or in a function."""
+    names: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module == "cropnav_gym":
-            # ``from cropnav_gym import shipped`` imports the module cropnav_gym.shipped
-            names.update(f"cropnav_gym.{alias.name}" for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module)
-    # ``import cropnav_gym`` (its version) is the package itself, which every layer sits in
-    return {name for name in names if name.startswith("cropnav_gym.")}
+        names |= _named(node)
+    return names
+
+
+def module_level_imports(path: Path) -> set[str]:
+    """The dotted names that importing ``path`` imports: its statements at module level (in
+    ``if``/``try`` blocks too), less those under ``if TYPE_CHECKING:``, which do not run. A
+    function's imports run when it is called, after every module has loaded."""
+    names: set[str] = set()
+
+    def visit(body: list[ast.stmt]) -> None:
+        for node in body:
+            names.update(_named(node))
+            if isinstance(node, ast.If):
+                if "TYPE_CHECKING" not in ast.unparse(node.test):
+                    visit(node.body)
+                visit(node.orelse)
+            elif isinstance(node, ast.Try):
+                for block in (node.body, node.orelse, node.finalbody):
+                    visit(block)
+                for handler in node.handlers:
+                    visit(handler.body)
+
+    visit(ast.parse(path.read_text()).body)
+    return names
+
+
+def imports(path: Path) -> set[str]:
+    """Every module of the package that ``path`` imports, at module level or in a function."""
+    return _resolved(all_imports(path), MODULES)
+
+
+def import_graph(package: Path, read) -> dict[str, set[str]]:
+    """Module -> the modules of ``package`` it imports, as ``read`` (a file -> the dotted names
+    it imports) finds them."""
+    modules = modules_of(package)
+    return {
+        _module_name(path, package): _resolved(read(path), modules)
+        for path in sorted(package.rglob("*.py"))
+    }
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The graph's strongly connected components of more than one module (or one that imports
+    itself), each sorted: every import cycle lies within one (Tarjan's algorithm)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found = []
+
+    def visit(module: str) -> None:
+        index[module] = low[module] = len(index)
+        stack.append(module)
+        on_stack.add(module)
+        for imported in sorted(graph[module]):
+            if imported not in index:
+                visit(imported)
+                low[module] = min(low[module], low[imported])
+            elif imported in on_stack:
+                low[module] = min(low[module], index[imported])
+        if low[module] == index[module]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == module:
+                    break
+            if len(component) > 1 or module in graph[module]:
+                found.append(sorted(component))
+
+    for module in sorted(graph):
+        if module not in index:
+            visit(module)
+    return found
+
+
+def _permitted(module: str, allowed: tuple[str, ...]) -> bool:
+    if module == FACE:
+        return FACE in allowed
+    return module.startswith(tuple(name for name in allowed if name != FACE))
 
 
 def test_each_layer_imports_only_what_lies_below_it():
@@ -96,7 +224,7 @@ def test_each_layer_imports_only_what_lies_below_it():
         for path in files:
             relative = path.relative_to(PACKAGE).as_posix()
             for module in imports(path):
-                if module.startswith(allowed) or (relative, module) in KNOWN:
+                if _permitted(module, allowed) or (relative, module) in KNOWN:
                     continue
                 wrong.append(f"{relative} imports {module}")
     assert not wrong, "back-arrows: " + "; ".join(wrong)
@@ -114,4 +242,55 @@ def test_a_back_arrow_is_caught(tmp_path):
     module.write_text("from cropnav_gym.sensors.lidar import LidarSpec\n")
     (found,) = imports(module)
     assert found == "cropnav_gym.sensors.lidar"
-    assert not found.startswith(ALLOWED["stack"])
+    assert not _permitted(found, ALLOWED["stack"])
+
+
+def test_below_the_loader_nothing_imports_the_package_face(tmp_path):
+    # the face imports the loader, which reaches training: training naming the version through
+    # the face closed the cycle cropnav_gym -> loading -> rl.train -> rl.artifacts -> cropnav_gym
+    module = tmp_path / "artifacts.py"
+    module.write_text("import cropnav_gym\nfrom cropnav_gym import load, shipped\n")
+    assert imports(module) == {FACE, "cropnav_gym.shipped"}
+    assert not _permitted(FACE, ALLOWED["rl"]) and _permitted(FACE, ALLOWED["ray"])
+
+
+def test_no_import_cycle_among_the_modules():
+    # importing any module runs its module-level imports to the end: a cycle among them leaves
+    # a module half-initialised for the next (a function's import runs later, when called)
+    found = cycles(import_graph(PACKAGE, module_level_imports))
+    assert not found, f"import cycles at module level: {found}"
+
+
+def _layer(module: str) -> str:
+    """A module's layer: the package face, or the package's top-level module or folder."""
+    return ".".join(module.split(".")[:2])
+
+
+def test_no_import_cycle_across_layers_even_through_a_function():
+    # a function's import may break a cycle inside one layer (the experiments' drivers and
+    # their oracles); across layers it would hide an arrow pointing back down the stack
+    found = [
+        component
+        for component in cycles(import_graph(PACKAGE, all_imports))
+        if len({_layer(module) for module in component}) > 1
+    ]
+    assert not found, f"import cycles across layers: {found}"
+
+
+@pytest.mark.parametrize("read", [module_level_imports, all_imports])
+def test_a_cycle_is_caught(tmp_path, read):
+    package = tmp_path / "cropnav_gym"
+    (package / "rl").mkdir(parents=True)
+    (package / "__init__.py").write_text("from cropnav_gym.loading import load\n")
+    (package / "loading.py").write_text("from cropnav_gym.rl.train import train\n")
+    (package / "rl" / "__init__.py").write_text("")
+    (package / "rl" / "train.py").write_text("from cropnav_gym.rl.artifacts import save\n")
+    (package / "rl" / "artifacts.py").write_text(
+        "from typing import TYPE_CHECKING\nimport cropnav_gym\n"
+        "if TYPE_CHECKING:\n    from cropnav_gym.rl import train\n"
+    )
+    expected = ["cropnav_gym", "cropnav_gym.loading", "cropnav_gym.rl.artifacts"]
+    assert cycles(import_graph(package, read)) == [[*expected, "cropnav_gym.rl.train"]]
+    # the same through a function's import: only the graph of every import sees it
+    (package / "loading.py").write_text("def load():\n    from cropnav_gym.rl.train import x\n")
+    assert bool(cycles(import_graph(package, read))) == (read is all_imports)

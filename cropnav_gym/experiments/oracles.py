@@ -327,7 +327,7 @@ class AssistOracle(StackDriver):
         else:
             wanted = (target - proposal) / np.float32(self.residual_scale)
             self.residual = np.clip(wanted, -1.0, 1.0).astype(np.float32)
-        # the assist env's correction, step for step (cropnav_gym.rl.assist_env)
+        # the assist env's correction, step for step (cropnav_gym.envs.tasks.assist)
         correction = np.float32(self.residual_scale) * self.residual
         applied = np.clip(proposal + correction, -1.0, 1.0).astype(np.float32)
         if not np.array_equal(applied, proposal):

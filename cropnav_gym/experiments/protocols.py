@@ -305,7 +305,7 @@ def lane_protocols(followers: list[Path]) -> list[Protocol]:
     agents of tasks whose episodes are "lanes", each run with its carried env kwargs. Last,
     the row follower's privileged oracle (:data:`TASK_ORACLES`) on the same lanes, paired with
     the stack as a row follower."""
-    from cropnav_gym.rl.row_follow_env import ROW_FOLLOW_SCENARIOS
+    from cropnav_gym.envs.tasks.row_follow import ROW_FOLLOW_SCENARIOS
 
     lanes = LEARNING_TASKS[ROW_FOLLOW]
     stack = Protocol(
@@ -316,7 +316,7 @@ def lane_protocols(followers: list[Path]) -> list[Protocol]:
         options=(
             ("scenario", ROW_FOLLOW_SCENARIOS[True]),
             ("intervention", "terminate"),
-            ("max_episode_steps", lanes.max_episode_steps),
+            ("max_episode_steps", lanes.record.max_episode_steps),
         ),
         lane=True,
     )

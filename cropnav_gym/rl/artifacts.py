@@ -63,11 +63,11 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
-import cropnav_gym
 from cropnav_gym.config import ConfigError, from_dict, to_dict
 from cropnav_gym.errors import RunFileError
 from cropnav_gym.fileio import write_atomic, write_text_atomic
 from cropnav_gym.rl.recipe import Recipe, load_recipe, recipe_hash, recipe_identity
+from cropnav_gym.version import __version__
 
 if TYPE_CHECKING:
     from stable_baselines3 import PPO
@@ -218,7 +218,7 @@ def versions() -> dict[str, str]:
     import torch
 
     return {
-        "cropnav_gym": cropnav_gym.__version__,
+        "cropnav_gym": __version__,
         "stable_baselines3": stable_baselines3.__version__,
         "torch": torch.__version__,
         "gymnasium": gym.__version__,
@@ -480,12 +480,15 @@ def _is_zip(path: Path) -> bool:
         return False
 
 
-def load_trained(
+def _load_trained(
     path: str | Path,
     observation_space: gym.Space | None = None,
     action_space: gym.Space | None = None,
 ) -> PPO:
-    """A trained agent, for evaluation: a model zip, or a folder holding ``model.zip``.
+    """A trained agent's model, for evaluation: a model zip, or a folder holding ``model.zip``.
+
+    :func:`cropnav_gym.load` is the public loader (the agent with the env its folder recorded);
+    this reads the model it finds.
 
     The file named is the file loaded: ``path`` ending in ``.zip`` is that zip, whatever its
     name. The model is checked before it is returned: a zip that is cut short, damaged, of

@@ -18,7 +18,7 @@ does, then PPO goes on from there:
    episodes' discounted returns, so that PPO's first advantages are not noise.
 
 The env must expose the base env's observation (``env.unwrapped.raw_observation``, as
-:class:`cropnav_gym.rl.row_follow_env.RowFollowEnv` does): the stack reads the full sensor
+:class:`cropnav_gym.envs.tasks.row_follow.RowFollowEnv` does): the stack reads the full sensor
 set, the policy the task's observation. Episodes are seeded ``seed + IMITATION_SEED_OFFSET + i``
 and the noise, the drivers and the minibatches draw from generators seeded by ``seed``: the
 same recipe gives the same policy.

@@ -9,8 +9,8 @@ boundaries, right after a PPO update, so their timesteps are multiples of
 ``n_timesteps``.
 
 The recipe's and the run folder's names are re-exported here (``from cropnav_gym.rl.train
-import Recipe, load_recipe, load_trained, train``), as users have imported them from this
-module.
+import Recipe, load_recipe, train``), as users have imported them from this module; a trained
+agent is loaded with :func:`cropnav_gym.load`.
 
 stable-baselines3 and torch are imported inside the functions: importing this module, as the
 ``cropnav`` parser does, costs nothing.
@@ -39,7 +39,6 @@ from cropnav_gym.rl.artifacts import (
     RunState,
     check_same_recipe,
     clear_run,
-    load_trained,
     newest_usable_checkpoint,
     read_state,
     resume_state,
@@ -82,7 +81,6 @@ __all__ = [
     "clear_run",
     "cropnav_ids",
     "load_recipe",
-    "load_trained",
     "make_vec_env",
     "read_state",
     "recipe_hash",

@@ -379,7 +379,7 @@ def test_an_unhashable_preset_is_a_config_error():
 
 
 def test_the_row_follow_task_checks_its_scenario_overrides_the_same_way():
-    from cropnav_gym.rl.row_follow_env import RowFollowEnv
+    from cropnav_gym.envs.tasks.row_follow import RowFollowEnv
 
     with pytest.raises(ConfigError, match="scenario: expected a dict"):
         RowFollowEnv(scenario=["field"])  # type: ignore[arg-type]

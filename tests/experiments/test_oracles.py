@@ -15,6 +15,9 @@ import numpy as np
 import pytest
 
 from cropnav_gym.envs.tasks import LEARNING_TASKS
+from cropnav_gym.envs.tasks.assist import AssistEnv
+from cropnav_gym.envs.tasks.features import MODES
+from cropnav_gym.envs.tasks.row_follow import ROW_FOLLOW_SCENARIOS
 from cropnav_gym.experiments.drivers import STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.evaluate import driver_protocols
 from cropnav_gym.experiments.oracles import (
@@ -26,9 +29,6 @@ from cropnav_gym.experiments.oracles import (
     TrueLane,
 )
 from cropnav_gym.experiments.protocols import TASK_ORACLES, lane_protocols, learned_protocols
-from cropnav_gym.rl.assist_env import AssistEnv
-from cropnav_gym.rl.features import MODES
-from cropnav_gym.rl.row_follow_env import ROW_FOLLOW_SCENARIOS
 from cropnav_gym.stack.supervisor import Mode
 
 SEED = 1_000_003  # an evaluation seed

@@ -9,9 +9,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import cropnav_gym
 from cropnav_gym.config import load_yaml
 from cropnav_gym.envs.tasks import LEARNING_TASKS
-from cropnav_gym.rl.train import load_recipe, load_trained, read_state, recipe_hash
+from cropnav_gym.rl.train import load_recipe, read_state, recipe_hash
 
 AGENTS = Path(__file__).resolve().parents[2] / "agents"
 FOLDERS = sorted(p.parent for p in AGENTS.glob("ppo_*/model.zip"))
@@ -38,7 +39,8 @@ def test_a_committed_agent_loads_and_acts_in_its_env(folder: Path) -> None:
         report = json.loads((folder / "imitation.json").read_text())
         assert report["env_id"] == env_id and report["phases"][0]["phase"] == "expert"
 
-    model = load_trained(folder)
+    model, loaded = cropnav_gym.load(folder)  # the env of all its recorded kwargs
+    loaded.close()
     env_kwargs = recipe.get("env_kwargs") or {}
     # the observation it was trained with (a row follower's beams, frames, scan range)
     carried = LEARNING_TASKS[env_id].carried_kwargs

@@ -12,6 +12,7 @@ import pytest
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
+import cropnav_gym
 from cropnav_gym.cli import main
 from cropnav_gym.config import ConfigError
 from cropnav_gym.errors import RunFileError
@@ -20,7 +21,6 @@ from cropnav_gym.rl.train import (
     ACTIVATIONS,
     Recipe,
     load_recipe,
-    load_trained,
     read_state,
     recipe_hash,
     segment_seed,
@@ -28,6 +28,15 @@ from cropnav_gym.rl.train import (
 )
 
 ENV_ID = "CropNav-v0"
+
+
+def trained_model(path: Path) -> Any:
+    """The model at ``path`` (a run folder or a zip in it), as cropnav_gym.load gives it."""
+    model, env = cropnav_gym.load(path)
+    env.close()
+    return model
+
+
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 #: One rollout is n_steps * n_envs = 128 env steps; episodes are cut at 100 steps.
@@ -125,7 +134,7 @@ def test_a_run_writes_model_config_evaluations_curve_checkpoints(finished_run: P
     assert (finished_run / "training_curve.png").read_bytes()[:8] == PNG_SIGNATURE
     assert list((finished_run / "tb" / "PPO_1").glob("events.out.tfevents.*"))
     assert no_temporary_files(finished_run)
-    model = load_trained(finished_run)
+    model = trained_model(finished_run)
     assert model.num_timesteps == 256
     assert (finished_run / "best_model.zip").is_file()
     observation = model.observation_space.sample()
@@ -152,7 +161,7 @@ def test_an_interrupted_run_resumes_from_its_last_checkpoint(tmp_path: Path) -> 
     assert started.started == 512  # continued, not restarted
     state = read_state(run_dir)
     assert state is not None and state.complete and state.num_timesteps == 1280
-    assert load_trained(run_dir / "model.zip").num_timesteps == 1280
+    assert trained_model(run_dir / "model.zip").num_timesteps == 1280
     checkpoints = sorted(p.name for p in (run_dir / "checkpoints").iterdir())
     assert checkpoints == ["ppo_1024_steps.zip", "ppo_512_steps.zip"]
     evaluations = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
@@ -196,7 +205,7 @@ def test_same_seed_same_parameters_through_the_cli(finished_run: Path, tmp_path:
     out = tmp_path / "runs"
     assert main(["-q", "train", str(recipe), "--env-id", ENV_ID, "--out", str(out)]) == 0
     again = out / "smoke" / f"{ENV_ID}_seed5"
-    first, second = parameters(load_trained(finished_run)), parameters(load_trained(again))
+    first, second = parameters(trained_model(finished_run)), parameters(trained_model(again))
     assert first.keys() == second.keys()
     for name in first:
         np.testing.assert_array_equal(first[name], second[name], err_msg=name)
@@ -207,7 +216,7 @@ def test_same_seed_same_parameters_through_the_cli(finished_run: Path, tmp_path:
     assert evaluations(again) == evaluations(finished_run)
     other = train(recipe, ENV_ID, out, seed=6, timesteps=128)
     assert other.name == f"{ENV_ID}_seed6"
-    changed = parameters(load_trained(other))
+    changed = parameters(trained_model(other))
     assert any(not np.array_equal(first[name], changed[name]) for name in first)
 
 
@@ -225,7 +234,7 @@ def test_a_finished_run_is_left_alone_and_can_be_extended(
     started = StartedAt()
     train(recipe, ENV_ID, out, timesteps=384, callback=started)
     assert started.started == 256
-    assert load_trained(run_dir).num_timesteps == 384
+    assert trained_model(run_dir).num_timesteps == 384
     evaluations = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
     assert [e["timesteps"] for e in evaluations] == [128, 256, 384]
 
@@ -243,7 +252,7 @@ def test_a_changed_recipe_is_refused_unless_not_resuming(
     fresh = train(changed, ENV_ID, other_out, timesteps=128, resume=False)
     assert fresh == first
     assert load_recipe(fresh / "config.yml", ENV_ID).learning_rate == 5.0e-4
-    assert load_trained(fresh).num_timesteps == 128
+    assert trained_model(fresh).num_timesteps == 128
     assert not (fresh / "checkpoints").exists()  # the old run's checkpoints are gone
 
 
@@ -442,7 +451,7 @@ def test_a_damaged_checkpoint_is_passed_over_for_the_intact_one_before_it(
     assert any("ppo_256_steps.zip is not usable" in message for message in warnings), warnings
     state = read_state(run_dir)
     assert state is not None and state.complete and state.num_timesteps == 384
-    assert load_trained(run_dir).num_timesteps == 384
+    assert trained_model(run_dir).num_timesteps == 384
     episodes = json.loads((run_dir / "episodes.json").read_text())["timesteps"]
     assert episodes == sorted(episodes) and episodes[0] == 100  # kept up to the checkpoint
     assert no_temporary_files(run_dir)
@@ -504,7 +513,7 @@ def test_a_damaged_evaluations_file_is_left_out_and_rewritten(
     evaluations = json.loads((run_dir / "evaluations.json").read_text())
     steps = [e["timesteps"] for e in evaluations["evaluations"]]
     assert steps == sorted(steps) and steps[-1] == 384
-    assert load_trained(run_dir / "best_model.zip").num_timesteps in steps  # written afresh
+    assert trained_model(run_dir / "best_model.zip").num_timesteps in steps  # written afresh
 
 
 @pytest.mark.parametrize("content", [b"", b"{not json", b"\x00\x01\x02", b"[1, 2]"])

@@ -11,8 +11,8 @@ from gymnasium import spaces
 from cropnav_gym.envs.cropnav_env import INTERVENTION_NONE, real_action
 from cropnav_gym.envs.scenario import Scenario
 from cropnav_gym.envs.tasks import LEARNING_TASKS
-from cropnav_gym.rl.features import FEATURE_NAMES, MODES, stack_features
-from cropnav_gym.rl.stack_task import StackTaskEnv
+from cropnav_gym.envs.tasks.features import FEATURE_NAMES, MODES, stack_features
+from cropnav_gym.envs.tasks.stack_task import StackTaskEnv
 from cropnav_gym.stack.agent import AgentConfig
 
 MAX_DECISION_PERIOD = 100  # [control steps] 10 s at the default 0.1 s step
@@ -41,18 +41,18 @@ class SupervisorEnv(StackTaskEnv):
 
     ## Action Space
 
-    ``Discrete(3)``: 0 in-row, 1 out-row, 2 recovery (:data:`cropnav_gym.rl.features.MODES`).
-    Choosing recovery starts a recovery manoeuvre exactly as a detected failure does; choosing
-    it again lets that recovery run until its path is driven back or the supervisor's recovery
-    timeout (15 s) passes, after which the in-row verdict picks the mode until recovery is
-    chosen anew. Choosing in-row or out-row abandons a running recovery. See
-    :meth:`cropnav_gym.stack.agent.CropNavAgent.act`. Anything but an integer 0, 1 or 2 (a
-    Python or numpy number, or an array of one) raises ``ValueError``; so does a complex, bool,
+    ``Discrete(3)``: 0 in-row, 1 out-row, 2 recovery
+    (:data:`cropnav_gym.envs.tasks.features.MODES`). Choosing recovery starts a recovery manoeuvre
+    exactly as a detected failure does; choosing it again lets that recovery run until its path is
+    driven back or the supervisor's recovery timeout (15 s) passes, after which the in-row verdict
+    picks the mode until recovery is chosen anew. Choosing in-row or out-row abandons a running
+    recovery. See :meth:`cropnav_gym.stack.agent.CropNavAgent.act`. Anything but an integer 0, 1 or
+    2 (a Python or numpy number, or an array of one) raises ``ValueError``; so does a complex, bool,
     string or object dtype.
 
     ## Observation Space
 
-    ``Box(-1, 1, (17,), float32)``: the features of :mod:`cropnav_gym.rl.features` — in-row
+    ``Box(-1, 1, (17,), float32)``: the features of :mod:`cropnav_gym.envs.tasks.features` — in-row
     point count, in-row verdict, perception validity, d_lane, φ, μ̂, ν̂, failure verdict, GNSS
     reported std and fix, distance and bearing (sin, cos; relative to the EKF heading) to the
     next waypoint, the mode one-hot and the time in it. The stack's features are from its last
@@ -92,8 +92,8 @@ class SupervisorEnv(StackTaskEnv):
     The base env's info of the decision's last control step (ground truth, counters, the
     mission; the same keys and types at reset and at every step) with ``rewards`` summed over
     the decision, ``intervention`` the code of the first intervention within it (0 none), and
-    the stack's ``mode`` (an int: :data:`~cropnav_gym.rl.stack_task.MODE_NAMES`, the order of
-    the actions) and ``recoveries`` (recoveries started this episode).
+    the stack's ``mode`` (an int: :data:`~cropnav_gym.envs.tasks.stack_task.MODE_NAMES`, the
+    order of the actions) and ``recoveries`` (recoveries started this episode).
     """
 
     def __init__(

@@ -1,19 +1,25 @@
-"""The learning tasks of :mod:`cropnav_gym.rl`, each declared once.
+"""The learning tasks: envs around the CropNav stack, and their table.
 
-Gymnasium registration (:mod:`cropnav_gym.envs.registration`), the learned experiment suite
-(:mod:`cropnav_gym.experiments.protocols`) and the tasks' own defaults read this table, so that
-adding a task is its env class, one :class:`LearningTask` here (its purpose line is what
-``cropnav envs`` shows) and a recipe (docs/architecture.md, "Adding a learning task").
+Each task is an env of its own module (:mod:`~cropnav_gym.envs.tasks.supervisor`,
+:mod:`~cropnav_gym.envs.tasks.row_follow`, :mod:`~cropnav_gym.envs.tasks.assist`, on
+:mod:`~cropnav_gym.envs.tasks.stack_task` and :mod:`~cropnav_gym.envs.tasks.features`), registered
+by its :class:`~cropnav_gym.envs.registration.EnvRecord` (id, entry point, step limit, purpose)
+and declared here once as a :class:`LearningTask`: what the learned experiment suite
+(:mod:`cropnav_gym.experiments.protocols`) and the tasks' own defaults read. Adding a task is its
+env class, its record, its :class:`LearningTask` and a recipe (docs/architecture.md, "Adding a
+learning task").
 
-The table lives in ``envs``, below ``rl``, because registration needs it and must not import
-the learning layer: entry points and baseline hooks are ``"module:attribute"`` strings,
-resolved only when an env is made or a suite is built.
+This module imports only the records, not the envs: importing the table (as registration's
+readers do) loads no env, and baseline hooks are ``"module:function"`` strings, resolved only
+when a suite is built.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Literal
+
+from cropnav_gym.envs.registration import RL_ENV_IDS, EnvRecord
 
 #: How a task's trained agents are evaluated: on the stack's whole missions over the learned
 #: suite's fields, beside the stack, or on single lanes beside the stack as a row follower.
@@ -25,10 +31,7 @@ EPISODE_KINDS: tuple[EpisodeKind, ...] = ("missions", "lanes")
 class LearningTask:
     """One learning task: a registered env id around the base env :class:`CropNavEnv`."""
 
-    id: str  # the Gymnasium id, also the recipe files' key
-    purpose: str  # one line: what the agent does (``cropnav envs`` shows it)
-    entry_point: str  # "module:Class", imported by gym.make only
-    max_episode_steps: int  # [task steps] the registered step limit
+    id: str  # the Gymnasium id (its record's), also the recipe files' key
     base_id: str  # the base env id whose episode one of the task's episodes spans
     decision_steps: int  # [control steps] per task step: an agent's step is this many base steps
     episodes: EpisodeKind  # how the learned suite runs its agents
@@ -36,29 +39,28 @@ class LearningTask:
     baselines: str | None = None  # "module:function" (agents folder -> baselines); None: the stack
 
     def __post_init__(self) -> None:
+        if self.id not in RL_ENV_IDS:
+            raise ValueError(
+                f"id: {self.id!r} has no record in cropnav_gym.envs.registration.TASK_ENVS"
+            )
         if self.episodes not in EPISODE_KINDS:
             raise ValueError(f"episodes: must be one of {EPISODE_KINDS}, got {self.episodes!r}")
-        for name in ("max_episode_steps", "decision_steps"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name}: must be a positive integer, got {value!r}")
-        if not self.purpose.strip():
-            raise ValueError(f"purpose: {self.id} needs a one-line purpose for cropnav envs")
-        if ":" not in self.entry_point:
-            raise ValueError(f"entry_point: must be 'module:Class', got {self.entry_point!r}")
+        value = self.decision_steps
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"decision_steps: must be a positive integer, got {value!r}")
+
+    @property
+    def record(self) -> EnvRecord:
+        """The task's registered id: its entry point, step limit, purpose and commands."""
+        return RL_ENV_IDS[self.id]
 
 
-#: Every learning task, in the order ``cropnav envs`` lists them. The mission tasks' limits
-#: make an episode as long as their base env's (8000 control steps: 1600 decisions of 5 for the
-#: supervisor); the row follower's lanes are at most 61 m long.
+#: Every learning task, in the order of their records.
 LEARNING_TASKS: dict[str, LearningTask] = {
     task.id: task
     for task in (
         LearningTask(
             id="CropNav-Supervisor-v0",
-            purpose="learning task: pick the stack's mode every 0.5 s",
-            entry_point="cropnav_gym.rl.supervisor_env:SupervisorEnv",
-            max_episode_steps=1_600,
             base_id="CropNav-RandomField-v0",
             decision_steps=5,  # 0.5 s at the 0.1 s control step
             episodes="missions",
@@ -66,9 +68,6 @@ LEARNING_TASKS: dict[str, LearningTask] = {
         ),
         LearningTask(
             id="CropNav-RowFollow-v0",
-            purpose="learning task: end to end in one lane, scan to wheels",
-            entry_point="cropnav_gym.rl.row_follow_env:RowFollowEnv",
-            max_episode_steps=2_500,
             base_id="CropNav-v0",
             decision_steps=1,
             episodes="lanes",
@@ -79,9 +78,6 @@ LEARNING_TASKS: dict[str, LearningTask] = {
         ),
         LearningTask(
             id="CropNav-Assist-v0",
-            purpose="learning task: a residual on the stack's wheel command",
-            entry_point="cropnav_gym.rl.assist_env:AssistEnv",
-            max_episode_steps=8_000,
             base_id="CropNav-RandomField-v0",
             decision_steps=1,
             episodes="missions",

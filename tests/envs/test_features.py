@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import cropnav_gym  # noqa: F401
-from cropnav_gym.rl.features import FEATURE_NAMES, MODES, FeatureScales, stack_features
-from cropnav_gym.rl.stack_task import MODE_NAMES
+from cropnav_gym.envs.tasks.features import FEATURE_NAMES, MODES, FeatureScales, stack_features
+from cropnav_gym.envs.tasks.stack_task import MODE_NAMES
 from cropnav_gym.stack.agent import CropNavAgent
 from cropnav_gym.stack.supervisor import Mode
 

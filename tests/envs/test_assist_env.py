@@ -7,8 +7,8 @@ import pytest
 
 import cropnav_gym  # noqa: F401
 from cropnav_gym.envs.cropnav_env import CropNavEnv
-from cropnav_gym.rl.features import FEATURE_NAMES
-from cropnav_gym.rl.stack_task import MODE_NAMES
+from cropnav_gym.envs.tasks.features import FEATURE_NAMES
+from cropnav_gym.envs.tasks.stack_task import MODE_NAMES
 from cropnav_gym.stack.agent import CropNavAgent
 
 N_FEATURES = len(FEATURE_NAMES)

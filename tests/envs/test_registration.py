@@ -1,5 +1,5 @@
-"""The Gymnasium contract on every learning-task id: checkers, step limits, seeding, spaces,
-bad actions, pickling and vectorisation."""
+"""The id records and their registration, and the Gymnasium contract on every learning-task
+id: checkers, step limits, seeding, spaces, bad actions, pickling and vectorisation."""
 
 import dataclasses
 import inspect
@@ -11,7 +11,18 @@ import numpy as np
 import pytest
 
 import cropnav_gym
-from cropnav_gym.envs.registration import RL_ENV_IDS, register_envs
+from cropnav_gym.config import load_yaml
+from cropnav_gym.envs.registration import (
+    BENCHMARK_ENVS,
+    ENV_RECORDS,
+    ENVS,
+    RL_ENV_IDS,
+    TASK_ENVS,
+    id_table,
+    register_envs,
+)
+from cropnav_gym.envs.tasks import LEARNING_TASKS
+from cropnav_gym.rl.recipe import resolve_recipe
 
 ENV_IDS = list(RL_ENV_IDS)
 
@@ -26,6 +37,53 @@ def test_registered_with_a_step_limit_and_a_string_entry_point(env_id):
     assert spec.max_episode_steps == task.max_episode_steps
     assert spec.entry_point == task.entry_point and isinstance(spec.entry_point, str)
     assert isinstance(gym.make(env_id), gym.wrappers.TimeLimit)
+
+
+@pytest.mark.parametrize("record", ENVS, ids=lambda record: record.id)
+def test_each_id_is_registered_from_its_record(record):
+    spec = gym.spec(record.id)
+    assert spec.entry_point == record.entry_point
+    assert spec.max_episode_steps == record.max_episode_steps
+    assert spec.kwargs == record.kwargs
+
+
+def test_the_records_are_the_tables_of_ids():
+    assert len(ENV_RECORDS) == len(ENVS)  # one record per id
+    assert {r.id: (r.preset, r.max_episode_steps) for r in BENCHMARK_ENVS} == cropnav_gym.ENV_IDS
+    assert all(r.preset is not None for r in BENCHMARK_ENVS)
+    # each learning task has its record, and each task record its learning task
+    assert list(LEARNING_TASKS) == list(RL_ENV_IDS) == [r.id for r in TASK_ENVS]
+    assert all(task.record is RL_ENV_IDS[task.id] for task in LEARNING_TASKS.values())
+
+
+def test_the_records_name_the_commands_that_take_them():
+    from cropnav_gym.cli import COMMANDS
+    from cropnav_gym.envs.cropnav_env import CropNavEnv
+
+    for record in ENVS:
+        assert {command.split()[0] for command in record.commands} <= set(COMMANDS), record.id
+    # train takes the ids training/ppo.yaml has a recipe for
+    recipes = set(load_yaml(resolve_recipe("ppo")))
+    assert {r.id for r in ENVS if "train" in r.commands} == recipes
+    # serpentine and render drive the base env with the stack's drivers
+    for record in ENVS:
+        drives = gym.envs.registration.load_env_creator(record.entry_point) is CropNavEnv
+        assert ("serpentine" in record.commands) == drives == ("render" in record.commands)
+
+
+def test_the_id_table_is_markdown_with_a_row_per_record():
+    lines = id_table().splitlines()
+    assert lines[:2] == ["| id | purpose | step limit | commands |", "|---|---|---|---|"]
+    assert len(lines) == 2 + len(ENVS)
+    for line, record in zip(lines[2:], ENVS, strict=True):
+        cells = [cell.strip() for cell in line.strip("|").split(" | ")]
+        assert cells[0] == f"`{record.id}`" and cells[1] == record.purpose
+        assert int(cells[2].replace(",", "")) == gym.spec(record.id).max_episode_steps
+        assert cells[3].split(", ") == [f"`cropnav {c}`" for c in record.commands]
+    # a record's bar cannot split its row
+    (one,) = (record for record in ENVS if record.id == "CropNav-v0")
+    barred = dataclasses.replace(one, purpose="a | b")
+    assert id_table((barred,)).splitlines()[2].count(" | ") == 3
 
 
 def test_registration_is_idempotent_and_keeps_the_base_table():
@@ -135,18 +193,16 @@ def test_rgb_render_shows_the_field(env_id):
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_each_task_declaration_resolves_and_matches_its_env(env_id):
-    from cropnav_gym.envs.tasks import LEARNING_TASKS
-
     task = LEARNING_TASKS[env_id]
     assert task.base_id in cropnav_gym.ENV_IDS
-    env_class = gym.envs.registration.load_env_creator(task.entry_point)
+    env_class = gym.envs.registration.load_env_creator(task.record.entry_point)
     parameters = inspect.signature(env_class.__init__).parameters
     # what an evaluation carries over must be an argument of the env
     assert set(task.carried_kwargs) <= set(parameters), task.carried_kwargs
     if task.episodes == "missions":
         # as long as the base env's episode, counted in the task's steps
         base_limit = cropnav_gym.ENV_IDS[task.base_id][1]
-        assert task.max_episode_steps * task.decision_steps == base_limit
+        assert task.record.max_episode_steps * task.decision_steps == base_limit
         assert parameters["preset"].default == cropnav_gym.ENV_IDS[task.base_id][0]
     if "decision_period" in parameters:
         assert parameters["decision_period"].default == task.decision_steps
@@ -167,23 +223,35 @@ def test_task_baselines_resolve_and_begin_with_the_papers_stack(tmp_path):
     [
         ({"episodes": "laps"}, "episodes"),
         ({"decision_steps": 0}, "decision_steps"),
-        ({"max_episode_steps": 2.5}, "max_episode_steps"),
-        ({"entry_point": "cropnav_gym.rl.supervisor_env.SupervisorEnv"}, "entry_point"),
-        ({"purpose": " "}, "purpose"),
+        ({"id": "CropNav-Headland-v0"}, "CropNav-Headland-v0.*no record"),
     ],
 )
 def test_a_bad_task_declaration_is_refused(change, message):
-    from cropnav_gym.envs.tasks import LEARNING_TASKS
-
     with pytest.raises(ValueError, match=message):
         dataclasses.replace(LEARNING_TASKS["CropNav-Supervisor-v0"], **change)
 
 
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"max_episode_steps": 2.5}, "max_episode_steps"),
+        ({"max_episode_steps": True}, "max_episode_steps"),
+        ({"entry_point": "cropnav_gym.envs.tasks.supervisor.SupervisorEnv"}, "entry_point"),
+        ({"purpose": " "}, "purpose"),
+        ({"purpose": "two\nlines"}, "purpose"),
+        ({"commands": ["train"]}, "commands"),
+        ({"commands": ("train", "")}, "commands"),
+    ],
+)
+def test_a_bad_record_is_refused_naming_the_field(change, message):
+    with pytest.raises(ValueError, match=f"{message}: CropNav-Supervisor-v0"):
+        dataclasses.replace(RL_ENV_IDS["CropNav-Supervisor-v0"], **change)
+
+
 def test_cropnav_envs_shows_each_tasks_declared_purpose(capsys):
     from cropnav_gym.cli import main
-    from cropnav_gym.envs.tasks import LEARNING_TASKS
 
     assert main(["envs"]) == 0
     out = capsys.readouterr().out
     for task in LEARNING_TASKS.values():
-        assert f"purpose      {task.purpose}" in out
+        assert f"purpose      {task.record.purpose}" in out

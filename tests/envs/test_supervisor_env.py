@@ -9,8 +9,8 @@ import pytest
 
 import cropnav_gym  # noqa: F401
 from cropnav_gym.envs.cropnav_env import INTERVENTION_REASONS
-from cropnav_gym.rl.features import FEATURE_NAMES, MODES
-from cropnav_gym.rl.stack_task import MODE_NAMES
+from cropnav_gym.envs.tasks.features import FEATURE_NAMES, MODES
+from cropnav_gym.envs.tasks.stack_task import MODE_NAMES
 from cropnav_gym.stack.agent import AgentConfig, CropNavAgent
 from cropnav_gym.stack.supervisor import Mode, SupervisorConfig
 

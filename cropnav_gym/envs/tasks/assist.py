@@ -11,8 +11,8 @@ from gymnasium import spaces
 from cropnav_gym.config import check_range
 from cropnav_gym.envs.cropnav_env import real_action
 from cropnav_gym.envs.scenario import Scenario
-from cropnav_gym.rl.features import FEATURE_NAMES, stack_features
-from cropnav_gym.rl.stack_task import StackTaskEnv
+from cropnav_gym.envs.tasks.features import FEATURE_NAMES, stack_features
+from cropnav_gym.envs.tasks.stack_task import StackTaskEnv
 from cropnav_gym.stack.agent import AgentConfig
 
 
@@ -42,7 +42,7 @@ class AssistEnv(StackTaskEnv):
 
     ## Observation Space
 
-    ``Box(-1, 1, (19,), float32)``: the 17 features of :mod:`cropnav_gym.rl.features` (as in
+    ``Box(-1, 1, (19,), float32)``: the 17 features of :mod:`cropnav_gym.envs.tasks.features` (as in
     ``CropNav-Supervisor-v0``, here from the stack's step on the newest observation) followed by
     the stack's proposed command for this step (left, right, fractions of the wheel-speed limit).
 
@@ -76,7 +76,7 @@ class AssistEnv(StackTaskEnv):
 
     The base env's info (ground truth, counters, rewards, the mission; the same keys and types
     at reset and at every step) with the stack's ``mode`` (an int,
-    :data:`~cropnav_gym.rl.stack_task.MODE_NAMES`) and ``recoveries``, its proposal
+    :data:`~cropnav_gym.envs.tasks.stack_task.MODE_NAMES`) and ``recoveries``, its proposal
     ``stack_action`` (2,) float32 for the step and the ``applied_action`` (2,) float32 the robot
     got (zeros at reset).
     """

@@ -18,13 +18,13 @@ import numpy as np
 
 from cropnav_gym.envs.cropnav_env import CropNavEnv
 from cropnav_gym.envs.scenario import Scenario
-from cropnav_gym.rl.features import MODES
+from cropnav_gym.envs.tasks.features import MODES
 from cropnav_gym.seeds import TRAIN
 from cropnav_gym.stack.agent import AgentConfig, CropNavAgent
 from cropnav_gym.stack.supervisor import Mode
 
 #: ``info["mode"]`` codes: ``MODE_NAMES[code]`` is the mode's label, in the order of
-#: :data:`~cropnav_gym.rl.features.MODES` (the Supervisor env's actions).
+#: :data:`~cropnav_gym.envs.tasks.features.MODES` (the Supervisor env's actions).
 MODE_NAMES: tuple[str, ...] = tuple(mode.value for mode in MODES)
 
 #: Episode seeds drawn from the env's generator lie in [0, SEED_RANGE): the train split, since
