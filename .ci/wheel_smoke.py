@@ -1,10 +1,11 @@
 """Smoke test of an installed (non-editable) cropnav-gym wheel, run from outside the repo.
 
 Checks that ``cropnav_gym`` is imported from this interpreter's site-packages and that every
-registered id — the base env's and the learning tasks' (``cropnav_gym.rl``) — makes, resets and
-steps, with observations inside the observation space; that the configs shipped as package data
-resolve (a scenario by name, the training recipe by name, ``agents/cropnav.yaml`` through
-``cropnav_gym.load``), with no ``envs/``, ``agents/`` or ``training/`` in the working directory.
+registered id — the base env's and the learning tasks' (``cropnav_gym.envs.tasks``) — makes,
+resets and steps, with observations inside the observation space; that the configs shipped as
+package data resolve (a scenario by name, the training recipe by name, ``agents/cropnav.yaml``
+through ``cropnav_gym.load``), with no ``envs/``, ``agents/`` or ``training/`` in the working
+directory.
 """
 
 from __future__ import annotations

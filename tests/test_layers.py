@@ -294,3 +294,34 @@ def test_a_cycle_is_caught(tmp_path, read):
     # the same through a function's import: only the graph of every import sees it
     (package / "loading.py").write_text("def load():\n    from cropnav_gym.rl.train import x\n")
     assert bool(cycles(import_graph(package, read))) == (read is all_imports)
+
+
+def test_the_version_is_the_installed_distributions():
+    import importlib.metadata
+    import tomllib
+
+    import cropnav_gym
+    from cropnav_gym import version
+
+    project = tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["project"]
+    assert project["name"] == version.DISTRIBUTION
+    assert cropnav_gym.__version__ == importlib.metadata.version(project["name"])
+    assert cropnav_gym.__version__ == project["version"]  # installed from this source tree
+
+
+def test_a_source_tree_not_installed_says_its_version_is_unknown(monkeypatch):
+    import importlib
+    import importlib.metadata
+
+    from cropnav_gym import version
+
+    def not_installed(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(importlib.metadata, "version", not_installed)
+    try:
+        assert importlib.reload(version).__version__ == version.UNKNOWN == "0+unknown"
+    finally:
+        monkeypatch.undo()
+        importlib.reload(version)
+    assert version.__version__ != version.UNKNOWN

@@ -223,12 +223,17 @@ def test_task_baselines_resolve_and_begin_with_the_papers_stack(tmp_path):
     [
         ({"episodes": "laps"}, "episodes"),
         ({"decision_steps": 0}, "decision_steps"),
-        ({"id": "CropNav-Headland-v0"}, "CropNav-Headland-v0.*no record"),
     ],
 )
 def test_a_bad_task_declaration_is_refused(change, message):
     with pytest.raises(ValueError, match=message):
         dataclasses.replace(LEARNING_TASKS["CropNav-Supervisor-v0"], **change)
+
+
+def test_a_task_without_a_record_says_so():
+    task = dataclasses.replace(LEARNING_TASKS["CropNav-Supervisor-v0"], id="CropNav-Headland-v0")
+    with pytest.raises(KeyError, match="CropNav-Headland-v0: no record"):
+        task.record  # noqa: B018
 
 
 @pytest.mark.parametrize(

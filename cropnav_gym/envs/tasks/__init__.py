@@ -39,10 +39,6 @@ class LearningTask:
     baselines: str | None = None  # "module:function" (agents folder -> baselines); None: the stack
 
     def __post_init__(self) -> None:
-        if self.id not in RL_ENV_IDS:
-            raise ValueError(
-                f"id: {self.id!r} has no record in cropnav_gym.envs.registration.TASK_ENVS"
-            )
         if self.episodes not in EPISODE_KINDS:
             raise ValueError(f"episodes: must be one of {EPISODE_KINDS}, got {self.episodes!r}")
         value = self.decision_steps
@@ -51,7 +47,13 @@ class LearningTask:
 
     @property
     def record(self) -> EnvRecord:
-        """The task's registered id: its entry point, step limit, purpose and commands."""
+        """The task's registered id: its entry point, step limit, purpose and commands.
+
+        Raises:
+            KeyError: the id has no record in :data:`~cropnav_gym.envs.registration.TASK_ENVS`.
+        """
+        if self.id not in RL_ENV_IDS:
+            raise KeyError(f"{self.id}: no record in cropnav_gym.envs.registration.TASK_ENVS")
         return RL_ENV_IDS[self.id]
 
 
