@@ -187,7 +187,7 @@ def test_rgb_render_shows_the_field(env_id):
     env.close()
 
 
-# The task registry (cropnav_gym.envs.tasks): one declaration per task, read by registration,
+# The task table (cropnav_gym.envs.tasks): one declaration per task beside its record, read by
 # the learned suite and the tasks' defaults.
 
 
