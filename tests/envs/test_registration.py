@@ -253,10 +253,10 @@ def test_a_bad_record_is_refused_naming_the_field(change, message):
         dataclasses.replace(RL_ENV_IDS["CropNav-Supervisor-v0"], **change)
 
 
-def test_cropnav_envs_shows_each_tasks_declared_purpose(capsys):
+def test_cropnav_envs_shows_each_records_purpose(capsys):
     from cropnav_gym.cli import main
 
     assert main(["envs"]) == 0
     out = capsys.readouterr().out
-    for task in LEARNING_TASKS.values():
-        assert f"purpose      {task.record.purpose}" in out
+    for record in ENVS:  # the benchmark's too, until the command reads the records
+        assert f"{record.id}\n  purpose      {record.purpose}\n" in out
