@@ -30,7 +30,7 @@ from cropnav_gym.config import load_yaml
 from cropnav_gym.oracle import OraclePursuit
 from cropnav_gym.sensors.lidar import Lidar
 from cropnav_gym.stack.perception import RowPerception, RowPerceptionConfig
-from cropnav_gym.stack.perception.rows import fit_line, lane_from_line
+from cropnav_gym.stack.perception.row_lines import fit_line, lane_from_line
 
 SPACING = 0.76  # [m]
 MU, NU = 0.97, 0.85  # nominal traction coefficients the stack assumes

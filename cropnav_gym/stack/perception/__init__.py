@@ -6,12 +6,8 @@ from cropnav_gym.stack.perception.inrow import (
     InRowResult,
     count_in_region,
 )
-from cropnav_gym.stack.perception.rows import (
-    LaneEstimate,
-    RowLine,
-    RowPerception,
-    RowPerceptionConfig,
-)
+from cropnav_gym.stack.perception.row_lines import RowLine
+from cropnav_gym.stack.perception.rows import LaneEstimate, RowPerception, RowPerceptionConfig
 
 __all__ = [
     "InRowClassifier",

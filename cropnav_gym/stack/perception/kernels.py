@@ -1,7 +1,7 @@
 """The per-point work of the row perception, compiled: region, histogram, boxes, line fits.
 
 :class:`~cropnav_gym.stack.perception.rows.RowPerception` calls these once per scan, and
-:func:`~cropnav_gym.stack.perception.rows.fit_line` calls :func:`fit`. They do the region, the
+:func:`~cropnav_gym.stack.perception.row_lines.fit_line` calls :func:`fit`. They do the region, the
 smoothed y-histogram and its peaks, the boxes, the line fits and the re-acquisition sweep in one
 pass over the points without temporaries: a scan is ≈ 400 points, and at that size numpy's
 per-call cost, not the arithmetic, was the perception's time (≈ 0.3 ms of its 0.33 ms, when it

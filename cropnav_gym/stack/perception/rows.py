@@ -30,27 +30,28 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, cast
 
 import numpy as np
 
 from cropnav_gym.config import check_range
-from cropnav_gym.stack.perception.kernels import LINE_FIELDS, fit, scan_lines, sharpest
+from cropnav_gym.stack.perception.kernels import LINE_FIELDS, scan_lines, sharpest
+from cropnav_gym.stack.perception.lane_filter import (
+    fuse,
+    kalman_correct,
+    mahalanobis,
+    predict_lane,
+    wrap_lane,
+)
+from cropnav_gym.stack.perception.row_lines import (
+    RowLine,
+    judged,
+    lane_from_line,
+    perpendicular,
+    reject,
+    row_line,
+)
 
-__all__ = [
-    "LaneEstimate",
-    "RowLine",
-    "RowPerception",
-    "RowPerceptionConfig",
-    "fit_line",
-    "lane_from_line",
-    "predict_lane",
-]
-
-#: Why a side's line was rejected; "" when it is valid.
-RejectReason = Literal[
-    "", "few_points", "short", "residual", "offset_jump", "heading_jump", "lane_width"
-]
+__all__ = ["LaneEstimate", "RowPerception", "RowPerceptionConfig"]
 
 
 @dataclass(frozen=True)
@@ -118,38 +119,6 @@ class RowPerceptionConfig:
 
 
 @dataclass(frozen=True)
-class RowLine:
-    """A least-squares line y = intercept + slope·x fitted to one side's box.
-
-    Coordinates are those of the rotated scan (see :class:`LaneEstimate.rotation`).
-    """
-
-    intercept: float  # [m] y at x = 0 (beside the body centre)
-    slope: float  # [-] dy/dx
-    n_points: int  # [-] points the line was fitted to, after outlier removal
-    x_min: float  # [m] extent of those points along x
-    x_max: float  # [m]
-    residual_std: float  # [m] scatter of the points about the line
-    cov: tuple[float, float, float]  # (var intercept [m²], cov [m], var slope [-]) of the fit
-    valid: bool = False  # passed every check
-    reason: RejectReason = ""  # why it was rejected; "" when valid
-
-    def endpoints_body(self, rotation: float) -> np.ndarray:
-        """The fitted segment in the body frame, for drawing.
-
-        Args:
-            rotation: The angle the scan was rotated by [rad] (``LaneEstimate.rotation``).
-
-        Returns:
-            ``(2, 2)`` array of the segment's ends ``[[x, y], [x, y]]`` [m], body frame.
-        """
-        xs = np.array([self.x_min, self.x_max])
-        ys = self.intercept + self.slope * xs
-        c, s = math.cos(rotation), math.sin(rotation)
-        return np.column_stack((c * xs + s * ys, -s * xs + c * ys))
-
-
-@dataclass(frozen=True)
 class LaneEstimate:
     """The row perception's output for one update."""
 
@@ -179,155 +148,6 @@ class LaneEstimate:
     @property
     def n_right(self) -> int:
         return 0 if self.right is None else self.right.n_points
-
-
-def predict_lane(
-    state: np.ndarray,
-    cov: np.ndarray,
-    u: tuple[float, float],
-    mu: float,
-    nu: float,
-    dt: float,
-    process_std: tuple[float, float],
-) -> tuple[np.ndarray, np.ndarray]:
-    """EKF prediction of (d_lane, φ) with the kinodynamic model of Eq. (1) in lane coordinates.
-
-    ḋ_lane = μ·v·sin φ and φ̇ = ν·ω (the lane taken as straight), integrated by Euler over dt;
-    F = ∂f/∂x = [[1, μ·v·cos φ·dt], [0, 1]], Q = diag(σ_d², σ_φ²)·dt.
-
-    Args:
-        state: ``(2,)`` (d_lane [m], φ [rad]).
-        cov: ``(2, 2)`` covariance of ``state``.
-        u: Commanded (v [m/s], ω [rad/s]).
-        mu: Linear traction coefficient μ of Eq. (1) [-].
-        nu: Angular traction coefficient ν of Eq. (1) [-].
-        dt: Time step [s].
-        process_std: (σ_d [m/√s], σ_φ [rad/√s]) of the random walk added per √s.
-
-    Returns:
-        The predicted state and covariance.
-    """
-    v, omega = u
-    d_lane, phi = float(state[0]), float(state[1])
-    f = mu * v * math.cos(phi) * dt  # F = [[1, f], [0, 1]]; F P Fᵀ + Q written out
-    p00, p01, p11 = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1])
-    cross = p01 + f * p11
-    predicted = np.array([d_lane + mu * v * math.sin(phi) * dt, phi + nu * omega * dt])
-    return predicted, np.array(
-        [
-            [p00 + f * (p01 + cross) + process_std[0] ** 2 * dt, cross],
-            [cross, p11 + process_std[1] ** 2 * dt],
-        ]
-    )
-
-
-def fit_line(x: np.ndarray, y: np.ndarray, outlier_distance: float) -> RowLine | None:
-    """Least-squares line y = a + b·x, refitted once without the points far from the first fit.
-
-    The covariance of (a, b) is the ordinary least-squares one, σ²·(XᵀX)⁻¹ with σ the residual
-    scatter.
-
-    Args:
-        x: ``(n,)`` x of the points [m].
-        y: ``(n,)`` y of the points [m].
-        outlier_distance: Points farther than this from the first fit are dropped [m].
-
-    Returns:
-        The fitted line (not yet validated), or None with fewer than three points or no spread
-        along x.
-    """
-    x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1)
-    y = np.ascontiguousarray(y, dtype=np.float64).reshape(-1)
-    if x.shape != y.shape:
-        raise ValueError(f"x, y: expected the same length, got {x.size} and {y.size}")
-    row = np.zeros(len(LINE_FIELDS))
-    fit(x, y, outlier_distance, np.zeros(x.size, dtype=np.bool_), row)  # compiled (kernels.py)
-    return _row_line(row)
-
-
-def lane_from_line(
-    line: RowLine,
-    side: float,
-    row_spacing: float,
-    rotation: float,
-    std_min: tuple[float, float],
-    fit_scale: float = 1.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The lane measurement (d_lane, φ) that one row's line gives, and its covariance.
-
-    In the rotated frame the robot's true heading relative to the rows is rotation − atan b and
-    its perpendicular distance to the row is a / √(1 + b²), so
-    d_lane = side·s/2 − a / √(1 + b²); the covariance is the fit's, scaled by fit_scale² and
-    mapped through the Jacobian of (a, b) ↦ (d_lane, φ), plus the floors ``std_min`` on the
-    diagonal.
-
-    Args:
-        line: The fitted line in the rotated frame.
-        side: +1 for the left row, −1 for the right row.
-        row_spacing: Known row spacing s [m].
-        rotation: The angle the scan was rotated by [rad].
-        std_min: Floors (d_lane [m], φ [rad]) of the measurement noise.
-        fit_scale: Factor on the fit's standard deviations [-].
-
-    Returns:
-        ``(2,)`` measurement (d_lane [m], φ [rad]) and its ``(2, 2)`` covariance.
-    """
-    a, b = line.intercept, line.slope
-    norm_sq = 1.0 + b * b
-    norm = math.sqrt(norm_sq)
-    z = np.array([side * 0.5 * row_spacing - a / norm, rotation - math.atan(b)])
-    # J = [[j00, j01], [0, j11]]; J Σ Jᵀ written out
-    j00, j01, j11 = -1.0 / norm, a * b / (norm_sq * norm), -1.0 / norm_sq
-    var_a, cov_ab, var_b = line.cov
-    scale = fit_scale * fit_scale
-    n00 = scale * (j00 * j00 * var_a + 2.0 * j00 * j01 * cov_ab + j01 * j01 * var_b)
-    n01 = scale * j11 * (j00 * cov_ab + j01 * var_b)
-    n11 = scale * j11 * j11 * var_b
-    return z, np.array([[n00 + std_min[0] ** 2, n01], [n01, n11 + std_min[1] ** 2]])
-
-
-def _kalman_correct(
-    state: np.ndarray, cov: np.ndarray, z: np.ndarray, noise: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """EKF correction with a direct measurement of the state (H = I), written out for 2 × 2:
-    K = P (P + R)⁻¹, x + K (z − x), P − K P."""
-    p00, p01, p10, p11 = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 0]), float(cov[1, 1])
-    s00, s01 = p00 + float(noise[0, 0]), p01 + float(noise[0, 1])
-    s10, s11 = p10 + float(noise[1, 0]), p11 + float(noise[1, 1])
-    det = s00 * s11 - s01 * s10
-    i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-    k00, k01 = p00 * i00 + p01 * i10, p00 * i01 + p01 * i11
-    k10, k11 = p10 * i00 + p11 * i10, p10 * i01 + p11 * i11
-    e0, e1 = float(z[0] - state[0]), float(z[1] - state[1])
-    corrected = np.array([state[0] + k00 * e0 + k01 * e1, state[1] + k10 * e0 + k11 * e1])
-    return corrected, np.array(
-        [
-            [p00 - (k00 * p00 + k01 * p10), p01 - (k00 * p01 + k01 * p11)],
-            [p10 - (k10 * p00 + k11 * p10), p11 - (k10 * p01 + k11 * p11)],
-        ]
-    )
-
-
-def _inverse(matrix: np.ndarray) -> np.ndarray:
-    """Inverse of a 2 × 2 matrix in closed form (np.linalg.inv costs more than the maths)."""
-    (p, q), (r, t) = matrix
-    return np.array([[t, -q], [-r, p]]) / (p * t - q * r)
-
-
-def _wrap_lane(state: np.ndarray, row_spacing: float) -> np.ndarray:
-    """The state of the lane the robot is in: φ in [-π/2, π/2) and d_lane in [-s/2, s/2).
-
-    A lane has two directions (taking the other one flips d_lane's sign), and a robot between
-    two rows is never farther than s/2 from its lane's centre: an estimate beyond that says it
-    is in the neighbouring lane (after a gap, a turn or a placement).
-    """
-    d_lane, phi = float(state[0]), float(state[1])
-    turns = math.floor((phi + 0.5 * math.pi) / math.pi)
-    if turns % 2:
-        d_lane = -d_lane
-    phi -= turns * math.pi
-    d_lane -= row_spacing * math.floor(d_lane / row_spacing + 0.5)
-    return np.array([d_lane, phi])
 
 
 class RowPerception:
@@ -393,7 +213,7 @@ class RowPerception:
             phi: Initial heading relative to the lane [rad] (the paper starts at 0).
         """
         cfg = self.config
-        self.state = _wrap_lane(np.array([float(d_lane), float(phi)]), cfg.row_spacing)
+        self.state = wrap_lane(np.array([float(d_lane), float(phi)]), cfg.row_spacing)
         self.cov = np.diag([cfg.initial_offset_std**2, cfg.initial_heading_std**2])
         self._blind_time = 0.0
 
@@ -423,7 +243,7 @@ class RowPerception:
             dt,
             (cfg.offset_process_std, cfg.heading_process_std),
         )
-        self.state = _wrap_lane(state, cfg.row_spacing)
+        self.state = wrap_lane(state, cfg.row_spacing)
         self._blind_time += dt
 
     def update(
@@ -462,10 +282,10 @@ class RowPerception:
         if measurements:
             if tracking:
                 for z, noise in measurements:
-                    self.state, self.cov = _kalman_correct(self.state, self.cov, z, noise)
+                    self.state, self.cov = kalman_correct(self.state, self.cov, z, noise)
             else:
-                self.state, self.cov = _fuse(measurements)
-            self.state = _wrap_lane(self.state, cfg.row_spacing)
+                self.state, self.cov = fuse(measurements)
+            self.state = wrap_lane(self.state, cfg.row_spacing)
             self._blind_time = 0.0
         return LaneEstimate(
             d_lane=float(self.state[0]),
@@ -498,7 +318,7 @@ class RowPerception:
             points, rotation, self._roi, expected, search, lines, self._work, self._counts,
             self._mask,
         )  # fmt: skip
-        return int(n_roi), _row_line(lines[0]), _row_line(lines[1])
+        return int(n_roi), row_line(lines[0]), row_line(lines[1])
 
     def _sharpest_rotation(self, points: np.ndarray, heading: float) -> float:
         """The rotation that lines the rows up with x: the sharpest y-histogram over a
@@ -543,18 +363,18 @@ class RowPerception:
             and left_meas is not None  # a side's measurement is None exactly when its line is
             and right_meas is not None
         ):
-            width = _perpendicular(left) - _perpendicular(right)
+            width = perpendicular(left) - perpendicular(right)
             if abs(width - cfg.row_spacing) > cfg.lane_width_tolerance:
                 if not tracking:
-                    left = _reject(left, "lane_width")
-                    right = _reject(right, "lane_width")
+                    left = reject(left, "lane_width")
+                    right = reject(right, "lane_width")
                 # keep the side that agrees better with the prediction
-                elif _distance(left_meas, self.state, self.cov) <= _distance(
+                elif mahalanobis(left_meas, self.state, self.cov) <= mahalanobis(
                     right_meas, self.state, self.cov
                 ):
-                    right = _reject(right, "lane_width")
+                    right = reject(right, "lane_width")
                 else:
-                    left = _reject(left, "lane_width")
+                    left = reject(left, "lane_width")
         measurements = []
         if tracking:
             measurements = [
@@ -585,63 +405,20 @@ def _check_line(
 ) -> RowLine:
     """The line marked valid, or rejected with the first check it fails."""
     if line.n_points < cfg.min_points:
-        return _reject(line, "few_points")
+        return reject(line, "few_points")
     if line.x_max - line.x_min < cfg.min_length:
-        return _reject(line, "short")
+        return reject(line, "short")
     if line.residual_std > cfg.max_residual_std:
-        return _reject(line, "residual")
+        return reject(line, "residual")
     if not tracking:
         # re-acquiring: the sweep lined the rows up with x, so a row's line lies along x
         if abs(math.atan(line.slope)) > cfg.max_heading_jump:
-            return _reject(line, "heading_jump")
+            return reject(line, "heading_jump")
     else:
         offset_gate = cfg.max_offset_jump + cfg.gate_sigmas * math.sqrt(cov[0, 0])
         heading_gate = cfg.max_heading_jump + cfg.gate_sigmas * math.sqrt(cov[1, 1])
         if abs(z[0] - state[0]) > offset_gate:
-            return _reject(line, "offset_jump")
+            return reject(line, "offset_jump")
         if abs(z[1] - state[1]) > heading_gate:
-            return _reject(line, "heading_jump")
-    return _judged(line, "")
-
-
-def _row_line(row: np.ndarray) -> RowLine | None:
-    """The :class:`RowLine` of one side's row of the kernel's output (None without a line)."""
-    if row[0] != 2.0:
-        return None
-    _, intercept, slope, n, x_min, x_max, residual_std, var_a, cov_ab, var_b = row.tolist()
-    return RowLine(intercept, slope, int(n), x_min, x_max, residual_std, (var_a, cov_ab, var_b))
-
-
-def _reject(line: RowLine, reason: RejectReason) -> RowLine:
-    return _judged(line, reason)
-
-
-def _judged(line: RowLine, reason: RejectReason) -> RowLine:
-    """The line marked valid (``reason=""``) or rejected (dataclasses.replace costs ≈ 10×)."""
-    return RowLine(
-        line.intercept, line.slope, line.n_points, line.x_min, line.x_max,
-        line.residual_std, line.cov, valid=not reason, reason=reason,
-    )  # fmt: skip
-
-
-def _perpendicular(line: RowLine) -> float:
-    """Signed perpendicular distance from the body centre to the line [m]."""
-    return line.intercept / math.sqrt(1.0 + line.slope * line.slope)
-
-
-def _distance(
-    measurement: tuple[np.ndarray, np.ndarray], state: np.ndarray, cov: np.ndarray
-) -> float:
-    """Mahalanobis distance² of a measurement from the prediction."""
-    z, noise = measurement
-    innovation = z - state
-    return float(innovation @ _inverse(cov + noise) @ innovation)
-
-
-def _fuse(measurements: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
-    """Information-weighted mean of independent measurements of the state, and its
-    covariance (re-initialises the filter after a re-acquisition)."""
-    information = cast(np.ndarray, sum(_inverse(noise) for _, noise in measurements))
-    weighted = sum(_inverse(noise) @ z for z, noise in measurements)
-    cov = _inverse(information)
-    return cov @ weighted, cov
+            return reject(line, "heading_jump")
+    return judged(line, "")
