@@ -285,7 +285,7 @@ def _run_serpentine(args: argparse.Namespace) -> int:
         _write_json(json_path, metrics)
         frame = env.unwrapped.scenario.mission.frame()
         if frame is not None:
-            from cropnav_gym.geo import episode_geojson
+            from cropnav_gym.geo.episode import episode_geojson
 
             geojson = out.with_name(out.name + ".geojson")
             logger.info("writing %s", geojson)

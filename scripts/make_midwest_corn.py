@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cropnav_gym.geo import LocalFrame
+from cropnav_gym.geo.frame import LocalFrame
 
 ENVS = Path(__file__).resolve().parents[1] / "envs"
 ORIGIN = (41.98512, -93.69175)  # [deg] the easternmost row's southern end

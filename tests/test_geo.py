@@ -14,7 +14,10 @@ from pyproj import Geod
 import cropnav_gym  # noqa: F401 (registers the envs)
 from cropnav_gym.config import ConfigError
 from cropnav_gym.envs.scenario import load_scenario
-from cropnav_gym.geo import GeoFileError, LocalFrame, episode_geojson, read_waypoints
+from cropnav_gym.geo.episode import episode_geojson
+from cropnav_gym.geo.files import GeoFileError
+from cropnav_gym.geo.frame import LocalFrame
+from cropnav_gym.geo.readers import read_waypoints
 from cropnav_gym.sim.field import Field, FieldSpec
 from cropnav_gym.sim.mission import Mission, MissionSpec
 
@@ -296,7 +299,14 @@ def test_the_example_field_comes_in_from_its_files_and_goes_back_on_the_map(tmp_
     assert not plain.with_name("plain.geojson").exists()
 
 
-@pytest.mark.parametrize("module", ["geo.py", "sim/planting.py", "sim/mission.py"])
+#: The geodesy package's modules, as paths in the package.
+GEO_MODULES = sorted(
+    f"geo/{path.name}"
+    for path in (Path(__file__).resolve().parents[1] / "cropnav_gym" / "geo").glob("*.py")
+)
+
+
+@pytest.mark.parametrize("module", [*GEO_MODULES, "sim/planting.py", "sim/mission.py"])
 def test_the_geodesy_sits_below_the_env_and_the_stack(module):
     import ast
 
@@ -315,9 +325,13 @@ def test_the_geodesy_sits_below_the_env_and_the_stack(module):
     assert not {m for m in imported if m.startswith("cropnav_gym.") and m.split(".")[1] in above}, (
         imported
     )
-    if module == "geo.py":
+    if module in GEO_MODULES:
         # of the package, only the errors a user can fix (and the reader of their files)
-        assert {m for m in imported if m.startswith("cropnav_gym")} <= {"cropnav_gym.errors"}
+        assert {
+            m
+            for m in imported
+            if m.startswith("cropnav_gym") and m.split(".")[:2] != ["cropnav_gym", "geo"]
+        } <= {"cropnav_gym.errors"}
         assert {m.split(".")[0] for m in imported if not m.startswith("cropnav_gym")} <= {
             "__future__",
             "csv",

@@ -10,7 +10,7 @@ from pyproj import Geod
 
 from cropnav_gym.config import ConfigError, from_dict
 from cropnav_gym.envs.scenario import Scenario, load_scenario
-from cropnav_gym.geo import LocalFrame
+from cropnav_gym.geo.frame import LocalFrame
 from cropnav_gym.sim.field import Field, FieldSpec
 
 ORIGIN = (41.9, -93.6)

@@ -24,7 +24,8 @@ import numpy as np
 from cropnav_gym.errors import require_extra
 from cropnav_gym.experiments.report import COVERAGE, Summary, format_metres, json_ready
 from cropnav_gym.fileio import write_json_atomic
-from cropnav_gym.geo import LocalFrame, episode_geojson
+from cropnav_gym.geo.episode import episode_geojson
+from cropnav_gym.geo.frame import LocalFrame
 from cropnav_gym.plotting import counted, field_view, legend_below, plot_field, save_figure
 from cropnav_gym.sim.field import Field
 

@@ -11,7 +11,9 @@ from typing import Literal
 import numpy as np
 
 from cropnav_gym.config import FieldError, bounded, check_limits
-from cropnav_gym.geo import GeoFileError, LocalFrame, Waypoints, read_waypoints
+from cropnav_gym.geo.files import GeoFileError
+from cropnav_gym.geo.frame import LocalFrame
+from cropnav_gym.geo.readers import Waypoints, read_waypoints
 from cropnav_gym.sim.field import MAX_PLOTS, MAX_ROWS_PER_PLOT, Field
 from cropnav_gym.streams import split
 
@@ -153,7 +155,7 @@ def file_waypoints(spec: MissionSpec, field: Field) -> tuple[list[int], np.ndarr
 
     Raises:
         FieldError: keyed ``waypoints_file``, naming the file and what is wrong with it: the
-            file's own problems (:func:`cropnav_gym.geo.read_waypoints`), more than
+            file's own problems (:func:`cropnav_gym.geo.readers.read_waypoints`), more than
             :data:`MAX_WAYPOINTS` points, fewer than two distinct points, a point outside the
             field, an odd count, a pair not along a lane.
     """

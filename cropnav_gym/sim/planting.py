@@ -1,7 +1,7 @@
 """Planting maps: a field's rows as GeoJSON lines in latitude/longitude, or as a shapefile's
-polylines in the coordinate system of its ``.prj`` (:func:`cropnav_gym.geo.read_line_features`),
-read into the generator's parameters; and, where no map exists, the rows around a recorded mission
-(:func:`rows_from_waypoints`).
+polylines in the coordinate system of its ``.prj``
+(:func:`cropnav_gym.geo.readers.read_line_features`), read into the generator's parameters; and,
+where no map exists, the rows around a recorded mission (:func:`rows_from_waypoints`).
 
 The generator lays out plots of parallel rows that start and end together, equally spaced,
 with one gap between neighbouring plots, all straight or all bent on one shape
@@ -31,14 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from cropnav_gym.config import FieldError, short_repr
-from cropnav_gym.geo import (
-    MAX_DISTANCE,
-    GeoFileError,
-    Line,
-    LocalFrame,
-    read_line_features,
-    read_waypoints,
-)
+from cropnav_gym.geo.files import MAX_DISTANCE, GeoFileError, Line
+from cropnav_gym.geo.frame import LocalFrame
+from cropnav_gym.geo.readers import read_line_features, read_waypoints
 from cropnav_gym.sim.field import MAX_PLOTS, MAX_ROWS_PER_PLOT
 from cropnav_gym.sim.mission import MAX_WAYPOINTS
 
@@ -92,7 +87,7 @@ def read_planting_map(path: str | Path) -> PlantingMap:
 
     Raises:
         FieldError: keyed ``planting_map``, naming the file and the problem: those of
-            :func:`cropnav_gym.geo.read_line_features`, fewer than two rows or more than
+            :func:`cropnav_gym.geo.readers.read_line_features`, fewer than two rows or more than
             :data:`MAX_ROWS`, a plot of one row, a row under :data:`MIN_ROW_LENGTH` or turning
             back on itself, or rows that are not straight (or on one shared arc), parallel and
             evenly spaced.
@@ -317,7 +312,7 @@ def rows_from_waypoints(path: str | Path, row_spacing: float, margin: float) -> 
 
     Raises:
         FieldError: keyed ``waypoints_file``, naming the file and the problem: those of
-            :func:`cropnav_gym.geo.read_waypoints`, an odd count or fewer than two points, a
+            :func:`cropnav_gym.geo.readers.read_waypoints`, an odd count or fewer than two points, a
             pair under 2 × ``margin`` + 2 m long, a pair over a quarter lane off the lanes of
             ``row_spacing``, rows under 2 m long or more rows than a plot holds.
     """

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 import cropnav_gym  # noqa: F401  (registers the ids)
 from cropnav_gym import shipped
 from cropnav_gym.config import MAX_YAML_BYTES, ConfigError
-from cropnav_gym.geo import LocalFrame
+from cropnav_gym.geo.frame import LocalFrame
 from cropnav_gym.sim.mission import MAX_WAYPOINTS
 
 ENVS = shipped.folder("envs")

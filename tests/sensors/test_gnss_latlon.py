@@ -8,7 +8,7 @@ import pytest
 
 import cropnav_gym  # noqa: F401 (registers the ids)
 from cropnav_gym.config import ConfigError
-from cropnav_gym.geo import LocalFrame
+from cropnav_gym.geo.frame import LocalFrame
 from cropnav_gym.readings import (
     GNSS_LATLON_SIZE,
     GNSS_POSITION,
