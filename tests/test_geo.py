@@ -13,7 +13,7 @@ from pyproj import Geod
 
 import cropnav_gym  # noqa: F401 (registers the envs)
 from cropnav_gym.config import ConfigError
-from cropnav_gym.envs.scenario import load_scenario
+from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.geo.episode import episode_geojson
 from cropnav_gym.geo.files import GeoFileError
 from cropnav_gym.geo.frame import LocalFrame

@@ -9,7 +9,8 @@ import pytest
 from pyproj import Geod
 
 from cropnav_gym.config import ConfigError, from_dict
-from cropnav_gym.envs.scenario import Scenario, load_scenario
+from cropnav_gym.envs.scenario import Scenario
+from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.geo.frame import LocalFrame
 from cropnav_gym.sim.field import Field, FieldSpec
 

@@ -12,7 +12,7 @@ from setuptools import find_packages
 
 from cropnav_gym import shipped
 from cropnav_gym.config import ConfigError, load_yaml
-from cropnav_gym.envs.scenario import load_scenario
+from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.rl.train import load_recipe, resolve_recipe
 
 REPO = Path(__file__).resolve().parents[1]

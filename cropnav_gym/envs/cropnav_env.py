@@ -12,7 +12,8 @@ import numpy as np
 from gymnasium import spaces
 
 from cropnav_gym.config import ConfigError
-from cropnav_gym.envs.scenario import Scenario, load_scenario
+from cropnav_gym.envs.scenario import Scenario
+from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.sensors import (
     FIX_NONE,
     Compass,

@@ -1,19 +1,17 @@
 """Scenarios: everything an environment is built from, as one typed, validated config.
 
-A scenario is given as a preset name, a YAML file, the name of one of the repository's
-``envs/*.yaml`` (``"gappy_stand"``, shipped with the package: :mod:`cropnav_gym.shipped`) or a
-dict. A YAML file or dict overrides the environment's own preset key by key (a YAML file may name
-another preset as its ``base``), e.g.::
-
-    gym.make("CropNav-Serpentine-v0", scenario={"field": {"curve": "sine", "curve_amplitude": 1.0}})
+:class:`Scenario` holds the field, the robot and its sensors, the mission, the simulated person,
+the reward weights and the domain randomisation (:class:`RandomizeSpec`); :data:`PRESETS` names
+the environments' own. :func:`cropnav_gym.envs.scenario_loader.load_scenario` makes one from a
+preset, a YAML file or a dict.
 
 Every key declares its allowed values where its dataclass defines it (``bounded``, ``one_of``
 and ``drawn`` of :mod:`cropnav_gym.config`); the reference ``docs/scenarios.md`` is generated
 from the same declarations (:mod:`cropnav_gym.envs.scenario_docs`). Unknown keys, out-of-range
-values, a randomised range reaching outside the key it draws, a mission beyond the field, a
-field too large to build and a file that is not a YAML mapping all raise
-:class:`cropnav_gym.config.ConfigError` when the env is made, led by the file or the dotted key
-(``scenario.field.row_spacing: must be in [0.4, 2.0], got 5.0``).
+values, a randomised range reaching outside the key it draws, a mission beyond the field and a
+field too large to build all raise :class:`cropnav_gym.config.ConfigError` when the env is made,
+led by the file or the dotted key (``scenario.field.row_spacing: must be in [0.4, 2.0], got
+5.0``).
 """
 
 from __future__ import annotations
@@ -21,31 +19,23 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from cropnav_gym import geo, shipped
 from cropnav_gym.config import (
-    ConfigError,
     FieldError,
     bounded,
     check_limits,
-    check_range,
-    deep_merge,
     drawn,
-    from_dict,
-    limits_of,
-    load_yaml,
     short_repr,
     to_dict,
     type_hints,
 )
+from cropnav_gym.envs.scenario_layout import layout_plan, planted, same_value
 from cropnav_gym.sensors import CompassSpec, GnssSpec, ImuSpec, LidarSpec, OdometrySpec
 from cropnav_gym.sim.field import Field, FieldSpec, RowGap, TerrainPatch
 from cropnav_gym.sim.mission import MAX_WAYPOINTS, MissionSpec, file_waypoints
-from cropnav_gym.sim.planting import PlantingMap, read_planting_map, rows_from_waypoints
 from cropnav_gym.sim.robot import RobotSpec
 
 
@@ -323,11 +313,12 @@ class Scenario:
 
     def _check_planting_map(self) -> None:
         """The field and the mission's frame must be the ones the planting map (or the
-        waypoints, ``field.rows_from: waypoints``) gives (:func:`load_scenario` sets them)."""
+        waypoints, ``field.rows_from: waypoints``) gives
+        (:func:`~cropnav_gym.envs.scenario_loader.load_scenario` sets them)."""
         if self.randomize is not None:
             key = "field.planting_map" if self.field.planting_map else "field.rows_from"
             raise FieldError(key, "a field from files needs a fixed field: no randomize")
-        found = _layout_plan(
+        found = layout_plan(
             self.field.rows_from,
             self.field.planting_map,
             self.mission.waypoints_file,
@@ -337,7 +328,7 @@ class Scenario:
         )
         assert found is not None  # a planting map or rows from the waypoints
         plan, source = found
-        expected = _planted(plan)
+        expected = planted(plan)
         actual = {
             "field.rows_per_plot": self.field.rows_per_plot,
             "field.row_spacing": self.field.row_spacing,
@@ -350,7 +341,7 @@ class Scenario:
             "mission.row_bearing": self.mission.row_bearing,
         }
         for key, value in expected.items():
-            if not _same(actual[key], value):
+            if not same_value(actual[key], value):
                 raise FieldError(
                     key,
                     f"{short_repr(actual[key])} differs from {short_repr(value)}, given by "
@@ -359,89 +350,6 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         return to_dict(self)
-
-
-def _layout_plan(
-    rows_from: str,
-    planting_map: str | None,
-    waypoints_file: str | None,
-    row_spacing: float,
-    margin: float,
-    plant_spacing: float,
-) -> tuple[PlantingMap, str] | None:
-    """The layout the field's files give and where it comes from (for messages): the
-    planting map's, or with ``rows_from: waypoints`` the rows around the recorded mission
-    (``row_spacing`` apart, ``margin`` inside the waypoints); None when the field's keys lay
-    the rows.
-
-    Raises:
-        FieldError: keyed by its dotted path: the file's problem, a layout that no field
-            holds (:func:`_check_fits`, planted ``plant_spacing`` apart), or rows from
-            waypoints with a planting map too or without a waypoint file.
-    """
-    if rows_from == "waypoints":
-        if planting_map:
-            raise FieldError(
-                "field.rows_from",
-                f"waypoints lays the rows where no planting map exists, but "
-                f"field.planting_map is {planting_map}: use one of them",
-            )
-        if not waypoints_file:
-            raise FieldError(
-                "field.rows_from", "waypoints needs the recorded mission: mission.waypoints_file"
-            )
-        try:
-            plan = rows_from_waypoints(waypoints_file, row_spacing, margin)
-        except FieldError as err:
-            raise FieldError(f"mission.{err.key}", err.reason) from None
-        _check_fits(plan, "mission.waypoints_file", waypoints_file, plant_spacing)
-        return plan, f"the rows around the waypoints {waypoints_file} (field.rows_from)"
-    if not planting_map:
-        return None
-    try:
-        plan = read_planting_map(planting_map)
-    except FieldError as err:
-        raise FieldError(f"field.{err.key}", err.reason) from None
-    _check_fits(plan, "field.planting_map", planting_map, plant_spacing)
-    return plan, f"the planting map {planting_map}"
-
-
-def _check_fits(plan: PlantingMap, key: str, path: str, plant_spacing: float) -> None:
-    """Check that a field holds the layout the file ``path`` gives, planted ``plant_spacing``
-    apart: the limits of the keys it sets (rows of at most 2 km, say) and of the seeds planted.
-
-    Raises:
-        FieldError: keyed ``key`` (the file's), naming the file and the limit its layout
-            breaks: the user never wrote the key the limit belongs to.
-    """
-
-    def fail(what: str) -> FieldError:
-        return FieldError(key, f"{path}: no field holds its layout {what}")
-
-    # the user's plant spacing, for the seeds' limit (and no jitter: its limit follows the
-    # spacing, and the field's own is checked with it later)
-    planting = {"plant_spacing": plant_spacing, "plant_jitter": 0.0}
-    try:
-        from_dict(FieldSpec, {**plan.field_keys(), **planting}, "field")
-    except ConfigError as err:
-        raise fail(f"(planted field.plant_spacing {plant_spacing:g} apart): {err}") from None
-    try:
-        MissionSpec(origin=plan.origin, row_bearing=plan.bearing)
-    except FieldError as err:
-        raise fail(f"in mission.{err.key}: {err.reason}") from None
-
-
-def _planted(plan: PlantingMap) -> dict[str, Any]:
-    """The dotted keys a planting map (or the rows around the waypoints) sets, with their
-    values."""
-    keys = {f"field.{key}": value for key, value in plan.field_keys().items()}
-    return {**keys, "mission.origin": plan.origin, "mission.row_bearing": plan.bearing}
-
-
-def _same(a: Any, b: Any) -> bool:
-    if isinstance(a, tuple | list) and isinstance(b, tuple | list):
-        return list(a) == list(b)
-    return bool(a == b)
 
 
 def sections() -> list[tuple[str, type]]:
@@ -495,203 +403,3 @@ PRESETS: dict[str, Callable[[], Scenario]] = {
     "long_path": _long_path,
     "random_field": _random_field,
 }
-
-
-def load_scenario(
-    preset: str = "default", override: str | Path | dict[str, Any] | Scenario | None = None
-) -> Scenario:
-    """The scenario of ``preset`` with ``override`` applied (see the module docstring).
-
-    Raises:
-        ConfigError: naming the file or the dotted key, for an unknown preset, a file that
-            cannot be read as a YAML mapping, an unknown key or a bad value.
-    """
-    _check_preset("preset", preset)
-    if override is None:
-        return PRESETS[preset]()
-    if isinstance(override, Scenario):
-        return override
-    if isinstance(override, str) and override in PRESETS:
-        return PRESETS[override]()
-    if isinstance(override, str | Path):
-        if not str(override):
-            raise ConfigError("scenario: the path is empty")
-        path = Path(override)
-        if not _exists(path) and isinstance(override, str):
-            path = _shipped_scenario(override) or path
-        if path.suffix not in (".yaml", ".yml") and not _exists(path):
-            raise ConfigError(
-                f"scenario: {short_repr(str(override))} is neither a preset "
-                f"({', '.join(PRESETS)}), a scenario of envs/ "
-                f"({', '.join(shipped.scenario_names())}) nor a YAML file"
-            )
-        data = load_yaml(path)
-        if not data:
-            raise ConfigError(
-                f"{path}: holds no keys (an empty file?): write the keys that differ from its "
-                f"base preset, or base: {preset} alone for the preset as it is"
-            )
-        _relative_to(path.parent, data)
-        base = data.pop("base", preset)
-        _check_preset(f"{path}: base", base)
-        data.setdefault("name", path.stem)
-        return _merge(PRESETS[base](), data, str(path))
-    if isinstance(override, dict):
-        data = dict(override)
-        base = data.pop("base", preset)
-        _check_preset("scenario.base", base)
-        return _merge(PRESETS[base](), data, "scenario")
-    raise ConfigError(
-        f"scenario: expected a preset name, YAML path or dict, got {type(override).__name__}"
-    )
-
-
-def _exists(path: Path) -> bool:
-    """Whether ``path`` exists; False for a path the system refuses (too long, say), which
-    :func:`cropnav_gym.config.load_yaml` then names."""
-    try:
-        return path.exists()
-    except OSError:
-        return False
-
-
-def _shipped_scenario(name: str) -> Path | None:
-    try:
-        return shipped.scenario_file(name)
-    except (OSError, ValueError):  # a name no file can have
-        return None
-
-
-def _relative_to(folder: Path, data: dict[str, Any]) -> None:
-    """Resolve a scenario file's relative ``mission.waypoints_file`` and
-    ``field.planting_map`` against its folder."""
-    for section, key in (("mission", "waypoints_file"), ("field", "planting_map")):
-        table = data.get(section)
-        if isinstance(table, dict) and isinstance(table.get(key), str):
-            name = table[key]
-            if name and not Path(name).is_absolute():
-                data[section] = {**table, key: str(folder / name)}
-
-
-#: [m] How far a scenario's mission.origin may lie from the start of a planting map's first row.
-_ORIGIN_TOLERANCE = 0.01
-
-
-def _plant_from_map(merged: dict[str, Any], data: dict[str, Any]) -> None:
-    """Set the keys a planting map gives (:func:`_planted`) in the merged scenario ``merged``;
-    ``data``, the override, may repeat them only with the map's values.
-
-    Raises:
-        ConfigError: naming the map and its problem, or a key of ``data`` that the map sets
-            otherwise.
-    """
-    field, mission = merged.get("field"), merged.get("mission")
-    if not isinstance(field, dict) or not isinstance(mission, dict):
-        return  # from_dict names what is wrong
-    path, rows_from = field.get("planting_map"), field.get("rows_from", "keys")
-    waypoints_file = mission.get("waypoints_file")
-    if rows_from != "waypoints" and (not isinstance(path, str) or not path.strip()):
-        return  # no map, or a key of the wrong type or empty: from_dict names it
-    given_field = data.get("field") if isinstance(data.get("field"), dict) else {}
-    if rows_from == "waypoints" and "row_spacing" not in given_field:
-        raise ConfigError(
-            "scenario.field.rows_from: waypoints needs field.row_spacing, given: the waypoints "
-            "hold the lanes the robot drove, not how far apart the rows are"
-        )
-    row_spacing = _within(FieldSpec, "row_spacing", field.get("row_spacing"))
-    margin = _within(MissionSpec, "waypoint_margin", mission.get("waypoint_margin"))
-    plant_spacing = _within(FieldSpec, "plant_spacing", field.get("plant_spacing"))
-    if row_spacing is None or margin is None or plant_spacing is None:
-        return  # a value out of its limits: from_dict names it, before the map is read
-    if waypoints_file is not None and not isinstance(waypoints_file, str):
-        return
-    try:
-        found = _layout_plan(
-            str(rows_from),
-            path if isinstance(path, str) else None,
-            waypoints_file,
-            row_spacing,
-            margin,
-            plant_spacing,
-        )
-    except FieldError as err:
-        raise ConfigError(f"scenario.{err.key}: {err.reason}") from None
-    if found is None:
-        return
-    plan, source = found
-    for key, value in _planted(plan).items():
-        section, name = key.split(".")
-        given = data.get(section, {}).get(name) if isinstance(data.get(section), dict) else None
-        if key == "mission.origin" and _is_lat_lon(given):
-            far = geo.distance(*plan.origin, *given)
-            if far > _ORIGIN_TOLERANCE:
-                raise ConfigError(
-                    f"scenario.{key}: {short_repr(given)} is {far:.3g} m from the start of "
-                    f"the first row {list(plan.origin)} ({source}): leave it out"
-                )
-        elif given is not None and not _same(given, value):
-            raise ConfigError(
-                f"scenario.{key}: {short_repr(given)} differs from {short_repr(value)}, given "
-                f"by {source}: leave it out"
-            )
-        if isinstance(merged.get(section), dict):
-            merged[section][name] = list(value) if isinstance(value, tuple) else value
-
-
-def _is_lat_lon(value: Any) -> bool:
-    """Whether ``value`` is a [lat, lon] pair of degrees."""
-    if not isinstance(value, list | tuple) or len(value) != 2:
-        return False
-    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
-        return False
-    return abs(value[0]) <= 90.0 and abs(value[1]) <= 180.0
-
-
-def _within(cls: type, name: str, value: Any) -> float | None:
-    """``value`` as a float when it lies within the limits field ``name`` of ``cls`` declares,
-    else None."""
-    limits = limits_of(cls, name)
-    assert limits is not None and isinstance(limits.low, float) and isinstance(limits.high, float)
-    try:
-        check_range(
-            name,
-            value,
-            limits.low,
-            limits.high,
-            low_open=limits.low_open,
-            high_open=limits.high_open,
-        )
-    except FieldError:
-        return None
-    return float(value)
-
-
-def _check_preset(key: str, name: Any) -> None:
-    if not isinstance(name, str) or name not in PRESETS:
-        raise ConfigError(f"{key}: unknown preset {short_repr(name)}; known: {', '.join(PRESETS)}")
-
-
-def _without_empty_sections(cls: type, data: dict[str, Any]) -> dict[str, Any]:
-    """``data`` less the sections of ``cls`` given as null: ``field:`` with every key under it
-    commented out changes nothing, rather than putting the section's defaults in place of the
-    preset's (a section that may be null itself, ``randomize``, keeps its null)."""
-    hints = type_hints(cls)
-    kept = {}
-    for key, value in data.items():
-        hint = hints.get(key) if isinstance(key, str) else None
-        if value is None and dataclasses.is_dataclass(hint):
-            continue
-        if isinstance(value, dict) and dataclasses.is_dataclass(hint):
-            value = _without_empty_sections(hint, value)  # type: ignore[arg-type]
-        kept[key] = value
-    return kept
-
-
-def _merge(base: Scenario, data: dict[str, Any], where: str) -> Scenario:
-    data = _without_empty_sections(Scenario, data)
-    merged = deep_merge(base.to_dict(), data)
-    try:
-        _plant_from_map(merged, data)
-        return from_dict(Scenario, merged, "scenario")
-    except ConfigError as err:
-        raise ConfigError(f"{where}: {err}" if where != "scenario" else str(err)) from err

@@ -416,7 +416,7 @@ SENSITIVITY_FACTORS = (0.5, 2.0)
 
 
 def _default(section: str, key: str) -> float:
-    from cropnav_gym.envs.scenario import load_scenario
+    from cropnav_gym.envs.scenario_loader import load_scenario
 
     config: Any = load_scenario("serpentine")
     for part in section.split("."):

@@ -19,7 +19,7 @@ from cropnav_gym.envs.cropnav_env import (
     coordinate_range,
 )
 from cropnav_gym.envs.registration import RL_ENV_IDS
-from cropnav_gym.envs.scenario import load_scenario
+from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.oracle import OraclePursuit
 from cropnav_gym.readings import GNSS_POSITION, GnssField
 from cropnav_gym.sensors import FIX_NONE, FIX_RTK

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from cropnav_gym.config import LIMITS, ConfigError, from_dict, to_dict, type_hints
-from cropnav_gym.envs.scenario import PRESETS, RandomizeSpec, Scenario, load_scenario, sections
+from cropnav_gym.envs.scenario import PRESETS, RandomizeSpec, Scenario, sections
 from cropnav_gym.envs.scenario_docs import reference
+from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.sensors import GnssSpec
 from cropnav_gym.sensors.lidar import MAX_BEAMS
 from cropnav_gym.sim.field import MAX_PLOTS, MAX_SEEDS

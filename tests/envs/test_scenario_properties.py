@@ -28,7 +28,8 @@ from hypothesis import strategies as st
 
 from cropnav_gym.config import LIMITS, ConfigError, Limits, Ref, from_dict, to_dict, type_hints
 from cropnav_gym.envs.cropnav_env import CropNavEnv
-from cropnav_gym.envs.scenario import PRESETS, RandomizeSpec, Scenario, load_scenario, sections
+from cropnav_gym.envs.scenario import PRESETS, RandomizeSpec, Scenario, sections
+from cropnav_gym.envs.scenario_loader import load_scenario
 
 #: Narrower draws for the keys that set how much an env builds, so that examples stay fast.
 SMALL: dict[str, dict[str, tuple[float, float]]] = {

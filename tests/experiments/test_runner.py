@@ -303,7 +303,7 @@ def test_cli_experiment_refuses_seeds_outside_the_split(
 def test_the_stress_suite_drives_the_example_field_and_puts_its_runs_on_a_map(
     tmp_path: Path,
 ) -> None:
-    from cropnav_gym.envs.scenario import load_scenario
+    from cropnav_gym.envs.scenario_loader import load_scenario
 
     repo = Path(__file__).resolve().parents[2]
     scenarios = tmp_path / "envs"

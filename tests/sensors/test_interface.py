@@ -13,7 +13,8 @@ import pytest
 import cropnav_gym  # noqa: F401 (registers the ids)
 from cropnav_gym.config import ConfigError
 from cropnav_gym.envs.cropnav_env import READ_ORDER, CropNavEnv
-from cropnav_gym.envs.scenario import SensorsSpec, load_scenario
+from cropnav_gym.envs.scenario import SensorsSpec
+from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.readings import GNSS_POSITION, GNSS_SIZE, GnssField
 from cropnav_gym.sensors import (
     FIX_RTK,
