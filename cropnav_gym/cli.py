@@ -938,14 +938,14 @@ def _run_tune(args: argparse.Namespace) -> int:
 
 
 def _add_dataset_arguments(parser: argparse.ArgumentParser) -> None:
-    from cropnav_gym.datasets import add_dataset_arguments
+    from cropnav_gym.datasets.command import add_dataset_arguments
 
     add_dataset_arguments(parser)
 
 
 def _run_dataset(args: argparse.Namespace) -> int:
     # Minari (and the jax its DataCollector imports) loads only when a dataset command runs
-    from cropnav_gym.datasets import run_dataset
+    from cropnav_gym.datasets.command import run_dataset
 
     return run_dataset(args)
 

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from cropnav_gym.cli import main
-from cropnav_gym.datasets import check_dataset, collect, default_dataset_id, plan
+from cropnav_gym.datasets.checks import check_dataset
+from cropnav_gym.datasets.collection import collect, plan
+from cropnav_gym.datasets.ids import default_dataset_id
 from cropnav_gym.errors import UsageError
 from cropnav_gym.seeds import EVAL, TRAIN
 

@@ -52,7 +52,7 @@ def test_cropnav_q_hides_the_progress_bars(
     bar shows on a terminal only (None)."""
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("minari")
-    import cropnav_gym.datasets as datasets
+    import cropnav_gym.datasets.command as datasets
     import cropnav_gym.rl.train as training
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
@@ -79,7 +79,7 @@ def test_collection_off_a_terminal_logs_each_episode(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
     pytest.importorskip("minari")
-    from cropnav_gym.datasets import collect, plan
+    from cropnav_gym.datasets.collection import collect, plan
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
     with caplog.at_level(logging.INFO, logger="cropnav_gym"):

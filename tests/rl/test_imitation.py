@@ -116,7 +116,7 @@ def test_bad_settings_are_named(changes, name):
 def _dataset(monkeypatch, tmp_path, split: str = "train", env_kwargs=None, name: str = "v0"):
     """A two-episode dataset of the stack's row follower on the task (datasets.collect)."""
     pytest.importorskip("minari")
-    from cropnav_gym.datasets import collect, plan
+    from cropnav_gym.datasets.collection import collect, plan
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
     kwargs = {"scan_range": 3.0} if env_kwargs is None else env_kwargs
