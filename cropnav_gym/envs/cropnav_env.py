@@ -12,6 +12,24 @@ import numpy as np
 from gymnasium import spaces
 
 from cropnav_gym.config import ConfigError
+from cropnav_gym.envs.action import real_action
+from cropnav_gym.envs.episode_info import (
+    INTERVENTION_LOST,
+    INTERVENTION_NONE,
+    INTERVENTION_STUCK,
+    REWARD_TERMS,
+    mission_info,
+    robot_info,
+)
+from cropnav_gym.envs.observation import (
+    MISSION_KEY,
+    coordinate_range,
+    mission_pairs,
+    observe,
+    read_order,
+    sense,
+    sensor_space,
+)
 from cropnav_gym.envs.scenario import Scenario
 from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.sensors import (
@@ -26,113 +44,15 @@ from cropnav_gym.sensors import (
     LidarSensor,
     Odometry,
     OdometrySensor,
-    SenseContext,
     Sensor,
     SensorSetup,
 )
 from cropnav_gym.sim.field import Field
 from cropnav_gym.sim.mission import MAX_WAYPOINTS, Mission
-from cropnav_gym.sim.world import StepTruth, World
+from cropnav_gym.sim.world import World
 from cropnav_gym.streams import EpisodeStreams, draw_root
 
-#: [m] The least bound of world coordinates in the observation space; a field that reaches
-#: farther widens it (:func:`coordinate_range`).
-COORD_RANGE = 1.0e4
-
-#: The order in which the sensors read within a step: the IMU first (its samples are the
-#: step's physics substeps), then the others. Each sensor draws from streams of its own
-#: (:mod:`cropnav_gym.streams`), so the order moves no reading. A sensor not named here reads
-#: after these, in the order of the scenario's ``sensors``.
-READ_ORDER: tuple[str, ...] = ("imu", "gnss", "lidar", "compass", "odometry")
-#: The observation's key that is not a sensor's: the next two waypoints.
-MISSION_KEY = "mission"
-
-#: The reward terms of ``info["rewards"]``, in order.
-REWARD_TERMS: tuple[str, ...] = ("progress", "contact", "intervention", "completion")
-
-#: ``info["intervention"]`` codes: ``INTERVENTION_REASONS[code]`` is the reason's name.
-INTERVENTION_REASONS: tuple[str, ...] = ("none", "stuck", "lost")
-INTERVENTION_NONE, INTERVENTION_STUCK, INTERVENTION_LOST = range(len(INTERVENTION_REASONS))
-
-
-def coordinate_range(scenario: Scenario) -> float:
-    """The bound [m] of world coordinates (GNSS position, waypoints) in the observation space.
-
-    :data:`COORD_RANGE`, or twice the farthest that the scenario's field, its headlands and its
-    mission's start can lie from the origin (the first row's start), if that is more: a margin
-    for a GNSS error or a robot that drives off the field before it counts as lost. A
-    randomised field is one plot within :class:`~cropnav_gym.sim.field.FieldSpec`'s limits,
-    always inside :data:`COORD_RANGE`. Readings beyond the bound saturate there.
-    """
-    field = scenario.field
-    rows = field.rows_per_plot
-    width = sum(n - 1 for n in rows) * field.row_spacing + (len(rows) - 1) * field.plot_gap
-    # an arc's sagitta is at most half the row length (its radius exceeds half of it)
-    bend = 0.5 * field.row_length if field.curve == "arc" else abs(field.curve_amplitude)
-    mission = scenario.mission
-    margin = field.headland + mission.waypoint_margin + mission.start_distance
-    return max(COORD_RANGE, 2.0 * (field.row_length + width + bend + margin))
-
-
-def real_action(action: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
-    """``action`` as a numpy array of finite real numbers, the check every CropNav env's
-    ``step`` makes before it clips or reads an action.
-
-    Args:
-        action: The action as given to ``step``.
-        shape: The shape it must have; None for any.
-
-    Returns:
-        ``np.asarray(action)``, of an integer or float dtype.
-
-    Raises:
-        ValueError: If it is not numeric, has a complex, bool, string or object dtype, has
-            another shape than ``shape``, or holds NaN or inf.
-    """
-    try:
-        value = np.asarray(action)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"action: expected an array of real numbers, got {action!r}") from error
-    if value.dtype.kind not in "iuf":
-        raise ValueError(
-            f"action: must be real numbers (an integer or float dtype), got dtype {value.dtype}"
-        )
-    if shape is not None and value.shape != shape:
-        raise ValueError(f"action: expected shape {shape}, got {value.shape}")
-    if value.dtype.itemsize > 8:
-        # extended precision holds finite values that a Python float cannot
-        finite = bool(np.isfinite(value).all())
-    else:
-        # on one or two values, Python's check is several times cheaper than numpy's
-        finite = all(map(math.isfinite, value.ravel().tolist()))
-    if not finite:
-        raise ValueError(f"action: must be finite, got {value.tolist()}")
-    return value
-
-
-def _box(sensor: Sensor) -> spaces.Box:
-    """The observation space of ``sensor``: the float32 range its readings saturate at."""
-    reading_range = sensor.reading_range()
-    return spaces.Box(reading_range.low, reading_range.high, dtype=np.float32)
-
-
-def _read_order(sensors: dict[str, Sensor]) -> list[Sensor]:
-    """``sensors`` in the order they read within a step (:data:`READ_ORDER`)."""
-    named = [sensors[name] for name in READ_ORDER if name in sensors]
-    return named + [sensor for name, sensor in sensors.items() if name not in READ_ORDER]
-
-
 _S = TypeVar("_S")
-
-
-def _padded(points: np.ndarray, rows: int) -> np.ndarray:
-    """``points`` (k, 2) in a (rows, 2) float64 array whose rows after the k-th repeat the last
-    point: the padded polyline draws and measures as the points themselves (no NaN, which
-    compares unequal to itself and would make equal infos differ)."""
-    padded = np.empty((rows, 2))
-    padded[: len(points)] = points
-    padded[len(points) :] = points[-1]
-    return padded
 
 
 class CropNavEnv(gym.Env):
@@ -152,9 +72,9 @@ class CropNavEnv(gym.Env):
     ``Box(-1, 1, (2,), float32)``: left and right wheel-speed commands as fractions of the
     wheel-speed limit (1.2 m/s). Values outside [-1, 1] are clipped; NaN or inf, another shape,
     or a dtype that is not an integer or float (complex, bool, string, object) raise
-    ``ValueError`` (:func:`real_action`). The wheels follow the command with a first-order
-    motor lag (0.1 s) and the body moves as v = μ·(v_l + v_r)/2, ω = ν·(v_r − v_l)/L with the
-    terrain's true μ, ν, unless stalks stop it.
+    ``ValueError`` (:func:`~cropnav_gym.envs.action.real_action`). The wheels follow the
+    command with a first-order motor lag (0.1 s) and the body moves as v = μ·(v_l + v_r)/2,
+    ω = ν·(v_r − v_l)/L with the terrain's true μ, ν, unless stalks stop it.
 
     ## Observation Space
 
@@ -173,7 +93,8 @@ class CropNavEnv(gym.Env):
     range, so an observation is always inside its space, whatever the scenario: LiDAR
     [0, range_max]; GNSS position ±R, reported std [0, 100 m], fix [0, 3], age [0, 1e5 s];
     compass [−π, π]; IMU ±gyro_range, ±accel_range; odometry ±2 × the wheel-speed limit;
-    mission ±R. R is :func:`coordinate_range`: 10 km, or twice the field's reach if more.
+    mission ±R. R is :func:`~cropnav_gym.envs.observation.coordinate_range`: 10 km, or twice
+    the field's reach if more.
 
     Each key but ``mission`` is a sensor of ``scenario.sensors``
     (:class:`~cropnav_gym.sensors.base.Sensor`; :attr:`sensors`), its space the range it
@@ -245,8 +166,10 @@ class CropNavEnv(gym.Env):
       ``path_length`` [m] (float); ``contacts``, ``interventions`` (int, so far);
       ``touching`` (bool): touching a plant now; ``is_success`` (bool): the mission is done.
     - ``intervention`` (int): this step's intervention, 0 none, 1 stuck, 2 lost;
-      ``INTERVENTION_REASONS[code]`` is its name (:data:`INTERVENTION_REASONS`); 0 at reset.
-    - ``rewards`` (dict of float): every term of :data:`REWARD_TERMS`, each 0.0 at reset.
+      ``INTERVENTION_REASONS[code]`` is its name
+      (:data:`~cropnav_gym.envs.episode_info.INTERVENTION_REASONS`); 0 at reset.
+    - ``rewards`` (dict of float): every term of
+      :data:`~cropnav_gym.envs.episode_info.REWARD_TERMS`, each 0.0 at reset.
     - ``mission`` (64, 2): the episode's waypoints [m], padded by repeating the last one;
       ``mission_count`` (int): how many, ``info["mission"][:info["mission_count"]]``.
       ``mission_path`` (65, 2): the mission path [m] (the start point, then the waypoints),
@@ -302,9 +225,9 @@ class CropNavEnv(gym.Env):
             if field.name == MISSION_KEY:
                 raise ConfigError(f"scenario.sensors.{MISSION_KEY}: the observation's own key")
             self.sensors[field.name] = getattr(base.sensors, field.name).build(self._setup)
-        self._read_order = _read_order(self.sensors)
+        self._read_order = read_order(self.sensors)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        observed = {name: _box(sensor) for name, sensor in self.sensors.items()}
+        observed = {name: sensor_space(sensor) for name, sensor in self.sensors.items()}
         observed[MISSION_KEY] = spaces.Box(-coord, coord, (4,), np.float32)
         self.observation_space = spaces.Dict(observed)
         self.field: Field | None = None
@@ -352,17 +275,8 @@ class CropNavEnv(gym.Env):
                 f"more than the {MAX_WAYPOINTS} an episode carries; drive fewer lanes "
                 "(mission.n_lanes or mission.lanes)"
             )
-        self._mission_info = {
-            "mission": _padded(waypoints, MAX_WAYPOINTS),
-            "mission_count": len(waypoints),
-            "mission_path": _padded(path_points, MAX_WAYPOINTS + 1),
-            "mission_path_count": len(path_points),
-        }
-        # the observation's (next, following) waypoint pair for each waypoint index; clipped to
-        # the space's bound, which holds the whole field but for a limit raised past it
-        bounded = np.clip(waypoints, -self.coord_range, self.coord_range)
-        following = np.minimum(np.arange(1, len(bounded) + 1), len(bounded) - 1)
-        self._mission_obs = np.hstack([bounded, bounded[following]]).astype(np.float32)
+        self._mission_info = mission_info(waypoints, path_points)
+        self._mission_obs = mission_pairs(waypoints, self.coord_range)
         self.world.reset(self.mission.start, streams.component("robot"))
         for name, sensor in self.sensors.items():
             sensor.reset(streams.sensor(name))
@@ -371,7 +285,7 @@ class CropNavEnv(gym.Env):
         self._distance = 0.0
         self._interventions = 0
         self._overlay = {}
-        self._sense(None)
+        sense(self.world, None, self._read_order)
         return self._observation(), self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
 
     def step(
@@ -401,7 +315,7 @@ class CropNavEnv(gym.Env):
         scenario = self.scenario
         truth = self.world.step(left, right, scenario.control_period)
         self._distance += truth.distance
-        self._sense(truth)
+        sense(self.world, truth, self._read_order)
 
         weights = scenario.reward
         rules = scenario.intervention
@@ -472,7 +386,8 @@ class CropNavEnv(gym.Env):
         self._warned_ended = state["warned_ended"]
 
     def _intervention_reason(self, off_path: float, x: float, y: float) -> int:
-        """This step's intervention code (:data:`INTERVENTION_REASONS`)."""
+        """This step's intervention code
+        (:data:`~cropnav_gym.envs.episode_info.INTERVENTION_REASONS`)."""
         rules = self.scenario.intervention
         now = self.world.time
         since_time, since_progress = self._stuck_since
@@ -499,63 +414,24 @@ class CropNavEnv(gym.Env):
             if spec == sensor.spec:
                 continue
             rebuilt = spec.build(self._setup)
-            box, space = _box(rebuilt), self.observation_space[name]
+            box, space = sensor_space(rebuilt), self.observation_space[name]
             if not (np.array_equal(box.low, space.low) and np.array_equal(box.high, space.high)):
                 raise ConfigError(
                     f"scenario.randomize: the drawn sensors.{name} changes the range of its "
                     "readings, which the observation space fixes when the env is made"
                 )
             self.sensors[name] = rebuilt
-        self._read_order = _read_order(self.sensors)
-
-    def _sense(self, truth: StepTruth | None) -> None:
-        """Every sensor's newest readings at the current simulated time, after the step whose
-        physics ``truth`` is given (None at the reset)."""
-        world = self.world
-        robot = world.robot
-        site = world.site
-        context = SenseContext(
-            time=world.time,
-            pose=world.pose,
-            exposure=site.exposure,
-            clutter=site.clutter,
-            wheel_speeds=(robot.wheel_left, robot.wheel_right),
-            yaw_rates=None if truth is None else truth.yaw_rates,
-            accels=None if truth is None else truth.accels,
-            stalks_near=world.stalks_near,
-        )
-        for sensor in self._read_order:
-            sensor.measure(context)
+        self._read_order = read_order(self.sensors)
 
     def _observation(self) -> dict[str, np.ndarray]:
-        k = int(np.searchsorted(self.mission.waypoint_s, self._progress + 1e-6))
-        pairs = self._mission_obs
-        # copies (each sensor's observation() is one): a sensor not due this step holds its
-        # last reading, and a caller that edits an observation in place must not edit the
-        # env's reading nor the next observation
-        observation = {name: sensor.observation() for name, sensor in self.sensors.items()}
-        observation[MISSION_KEY] = pairs[min(k, len(pairs) - 1)].copy()
-        return observation
+        return observe(self.sensors, self._mission_obs, self.mission.waypoint_s, self._progress)
 
     def _info(self, rewards: dict[str, float], reason: int) -> dict[str, Any]:
         """The info of the Info section; ``rewards`` has every term, ``reason`` is a code."""
         world = self.world
         mission = self._mission_info
-        robot = world.robot
-        x, y, theta = world.pose
-        vx, vy = robot.body.velocity
-        lane = world.site.lane
         return {
-            "pose": np.array([x, y, theta]),
-            "velocity": np.array(
-                [vx * math.cos(theta) + vy * math.sin(theta), robot.body.angular_velocity]
-            ),
-            "mu": robot.mu,
-            "nu": robot.nu,
-            "plot": -1 if lane is None else lane.plot,
-            "lane": -1 if lane is None else lane.lane,
-            "lane_offset": math.nan if lane is None else float(lane.lateral_offset),
-            "in_row": False if lane is None else bool(lane.in_row),
+            **robot_info(world),
             "gnss_bias": self.gnss.bias.copy(),
             "compass_offset": self.compass.offset,
             "time": world.time,

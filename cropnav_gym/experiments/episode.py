@@ -28,7 +28,7 @@ from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 import cropnav_gym
-from cropnav_gym.envs.cropnav_env import INTERVENTION_NONE, INTERVENTION_REASONS
+from cropnav_gym.envs.episode_info import INTERVENTION_NONE, INTERVENTION_REASONS
 from cropnav_gym.experiments.drivers import Driver
 
 logger = logging.getLogger(__name__)

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from cropnav_gym.config import check_range
-from cropnav_gym.envs.cropnav_env import real_action
+from cropnav_gym.envs.action import real_action
 from cropnav_gym.envs.scenario import Scenario
 from cropnav_gym.rl.features import FEATURE_NAMES, stack_features
 from cropnav_gym.rl.stack_task import StackTaskEnv

@@ -48,7 +48,7 @@ class StackTaskEnv(gym.Env):
 
     Subclasses define the spaces and three hooks: ``_start(info)`` gives the first observation
     and info after the stack and the base env are reset; ``_checked(action)`` validates an action
-    (raising ``ValueError``; :func:`~cropnav_gym.envs.cropnav_env.real_action` first) and
+    (raising ``ValueError``; :func:`~cropnav_gym.envs.action.real_action` first) and
     returns it in the form ``_advance`` takes; ``_advance(action)`` runs one step of the task and
     returns Gymnasium's five-tuple. Every info, at reset and at every step, has the same keys
     of fixed types (see :class:`CropNavEnv`'s Info), to which :meth:`_info` adds ``mode`` and

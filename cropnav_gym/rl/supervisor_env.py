@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from cropnav_gym.envs.cropnav_env import INTERVENTION_NONE, real_action
+from cropnav_gym.envs.action import real_action
+from cropnav_gym.envs.episode_info import INTERVENTION_NONE
 from cropnav_gym.envs.scenario import Scenario
 from cropnav_gym.envs.tasks import LEARNING_TASKS
 from cropnav_gym.rl.features import FEATURE_NAMES, MODES, stack_features

@@ -12,12 +12,8 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import cropnav_gym
 from cropnav_gym.config import ConfigError
-from cropnav_gym.envs.cropnav_env import (
-    COORD_RANGE,
-    INTERVENTION_LOST,
-    INTERVENTION_STUCK,
-    coordinate_range,
-)
+from cropnav_gym.envs.episode_info import INTERVENTION_LOST, INTERVENTION_STUCK
+from cropnav_gym.envs.observation import COORD_RANGE, coordinate_range
 from cropnav_gym.envs.registration import RL_ENV_IDS
 from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.oracle import OraclePursuit

@@ -9,7 +9,7 @@ import pytest
 
 import cropnav_gym
 from cropnav_gym.config import ConfigError
-from cropnav_gym.envs.cropnav_env import (
+from cropnav_gym.envs.episode_info import (
     INTERVENTION_LOST,
     INTERVENTION_NONE,
     INTERVENTION_REASONS,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import cropnav_gym  # noqa: F401
-from cropnav_gym.envs.cropnav_env import INTERVENTION_REASONS
+from cropnav_gym.envs.episode_info import INTERVENTION_REASONS
 from cropnav_gym.oracle import OraclePursuit
 
 

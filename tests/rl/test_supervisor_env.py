@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import cropnav_gym  # noqa: F401
-from cropnav_gym.envs.cropnav_env import INTERVENTION_REASONS
+from cropnav_gym.envs.episode_info import INTERVENTION_REASONS
 from cropnav_gym.rl.features import FEATURE_NAMES, MODES
 from cropnav_gym.rl.stack_task import MODE_NAMES
 from cropnav_gym.stack.agent import AgentConfig, CropNavAgent

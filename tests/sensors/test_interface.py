@@ -12,7 +12,8 @@ import pytest
 
 import cropnav_gym  # noqa: F401 (registers the ids)
 from cropnav_gym.config import ConfigError
-from cropnav_gym.envs.cropnav_env import READ_ORDER, CropNavEnv
+from cropnav_gym.envs.cropnav_env import CropNavEnv
+from cropnav_gym.envs.observation import READ_ORDER
 from cropnav_gym.envs.scenario import SensorsSpec
 from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.readings import GNSS_POSITION, GNSS_SIZE, GnssField
