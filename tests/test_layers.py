@@ -15,6 +15,9 @@ ALLOWED = {
     "readings.py": (),
     # the random streams' registry and keying, below every layer that draws
     "streams.py": (),
+    # the geodesy (field frame, map and waypoint readers), below the simulator: the errors a
+    # user can fix and its own modules only
+    "geo": ("cropnav_gym.errors", "cropnav_gym.geo."),
     "sim": (
         "cropnav_gym.config",
         "cropnav_gym.geometry",
@@ -67,6 +70,9 @@ _BELOW_CLI = (
     "cropnav_gym.ray",
 )
 ALLOWED["ray"] = _BELOW_CLI
+#: The datasets sit beside the Ray backend, on the learning layer and the experiments: never
+#: the command line above them, which dispatches to their command.
+ALLOWED["datasets"] = tuple(module for module in _BELOW_CLI if module != "cropnav_gym.ray")
 
 #: Arrows against the order that remain, each named: (file, module). None now; one added here
 #: must name its file and module, and the test below fails once it is gone.

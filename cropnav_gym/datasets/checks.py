@@ -1,6 +1,5 @@
-"""Dataset checks: every local dataset listed, those Minari passes over too, and each checked
-episode by episode.
-"""
+"""Lists the local datasets, those Minari passes over too, and checks each one episode by
+episode."""
 
 from __future__ import annotations
 

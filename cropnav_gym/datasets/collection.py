@@ -1,6 +1,5 @@
-"""Collections: what to collect, checked (:func:`plan`), and the episodes driven and written as
-one Minari dataset (:func:`collect`).
-"""
+"""Plans a collection (:func:`plan`) and drives its episodes into one Minari dataset
+(:func:`collect`)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,5 @@
-"""The ``cropnav dataset`` command: its ``collect`` and ``list`` subcommands' arguments, and
-their run.
-"""
+"""Runs the ``cropnav dataset`` command: declares its ``collect`` and ``list`` subcommands'
+arguments and runs them."""
 
 from __future__ import annotations
 

@@ -1,6 +1,5 @@
-"""Dataset ids: ``cropnav/<env>/<driver>-vN`` named from the env id and the driver, and the
-check that an id is Minari's.
-"""
+"""Names datasets ``cropnav/<env>/<driver>-vN`` from the env id and the driver, and checks that
+an id is Minari's."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
-"""Minari and its local root: the import that names the extra to install, the folder Minari
-keeps its datasets in, its checks, Minari pointed at another folder, and the ids it lists there.
-"""
+"""Finds Minari and its local root: imports Minari (naming the extra to install without it),
+locates and checks the folder it keeps its datasets in, points Minari at another folder and
+lists the ids it reads there."""
 
 from __future__ import annotations
 

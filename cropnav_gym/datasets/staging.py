@@ -1,7 +1,6 @@
-"""Staging: a dataset is there whole or not at all. Each collection writes in a private, locked
-folder of the Minari root and moves the complete dataset into place with one rename; the
-folders of collections that died are removed.
-"""
+"""Keeps a dataset whole or absent: each collection writes in a private, locked folder of the
+Minari root and moves the complete dataset into place with one rename; the folders of
+collections that died are removed."""
 
 from __future__ import annotations
 

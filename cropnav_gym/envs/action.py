@@ -1,4 +1,4 @@
-"""The action check that every CropNav env's ``step`` makes before it clips or reads an action."""
+"""Checks an action as every CropNav env's ``step`` does before it clips or reads it."""
 
 from __future__ import annotations
 

@@ -14,9 +14,7 @@ from gymnasium import spaces
 from cropnav_gym.config import ConfigError
 from cropnav_gym.envs.action import real_action
 from cropnav_gym.envs.episode_info import (
-    INTERVENTION_LOST,
     INTERVENTION_NONE,
-    INTERVENTION_STUCK,
     REWARD_TERMS,
     mission_info,
     robot_info,
@@ -30,6 +28,7 @@ from cropnav_gym.envs.observation import (
     sense,
     sensor_space,
 )
+from cropnav_gym.envs.person import Person
 from cropnav_gym.envs.scenario import Scenario
 from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.sensors import (
@@ -233,6 +232,8 @@ class CropNavEnv(gym.Env):
         self.field: Field | None = None
         self.world: World | None = None
         self.mission: Mission | None = None
+        #: The episode's simulated person: the robot's progress and the interventions.
+        self.person: Person | None = None
         #: The episode's random streams (:mod:`cropnav_gym.streams`), rooted at the reset.
         self.streams: EpisodeStreams | None = None
         self._renderer = None
@@ -280,10 +281,8 @@ class CropNavEnv(gym.Env):
         self.world.reset(self.mission.start, streams.component("robot"))
         for name, sensor in self.sensors.items():
             sensor.reset(streams.sensor(name))
-        self._progress = 0.0
-        self._stuck_since = (0.0, 0.0)
+        self.person = Person(scenario.intervention, mission.path, self.field)
         self._distance = 0.0
-        self._interventions = 0
         self._overlay = {}
         sense(self.world, None, self._read_order)
         return self._observation(), self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
@@ -321,9 +320,8 @@ class CropNavEnv(gym.Env):
         rules = scenario.intervention
         x, y, _ = self.world.pose
         path = self.mission.path
-        s, off_path = path.project(x, y, self._progress - 2.0, self._progress + 5.0)
-        gained = max(0.0, s - self._progress)
-        self._progress += gained
+        person = self.person
+        gained, off_path = person.follow(x, y)
         rewards = {
             "progress": weights.progress * gained,
             "contact": weights.contact * truth.new_contacts,
@@ -336,15 +334,15 @@ class CropNavEnv(gym.Env):
             info = self._info(dict.fromkeys(REWARD_TERMS, 0.0), INTERVENTION_NONE)
             return obs, 0.0, True, False, info
         terminated = False
-        reason = self._intervention_reason(off_path, x, y)
+        reason = person.reason(off_path, x, y, self.world.time)
         if reason != INTERVENTION_NONE:
-            self._interventions += 1
+            person.interventions += 1
             rewards["intervention"] = weights.intervention
             if rules.mode == "terminate":
                 terminated = True
             else:
-                self._place_on_path()
-        if self._progress >= path.length - rules.goal_tolerance:
+                person.place(self.world)
+        if person.progress >= path.length - rules.goal_tolerance:
             rewards["completion"] = weights.completion
             terminated = True
         self._ended = terminated
@@ -385,27 +383,6 @@ class CropNavEnv(gym.Env):
         self._overlay = state["overlay"]
         self._warned_ended = state["warned_ended"]
 
-    def _intervention_reason(self, off_path: float, x: float, y: float) -> int:
-        """This step's intervention code
-        (:data:`~cropnav_gym.envs.episode_info.INTERVENTION_REASONS`)."""
-        rules = self.scenario.intervention
-        now = self.world.time
-        since_time, since_progress = self._stuck_since
-        if self._progress - since_progress >= rules.stuck_progress:
-            self._stuck_since = (now, self._progress)
-        elif now - since_time >= rules.stuck_window:
-            return INTERVENTION_STUCK
-        if off_path > rules.corridor or not self.field.inside(x, y):
-            return INTERVENTION_LOST
-        return INTERVENTION_NONE
-
-    def _place_on_path(self) -> None:
-        path = self.mission.path
-        s = min(self._progress + self.scenario.intervention.place_ahead, path.length)
-        self.world.place(path.point_at(s))
-        self._progress = max(self._progress, s)
-        self._stuck_since = (self.world.time, self._progress)
-
     def _rebuild_sensors(self, scenario: Scenario) -> None:
         """Build afresh each sensor whose spec the episode's draw changed (domain
         randomisation); its observation space, fixed at construction, must hold."""
@@ -424,7 +401,9 @@ class CropNavEnv(gym.Env):
         self._read_order = read_order(self.sensors)
 
     def _observation(self) -> dict[str, np.ndarray]:
-        return observe(self.sensors, self._mission_obs, self.mission.waypoint_s, self._progress)
+        return observe(
+            self.sensors, self._mission_obs, self.mission.waypoint_s, self.person.progress
+        )
 
     def _info(self, rewards: dict[str, float], reason: int) -> dict[str, Any]:
         """The info of the Info section; ``rewards`` has every term, ``reason`` is a code."""
@@ -436,13 +415,13 @@ class CropNavEnv(gym.Env):
             "compass_offset": self.compass.offset,
             "time": world.time,
             "distance": self._distance,
-            "progress": self._progress,
+            "progress": self.person.progress,
             "path_length": self.mission.path.length,
             "contacts": world.contacts,
             "touching": world.touching > 0,
-            "interventions": self._interventions,
+            "interventions": self.person.interventions,
             "intervention": reason,
-            "is_success": self._progress
+            "is_success": self.person.progress
             >= self.mission.path.length - self.scenario.intervention.goal_tolerance,
             "rewards": rewards,
             # copies: an info shares no array with another, which a caller may keep and edit
@@ -513,7 +492,7 @@ class CropNavEnv(gym.Env):
             ]
         )
         reading = self._sensor("gnss", GnssSensor).reading
-        px, py, _ = self.mission.path.point_at(self._progress)
+        px, py, _ = self.mission.path.point_at(self.person.progress)
         spec = self.scenario.robot
         frame = RenderFrame(
             pose=(x, y, theta),
@@ -527,7 +506,7 @@ class CropNavEnv(gym.Env):
             time=self.world.time,
             distance=self._distance,
             contacts=self.world.contacts,
-            interventions=self._interventions,
+            interventions=self.person.interventions,
             mode=self._overlay.get("mode"),
             reference=self._overlay.get("reference"),
         )

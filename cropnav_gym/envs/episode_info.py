@@ -1,6 +1,5 @@
-"""The CropNav info: its reward terms, its intervention codes, the truth about the robot, and
-the episode's mission padded to a fixed shape.
-"""
+"""Assembles the CropNav info's parts: its reward terms and intervention codes, the truth about
+the robot, and the episode's mission padded to a fixed shape."""
 
 from __future__ import annotations
 

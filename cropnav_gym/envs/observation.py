@@ -1,6 +1,5 @@
-"""The CropNav observation: the sensors' read order and spaces, the key of the next waypoints,
-the bound of world coordinates, and the observation assembled from the sensors' readings.
-"""
+"""Lays out the CropNav observation and assembles it: the sensors' read order and spaces, the
+key of the next waypoints, the bound of world coordinates, the readings taken and gathered."""
 
 from __future__ import annotations
 

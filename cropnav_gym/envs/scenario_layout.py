@@ -1,5 +1,5 @@
-"""Field layouts from files: the rows a planting map gives, or the rows around a recorded
-mission (``field.rows_from: waypoints``), and the check that a field holds them.
+"""Derives a field's layout from its files — the rows a planting map gives, or the rows around a
+recorded mission (``field.rows_from: waypoints``) — and checks that a field holds it.
 
 Both the scenario's own check (:class:`~cropnav_gym.envs.scenario.Scenario`) and the loader
 that sets the keys a map gives (:mod:`cropnav_gym.envs.scenario_loader`) read the layout here.

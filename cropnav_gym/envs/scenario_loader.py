@@ -1,4 +1,4 @@
-"""Loading a scenario: from a preset name, a YAML file, the name of a shipped scenario or a dict.
+"""Loads a scenario from a preset name, a YAML file, the name of a shipped scenario or a dict.
 
 A scenario is given as a preset name, a YAML file, the name of one of the repository's
 ``envs/*.yaml`` (``"gappy_stand"``, shipped with the package: :mod:`cropnav_gym.shipped`) or a

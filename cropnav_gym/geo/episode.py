@@ -1,6 +1,5 @@
-"""Episodes as maps: an episode's driven path, mission, recoveries and interventions as a
-GeoJSON FeatureCollection in latitude/longitude, for QGIS or any web map.
-"""
+"""Writes an episode as a map: its driven path, mission, recoveries and interventions as a
+GeoJSON FeatureCollection in latitude/longitude, for QGIS or any web map."""
 
 from __future__ import annotations
 

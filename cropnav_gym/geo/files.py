@@ -1,6 +1,5 @@
-"""What every reader of geo files shares: its error, its size limits, a file's text, the
-check of the points read, and the line it returns.
-"""
+"""Holds what every reader of geo files shares: its error, its size limits, a file's text, the
+check of the points read, and the line it returns."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The field frame: WGS84 latitude/longitude ↔ a field's local metres, and geodesic distance.
+"""Converts WGS84 latitude/longitude to a field's local metres and back, and measures geodesic
+distance.
 
 A field's frame is local metres on the plane tangent to the WGS84 ellipsoid at an origin
 (east-north-up, ENU), turned so that its x axis runs along the rows: :class:`LocalFrame`.

@@ -1,6 +1,5 @@
-"""GeoJSON parsing (RFC 7946): the object a file's text holds, in WGS84, its features and
-their positions.
-"""
+"""Parses GeoJSON (RFC 7946): the object a file's text holds, in WGS84, its features and their
+positions."""
 
 from __future__ import annotations
 

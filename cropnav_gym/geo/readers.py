@@ -1,4 +1,4 @@
-"""Waypoint files and line maps, read as checked WGS84 points.
+"""Reads waypoint files and line maps as checked WGS84 points.
 
 Waypoint files (:func:`read_waypoints`) hold latitude/longitude points as the paper's robot
 records them, one at each row entry and exit:

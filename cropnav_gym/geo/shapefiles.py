@@ -1,6 +1,5 @@
-"""Shapefile lines: the polylines of an ESRI shapefile (its ``.shp``, ``.shx``, ``.dbf`` and
-``.prj``), each part a line, checked part against part and converted to WGS84.
-"""
+"""Reads the polylines of an ESRI shapefile (its ``.shp``, ``.shx``, ``.dbf`` and ``.prj``), each
+part a line, checks its parts against each other and converts them to WGS84."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The lane filter: an EKF on (d_lane, φ) in lane coordinates (paper §II.C, Eq. (1)).
+"""Filters the lane state: an EKF on (d_lane, φ) in lane coordinates (paper §II.C, Eq. (1)).
 
 :func:`predict_lane` predicts with the kinodynamic model, :func:`kalman_correct` corrects with a
 direct measurement of the state, :func:`fuse` re-initialises the state from independent

@@ -1,4 +1,5 @@
-"""Row lines: the least-squares line of one row's points, and the lane measurement it gives.
+"""Fits a row's least-squares line to its scan points and turns the line into a lane
+measurement.
 
 A row's line is y = a + b·x in the scan rotated by the lane-heading estimate (rows along x):
 :func:`fit_line` fits it (refitted once without the outliers), :func:`lane_from_line` turns it
