@@ -13,7 +13,7 @@ HELP = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``cropnav dataset`` actions and their options."""
-    from cropnav_gym.datasets import add_dataset_arguments
+    from cropnav_gym.datasets.command import add_dataset_arguments
 
     add_dataset_arguments(parser)
 
@@ -21,6 +21,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Collect or list."""
     # Minari (and the jax its DataCollector imports) loads only when a dataset command runs
-    from cropnav_gym.datasets import run_dataset
+    from cropnav_gym.datasets.command import run_dataset
 
     return run_dataset(args)

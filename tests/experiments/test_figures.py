@@ -169,7 +169,8 @@ def test_one_run_is_drawn_over_its_field_titled_with_its_metrics(
 
 
 def test_one_run_s_map_is_its_episode_with_the_metrics_asked_for(tmp_path: Path) -> None:
-    from cropnav_gym.geo import LocalFrame, episode_geojson
+    from cropnav_gym.geo.episode import episode_geojson
+    from cropnav_gym.geo.frame import LocalFrame
 
     frame, mission = LocalFrame(*ORIGIN), np.array([[0.0, 0.38], [20.0, 0.38]])
     record = {**ONE_RUN, "trajectory": ONE_TRAJECTORY}
