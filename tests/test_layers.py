@@ -1,7 +1,8 @@
 """The layers point one way: shared geometry and config below the simulator and the sensors,
 the stack on geometry and config alone (it takes the LiDAR's beam geometry,
 ``cropnav_gym.geometry.LidarGeometry``, not the simulator's sensor spec), the learning tasks'
-table below registration, and the learning layer below the experiments and the command line."""
+table below registration, the learning layer below the experiments and the command line, and
+the MHE apart from the MPC (what their solvers share lives in ``cropnav_gym.stack.solvers``)."""
 
 import ast
 from pathlib import Path
@@ -67,6 +68,13 @@ _BELOW_CLI = (
     "cropnav_gym.ray",
 )
 ALLOWED["ray"] = _BELOW_CLI
+#: What the MPC's and the MHE's solvers share lives in the stack's solver home, which builds
+#: on nothing else of the package: estimation and control meet there, not in each other.
+ALLOWED["stack/solvers"] = ("cropnav_gym.stack.solvers",)
+
+#: Layer -> the project modules (prefixes) its files must not import, though the layer around
+#: them allows them.
+FORBIDDEN = {"stack/estimation": ("cropnav_gym.stack.control",)}
 
 #: Arrows against the order that remain, each named: (file, module). None now; one added here
 #: must name its file and module, and the test below fails once it is gone.
@@ -102,6 +110,21 @@ def test_each_layer_imports_only_what_lies_below_it():
     assert not wrong, "back-arrows: " + "; ".join(wrong)
 
 
+def crossed_arrows(package: Path) -> list[str]:
+    """The imports under ``package`` that :data:`FORBIDDEN` rules out."""
+    wrong = []
+    for layer, forbidden in FORBIDDEN.items():
+        for path in sorted((package / layer).rglob("*.py")):
+            relative = path.relative_to(package).as_posix()
+            wrong += [f"{relative} imports {m}" for m in imports(path) if m.startswith(forbidden)]
+    return wrong
+
+
+def test_no_layer_imports_what_it_is_kept_apart_from():
+    wrong = crossed_arrows(PACKAGE)
+    assert not wrong, "crossed arrows: " + "; ".join(wrong)
+
+
 def test_the_known_arrows_still_exist():
     # an arrow removed must leave KNOWN too, so that it cannot come back unnoticed
     for relative, module in KNOWN:
@@ -115,3 +138,19 @@ def test_a_back_arrow_is_caught(tmp_path):
     (found,) = imports(module)
     assert found == "cropnav_gym.sensors.lidar"
     assert not found.startswith(ALLOWED["stack"])
+
+
+def test_an_arrow_between_estimation_and_control_is_caught(tmp_path):
+    # the MHE's solver once took its QP and Newton step from the MPC's module
+    estimation = tmp_path / "stack" / "estimation"
+    estimation.mkdir(parents=True)
+    module = estimation / "mhe_newton.py"
+    module.write_text("from cropnav_gym.stack.control.mpc_sqp import MpcSqpCall\n")
+    assert crossed_arrows(tmp_path) == [
+        "stack/estimation/mhe_newton.py imports cropnav_gym.stack.control.mpc_sqp"
+    ]
+    module.write_text("from cropnav_gym.stack.solvers.qp import box_qp\n")
+    assert crossed_arrows(tmp_path) == []
+    # and the shared home may not lean on either
+    for module_name in ("cropnav_gym.stack.control.mpc_sqp", "cropnav_gym.stack.estimation.mhe"):
+        assert not module_name.startswith(ALLOWED["stack/solvers"])

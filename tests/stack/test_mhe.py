@@ -27,7 +27,7 @@ import pytest
 import cropnav_gym  # noqa: F401  (registers the env ids)
 from cropnav_gym.oracle import OraclePursuit
 from cropnav_gym.stack.estimation import Mhe, MheConfig, MheEstimate
-from cropnav_gym.stack.estimation import condensed as condensed_kernel
+from cropnav_gym.stack.estimation import mhe_newton as newton_kernel
 from cropnav_gym.stack.estimation.mhe import SOLVERS
 from cropnav_gym.stack.model import KinodynamicModel, SkidSteer, wrap_angle
 
@@ -265,7 +265,7 @@ def test_both_solvers_failing_gives_the_prediction_and_recovers(monkeypatch, sol
     if solver == "casadi":
         monkeypatch.setattr(first, "_evaluate", broken)
     else:
-        monkeypatch.setattr(condensed_kernel, "_solve", broken)
+        monkeypatch.setattr(newton_kernel, "_solve", broken)
     monkeypatch.setattr(ipopt, "_evaluate", lambda: None)  # returns, but stats say no
     failed = run(mhe, epochs[40:43])
     assert all(e.solver == "prediction" and not e.success for e in failed)

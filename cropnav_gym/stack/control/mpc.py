@@ -12,17 +12,16 @@ translation ``μ·(v/μ̂)`` is ``v`` and its rotation ``ν̂·ω``. Every wheel
 
 Two solvers of the same problem, chosen by :attr:`MpcConfig.solver`, each warm-started from
 the previous solution shifted by one step and tried in the stack's one solver policy
-(:class:`~cropnav_gym.stack.solver.FallbackNlp`):
+(:class:`~cropnav_gym.stack.solvers.fallback.FallbackNlp`):
 
-- ``"condensed"`` (the default): :mod:`~cropnav_gym.stack.control.condensed`, an SQP in the
+- ``"condensed"`` (the default): :mod:`~cropnav_gym.stack.control.mpc_sqp`, an SQP in the
   wheel commands with the states eliminated, where the wheel limit is a box, so every QP is
-  feasible; numba-compiled, ≈ 0.02–0.05 ms a solve. A solve that does not converge within
-  ``max_iter`` is retried once from the reference inputs with ``4·max_iter`` iterations
-  (``"condensed-cold"``). Every step of it is bounded, so is its time.
+  feasible; numba-compiled. A solve that does not converge within ``max_iter`` is retried
+  once from the reference inputs with ``4·max_iter`` iterations (``"condensed-cold"``).
+  Every step of it is bounded, so is its time.
 - ``"casadi"``: the problem built once in casadi (multiple shooting), ``sqpmethod`` over
-  ``qrqp``, then IPOPT (capped in iterations and wall time) from the same warm start: the
-  solver of earlier releases, kept to compare against (0.4–0.5 ms a solve, ≈ 60–400 ms an
-  IPOPT fallback).
+  ``qrqp``, then IPOPT (capped in iterations and wall time) from the same warm start; to
+  compare against.
 
 An attempt fails when it raised, reported failure, gave a non-finite output or violated a wheel
 limit. When every attempt failed, or the input is not finite, the controller's safe result is
@@ -42,10 +41,10 @@ import numba
 import numpy as np
 
 from cropnav_gym.config import check_range
-from cropnav_gym.stack.casadi_call import BufferedCall
-from cropnav_gym.stack.control.condensed import CondensedCall
+from cropnav_gym.stack.control.mpc_sqp import MpcSqpCall
 from cropnav_gym.stack.model import Horizon, KinodynamicModel, SkidSteer
-from cropnav_gym.stack.solver import Attempt, FallbackNlp, SolverCall
+from cropnav_gym.stack.solvers.casadi_call import BufferedCall
+from cropnav_gym.stack.solvers.fallback import Attempt, FallbackNlp, SolverCall
 
 logger = logging.getLogger(__name__)
 
@@ -233,8 +232,8 @@ class Mpc:
         cfg = self.config
         n, n_x = cfg.horizon, self._n_x
 
-        def call(max_iter: int) -> CondensedCall:
-            return CondensedCall(
+        def call(max_iter: int) -> MpcSqpCall:
+            return MpcSqpCall(
                 n, cfg.dt, cfg.q, cfg.q_terminal, cfg.r, self.skid.track_width,
                 self.wheel_speed_max, cfg.tol, max_iter, cfg.qp_max_iter,
             )  # fmt: skip

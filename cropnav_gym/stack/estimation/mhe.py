@@ -52,28 +52,19 @@ Design choices:
 - **Inputs.** ``u_i`` is the mean commanded ``(v, ω)`` between two epochs, as Eq. (1) uses
   commands, not encoders; the motors' lag (≈ 0.1 s) is not modelled.
 - **Transcription.** By default (``transcription="single"``) the decision variables are ``x_k``
-  and ``m``, and ``x_{k+1..k+N}`` are the dynamics constraint substituted (single shooting): the
-  same minimiser as Eq. (2) with every ``x_i`` a variable (``"multiple"``, also available), but
-  a 6-variable box QP per SQP iteration instead of 36 variables and 30 equalities.
-- **Solvers.** The NLP is built once (SX, positions relative to the window start for
-  conditioning, the cost scaled by ``gnss_std_min²`` so that the tolerances read in metres
-  and radians). The primary solver, warm-started from the previous solution shifted by one
-  epoch, is chosen by ``MheConfig.solver``:
-
-  - ``"condensed"`` (default): :mod:`~cropnav_gym.stack.estimation.condensed`, a projected
-    Newton method over the six variables (exact Hessian, Gauss–Newton's where that is
-    indefinite), numba-compiled: ≈ 0.03 ms a solve where casadi's SQP takes ≈ 0.15 ms, the
-    same estimate to ≈ 1e-5. It needs the single-shooting transcription.
-  - ``"casadi"``: ``sqpmethod`` with ``qrqp`` (exact Hessian, multipliers warm-started too),
-    called through casadi's copy-free buffer interface; the solver of earlier releases, kept to
-    compare against and for ``transcription="multiple"``.
-
-  Both are tried in the stack's one solver policy
-  (:class:`~cropnav_gym.stack.solver.FallbackNlp`): a solve fails when the solver says so,
-  raises, returns non-finite values, violates the bounds or the dynamics; then IPOPT (silent)
-  solves from the same warm start; if that fails too the estimate is the prediction of the
-  previous one through Eq. (1) with ``success=False`` and ``solver="prediction"``. No solve
-  failure ever raises, and none runs unbounded: the primary and its QPs and IPOPT have
+  and ``m``, the later states the dynamics substituted (single shooting); ``"multiple"`` makes
+  every ``x_i`` a variable. Both are built once in casadi
+  (:mod:`~cropnav_gym.stack.estimation.mhe_casadi`).
+- **Solvers.** The primary, warm-started from the previous solution shifted by one epoch, is
+  chosen by ``MheConfig.solver``: ``"condensed"`` (default) is the MHE's own projected Newton
+  method (:mod:`~cropnav_gym.stack.estimation.mhe_newton`; single shooting only),
+  ``"casadi"`` casadi's ``sqpmethod`` over ``qrqp`` (exact Hessian, multipliers warm-started
+  too). Either is tried in the stack's one solver policy
+  (:class:`~cropnav_gym.stack.solvers.fallback.FallbackNlp`): a solve fails when the solver
+  says so, raises, returns non-finite values, violates the bounds or the dynamics; then IPOPT
+  (silent) solves from the same warm start; if that fails too the estimate is the prediction
+  of the previous one through Eq. (1) with ``success=False`` and ``solver="prediction"``. No
+  solve failure ever raises, and none runs unbounded: the primary and its QPs and IPOPT have
   iteration caps, IPOPT a wall-time cap.
 """
 
@@ -83,21 +74,24 @@ import math
 from dataclasses import dataclass
 from typing import Literal, cast
 
-import casadi as ca
-import numba
 import numpy as np
 
 from cropnav_gym.config import check_range
-from cropnav_gym.stack.casadi_call import BufferedCall
-from cropnav_gym.stack.estimation.condensed import CondensedMheCall
+from cropnav_gym.stack.estimation.mhe_newton import MheNewtonCall
+from cropnav_gym.stack.estimation.mhe_nlp import (
+    build_nlp,
+    feasible,
+    fill_problem,
+    ipopt_solver,
+    sqp_solver,
+)
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
-from cropnav_gym.stack.solver import Attempt, FallbackNlp, SolverCall
+from cropnav_gym.stack.solvers.casadi_call import BufferedCall
+from cropnav_gym.stack.solvers.fallback import Attempt, FallbackNlp, SolverCall
 
 __all__ = ["Mhe", "MheConfig", "MheEstimate"]
 
 _TWO_PI = 2.0 * math.pi
-_BOUND_TOL = 1.0e-6  # [-, rad] a solution outside its bounds by more than this has failed
-_DYNAMICS_TOL = 1.0e-5  # [m, rad] largest accepted violation of x_{i+1} = f(x_i, u_i)
 
 SolverName = Literal["condensed", "sqp", "ipopt", "prediction", "none"]
 Transcription = Literal["single", "multiple"]
@@ -111,9 +105,9 @@ class MheConfig:
 
     horizon: int = 10  # [-] N: intervals in the window (N + 1 epochs; 2 s at 5 Hz)
     transcription: Transcription = "single"  # "single": x_k, m; "multiple": every x_i (slower)
-    # "condensed" (default): the numba Newton method of stack/estimation/condensed.py, then
-    # IPOPT; "casadi": casadi's sqpmethod over qrqp, then IPOPT (the solver of earlier
-    # releases, kept to compare against). Both solve Eq. (2) as written, to their tolerances.
+    # "condensed" (default): the numba Newton method of stack/estimation/mhe_newton.py, then
+    # IPOPT; "casadi": casadi's sqpmethod over qrqp, then IPOPT, to compare against. Both
+    # solve Eq. (2) as written, to their tolerances.
     solver: MheSolver = "condensed"
     mu_init: float = 0.97  # [-] prior μ before any data (the robot's nominal on soil)
     nu_init: float = 0.85  # [-] prior ν before any data
@@ -137,9 +131,9 @@ class MheConfig:
     sqp_max_iter: int = 15  # [-] primary iterations (SQP, or condensed Newton) before it failed
     sqp_tol: float = 1.0e-6  # [m, rad] primary stopping tolerance (gradient of the scaled cost)
     qp_max_iter: int = 100  # [-] active-set iterations of one step's QP (qrqp, or the box QP)
-    # [-] the condensed solver's tolerance on the projected gradient of the scaled cost. Its
-    # iterations cost ≈ 2 µs, so it stops tighter than sqp_tol: within ≈ 1e-5 of the exact
-    # minimiser in μ̂, ν̂ (≈ 1e-4 at 1e-6, measured on the synthetic drives of test_mhe.py)
+    # [-] the condensed solver's tolerance on the projected gradient of the scaled cost; its
+    # iterations are cheap, so it stops tighter than sqp_tol: within ≈ 1e-5 of the exact
+    # minimiser in μ̂, ν̂ (≈ 1e-4 at 1e-6, on the synthetic drives of test_mhe.py)
     condensed_tol: float = 1.0e-8
     ipopt_max_iter: int = 200  # [-] iterations of the IPOPT fallback
     ipopt_max_time: float = 0.2  # [s] wall time of the IPOPT fallback (degenerate windows)
@@ -239,37 +233,21 @@ class Mhe:
         self.model = model or KinodynamicModel()
         cfg = self.config
         n = cfg.horizon
-        # layout of the parameter vector p of the NLP
-        self._slices: dict[str, slice] = {}
-        offset = 0
-        for name, size in (
-            ("zx", n + 1),
-            ("zy", n + 1),
-            ("zth", n + 1),
-            ("w_gnss", n + 1),
-            ("w_compass", n + 1),
-            ("v", n),
-            ("omega", n),
-            ("dt", n),
-            ("x_arrival", 3),
-            ("m_arrival", 3),
-            ("w_x", 3),
-            ("w_m", 3),
-        ):
-            self._slices[name] = slice(offset, offset + size)
-            offset += size
-        nlp, window = self._build_nlp(offset)
-        self._n_g = nlp["g"].shape[0]
-        ipopt = BufferedCall(ca.nlpsol("mhe_ipopt", "ipopt", nlp, self._ipopt_options()))
+        nlp, window = build_nlp(self.model, n, cfg.transcription, cfg.gnss_std_min)
+        ipopt = BufferedCall(
+            ipopt_solver(
+                nlp, max_iter=cfg.ipopt_max_iter, max_time=cfg.ipopt_max_time, tol=cfg.ipopt_tol
+            )
+        )
         if cfg.solver == "condensed":
             scale = 0.5 * cfg.gnss_std_min**2
-            condensed = CondensedMheCall(
-                n, scale, cfg.condensed_tol, cfg.sqp_max_iter, cfg.qp_max_iter
-            )
-            primary = Attempt("condensed", condensed)
+            newton = MheNewtonCall(n, scale, cfg.condensed_tol, cfg.sqp_max_iter, cfg.qp_max_iter)
+            primary = Attempt("condensed", newton)
         else:
-            sqp = BufferedCall(ca.nlpsol("mhe_sqp", "sqpmethod", nlp, self._sqp_options()))
-            primary = Attempt("sqp", sqp)
+            sqp = sqp_solver(
+                nlp, max_iter=cfg.sqp_max_iter, tol=cfg.sqp_tol, qp_max_iter=cfg.qp_max_iter
+            )
+            primary = Attempt("sqp", BufferedCall(sqp))
         self.nlp = FallbackNlp("MHE", [primary, Attempt("ipopt", ipopt)], self._feasible)
         self._window = BufferedCall(window)
         args = self.nlp.args
@@ -293,105 +271,6 @@ class Mhe:
         self._w_compass = 1.0 / cfg.compass_std**2
         self._arrival = np.zeros(6)  # (x̃_k, m̃) of this window, world frame
         self.reset()
-
-    def _build_nlp(self, n_p: int) -> tuple[dict[str, ca.SX], ca.Function]:
-        """Eq. (2) as a casadi NLP in the window-local frame (positions minus the window start).
-
-        With ``transcription="single"`` the decision variables are ``x_k`` and ``m`` and the
-        later states are the dynamics constraint ``x_{i+1} = f(x_i, u_i)`` substituted; with
-        ``"multiple"`` every ``x_i`` is a variable and the constraint is an equality ``g = 0``.
-
-        Args:
-            n_p: Length of the parameter vector.
-
-        Returns:
-            The ``{"x", "p", "f", "g"}`` problem, and the function ``(w, p) -> states`` that
-            gives the (3, N + 1) window states of a decision vector.
-        """
-        n = self.config.horizon
-        m = ca.SX.sym("m", 3)
-        p = ca.SX.sym("p", n_p)
-        s = self._slices
-        v, omega, dt = p[s["v"]], p[s["omega"]], p[s["dt"]]
-
-        def step(x: ca.SX, i: int) -> ca.SX:
-            return self.model.discrete(x, ca.vertcat(v[i], omega[i]), m[0], m[1], dt[i])
-
-        if self.config.transcription == "multiple":
-            states = ca.SX.sym("X", 3, n + 1)
-            w = ca.vertcat(ca.vec(states), m)
-            g = ca.vertcat(*[states[:, i + 1] - step(states[:, i], i) for i in range(n)])
-        else:
-            first = ca.SX.sym("x_k", 3)
-            columns = [first]
-            for i in range(n):
-                columns.append(step(columns[-1], i))
-            states = ca.horzcat(*columns)
-            w = ca.vertcat(first, m)
-            g = ca.SX(0, 1)
-        window = ca.Function("mhe_window", [w, p], [states], ["w", "p"], ["states"])
-        return {"x": w, "p": p, "f": self._cost(states, m, p), "g": g}, window
-
-    def _cost(self, states: ca.SX, m: ca.SX, p: ca.SX) -> ca.SX:
-        """The objective of Eq. (2): arrival costs on ``x_k`` and ``m`` plus weighted residuals.
-
-        Args:
-            states: (3, N + 1) window states, window-local positions.
-            m: ``(μ, ν, Δθ)``.
-            p: The parameter vector.
-
-        Returns:
-            The scalar cost, times ``gnss_std_min²/2`` (the same minimiser; the SQP's
-            tolerances then read in metres and radians).
-        """
-        s = self._slices
-        zx, zy, zth = p[s["zx"]], p[s["zy"]], p[s["zth"]]
-        w_gnss, w_compass = p[s["w_gnss"]], p[s["w_compass"]]
-        x_arrival, m_arrival = p[s["x_arrival"]], p[s["m_arrival"]]
-        w_x, w_m = p[s["w_x"]], p[s["w_m"]]
-        cost = ca.dot(w_x, (states[:, 0] - x_arrival) ** 2) + ca.dot(w_m, (m - m_arrival) ** 2)
-        # y − h = (p_x − z_x, p_y − z_y, θ − (z_θ + Δθ)), the paper's measurement model
-        residual_x = states[0, :].T - zx
-        residual_y = states[1, :].T - zy
-        residual_th = states[2, :].T - (zth + m[2])
-        cost += ca.dot(w_gnss, residual_x**2 + residual_y**2) + ca.dot(w_compass, residual_th**2)
-        return 0.5 * self.config.gnss_std_min**2 * cost
-
-    def _sqp_options(self) -> dict:
-        cfg = self.config
-        return {
-            "qpsol": "qrqp",
-            "qpsol_options": {
-                "print_iter": False,
-                "print_header": False,
-                "print_info": False,
-                "error_on_fail": False,
-                "max_iter": cfg.qp_max_iter,
-            },
-            "hessian_approximation": "exact",
-            "max_iter": cfg.sqp_max_iter,
-            "tol_pr": cfg.sqp_tol,
-            "tol_du": cfg.sqp_tol,
-            "print_header": False,
-            "print_iteration": False,
-            "print_status": False,
-            "print_time": False,
-            "show_eval_warnings": False,
-            "error_on_fail": False,
-        }
-
-    def _ipopt_options(self) -> dict:
-        cfg = self.config
-        return {
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.max_iter": cfg.ipopt_max_iter,
-            "ipopt.max_wall_time": cfg.ipopt_max_time,
-            "ipopt.tol": cfg.ipopt_tol,
-            "print_time": False,
-            "show_eval_warnings": False,
-            "error_on_fail": False,
-        }
 
     def reset(
         self,
@@ -665,7 +544,7 @@ class Mhe:
     ) -> None:
         """Writes the window's measurements, inputs and arrival cost into p and the warm start
         into x0, in the window-local frame (``guess`` is moved into it, in place)."""
-        _fill_problem(
+        fill_problem(
             self._z, self._w_gnss_window, self._w_compass_window, self._u, self._dt,
             guess, m_guess, arrival, w_x, w_m, self._p, self.nlp.args["x0"],
         )  # fmt: skip
@@ -692,7 +571,7 @@ class Mhe:
     def _feasible(call: SolverCall) -> bool:
         """Whether a converged, finite solution has finite constraints and keeps its bounds
         and, for multiple shooting, the dynamics."""
-        return _feasible(call.res["x"], call.args["lbx"], call.args["ubx"], call.res["g"])
+        return feasible(call.res["x"], call.args["lbx"], call.args["ubx"], call.res["g"])
 
     def _window_states(self, call: SolverCall) -> np.ndarray:
         """(N + 1, 3) window-local states of a solver's solution."""
@@ -718,70 +597,3 @@ class Mhe:
             epochs=0,
             window=np.zeros((0, 3)),
         )
-
-
-@numba.njit(cache=True, nogil=True)
-def _fill_problem(
-    z: np.ndarray,
-    w_gnss: np.ndarray,
-    w_compass: np.ndarray,
-    u: np.ndarray,
-    dt: np.ndarray,
-    guess: np.ndarray,
-    m_guess: np.ndarray,
-    arrival: np.ndarray,
-    w_x: np.ndarray,
-    w_m: np.ndarray,
-    p: np.ndarray,
-    x0: np.ndarray,
-) -> None:
-    """The parameter vector ``p`` of Eq. (2) in the window-local frame (positions minus the
-    guess's first one) and the warm start ``x0``, moving ``guess`` into that frame.
-
-    ``p`` is laid out as :class:`Mhe`'s slices: z_x, z_y, z_θ, w_gnss, w_compass (N + 1 each),
-    v, ω, dt (N each), x̃_k, m̃, w_x, w_m (3 each). Each compass reading is unwrapped to within
-    π of the warm start's ``θ_i − Δθ``. ``x0`` is ``(x_k, m)`` (single shooting) or every
-    state and ``m`` (multiple). Compiled: numpy spent ≈ 20 µs on these few dozen numbers.
-    """
-    e = z.shape[0]
-    n = e - 1
-    origin_x, origin_y = guess[0, 0], guess[0, 1]
-    two_pi = 2.0 * math.pi
-    for i in range(e):
-        p[i] = z[i, 0] - origin_x
-        p[e + i] = z[i, 1] - origin_y
-        raw = z[i, 2]
-        p[2 * e + i] = raw + two_pi * np.round((guess[i, 2] - m_guess[2] - raw) / two_pi)
-        p[3 * e + i] = w_gnss[i]
-        p[4 * e + i] = w_compass[i]
-        guess[i, 0] -= origin_x
-        guess[i, 1] -= origin_y
-    at = 5 * e
-    for i in range(n):
-        p[at + i] = u[i, 0]
-        p[at + n + i] = u[i, 1]
-        p[at + 2 * n + i] = dt[i]
-    at += 3 * n
-    p[at], p[at + 1], p[at + 2] = arrival[0] - origin_x, arrival[1] - origin_y, arrival[2]
-    for a in range(3):
-        p[at + 3 + a] = arrival[3 + a]
-        p[at + 6 + a] = w_x[a]
-        p[at + 9 + a] = w_m[a]
-    states = x0.shape[0] - 3
-    for k in range(states):
-        x0[k] = guess[k // 3, k % 3]
-    for a in range(3):
-        x0[states + a] = m_guess[a]
-
-
-@numba.njit(cache=True, nogil=True)
-def _feasible(w: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, g: np.ndarray) -> bool:
-    """Whether ``w`` keeps its bounds (to ``_BOUND_TOL``) and every dynamics gap ``g`` is
-    finite and below ``_DYNAMICS_TOL``."""
-    for i in range(w.shape[0]):
-        if w[i] < lbx[i] - _BOUND_TOL or w[i] > ubx[i] + _BOUND_TOL:
-            return False
-    for value in g:  # noqa: SIM110 (a plain loop compiles to a tight one)
-        if not abs(value) <= _DYNAMICS_TOL:  # False for NaN too
-            return False
-    return True

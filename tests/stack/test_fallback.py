@@ -4,8 +4,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from cropnav_gym.stack.casadi_call import BufferedCall
-from cropnav_gym.stack.solver import Attempt, FallbackNlp, reported_success
+from cropnav_gym.stack.solvers.casadi_call import BufferedCall
+from cropnav_gym.stack.solvers.fallback import Attempt, FallbackNlp, reported_success
 
 QUIET = {"print_time": False, "error_on_fail": False}
 

@@ -1,13 +1,13 @@
-"""The condensed SQP of Eq. (3): its derivatives in closed form against finite differences, its
+"""The MPC's SQP of Eq. (3): its derivatives in closed form against finite differences, its
 solutions against IPOPT on the multiple-shooting problem, its box, its caps and bad input."""
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from cropnav_gym.stack.control import condensed
-from cropnav_gym.stack.control.condensed import CondensedCall
+from cropnav_gym.stack.control import mpc_sqp
 from cropnav_gym.stack.control.mpc import MpcConfig
+from cropnav_gym.stack.control.mpc_sqp import MpcSqpCall
 from cropnav_gym.stack.model import KinodynamicModel, SkidSteer
 
 N, DT, L, V_MAX = 20, 0.1, 0.5, 1.0
@@ -17,8 +17,8 @@ WEIGHTS[0], WEIGHTS[1], WEIGHTS[2, :2] = CFG.q, CFG.q_terminal, CFG.r
 N_X = 3 * (N + 1)
 
 
-def call(max_iter: int = 20, tol: float = 1e-8, qp_max_iter: int = 200) -> CondensedCall:
-    return CondensedCall(N, DT, CFG.q, CFG.q_terminal, CFG.r, L, V_MAX, tol, max_iter, qp_max_iter)
+def call(max_iter: int = 20, tol: float = 1e-8, qp_max_iter: int = 200) -> MpcSqpCall:
+    return MpcSqpCall(N, DT, CFG.q, CFG.q_terminal, CFG.r, L, V_MAX, tol, max_iter, qp_max_iter)
 
 
 def problem(rng: np.random.Generator, offset: float = 0.3):
@@ -58,7 +58,7 @@ def ipopt_reference() -> ca.Function:
     return ca.nlpsol("reference", "ipopt", nlp, {"print_time": False, "ipopt": options})
 
 
-def solve(solver: CondensedCall, state, x_ref, u_ref, mu, nu, guess=None) -> dict:
+def solve(solver: MpcSqpCall, state, x_ref, u_ref, mu, nu, guess=None) -> dict:
     solver.args["p"][:] = np.r_[state, x_ref.ravel(), u_ref.ravel(), mu, nu]
     solver.args["x0"][N_X:] = (u_ref if guess is None else guess).ravel()
     solver()
@@ -78,20 +78,20 @@ def test_gradient_and_hessians_match_finite_differences():
     psi, big_s, small_s = np.zeros((N, 3, 2)), np.zeros((N + 2, 3, 3)), np.zeros((N + 2, 3))
 
     def cost(w):
-        return condensed._rollout(state, w, x_ref, u_ref, WEIGHTS, mu, nu, DT, L, np.zeros_like(xs))
+        return mpc_sqp._rollout(state, w, x_ref, u_ref, WEIGHTS, mu, nu, DT, L, np.zeros_like(xs))
 
     def gradient(w):
         rolled = np.zeros_like(xs)
-        condensed._rollout(state, w, x_ref, u_ref, WEIGHTS, mu, nu, DT, L, rolled)
+        mpc_sqp._rollout(state, w, x_ref, u_ref, WEIGHTS, mu, nu, DT, L, rolled)
         grad = np.zeros(2 * N)
-        condensed._gradient(
+        mpc_sqp._gradient(
             w, rolled, x_ref, u_ref, WEIGHTS, mu, nu, DT, L, psi, big_s, small_s, grad
         )
         return grad
 
     def rollout(w):
         rolled = np.zeros_like(xs)
-        condensed._rollout(state, w, x_ref, u_ref, WEIGHTS, mu, nu, DT, L, rolled)
+        mpc_sqp._rollout(state, w, x_ref, u_ref, WEIGHTS, mu, nu, DT, L, rolled)
         return rolled.ravel()
 
     def central(f, w, eps=1e-6):
@@ -107,7 +107,7 @@ def test_gradient_and_hessians_match_finite_differences():
     np.testing.assert_allclose(grad, central(cost, w), atol=1e-7)
     # Gauss-Newton: Jᵀ D J + Tᵀ R T with J = ∂x/∂w by differences
     gauss_newton = np.zeros((2 * N, 2 * N))
-    condensed._gauss_newton_hessian(psi, big_s, WEIGHTS, mu, L, np.zeros((N, 3, 2)), gauss_newton)
+    mpc_sqp._gauss_newton_hessian(psi, big_s, WEIGHTS, mu, L, np.zeros((N, 3, 2)), gauss_newton)
     jacobian = central(rollout, w)
     d = np.r_[np.zeros(3), np.tile(CFG.q, N - 1), CFG.q_terminal]
     t = np.kron(np.eye(N), [[mu / 2, mu / 2], [-1 / L, 1 / L]])
@@ -118,8 +118,8 @@ def test_gradient_and_hessians_match_finite_differences():
     # the exact Hessian: the gradient's differences
     exact = gauss_newton.copy()
     rolled = np.zeros_like(xs)
-    condensed._rollout(state, w, x_ref, u_ref, WEIGHTS, mu, nu, DT, L, rolled)
-    condensed._add_curvature(w, rolled, x_ref, WEIGHTS, mu, nu, DT, L, exact, np.zeros(N + 1))
+    mpc_sqp._rollout(state, w, x_ref, u_ref, WEIGHTS, mu, nu, DT, L, rolled)
+    mpc_sqp._add_curvature(w, rolled, x_ref, WEIGHTS, mu, nu, DT, L, exact, np.zeros(N + 1))
     np.testing.assert_allclose(exact, central(gradient, w), atol=1e-7)
     assert np.abs(exact - gauss_newton).max() > 1e-3  # the curvature term is not nothing
 

@@ -1,8 +1,11 @@
 """One solver policy for the stack's NLPs: solvers tried in order, the first acceptable wins.
 
-The MPC (Eq. (3)) and the MHE (Eq. (2)) are each built once as a casadi NLP with a primary
-solver (``sqpmethod`` over ``qrqp``, warm-started) and a fallback (IPOPT). Both follow the same
-policy, which lives here once::
+The MPC (Eq. (3)) and the MHE (Eq. (2)) each solve their problem through a :class:`FallbackNlp`
+over a list of attempts. By default the MPC's are its own SQP
+(:mod:`~cropnav_gym.stack.control.mpc_sqp`) warm-started, then the same from the reference
+inputs with more iterations; the MHE's are its own Newton method
+(:mod:`~cropnav_gym.stack.estimation.mhe_newton`), then IPOPT. With ``solver="casadi"`` either
+runs casadi's ``sqpmethod`` over ``qrqp`` first, then IPOPT. The policy is the same for all::
 
     nlp = FallbackNlp("mpc", [Attempt("sqp", sqp_call), Attempt("ipopt", ipopt_call)], valid)
     nlp.args["x0"][:] = guess          # the problem's arguments: the first attempt's buffers
@@ -17,7 +20,7 @@ raises (casadi reports its internal errors as ``RuntimeError``) is a failed atte
 exception is a bug and propagates. What to do when every attempt failed stays with the owner
 (the MPC replays its previous plan or stops, the MHE predicts), as do the names it reports then.
 
-Adding an attempt (a cold-started SQP retry, say) is one more :class:`Attempt` in the list,
+Adding an attempt (another solver, or a retry from another start) is one more :class:`Attempt`,
 with its own call (a :class:`SolverCall`: a BufferedCall of the same casadi Function, say) and a
 :attr:`Attempt.prepare` that changes its copy of the arguments; changing what counts as
 converged for one solver is its :attr:`Attempt.converged`.
@@ -46,8 +49,9 @@ __all__ = [
 class SolverCall(Protocol):
     """What an attempt runs: a solver reading ``args`` and writing ``res`` in place.
 
-    :class:`~cropnav_gym.stack.casadi_call.BufferedCall` (a casadi solver) and
-    :class:`~cropnav_gym.stack.control.condensed.CondensedCall` (the MPC's own) are two.
+    :class:`~cropnav_gym.stack.solvers.casadi_call.BufferedCall` (a casadi solver),
+    :class:`~cropnav_gym.stack.control.mpc_sqp.MpcSqpCall` (the MPC's own) and
+    :class:`~cropnav_gym.stack.estimation.mhe_newton.MheNewtonCall` (the MHE's own) are three.
     """
 
     args: dict[str, np.ndarray]  # the inputs by casadi's names (x0, p, lbx, …): fill in place

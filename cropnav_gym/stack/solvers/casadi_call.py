@@ -9,9 +9,9 @@ import numpy as np
 class BufferedCall:
     """A casadi Function called through its copy-free buffer interface.
 
-    A plain call converts every numpy argument to a casadi matrix and back, ≈ 30 µs per call
-    here; the buffer reads and writes the numpy arrays ``args`` and ``res`` in place (update
-    them with ``[:] =``, never rebind them).
+    A plain call converts every numpy argument to a casadi matrix and back; the buffer reads
+    and writes the numpy arrays ``args`` and ``res`` in place (update them with ``[:] =``, never
+    rebind them).
     """
 
     def __init__(self, function: ca.Function) -> None:

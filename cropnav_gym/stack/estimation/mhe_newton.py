@@ -1,4 +1,4 @@
-"""Eq. (2) solved in its own structure: a projected Newton method over six numbers.
+"""The MHE's own solver: Eq. (2) by a projected Newton method over six numbers.
 
 With the dynamics substituted (single shooting, the MHE's default transcription) the MHE's
 decision variables are the window's first state ``x_k`` and the parameters ``m = (μ, ν, Δθ)``:
@@ -10,20 +10,21 @@ and compass residuals of every epoch), so each iteration is::
                                         (S_{i+1} = A_i S_i + ∂f/∂(μ, ν), A_i the step's Jacobian)
     g = 2c Σ_j w_j r_j ∇r_j,   H_GN = 2c Σ_j w_j ∇r_j ∇r_jᵀ
     H = H_GN + 2c Σ_j w_j r_j ∇²r_j             (exact; closed form, see _add_curvature)
-    d = argmin ½ dᵀ H d + gᵀ d  s.t. the box    (the MPC's primal active set; H_GN's where H
-                                                 is not positive definite)
+    d = argmin ½ dᵀ H d + gᵀ d  s.t. the box    (the shared primal active set; H_GN's where
+                                                 H is not positive definite)
     z ← z + α d                                 (Armijo backtracking on the true cost)
 
 ``H_GN`` is positive definite (the arrival cost weighs every variable), so every step descends.
 The exact Hessian matters while the window fills: with two or three epochs, weak priors and a
-compass off by half a turn the residuals are large, and Gauss–Newton alone crawled (50
-iterations without converging, measured), where Newton's steps converge in a few. The fixed
+compass off by half a turn the residuals are large, Gauss–Newton alone needs more than 50
+iterations there, and Newton's steps converge in a few. The fixed
 point is the KKT point of Eq. (2) that casadi's exact-Hessian SQP converges to
 (``tests/stack/test_mhe.py`` checks the two against each other). The solve ends when the
 projected gradient of the scaled cost is below ``tol``, or when a step's predicted decrease is
 below the cost's rounding. The kernel is numba-compiled (cached on disk), allocation-free per
 call and bounded: ``max_iter`` iterations, each of at most two QPs of at most ``qp_max_iter``
-active-set steps, and 30 backtracking steps.
+active-set steps, and 30 backtracking steps. The box QP, the Newton step, the line search's
+constants, the sinc terms and the statistics are the MPC's too (:mod:`cropnav_gym.stack.solvers`).
 """
 
 from __future__ import annotations
@@ -33,23 +34,15 @@ import math
 import numba
 import numpy as np
 
-from cropnav_gym.stack.control.condensed import (
-    STATUS,
-    newton_step,
-    project,
-    sinc_pair,
-    sinc_second,
-    solve_stats,
-)
+from cropnav_gym.stack.solvers.arc import project, sinc_pair, sinc_second
+from cropnav_gym.stack.solvers.newton import ARMIJO, BACKTRACKS, RESOLUTION, newton_step
+from cropnav_gym.stack.solvers.qp import ACTIVE_TOL
+from cropnav_gym.stack.solvers.stats import solve_stats
 
-__all__ = ["STATUS", "CondensedMheCall"]
+__all__ = ["MheNewtonCall"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
-_ARMIJO = 1.0e-4  # [-] sufficient-decrease fraction of the line search
-_BACKTRACKS = 30  # [-] halvings of the step before the line search gives up
-_ACTIVE_TOL = 1.0e-12  # [-] a variable this close to its bound is at it
-_RESOLUTION = 1.0e-13  # [-] a predicted decrease below this fraction of the cost is rounding
 _N_Z = 6  # [-] decision variables: x_k (3), μ, ν, Δθ
 _N_S = 5  # [-] the variables the states depend on: x_k (3), μ, ν
 
@@ -219,7 +212,8 @@ def _solve(
     work: np.ndarray,
     int_work: np.ndarray,
 ) -> int:
-    """Projected Gauss–Newton on Eq. (2); the return code (an index into :data:`STATUS`).
+    """Projected Newton on Eq. (2); the return code (an index into
+    :data:`~cropnav_gym.stack.solvers.stats.STATUS`).
 
     ``settings`` is ``(N, scale, tol, max_iter, qp_max_iter)``; ``guess`` is projected onto
     the box ``[lbx, ubx]``; ``out`` receives the last accepted ``z``, ``states`` its window
@@ -259,9 +253,9 @@ def _solve(
         counts[0] = iteration
         worst = 0.0  # the projected gradient: what a move inside the box could still reduce
         for i in range(_N_Z):
-            if z[i] <= lbx[i] + _ACTIVE_TOL and grad[i] > 0.0:
+            if z[i] <= lbx[i] + ACTIVE_TOL and grad[i] > 0.0:
                 continue
-            if z[i] >= ubx[i] - _ACTIVE_TOL and grad[i] < 0.0:
+            if z[i] >= ubx[i] - ACTIVE_TOL and grad[i] < 0.0:
                 continue
             worst = max(worst, abs(grad[i]))
         if not math.isfinite(worst):
@@ -285,15 +279,15 @@ def _solve(
             code = 3
             break
         counts[1] += used
-        if -slope <= _RESOLUTION * (1.0 + abs(cost)):
+        if -slope <= RESOLUTION * (1.0 + abs(cost)):
             code = 0
             break
         alpha, accepted, trial_cost = 1.0, False, cost
-        for _ in range(_BACKTRACKS):
+        for _ in range(BACKTRACKS):
             for i in range(_N_Z):
                 trial[i] = min(max(z[i] + alpha * step[i], lbx[i]), ubx[i])
             trial_cost = _cost(trial, p, n, scale, trial_xs, no_sens, grad, hess)
-            if math.isfinite(trial_cost) and trial_cost <= cost + _ARMIJO * alpha * slope:
+            if math.isfinite(trial_cost) and trial_cost <= cost + ARMIJO * alpha * slope:
                 accepted = True
                 break
             alpha *= 0.5
@@ -307,21 +301,21 @@ def _solve(
     return code
 
 
-class CondensedMheCall:
-    """The Gauss–Newton MHE behind the interface of a buffered casadi solver call.
+class MheNewtonCall:
+    """The MHE's Newton method behind the interface of a buffered casadi solver call.
 
-    It reads and writes the same vectors as the single-shooting casadi problem of
-    :class:`~cropnav_gym.stack.estimation.mhe.Mhe` (``x0``, ``p``, ``lbx``, ``ubx``; ``res["x"]``
-    the solution ``(x_k, μ, ν, Δθ)``), so the two are interchangeable attempts of one
-    :class:`~cropnav_gym.stack.solver.FallbackNlp`; ``res["states"]`` holds the solution's
-    window (N + 1, 3, flattened) as well. The multipliers are written as zeros: a Gauss–Newton
-    method needs no dual warm start.
+    It reads and writes the same vectors as the single-shooting casadi problem
+    (:mod:`~cropnav_gym.stack.estimation.mhe_casadi`: ``x0``, ``p``, ``lbx``, ``ubx``;
+    ``res["x"]`` the solution ``(x_k, μ, ν, Δθ)``), so the two are interchangeable attempts of
+    one :class:`~cropnav_gym.stack.solvers.fallback.FallbackNlp`; ``res["states"]`` holds the
+    solution's window (N + 1, 3, flattened) as well. The multipliers are written as zeros: a
+    primal method needs no dual warm start.
 
     Args:
         horizon: N.
         scale: The cost's factor (``gnss_std_min²/2``).
         tol: Largest projected gradient of the scaled cost accepted as converged.
-        max_iter: Gauss–Newton iterations per solve.
+        max_iter: Newton iterations per solve.
         qp_max_iter: Active-set steps of one box QP.
     """
 

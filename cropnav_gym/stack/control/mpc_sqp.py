@@ -1,4 +1,4 @@
-"""Eq. (3) solved in its own structure: a condensed SQP over the wheel commands.
+"""The MPC's own solver: Eq. (3) as an SQP over the wheel commands, the states condensed out.
 
 The MPC's problem has three states, two inputs and only input constraints (every wheel command
 within ±v_max). Eliminating the states by simulating Eq. (1) forward from x̂ (single shooting)
@@ -27,10 +27,12 @@ column, so ``∂x_k/∂x_m = Φ_k Φ_m⁻¹`` with ``Φ_k = I + E(p_k − p_0)``
 term comes from the positions alone (:func:`_add_curvature`), in O(N²) too.
 
 The fixed point is a KKT point of Eq. (3), the one the multiple-shooting casadi problem
-converges to (``tests/stack/test_condensed.py`` checks it against IPOPT: never a higher cost,
-the same plan to 1e-5). The kernel is numba-compiled once (cached on disk), allocation-free per
-call, and bounded: at most ``max_iter`` SQP iterations, each of at most two QPs (exact, then
-Gauss–Newton) of at most ``qp_max_iter`` active-set steps, and 30 backtracking steps.
+converges to (``tests/stack/test_mpc_sqp.py`` checks it against IPOPT: never a higher cost,
+the same plan to 1e-5). The kernel is numba-compiled (cached on disk), allocation-free per call,
+and bounded: at most ``max_iter`` SQP iterations, each of at most two QPs (exact, then
+Gauss–Newton) of at most ``qp_max_iter`` active-set steps, and 30 backtracking steps. The box
+QP, the Newton step, the line search's constants, the sinc terms and the statistics are the
+ones the MHE's solver uses too (:mod:`cropnav_gym.stack.solvers`).
 """
 
 from __future__ import annotations
@@ -40,40 +42,15 @@ import math
 import numba
 import numpy as np
 
-__all__ = [
-    "STATUS",
-    "CondensedCall",
-    "box_qp",
-    "newton_step",
-    "project",
-    "sinc_pair",
-    "sinc_second",
-    "solve_stats",
-    "work_sizes",
-]
+from cropnav_gym.stack.solvers.arc import project, sinc_pair, sinc_second
+from cropnav_gym.stack.solvers.newton import ARMIJO, BACKTRACKS, RESOLUTION, newton_step
+from cropnav_gym.stack.solvers.qp import ACTIVE_TOL
+from cropnav_gym.stack.solvers.stats import solve_stats
+
+__all__ = ["MpcSqpCall", "work_sizes"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 _inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-
-_SINC_SERIES = 1.0e-4  # [-] the model's threshold for sinc's series (stack/model.py)
-_ARMIJO = 1.0e-4  # [-] sufficient-decrease fraction of the line search
-_BACKTRACKS = 30  # [-] halvings of the step before the line search gives up
-_ACTIVE_TOL = 1.0e-12  # [m/s] a wheel command this close to its bound is at it
-# [-] a predicted decrease below this fraction of the cost cannot be told from rounding (the
-# cost is a sum of ≈ 100 terms, each good to ≈ 1e-16 of itself)
-_RESOLUTION = 1.0e-13
-
-#: The kernel's return codes, by name (the solver statistics' ``return_status``).
-STATUS = ("converged", "max_iter", "line_search", "qp_max_iter", "not_finite")
-
-
-@_inline
-def sinc_pair(a: float) -> tuple[float, float]:
-    """``sin(a)/a`` and its derivative, with their series near 0 (as in stack/model.py)."""
-    if abs(a) < _SINC_SERIES:
-        return 1.0 - a * a / 6.0, -a / 3.0
-    s, c = math.sin(a), math.cos(a)
-    return s / a, (a * c - s) / (a * a)
 
 
 @_inline
@@ -248,21 +225,6 @@ def _gauss_newton_hessian(
         hess[2 * j + 1, 2 * j + 1] += trt11
 
 
-@_inline
-def sinc_second(a: float) -> float:
-    """``d²/da² sin(a)/a``, with its series near 0."""
-    if abs(a) < _SINC_SERIES:
-        return -1.0 / 3.0 + a * a / 10.0
-    s, c = math.sin(a), math.cos(a)
-    return (2.0 * s - 2.0 * a * c - a * a * s) / (a * a * a)
-
-
-@_inline
-def project(lam_x: float, lam_y: float, cm: float, sm: float, p: float, q: float) -> float:
-    """``Re(conj(Λ)·(p + jq)·e^{j·mid})`` with ``e^{j·mid} = cm + j·sm``."""
-    return lam_x * (p * cm - q * sm) + lam_y * (p * sm + q * cm)
-
-
 @_jit
 def _add_curvature(
     w: np.ndarray,
@@ -346,137 +308,12 @@ def _projected_gradient(w: np.ndarray, grad: np.ndarray, limit: float) -> float:
     for i in range(2 * w.shape[0]):
         value = w[i // 2, i % 2]
         g = grad[i]
-        if value <= -limit + _ACTIVE_TOL and g > 0.0:
+        if value <= -limit + ACTIVE_TOL and g > 0.0:
             continue  # at the lower bound, pushed out of the box
-        if value >= limit - _ACTIVE_TOL and g < 0.0:
+        if value >= limit - ACTIVE_TOL and g < 0.0:
             continue
         worst = max(worst, abs(g))
     return worst
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract"})
-def box_qp(
-    hess: np.ndarray,
-    grad: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    max_iter: int,
-    step: np.ndarray,
-    side: np.ndarray,
-    chol: np.ndarray,
-    rhs: np.ndarray,
-    free: np.ndarray,
-) -> int:
-    """``step = argmin ½ dᵀ H d + gᵀ d, lower <= d <= upper`` (with ``lower <= 0 <= upper``) by a
-    primal active-set method from d = 0; the number of iterations used, -1 past ``max_iter``,
-    -2 if H is not positive definite on a free set it meets.
-
-    ``side`` marks each variable free (0), at its lower (-1) or upper (+1) bound: it is the
-    working set the method starts from (variables pinned at a bound where the gradient pushes
-    out of the box) and ends with. ``chol``, ``rhs`` and ``free`` are work space.
-    """
-    size = grad.shape[0]
-    for i in range(size):
-        step[i] = 0.0
-        side[i] = 0
-        if upper[i] <= _ACTIVE_TOL and grad[i] < 0.0:
-            side[i] = 1
-        elif lower[i] >= -_ACTIVE_TOL and grad[i] > 0.0:
-            side[i] = -1
-    for iteration in range(max_iter):
-        count = 0
-        for i in range(size):
-            if side[i] == 0:
-                free[count] = i
-                count += 1
-        # the Newton step on the free variables: H_FF p = −(H d + g)_F
-        for a in range(count):
-            i = free[a]
-            value = grad[i]
-            for k in range(size):
-                value += hess[i, k] * step[k]
-            rhs[a] = -value
-            for b in range(a + 1):
-                chol[a, b] = hess[i, free[b]]
-        for a in range(count):  # Cholesky, in place in the lower triangle
-            for b in range(a + 1):
-                value = chol[a, b]
-                for k in range(b):
-                    value -= chol[a, k] * chol[b, k]
-                if a == b:
-                    if value <= 0.0:
-                        return -2  # not positive definite on the free variables
-                    chol[a, a] = math.sqrt(value)
-                else:
-                    chol[a, b] = value / chol[b, b]
-        for a in range(count):
-            value = rhs[a]
-            for k in range(a):
-                value -= chol[a, k] * rhs[k]
-            rhs[a] = value / chol[a, a]
-        for a in range(count - 1, -1, -1):
-            value = rhs[a]
-            for k in range(a + 1, count):
-                value -= chol[k, a] * rhs[k]
-            rhs[a] = value / chol[a, a]
-        # the longest fraction of it that stays in the box, and which bound stops it
-        alpha, blocking, blocking_side = 1.0, -1, 0
-        for a in range(count):
-            i, p = free[a], rhs[a]
-            if p < 0.0 and step[i] + alpha * p < lower[i]:
-                alpha, blocking, blocking_side = (lower[i] - step[i]) / p, i, -1
-            elif p > 0.0 and step[i] + alpha * p > upper[i]:
-                alpha, blocking, blocking_side = (upper[i] - step[i]) / p, i, 1
-        alpha = max(alpha, 0.0)
-        for a in range(count):
-            step[free[a]] += alpha * rhs[a]
-        if blocking >= 0:
-            side[blocking] = blocking_side
-            step[blocking] = lower[blocking] if blocking_side < 0 else upper[blocking]
-            continue
-        # at the minimiser on this working set: release the bound whose multiplier is most
-        # negative, or stop (every bound held pushes outwards)
-        worst, release = -1.0e-12, -1
-        for i in range(size):
-            if side[i] == 0:
-                continue
-            value = grad[i]
-            for k in range(size):
-                value += hess[i, k] * step[k]
-            multiplier = value if side[i] < 0 else -value
-            if multiplier < worst:
-                worst, release = multiplier, i
-        if release < 0:
-            return iteration + 1
-        side[release] = 0
-    return -1
-
-
-@_jit
-def newton_step(
-    exact: np.ndarray,
-    gauss_newton: np.ndarray,
-    grad: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    qp_max_iter: int,
-    step: np.ndarray,
-    side: np.ndarray,
-    chol: np.ndarray,
-    rhs: np.ndarray,
-    free: np.ndarray,
-) -> tuple[int, bool, float]:
-    """One SQP iteration's step: :func:`box_qp` on the exact Hessian, or on the Gauss–Newton
-    one where the exact one is indefinite. Returns the active-set steps used (< 0: the QP
-    failed), whether it fell back to Gauss–Newton, and the slope ``gᵀ·step``."""
-    used = box_qp(exact, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free)
-    fell_back = used == -2
-    if fell_back:
-        used = box_qp(gauss_newton, grad, lower, upper, qp_max_iter, step, side, chol, rhs, free)
-    slope = 0.0
-    for i in range(grad.shape[0]):
-        slope += grad[i] * step[i]
-    return used, fell_back, slope
 
 
 @_jit
@@ -490,7 +327,8 @@ def _solve(
     work: np.ndarray,
     int_work: np.ndarray,
 ) -> int:
-    """SQP on Eq. (3) in the wheel commands; the return code (an index into :data:`STATUS`).
+    """SQP on Eq. (3) in the wheel commands; the return code (an index into
+    :data:`~cropnav_gym.stack.solvers.stats.STATUS`).
 
     ``params`` is ``[x̂, vec(X^r), vec(U^r), μ̂, ν̂]``, ``guess`` the inputs ``vec(U)`` to start
     from (projected onto the box), ``settings`` ``(dt, L, v_max, tol, max_iter,
@@ -579,17 +417,17 @@ def _solve(
             code = 3
             break
         counts[1] += used
-        if -slope <= _RESOLUTION * (1.0 + abs(cost)):
+        if -slope <= RESOLUTION * (1.0 + abs(cost)):
             code = 0  # the step's predicted decrease is below the cost's rounding: converged
             break
         alpha, accepted, trial = 1.0, False, cost
-        for _ in range(_BACKTRACKS):
+        for _ in range(BACKTRACKS):
             for i in range(n):
                 for a in range(2):
                     value = w[i, a] + alpha * step[2 * i + a]
                     trial_w[i, a] = min(max(value, -limit), limit)
             trial = _rollout(state, trial_w, x_ref, u_ref, weights, mu, nu, dt, track, trial_xs)
-            if math.isfinite(trial) and trial <= cost + _ARMIJO * alpha * slope:
+            if math.isfinite(trial) and trial <= cost + ARMIJO * alpha * slope:
                 accepted = True
                 break
             alpha *= 0.5
@@ -610,24 +448,6 @@ def _solve(
     return code
 
 
-def solve_stats(
-    code: int, iterations: float, qp_iterations: float, gauss_newton: float, cost: float
-) -> dict:
-    """A compiled solver's statistics in the shape of casadi's: ``success``,
-    ``return_status`` (:data:`STATUS`; "not run" before the first solve, ``code < 0``),
-    ``iter_count``, ``qp_iter_count``, ``gauss_newton_count`` and ``cost``."""
-    if code < 0:
-        return {"success": False, "return_status": "not run"}
-    return {
-        "success": code == 0,
-        "return_status": STATUS[code],
-        "iter_count": int(iterations),
-        "qp_iter_count": int(qp_iterations),
-        "gauss_newton_count": int(gauss_newton),
-        "cost": float(cost),
-    }
-
-
 def work_sizes(horizon: int) -> tuple[int, int]:
     """Lengths of the float and integer work space :func:`_solve` carves up for horizon N."""
     n, size = horizon, 2 * horizon
@@ -635,12 +455,12 @@ def work_sizes(horizon: int) -> tuple[int, int]:
     return floats, 2 * size
 
 
-class CondensedCall:
-    """The condensed solver behind the interface of a buffered casadi solver call.
+class MpcSqpCall:
+    """The MPC's SQP behind the interface of a buffered casadi solver call.
 
     It reads and writes the same vectors as the multiple-shooting casadi problem of
     :class:`~cropnav_gym.stack.control.mpc.Mpc`, so the two are interchangeable attempts of one
-    :class:`~cropnav_gym.stack.solver.FallbackNlp`: ``args["x0"]`` is the guess
+    :class:`~cropnav_gym.stack.solvers.fallback.FallbackNlp`: ``args["x0"]`` is the guess
     ``[vec(X), vec(U)]`` (only its inputs are read: the states follow from them),
     ``args["p"]`` the parameters ``[x̂, vec(X^r), vec(U^r), μ̂, ν̂]``, and ``res["x"]`` the
     solution in the guess's layout (the states its rollout). The other casadi arguments are
