@@ -165,7 +165,7 @@ def sqp_solver(
         The solver, to be called through a buffer
         (:class:`~cropnav_gym.stack.solvers.casadi_call.BufferedCall`).
     """
-    options = {
+    options: dict = {
         "qpsol": "qrqp",
         "qpsol_options": {
             "print_iter": False,
@@ -203,7 +203,7 @@ def ipopt_solver(
         The solver, to be called through a buffer
         (:class:`~cropnav_gym.stack.solvers.casadi_call.BufferedCall`).
     """
-    options = {
+    options: dict = {
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "ipopt.max_iter": max_iter,
