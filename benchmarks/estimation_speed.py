@@ -126,7 +126,7 @@ def main() -> None:
     print(f"drive: {args.seconds:g} s of CropNav-Serpentine-v0 (seed {args.seed}), {n} GNSS epochs")
     for label, config in (
         ("single shooting (default)", MheConfig()),
-        ("multiple shooting", MheConfig(transcription="multiple")),
+        ("multiple shooting (casadi)", MheConfig(transcription="multiple", solver="casadi")),
     ):
         update_med, update_p90, solve_med = [], [], []
         for _ in range(args.rounds):
