@@ -54,7 +54,7 @@ Design choices:
 - **Transcription.** By default (``transcription="single"``) the decision variables are ``x_k``
   and ``m``, the later states the dynamics substituted (single shooting); ``"multiple"`` makes
   every ``x_i`` a variable. Both are built once in casadi
-  (:mod:`~cropnav_gym.stack.estimation.mhe_casadi`).
+  (:mod:`~cropnav_gym.stack.estimation.mhe_nlp`).
 - **Solvers.** The primary, warm-started from the previous solution shifted by one epoch, is
   chosen by ``MheConfig.solver``: ``"condensed"`` (default) is the MHE's own projected Newton
   method (:mod:`~cropnav_gym.stack.estimation.mhe_newton`; single shooting only),

@@ -305,7 +305,7 @@ class MheNewtonCall:
     """The MHE's Newton method behind the interface of a buffered casadi solver call.
 
     It reads and writes the same vectors as the single-shooting casadi problem
-    (:mod:`~cropnav_gym.stack.estimation.mhe_casadi`: ``x0``, ``p``, ``lbx``, ``ubx``;
+    (:mod:`~cropnav_gym.stack.estimation.mhe_nlp`: ``x0``, ``p``, ``lbx``, ``ubx``;
     ``res["x"]`` the solution ``(x_k, μ, ν, Δθ)``), so the two are interchangeable attempts of
     one :class:`~cropnav_gym.stack.solvers.fallback.FallbackNlp`; ``res["states"]`` holds the
     solution's window (N + 1, 3, flattened) as well. The multipliers are written as zeros: a

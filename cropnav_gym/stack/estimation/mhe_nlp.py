@@ -1,13 +1,14 @@
-"""Eq. (2) as a casadi NLP: the parameter vector's layout, the transcription and its solvers.
+"""Eq. (2) as an NLP: its vectors, the kernels that fill and check them, its casadi form.
 
 The problem is built once in SX, in the window-local frame (positions minus the window start,
 for conditioning), with the cost scaled by ``gnss_std_min²/2`` so that the tolerances read in
 metres and radians (the same minimiser). Its parameter vector ``p`` holds, in this order
 (:func:`parameter_slices`): the readings z_x, z_y, z_θ and their weights w_gnss, w_compass
 (N + 1 each), the inputs v, ω and the intervals dt (N each), the arrival targets x̃_k, m̃ and
-their weights w_x, w_m (3 each). The MHE's own solver
-(:mod:`~cropnav_gym.stack.estimation.mhe_newton`) reads the same vectors as the
-single-shooting problem.
+their weights w_x, w_m (3 each). :func:`fill_problem` writes it and the warm start for a
+window; :func:`feasible` checks a solution against the bounds and the dynamics, whichever
+solver gave it. The MHE's own solver (:mod:`~cropnav_gym.stack.estimation.mhe_newton`) reads
+the same vectors as the single-shooting problem.
 
 Two transcriptions (:func:`build_nlp`):
 
