@@ -1,4 +1,4 @@
-# The CropNav stack's config (cropnav_gym.stack.agent.AgentConfig): a sparse override of the
+# The CropNav stack's config (cropnav_gym.stack.agent_config.AgentConfig): a sparse override of the
 # code's defaults, which every key left out keeps (docs/stack.md lists them all). This file sets
 # the defaults themselves, so the stack it gives is the paper's, the one driver `cropnav` runs;
 # copy it and change a value to run another:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import statistics
 import time
 from collections import Counter, defaultdict
@@ -38,9 +39,11 @@ import gymnasium as gym
 import numpy as np
 
 import cropnav_gym  # noqa: F401  (registers the ids)
-from cropnav_gym.stack.agent import AgentConfig, CropNavAgent
+from cropnav_gym.stack.agent import CropNavAgent
+from cropnav_gym.stack.agent_config import AgentConfig
 from cropnav_gym.stack.control.mpc import SOLVERS, Mpc, MpcConfig
 from cropnav_gym.stack.estimation import Mhe, MheConfig
+from cropnav_gym.stack.perception.stage import LidarRowPerception
 
 WARM_UP = "warm-up"  # the source of the solves left out: first calls, compiles
 
@@ -127,16 +130,16 @@ def agent_config(solver: str) -> AgentConfig:
 
 #: The pipeline's stages (CropNavAgent.act) and the parts of the GNSS epoch, timed per call.
 STAGES = (
-    "_gated",
-    "_estimate",
-    "_fuse_fix",
-    "mhe.update",
-    "ekf.predict_imu",
-    "_perceive",
+    "gate.read",
+    "localiser.estimate",
+    "localiser._fuse_fix",
+    "localiser.mhe.update",
+    "localiser.ekf.predict_imu",
+    "perception.perceive",
     "_supervise",
     "_reference",
     "_control",
-    "mpc.solve",
+    "controller.solve",
 )
 
 
@@ -163,7 +166,9 @@ def stack_mission(recorder: MpcRecorder, solver: str, steps: int, seed: int) -> 
     agent = CropNavAgent(agent_config(solver))
     agent.reset(info)
     rows_time, agent_time, env_time, mhe_time = [], [], [], []
-    update = agent.rows.update
+    perception = agent.perception
+    assert isinstance(perception, LidarRowPerception)  # the stack's own, whose lane filter is timed
+    update = perception.rows.update
 
     def timed_rows(*a: Any, **k: Any) -> Any:
         began = time.perf_counter()
@@ -171,11 +176,11 @@ def stack_mission(recorder: MpcRecorder, solver: str, steps: int, seed: int) -> 
         rows_time.append(time.perf_counter() - began)
         return out
 
-    agent.rows.update = timed_rows  # type: ignore[method-assign]
+    perception.rows.update = timed_rows  # type: ignore[method-assign]
     stages: dict[str, list[float]] = {name: [] for name in STAGES}
     for name in STAGES:  # each stage of the pipeline and the GNSS epoch's parts, timed
         *path, attribute = name.split(".")
-        owner = getattr(agent, path[0]) if path else agent
+        owner = functools.reduce(getattr, path, agent)
         setattr(owner, attribute, timed(getattr(owner, attribute), stages[name]))
     source, recorder.source = recorder.source, WARM_UP
     for _ in range(50):  # warm-up: compiled kernels (a first compile takes seconds), solves

@@ -570,7 +570,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
     )
 
     if args.agent is not None:  # a bad key or file is reported before any run starts
-        from cropnav_gym.stack.agent import AgentConfig
+        from cropnav_gym.stack.agent_config import AgentConfig
 
         AgentConfig.from_yaml(args.agent)
     _check_engine(args)

@@ -194,7 +194,7 @@ def _make(
 def _load_stack(
     path: Path, env_id: str | None, render_mode: str | None, env_kwargs: dict[str, Any]
 ) -> tuple[Any, gym.Env]:
-    from cropnav_gym.stack.agent import load_agent
+    from cropnav_gym.stack.agent_config import load_agent
 
     env_id = STACK_ENV_ID if env_id is None else env_id
     if env_id not in ENV_IDS:

@@ -13,7 +13,7 @@ from cropnav_gym.cli import main
 from cropnav_gym.config import to_dict
 from cropnav_gym.experiments.drivers import STACK_DRIVERS, make_driver
 from cropnav_gym.experiments.experiment import config_digest
-from cropnav_gym.stack.agent import AgentConfig
+from cropnav_gym.stack.agent_config import AgentConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 

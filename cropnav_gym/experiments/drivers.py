@@ -85,7 +85,8 @@ class StackDriver(Driver):
     def __init__(
         self, ablation: str = "full", config: str | None = None, inrow_hold: float | None = None
     ) -> None:
-        from cropnav_gym.stack.agent import AgentConfig, CropNavAgent
+        from cropnav_gym.stack.agent import CropNavAgent
+        from cropnav_gym.stack.agent_config import AgentConfig
 
         agent_config = AgentConfig() if config is None else AgentConfig.from_yaml(config)
         if inrow_hold is not None:

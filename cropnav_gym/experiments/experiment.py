@@ -363,7 +363,7 @@ def config_digest(config: dict[str, Any]) -> str:
 def stack_provenance(agent: str | None) -> dict[str, Any]:
     """What a results folder records of the stack it ran: the config YAML given (or None),
     the config resolved from it (every key), its digest, and the dependency versions."""
-    from cropnav_gym.stack.agent import AgentConfig
+    from cropnav_gym.stack.agent_config import AgentConfig
 
     config = AgentConfig() if agent is None else AgentConfig.from_yaml(agent)
     resolved = to_dict(config)
@@ -388,7 +388,7 @@ def driver_provenance(protocols: Sequence[Protocol]) -> dict[str, dict[str, Any]
     (``state.json``); a stack config's path and resolved digest."""
     from cropnav_gym.experiments.drivers import PPO_PREFIX, STACK_PREFIX
     from cropnav_gym.rl.artifacts import read_json
-    from cropnav_gym.stack.agent import AgentConfig
+    from cropnav_gym.stack.agent_config import AgentConfig
 
     records: dict[str, dict[str, Any]] = {}
     for protocol in protocols:

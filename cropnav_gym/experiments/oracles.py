@@ -30,7 +30,7 @@ import numpy as np
 
 from cropnav_gym.envs.tasks import LEARNING_TASKS
 from cropnav_gym.experiments.drivers import Driver, StackDriver
-from cropnav_gym.stack.agent import AgentConfig
+from cropnav_gym.stack.agent_config import AgentConfig
 from cropnav_gym.stack.supervisor import Mode
 
 #: The learning task whose decision period the supervisor oracle decides at.

@@ -163,7 +163,7 @@ def driver_digest(driver: str) -> str:
     )
     from cropnav_gym.experiments.experiment import config_digest
     from cropnav_gym.experiments.user_policy import source_digest
-    from cropnav_gym.stack.agent import AgentConfig
+    from cropnav_gym.stack.agent_config import AgentConfig
 
     if driver.startswith(PPO_PREFIX):
         path = Path(driver[len(PPO_PREFIX) :])

@@ -33,7 +33,7 @@ from cropnav_gym.experiments.protocols import LEARNED_FIELDS, Protocol
 from cropnav_gym.experiments.runner import Task, run_tasks
 from cropnav_gym.fileio import write_json_atomic, write_text_atomic
 from cropnav_gym.seeds import TRAIN, TUNING_SEED_OFFSET, check_seeds
-from cropnav_gym.stack.agent import AgentConfig
+from cropnav_gym.stack.agent_config import AgentConfig
 
 logger = logging.getLogger(__name__)
 

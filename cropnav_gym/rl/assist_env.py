@@ -13,7 +13,7 @@ from cropnav_gym.envs.cropnav_env import real_action
 from cropnav_gym.envs.scenario import Scenario
 from cropnav_gym.rl.features import FEATURE_NAMES, stack_features
 from cropnav_gym.rl.stack_task import StackTaskEnv
-from cropnav_gym.stack.agent import AgentConfig
+from cropnav_gym.stack.agent_config import AgentConfig
 
 
 class AssistEnv(StackTaskEnv):
@@ -66,8 +66,8 @@ class AssistEnv(StackTaskEnv):
 
     - ``preset``, ``scenario``: the base env's scenario (see :class:`CropNavEnv`).
     - ``intervention``: ``"terminate"`` (default, for training) or ``"place"`` (evaluation).
-    - ``agent``: the stack's :class:`~cropnav_gym.stack.agent.AgentConfig` or a YAML path; the
-      defaults when None.
+    - ``agent``: the stack's :class:`~cropnav_gym.stack.agent_config.AgentConfig` or a YAML path;
+      the defaults when None.
     - ``residual_scale``: the residual's bound as a fraction of the wheel-speed limit, in
       (0, 2].
     - ``render_mode``: ``"rgb_array"`` or ``"human"``.

@@ -1,6 +1,6 @@
 """Compact features of the CropNav stack's state for learned supervisors and assistants.
 
-The stack's belief after its last control step (its :class:`~cropnav_gym.stack.agent.Telemetry`)
+The stack's belief after its last control step (its :class:`~cropnav_gym.stack.telemetry.Telemetry`)
 and the newest observation's GNSS and mission, each mapped to about [-1, 1] and clipped there:
 
 | index | name | raw quantity | scaling |

@@ -131,7 +131,7 @@ def imitate(
     """
     import torch
 
-    from cropnav_gym.stack.agent import load_agent
+    from cropnav_gym.stack.agent_config import load_agent
 
     env = gym.make(env_id, **env_kwargs)
     if not hasattr(env.unwrapped, "raw_observation"):

@@ -20,7 +20,8 @@ from cropnav_gym.envs.cropnav_env import CropNavEnv
 from cropnav_gym.envs.scenario import Scenario
 from cropnav_gym.rl.features import MODES
 from cropnav_gym.seeds import TRAIN
-from cropnav_gym.stack.agent import AgentConfig, CropNavAgent
+from cropnav_gym.stack.agent import CropNavAgent
+from cropnav_gym.stack.agent_config import AgentConfig
 from cropnav_gym.stack.supervisor import Mode
 
 #: ``info["mode"]`` codes: ``MODE_NAMES[code]`` is the mode's label, in the order of

@@ -13,7 +13,7 @@ from cropnav_gym.envs.scenario import Scenario
 from cropnav_gym.envs.tasks import LEARNING_TASKS
 from cropnav_gym.rl.features import FEATURE_NAMES, MODES, stack_features
 from cropnav_gym.rl.stack_task import StackTaskEnv
-from cropnav_gym.stack.agent import AgentConfig
+from cropnav_gym.stack.agent_config import AgentConfig
 
 MAX_DECISION_PERIOD = 100  # [control steps] 10 s at the default 0.1 s step
 #: [control steps] per decision by default: the task's declaration owns it (envs.tasks).
@@ -81,7 +81,7 @@ class SupervisorEnv(StackTaskEnv):
 
     - ``preset``, ``scenario``: the base env's scenario (see :class:`CropNavEnv`).
     - ``intervention``: ``"terminate"`` (default, for training) or ``"place"`` (evaluation).
-    - ``agent``: the stack's :class:`~cropnav_gym.stack.agent.AgentConfig` or a YAML path
+    - ``agent``: the stack's :class:`~cropnav_gym.stack.agent_config.AgentConfig` or a YAML path
       (e.g. ``agents/cropnav.yaml``); the defaults when None.
     - ``decision_period``: control steps per decision, an integer in [1, 100].
     - ``render_mode``: ``"rgb_array"`` or ``"human"``; the frame shows the stack's mode and

@@ -14,7 +14,10 @@ accepts and says so, and the stack restarts its estimators from the readings.
 The gate is one mechanism for every sensor: :meth:`ReadingGate.admit` takes the reading's values,
 its physical range and, for the outlier test, a normalised innovation; the sensor-specific part
 is only which range and which innovation (and, for a batch of IMU samples,
-:meth:`ReadingGate.admit_imu`, which adds the free-fall test).
+:meth:`ReadingGate.admit_imu`, which adds the free-fall test). :meth:`ReadingGate.read` applies
+the range checks to a whole observation and returns its :class:`Readings`, what may reach the
+estimators; the outlier checks against the prediction are the localisation's
+(:class:`~cropnav_gym.stack.localisation.Localiser`), which holds the prediction.
 """
 
 from __future__ import annotations
@@ -28,8 +31,18 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from cropnav_gym.config import check_range
+from cropnav_gym.geometry import LidarGeometry
+from cropnav_gym.readings import GNSS_LATLON_SIZE, GNSS_POSITION, GNSS_SIZE, GnssField
 
-__all__ = ["RANGE_SLACK", "SENSORS", "GateConfig", "ReadingGate"]
+__all__ = [
+    "GNSS_FRESH",
+    "RANGE_SLACK",
+    "SENSORS",
+    "WAYPOINT_MATCH",
+    "GateConfig",
+    "ReadingGate",
+    "Readings",
+]
 
 #: Every sensor key the gate counts: the observation's readings, and ``action`` for the final
 #: guard on the stack's own command.
@@ -37,6 +50,11 @@ SENSORS = ("gnss", "compass", "imu", "lidar", "odometry", "mission", "action")
 
 #: [-] float32 observations of a saturated reading can lie a rounding above the float64 limit
 RANGE_SLACK = 1.0 + 1e-6
+GNSS_FRESH = 0.05  # [s] a GNSS reading younger than this arrived during the last step
+WAYPOINT_MATCH = 1e-3  # [m] an observed waypoint this close to a known one is that one
+_FIX_QUALITIES = (0.0, 1.0, 2.0, 3.0)  # none, single, float, RTK
+_NO_WAYPOINTS = np.zeros((0, 2))  # no known mission: every waypoint in range is taken
+_VALID, _OUT_OF_RANGE, _UNKNOWN = 0, 1, 2  # a mission waypoint's verdict
 
 
 @dataclass(frozen=True)
@@ -83,13 +101,47 @@ class GateConfig:
         check_range("outlier_lockout", self.outlier_lockout, 1, 10_000)
 
 
+@dataclass(frozen=True)
+class Readings:
+    """One observation's readings after the validity gate: what may reach the estimators."""
+
+    # (east, north, std, fix quality) of a valid fix, indexed by GnssField; None without one
+    fix: np.ndarray | None
+    fresh: bool  # the fix arrived during the last step
+    compass: float | None  # [rad] a valid heading reading, None if dropped
+    yaw_rates: np.ndarray  # (k,) gyro yaw rates, dropped samples predicted through
+    lidar: np.ndarray  # (n_beams,) ranges, invalid beams as no return (range_max)
+    waypoints: list[np.ndarray]  # the observation's valid waypoints
+
+
 @numba.njit(cache=True, nogil=True)
-def _within_limit(values: np.ndarray, limit: float) -> bool:
-    """``np.all(np.abs(values) <= limit)`` for one limit (False for NaN)."""
+def _all_between(values: np.ndarray, low: float, high: float) -> bool:
+    """Whether every value lies in ``[low, high]`` (False for NaN)."""
     for value in values:  # noqa: SIM110 (a plain loop compiles to a tight one)
-        if not abs(value) <= limit:
+        if not (value >= low and value <= high):
             return False
     return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _mission_verdicts(values: np.ndarray, limit: float, known: np.ndarray) -> np.ndarray:
+    """The verdict on each of the observation's two waypoints ``values`` (x0, y0, x1, y1):
+    out of range (not finite or beyond ``±limit``), not one of the ``known`` waypoints (when
+    any are known), or valid. Compiled: it runs every step."""
+    verdicts = np.zeros(2, dtype=np.int64)
+    for i in range(2):
+        x, y = values[2 * i], values[2 * i + 1]
+        if not (abs(x) <= limit and abs(y) <= limit):
+            verdicts[i] = _OUT_OF_RANGE
+            continue
+        if known.shape[0] == 0:
+            continue
+        verdicts[i] = _UNKNOWN
+        for k in range(known.shape[0]):
+            if math.hypot(known[k, 0] - x, known[k, 1] - y) < WAYPOINT_MATCH:
+                verdicts[i] = _VALID
+                break
+    return verdicts
 
 
 @numba.njit(cache=True, nogil=True)
@@ -112,6 +164,10 @@ def _imu_good(
 class ReadingGate:
     """Admits or drops readings, counting the drops per sensor.
 
+    Args:
+        config: The ranges and thresholds.
+        lidar: The LiDAR's beams, whose range limits a scan's beams are checked against.
+
     Attributes:
         config: The ranges and thresholds.
         rejected: Readings dropped per sensor since the gate was built (cumulative over
@@ -119,14 +175,121 @@ class ReadingGate:
             batch its dropped samples, every other sensor its dropped readings.
     """
 
-    def __init__(self, config: GateConfig | None = None) -> None:
+    def __init__(
+        self, config: GateConfig | None = None, lidar: LidarGeometry | None = None
+    ) -> None:
         self.config = config or GateConfig()
+        self.lidar = lidar or LidarGeometry()
         self.rejected: Counter[str] = Counter(dict.fromkeys(SENSORS, 0))
         self.reset()
 
-    def reset(self) -> None:
-        """Starts an episode: forgets the consecutive outliers (not the counts)."""
+    def reset(self, mission: np.ndarray | None = None) -> None:
+        """Starts an episode: forgets the consecutive outliers (not the counts).
+
+        Args:
+            mission: ``(k, 2)`` the episode's waypoints when known (the env's reset ``info``):
+                an observed waypoint that is not one of them is dropped. None: every waypoint
+                in range is taken.
+        """
         self._outliers: Counter[str] = Counter()
+        self._mission = _NO_WAYPOINTS if mission is None else mission
+
+    def read(self, obs: dict[str, np.ndarray], predicted_yaw_rate: float) -> Readings:
+        """The observation's readings through the range checks (the outlier checks against the
+        prediction are the localisation's); each drop is counted.
+
+        Args:
+            obs: One (unbatched) observation of the env.
+            predicted_yaw_rate: [rad/s] the model's ν̂·ω, which an IMU batch without a valid
+                sample is filled with (the EKF then predicts as without a gyro).
+
+        Returns:
+            What may reach the estimators: a fix only when valid, the compass only when in
+            range, the yaw rates with dropped samples filled, the scan with invalid beams as no
+            return, and the valid waypoints.
+        """
+        cfg = self.config
+        gnss = np.asarray(obs["gnss"], dtype=np.float64).reshape(-1)
+        fix = None
+        # the local fields come first in both layouts; the stack navigates in local metres
+        if gnss.shape == (GNSS_LATLON_SIZE,):
+            gnss = gnss[:GNSS_SIZE]
+        if (
+            gnss.shape == (GNSS_SIZE,)
+            and self.admit("gnss", gnss[GNSS_POSITION], cfg.coordinate_max)
+            and self._admit_gnss_status(gnss)
+            and gnss[GnssField.FIX] > 0
+        ):
+            fix = gnss[: GnssField.AGE].copy()
+        fresh = fix is not None and gnss[GnssField.AGE] < GNSS_FRESH
+        heading = np.asarray(obs["compass"], dtype=np.float64).reshape(-1)[:1]
+        valid = heading.size == 1 and self.admit("compass", heading, math.pi * RANGE_SLACK)
+        compass = float(heading[0]) if valid else None
+        self.admit("odometry", obs["odometry"], cfg.wheel_speed_range * RANGE_SLACK)
+        return Readings(
+            fix=fix,
+            fresh=fresh,
+            compass=compass,
+            yaw_rates=self._yaw_rates(obs["imu"], predicted_yaw_rate),
+            lidar=self._scan(obs["lidar"]),
+            waypoints=self._waypoints(obs["mission"]),
+        )
+
+    def _admit_gnss_status(self, gnss: np.ndarray) -> bool:
+        """Whether the fix's reported std, quality and age are ones a receiver can report."""
+        std, quality, age = (float(gnss[f]) for f in (GnssField.STD, GnssField.FIX, GnssField.AGE))
+        valid = (
+            0.0 <= std <= self.config.gnss_std_max
+            and quality in _FIX_QUALITIES
+            and 0.0 <= age < math.inf
+        )
+        if not valid:
+            self.rejected["gnss"] += 1
+        return valid
+
+    def _yaw_rates(self, imu: np.ndarray, predicted: float) -> np.ndarray:
+        """The batch's yaw rates, a dropped sample replaced by the mean of the valid ones, or by
+        the ``predicted`` rate when none is."""
+        samples = np.asarray(imu, dtype=np.float64)
+        samples = samples.reshape(len(samples), -1) if samples.ndim else samples.reshape(1, 1)
+        if samples.shape[1] != 6:
+            self.rejected["imu"] += len(samples)
+            return np.full(len(samples), predicted)
+        good = self.admit_imu(samples)
+        rates = samples[:, 2]
+        if good.all():
+            return rates
+        fill = float(np.mean(rates[good])) if good.any() else predicted
+        return np.where(good, rates, fill)
+
+    def _scan(self, ranges: np.ndarray) -> np.ndarray:
+        """The scan with every invalid beam (non-finite, below range_min, beyond range_max) as
+        no return."""
+        spec = self.lidar
+        ranges = np.asarray(ranges, dtype=np.float64).reshape(-1)
+        low, high = spec.range_min / RANGE_SLACK, spec.range_max * RANGE_SLACK
+        if _all_between(ranges, low, high):  # the usual scan: one compiled pass, no copies
+            return ranges
+        with np.errstate(invalid="ignore"):
+            valid = (ranges >= low) & (ranges <= high)
+        self.rejected["lidar"] += int(len(valid) - np.count_nonzero(valid))
+        return np.where(valid, ranges, spec.range_max)
+
+    def _waypoints(self, mission: np.ndarray) -> list[np.ndarray]:
+        """The observation's valid waypoints: finite, in range and, when the mission is known,
+        one of its waypoints."""
+        values = np.asarray(mission, dtype=np.float64).reshape(-1)
+        if values.shape != (4,):
+            self.rejected["mission"] += 2
+            return []
+        verdicts = _mission_verdicts(values, self.config.coordinate_max, self._mission)
+        points = []
+        for i, verdict in enumerate(verdicts):
+            if verdict == _VALID:
+                points.append(values[2 * i : 2 * i + 2].copy())
+            else:  # out of range, or not a waypoint of the known mission
+                self.rejected["mission"] += 1
+        return points
 
     def admit(self, sensor: str, values: ArrayLike, limit: np.ndarray | float) -> bool:
         """Whether every value is finite and within ``±limit``; counts one drop if not.
@@ -141,7 +304,7 @@ class ReadingGate:
         """
         values = np.asarray(values, dtype=np.float64).reshape(-1)
         if isinstance(limit, float):  # every caller's case: compiled, no temporaries
-            within = _within_limit(values, limit)
+            within = _all_between(values, -limit, limit)
         else:
             within = bool(np.all(np.abs(values) <= limit))
         if within:  # False for NaN as well as for too large

@@ -180,7 +180,7 @@ def test_the_stack_and_the_oracle_read_the_counted_mission():
     waypoints = info["mission"][: info["mission_count"]]
     agent = CropNavAgent()
     agent.reset(info)
-    np.testing.assert_array_equal(agent._waypoints, waypoints)
+    np.testing.assert_array_equal(agent.waypoints, waypoints)
     oracle = OraclePursuit()
     oracle.reset(info)
     np.testing.assert_array_equal(oracle.path.points, env.unwrapped.mission.path.points)

@@ -12,7 +12,7 @@ from cropnav_gym.experiments import tuning
 from cropnav_gym.experiments.protocols import LEARNED_FIELDS
 from cropnav_gym.experiments.tuning import GAINS, Candidate, tune, tuning_seeds, write_tuned
 from cropnav_gym.seeds import EVAL, TRAIN, TUNING_SEED_OFFSET
-from cropnav_gym.stack.agent import AgentConfig
+from cropnav_gym.stack.agent_config import AgentConfig
 
 
 def candidate(**factors: float) -> Candidate:

@@ -12,7 +12,7 @@ from stable_baselines3 import PPO
 
 from cropnav_gym.config import ConfigError
 from cropnav_gym.rl.imitation import Imitation, imitate
-from cropnav_gym.stack.agent import load_agent
+from cropnav_gym.stack.agent_config import load_agent
 
 ENV_ID = "CropNav-RowFollow-v0"
 #: 4 s episodes: the robot drives from 1 m before the rows into them.

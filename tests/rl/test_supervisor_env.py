@@ -11,7 +11,8 @@ import cropnav_gym  # noqa: F401
 from cropnav_gym.envs.cropnav_env import INTERVENTION_REASONS
 from cropnav_gym.rl.features import FEATURE_NAMES, MODES
 from cropnav_gym.rl.stack_task import MODE_NAMES
-from cropnav_gym.stack.agent import AgentConfig, CropNavAgent
+from cropnav_gym.stack.agent import CropNavAgent
+from cropnav_gym.stack.agent_config import AgentConfig
 from cropnav_gym.stack.supervisor import Mode, SupervisorConfig
 
 IN_ROW, OUT_ROW, RECOVERY = (MODES.index(m) for m in (Mode.IN_ROW, Mode.OUT_ROW, Mode.RECOVERY))

@@ -12,7 +12,8 @@ import pytest
 import cropnav_gym  # noqa: F401
 from cropnav_gym.config import ConfigError, load_yaml, to_dict
 from cropnav_gym.geometry import LidarGeometry
-from cropnav_gym.stack.agent import AgentConfig, CropNavAgent, _dotted_keys, load_agent
+from cropnav_gym.stack.agent import CropNavAgent
+from cropnav_gym.stack.agent_config import AgentConfig, _dotted_keys, load_agent
 from cropnav_gym.stack.model import Horizon
 from cropnav_gym.stack.reference import hold_reference
 
@@ -181,7 +182,7 @@ def test_the_stack_takes_a_lidar_geometry_not_a_sensor_spec():
         AgentConfig(lidar=spec)
     config = AgentConfig(lidar=spec.geometry)
     assert config.lidar == LidarGeometry(n_beams=541)
-    assert CropNavAgent(config).lidar.angles.shape == (541,)
+    assert CropNavAgent(config).gate.lidar.angles.shape == (541,)
 
 
 def test_one_owner_feeds_the_mpc_and_the_references():
@@ -191,8 +192,8 @@ def test_one_owner_feeds_the_mpc_and_the_references():
         mpc=dataclasses.replace(AgentConfig().mpc, horizon=12, dt=0.2),
     )
     agent = CropNavAgent(config)
-    assert agent.mpc.skid.track_width == 0.3 and agent.skid.track_width == 0.3
-    assert agent.mpc.wheel_speed_max == 1.0
+    assert agent.controller.skid.track_width == 0.3 and agent.skid.track_width == 0.3
+    assert agent.controller.wheel_speed_max == 1.0
     assert agent.horizon == Horizon(12, 0.2) == agent.recovery.horizon
     reference = hold_reference((0.0, 0.0, 0.0), agent.horizon)
     assert reference.states.shape == (13, 3)
@@ -354,24 +355,32 @@ def test_the_detector_takes_one_reversed_compass_reading_for_no_jump():
 
 def test_each_step_runs_the_pipeline_and_its_stages_build_the_telemetry(monkeypatch):
     """estimate → perceive → supervise → reference → control, each a frozen result."""
-    from cropnav_gym.stack.agent import Control, Perception, StateEstimate, Supervision
     from cropnav_gym.stack.reference import Reference
     from cropnav_gym.stack.supervisor import Mode
+    from cropnav_gym.stack.telemetry import Control, Perception, StateEstimate, Supervision
 
     env = gym.make("CropNav-v0")
     obs, info = env.reset(seed=0)
     agent = CropNavAgent()
     agent.reset(info)
     stages: list[tuple[str, object]] = []
-    for name in ("_estimate", "_perceive", "_supervise", "_reference", "_control"):
-        real = getattr(agent, name)
+    # the estimate and the perception are the components' own, the rest the agent's
+    pipeline = (
+        ("_estimate", agent.localiser, "estimate"),
+        ("_perceive", agent.perception, "perceive"),
+        ("_supervise", agent, "_supervise"),
+        ("_reference", agent, "_reference"),
+        ("_control", agent, "_control"),
+    )
+    for name, owner, method in pipeline:
+        real = getattr(owner, method)
 
         def recorded(*args, name=name, real=real):
             result = real(*args)
             stages.append((name, result))
             return result
 
-        monkeypatch.setattr(agent, name, recorded)
+        monkeypatch.setattr(owner, method, recorded)
     for _ in range(3):
         stages.clear()
         action = agent.act(obs, mode=Mode.IN_ROW)
@@ -399,7 +408,7 @@ def test_each_step_runs_the_pipeline_and_its_stages_build_the_telemetry(monkeypa
 
 
 def test_the_telemetry_keeps_its_fields():
-    from cropnav_gym.stack.agent import Telemetry
+    from cropnav_gym.stack.telemetry import Telemetry
 
     assert [field.name for field in dataclasses.fields(Telemetry)] == [
         "mode", "pose", "mu", "nu", "heading_offset", "d_lane", "phi", "lane_valid", "in_row",

@@ -65,8 +65,9 @@ def _assert_action(action: np.ndarray) -> None:
 
 
 def _assert_estimate_finite(agent: CropNavAgent) -> None:
-    assert np.all(np.isfinite(agent.ekf.state)) and np.all(np.isfinite(agent.ekf.covariance))
-    assert all(math.isfinite(v) for v in (agent._mu, agent._nu, agent._offset))
+    localiser = agent.localiser
+    assert np.all(np.isfinite(localiser.pose)) and np.all(np.isfinite(localiser.ekf.covariance))
+    assert all(math.isfinite(v) for v in (localiser.mu, localiser.nu, localiser.heading_offset))
 
 
 def _drive(
@@ -102,11 +103,11 @@ def _drive(
             twin.predict(clean)
             twin.set_applied_action(action)
         obs, _, terminated, truncated, info = env.step(action)
-        twin_state = None if twin is None else np.array(twin.ekf.state)
+        twin_state = None if twin is None else np.array(twin.localiser.pose)
         trace.append(
             (
                 info["pose"].copy(),
-                np.array(agent.ekf.state),
+                np.array(agent.localiser.pose),
                 info["progress"],
                 info["gnss_bias"],
                 twin_state,
@@ -205,7 +206,7 @@ def test_ten_seconds_of_all_zero_observations_are_dropped_and_the_stack_recovers
     # the origin, no free fall
     assert agent.rejected["lidar"] > 0 and agent.rejected["mission"] > 0
     assert agent.rejected["imu"] > 0
-    assert not any(np.hypot(*w) < 1.0 for w in agent._waypoints)
+    assert not any(np.hypot(*w) < 1.0 for w in agent.waypoints)
     _assert_estimate_finite(agent)
     assert info["interventions"] <= 1
     truth, estimate, progress, *_ = trace[-1]
@@ -234,12 +235,12 @@ def test_a_non_finite_command_becomes_a_counted_stop(monkeypatch):
     agent.reset(info)
     agent.predict(obs)
     agent.set_applied_action(np.array([math.nan, 0.5]))
-    assert agent._command == (0.0, 0.0)
+    assert agent.command == (0.0, 0.0)
     broken = MpcSolution(math.nan, 0.0, (math.nan, math.inf), np.zeros((21, 3)), "sqp", 0.0)
-    monkeypatch.setattr(agent.mpc, "solve", lambda *args: broken)
+    monkeypatch.setattr(agent.controller, "solve", lambda *args: broken)
     action, _ = agent.predict(obs)
     assert np.array_equal(action, [0.0, 0.0])
-    assert agent._command == (0.0, 0.0)
+    assert agent.command == (0.0, 0.0)
     assert agent.rejected["action"] == 2 and agent.telemetry.rejected["action"] == 1
 
 
