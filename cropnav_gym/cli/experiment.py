@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     if args.agent is not None:  # a bad key or file is reported before any run starts
-        from cropnav_gym.stack.agent import AgentConfig
+        from cropnav_gym.stack.agent_config import AgentConfig
 
         AgentConfig.from_yaml(args.agent)
     check_engine(args)
