@@ -18,8 +18,7 @@ from cropnav_gym.cli import COMMANDS, main
 from cropnav_gym.cli import train as train_command
 from cropnav_gym.cli.driving import DRIVABLE_IDS
 from cropnav_gym.cli.output import output_base
-from cropnav_gym.cli.purposes import ENV_PURPOSES
-from cropnav_gym.envs.registration import RL_ENV_IDS
+from cropnav_gym.envs.registration import ENV_RECORDS, RL_ENV_IDS
 from cropnav_gym.seeds import EVAL
 
 ALL_IDS = (*cropnav_gym.ENV_IDS, *RL_ENV_IDS)
@@ -155,7 +154,8 @@ def test_envs_lists_every_registered_id(capsys: pytest.CaptureFixture) -> None:
     for env_id, fields in blocks.items():
         env = gym.make(env_id)
         assert fields["step limit"] == str(gym.spec(env_id).max_episode_steps)
-        assert fields["purpose"] == ENV_PURPOSES[env_id]
+        assert fields["purpose"] == ENV_RECORDS[env_id].purpose
+        assert fields["commands"] == ", ".join(ENV_RECORDS[env_id].commands)
         for name, space in (("observation", env.observation_space), ("action", env.action_space)):
             if isinstance(space, gym.spaces.Dict):
                 assert all(f"{key}: " in fields[name] for key in space)

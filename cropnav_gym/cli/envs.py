@@ -8,11 +8,8 @@ import sys
 import gymnasium as gym
 import numpy as np
 
-import cropnav_gym
-from cropnav_gym.cli.driving import DRIVABLE_IDS
-from cropnav_gym.cli.purposes import ENV_PURPOSES
-from cropnav_gym.cli.train import recipe_env_ids
-from cropnav_gym.envs.registration import RL_ENV_IDS
+import cropnav_gym  # noqa: F401  (registers the ids)
+from cropnav_gym.envs.registration import ENVS
 
 HELP = "list every registered env id: its purpose, spaces, step limit and commands"
 
@@ -23,27 +20,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Make each registered id once and print its entry."""
+    """Make each registered id once and print its entry (its record, :data:`ENVS`, and the
+    spaces the env it makes has)."""
     del args
-    trainable = recipe_env_ids()  # the ids training/ppo.yaml has a recipe for
-    for env_id in [*cropnav_gym.ENV_IDS, *RL_ENV_IDS]:
-        env = gym.make(env_id)
+    for record in ENVS:
+        env = gym.make(record.id)
         try:
             observation, action = env.observation_space, env.action_space
         finally:
             env.close()
-        train = ["train (training/ppo.yaml)"] if env_id in trainable else []
-        if env_id in DRIVABLE_IDS:
-            commands = ", ".join(["serpentine", "render", *train, "experiment"])
-        else:
-            commands = ", ".join([*train, "its trained agents: experiment learned"])
         sys.stdout.write(
-            f"{env_id}\n"
-            f"  purpose      {ENV_PURPOSES[env_id]}\n"
-            f"  step limit   {gym.spec(env_id).max_episode_steps}\n"
+            f"{record.id}\n"
+            f"  purpose      {record.purpose}\n"
+            f"  step limit   {gym.spec(record.id).max_episode_steps}\n"
             f"  observation  {describe_space(observation)}\n"
             f"  action       {describe_space(action)}\n"
-            f"  commands     {commands}\n"
+            f"  commands     {', '.join(record.commands)}\n"
         )
     return 0
 
