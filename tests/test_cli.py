@@ -284,7 +284,7 @@ def test_the_help_of_each_command_says_which_ids_it_accepts(
     for line in capsys.readouterr().out.splitlines():
         if not line.startswith(" "):
             env_id = line
-        elif line.split()[0] == "commands" and "train (" in line:
+        elif line.split()[0] == "commands" and "train" in line.split(None, 1)[1].split(", "):
             offered.append(env_id)
     assert sorted(offered) == sorted(recipes)
 
