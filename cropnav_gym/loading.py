@@ -194,7 +194,8 @@ def _make(
 def _load_stack(
     path: Path, env_id: str | None, render_mode: str | None, env_kwargs: dict[str, Any]
 ) -> tuple[Any, gym.Env]:
-    from cropnav_gym.stack.agent_config import load_agent
+    from cropnav_gym.stack.agent import CropNavAgent
+    from cropnav_gym.stack.agent_config import AgentConfig
 
     env_id = STACK_ENV_ID if env_id is None else env_id
     if env_id not in ENV_IDS:
@@ -202,5 +203,5 @@ def _load_stack(
             f"env_id: the CropNav stack drives the benchmark's ids ({', '.join(ENV_IDS)}), "
             f"whose observations are the robot's sensors; got {env_id!r}"
         )
-    agent = load_agent(path)
+    agent = CropNavAgent(AgentConfig.from_yaml(path))
     return agent, _make(env_id, render_mode, {}, env_kwargs, "env_kwargs")

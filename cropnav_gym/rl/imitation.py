@@ -131,7 +131,8 @@ def imitate(
     """
     import torch
 
-    from cropnav_gym.stack.agent_config import load_agent
+    from cropnav_gym.stack.agent import CropNavAgent
+    from cropnav_gym.stack.agent_config import AgentConfig
 
     env = gym.make(env_id, **env_kwargs)
     if not hasattr(env.unwrapped, "raw_observation"):
@@ -140,7 +141,7 @@ def imitate(
             f"imitation: {env_id} does not expose the base env's observation "
             "(env.unwrapped.raw_observation), which the stack needs; CropNav-RowFollow-v0 does"
         )
-    expert = load_agent(ablation=imitation.expert)
+    expert = CropNavAgent(AgentConfig().ablation(imitation.expert))
     rng = np.random.default_rng([seed, IMITATION_SEED_OFFSET])
     generator = torch.Generator().manual_seed(seed)
     data = _Data([], [], [])

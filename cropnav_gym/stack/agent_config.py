@@ -3,7 +3,7 @@
 :class:`AgentConfig` holds every parameter of the stack once (``agents/cropnav.yaml`` is a sparse
 override of its defaults); :meth:`AgentConfig.ablation` gives the paper's ablations;
 :data:`MOVED_KEYS` names the keys a stack YAML once had and where they went, so that an old
-file gets a ConfigError saying so; :func:`load_agent` builds the stack from a YAML.
+file gets a ConfigError saying so. ``cropnav_gym.load(path)`` builds the stack from a YAML.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from cropnav_gym.config import ConfigError, check_range, from_dict, load_yaml
 from cropnav_gym.geometry import LidarGeometry
@@ -26,10 +26,7 @@ from cropnav_gym.stack.perception.rows import RowPerceptionConfig
 from cropnav_gym.stack.reference import ReferenceConfig
 from cropnav_gym.stack.supervisor import SupervisorConfig
 
-if TYPE_CHECKING:
-    from cropnav_gym.stack.agent import CropNavAgent
-
-__all__ = ["MOVED_KEYS", "AgentConfig", "load_agent"]
+__all__ = ["MOVED_KEYS", "AgentConfig"]
 
 
 #: Keys a stack config once had, by dotted path -> where the value lives now, or why it is gone.
@@ -181,12 +178,3 @@ def _dotted_keys(data: Any, prefix: str = "") -> list[str]:
         dotted = f"{prefix}{key}"
         keys += [dotted, *_dotted_keys(value, f"{dotted}.")]
     return keys
-
-
-def load_agent(path: str | Path | None = None, ablation: str = "full") -> CropNavAgent:
-    """A CropNavAgent from a YAML config (the defaults when None), with an ablation applied."""
-    # the agent's module imports this one for the config: the agent is imported when called
-    from cropnav_gym.stack.agent import CropNavAgent
-
-    config = AgentConfig() if path is None else AgentConfig.from_yaml(path)
-    return CropNavAgent(config.ablation(ablation))

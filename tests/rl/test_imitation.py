@@ -12,7 +12,7 @@ from stable_baselines3 import PPO
 
 from cropnav_gym.config import ConfigError
 from cropnav_gym.rl.imitation import Imitation, imitate
-from cropnav_gym.stack.agent_config import load_agent
+from cropnav_gym.stack.agent import CropNavAgent
 
 ENV_ID = "CropNav-RowFollow-v0"
 #: 4 s episodes: the robot drives from 1 m before the rows into them.
@@ -39,7 +39,7 @@ def disagreement(model: PPO, seed: int) -> float:
     """Mean squared difference of the policy's and the stack's actions along an episode that
     the stack drives (a seed the imitation never saw)."""
     env = gym.make(ENV_ID, **ENV_KWARGS)
-    stack = load_agent()
+    stack = CropNavAgent()
     observation, info = env.reset(seed=seed)
     stack.reset(info)
     errors, done = [], False

@@ -13,7 +13,7 @@ import cropnav_gym  # noqa: F401
 from cropnav_gym.config import ConfigError, load_yaml, to_dict
 from cropnav_gym.geometry import LidarGeometry
 from cropnav_gym.stack.agent import CropNavAgent
-from cropnav_gym.stack.agent_config import AgentConfig, _dotted_keys, load_agent
+from cropnav_gym.stack.agent_config import AgentConfig, _dotted_keys
 from cropnav_gym.stack.model import Horizon
 from cropnav_gym.stack.reference import hold_reference
 
@@ -111,7 +111,7 @@ def test_telemetry_reports_solvers_and_times(full_run):
 
 def test_gnss_only_drifts_under_the_canopy_and_collides(full_run):
     _, full = full_run
-    agent = load_agent(ablation="gnss_only")
+    agent = CropNavAgent(AgentConfig().ablation("gnss_only"))
     info = run(agent, seed=FULL_RUN_SEED)
     assert {t.mode for t in agent.history} <= {"out-row", "recovery"}
     # the multipath bias pushes it off the lane centre and into the plants (paper Fig. 5)
@@ -209,7 +209,7 @@ def test_render_overlay_shows_mode_and_reference(full_run):
 
 @pytest.mark.slow
 def test_completes_the_serpentine_mission():
-    info = run(load_agent(ablation="full"), seed=0, env_id="CropNav-Serpentine-v0")
+    info = run(CropNavAgent(AgentConfig()), seed=0, env_id="CropNav-Serpentine-v0")
     assert info["is_success"]
     assert info["distance"] == pytest.approx(580.0, abs=15.0)
 
@@ -222,7 +222,7 @@ def test_in_narrow_rows_the_failure_detector_starts_recoveries():
     goes either way (seed 0, measured: 26 interventions with the recovery, 19 without)."""
     scenario = load_yaml(ROOT / "envs" / "narrow_rows.yaml")
     for ablation, recovers in (("full", True), ("no_recovery", False)):
-        agent = load_agent(ablation=ablation)
+        agent = CropNavAgent(AgentConfig().ablation(ablation))
         env = gym.make("CropNav-Serpentine-v0", scenario=scenario)
         obs, info = env.reset(seed=0)
         agent.reset(info)
