@@ -1,7 +1,7 @@
 # shellcheck shell=bash
 # Creates or refreshes one of the project's virtualenvs, .venv in the repo root by default.
 # Sourced, not run:
-#     source scripts/_venv.sh "rl,dev"    # the extras to install; "" for the runtime deps only
+#     source scripts/_venv.sh "rl,dev,docs"    # the extras to install; "" for the runtime deps only
 #     source scripts/_venv.sh "rl,dev,ray" .venv-ray constraints-ray.txt  # the Ray venv
 # The second and third arguments name the venv folder and the constraints file (default .venv
 # and constraints.txt): the ray extra's ray[rllib] pins a gymnasium other than constraints.txt's,

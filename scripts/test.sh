@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The test suite: sets up .venv with the rl and dev extras and runs pytest from the repo root,
+# The test suite: sets up .venv with the rl, dev and docs extras and runs pytest from the repo root,
 # then sets up .venv-ray (the ray extra, pinned by constraints-ray.txt: gymnasium 1.2.2, which
 # ray[rllib] requires) and runs there the tests of the Ray backend and the env tests that the
 # other gymnasium version could break (RAY_TESTS below).
@@ -22,7 +22,7 @@ run_pytest() {
     return "$status"
 }
 
-source "$(dirname "${BASH_SOURCE[0]}")/_venv.sh" "rl,dev"
+source "$(dirname "${BASH_SOURCE[0]}")/_venv.sh" "rl,dev,docs"
 status=0
 run_pytest "$VENV/bin/python" "$@" || status=$?
 if [[ $# -eq 0 && ${CROPNAV_SKIP_RAY:-0} != 1 ]]; then

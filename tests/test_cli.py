@@ -370,7 +370,7 @@ def test_train_without_the_rl_extra_says_what_to_install(
     assert "bash scripts/test.sh" in line
     # What the message promises of the scripts is what they do.
     root = Path(__file__).parents[1]
-    assert '_venv.sh" "rl,dev"' in (root / "scripts" / "test.sh").read_text()
+    assert '_venv.sh" "rl,dev,docs"' in (root / "scripts" / "test.sh").read_text()
     venv_script = (root / "scripts" / "_venv.sh").read_text()
     assert (
         'pip install -qq --disable-pip-version-check \\\n        -c "$CONSTRAINTS" -e'

@@ -17,7 +17,7 @@ Each mission's driver is set beside the committed reference results of that miss
 (:mod:`cropnav_gym.experiments.references`) on the seeds both ran, and paired with its
 baselines there, the paper's stack first, by the project's paired bootstrap
 (:func:`~cropnav_gym.experiments.report.compare`). The references are not rerun; a run whose
-env or seeds they do not match is refused before it starts.
+env or seeds they do not match is refused before it starts. It writes::
 
     results/evaluate/
       results.json  per-seed metrics, the protocols and their envs, the seeds, the driver's

@@ -1,4 +1,4 @@
-"""The paper's experiment protocols (§III, Table I), the stress suite over envs/*.yaml, and the
+"""The paper's experiment protocols (§III, Table I), the stress suite over ``envs/*.yaml``, and the
 learned suite: each trained agent beside its baselines on the same seeds."""
 
 from __future__ import annotations

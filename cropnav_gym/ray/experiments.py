@@ -1,4 +1,4 @@
-"""The experiment runner's tasks as Ray tasks: ``cropnav experiment ... --engine ray``.
+"""The experiment runner's tasks as Ray tasks (``cropnav experiment --engine ray``).
 
 Each (protocol, seed) :class:`~cropnav_gym.experiments.runner.Task` runs as one Ray task
 through the same :func:`~cropnav_gym.experiments.runner.run_task` the local process pool calls,

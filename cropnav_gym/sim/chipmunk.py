@@ -24,7 +24,7 @@ ENABLED = True
 
 
 def handles(space: pymunk.Space, *bodies: pymunk.Body) -> tuple[Any, ...] | None:
-    """(space, *bodies) as chipmunk pointers, or None when they cannot be used."""
+    """``(space, *bodies)`` as chipmunk pointers, or None when they cannot be used."""
     if not ENABLED or lib is None:
         return None
     try:

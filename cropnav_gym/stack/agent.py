@@ -569,7 +569,7 @@ class CropNavAgent:
 
         Use it as::
 
-        env.unwrapped.set_render_overlay(**agent.render_overlay())
+            env.unwrapped.set_render_overlay(**agent.render_overlay())
         """
         if self.telemetry is None:
             return {"mode": None, "reference": None}

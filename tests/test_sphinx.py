@@ -1,0 +1,133 @@
+"""The documentation site builds with warnings as errors, and every relative link of the
+README and the docs pages leads somewhere.
+
+The build is the one CI publishes: ``python -m sphinx -W --keep-going -b html docs OUT`` with
+the ``docs`` extra (docs/conf.py: MyST pages, the API reference from every module's
+docstrings). Links to files outside docs/ are not pages of the site, so Sphinx does not check
+them; ``test_every_relative_link_resolves`` checks every link of every page itself, a file and,
+where the link names one, a heading's anchor as GitHub and MyST spell it.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+from urllib.parse import unquote
+
+ROOT = Path(__file__).resolve().parents[1]
+#: [s] the most the build may take: about a minute on a loaded 2-core machine.
+TIMEOUT = 300
+GENERATED = {"api", "_build"}  # docs/ folders the build writes
+
+
+def pages() -> list[Path]:
+    """README.md, CHANGELOG.md and every Markdown page under docs/ but the generated ones."""
+    found = [ROOT / "README.md", ROOT / "CHANGELOG.md"]
+    for page in sorted((ROOT / "docs").rglob("*.md")):
+        if not GENERATED & set(page.relative_to(ROOT / "docs").parts):
+            found.append(page)
+    return found
+
+
+def test_the_site_builds_with_warnings_as_errors(tmp_path: Path) -> None:
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    command = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html"]
+    command += ["-d", str(tmp_path / "doctrees"), str(ROOT / "docs"), str(tmp_path / "html")]
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=TIMEOUT)
+    assert done.returncode == 0, f"sphinx -W failed:\n{done.stderr[-6000:]}"
+    html = tmp_path / "html"
+    built = {page.relative_to(ROOT / "docs").with_suffix(".html") for page in pages()[2:]}
+    assert [page for page in built if not (html / page).is_file()] == []
+    # the API reference reached the package's modules
+    assert (html / "api" / "cropnav_gym.envs.html").is_file()
+    assert "CropNavEnv" in (html / "api" / "cropnav_gym.envs.html").read_text(encoding="utf-8")
+
+
+FENCE = re.compile(r"^\s*(```|~~~)")
+LINK = re.compile(r"!?\[(?:[^\]\[]|\[[^\]]*\])*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
+HEADING = re.compile(r"^(#{1,6})\s+(.+?)\s*#*\s*$")
+
+
+def prose(text: str, *, code: bool = False) -> list[tuple[int, str]]:
+    """The lines of a Markdown text outside fenced blocks, (number, line); inline code removed
+    unless ``code``."""
+    out, fenced = [], False
+    for number, line in enumerate(text.splitlines(), start=1):
+        if FENCE.match(line):
+            fenced = not fenced
+            continue
+        if not fenced:
+            out.append((number, line if code else re.sub(r"`[^`]*`", "", line)))
+    return out
+
+
+def slug(heading: str) -> str:
+    """A heading's anchor as GitHub (and MyST's ``myst_heading_anchors``) spell it."""
+    text = re.sub(r"\[([^\]]*)\]\([^)]*\)", r"\1", heading)  # a link's text only
+    text = re.sub(r"[`*_]", "", text).strip().lower()
+    text = re.sub(r"[^\w\- ]", "", text)
+    return text.replace(" ", "-")
+
+
+def anchors(page: Path) -> set[str]:
+    """Every heading anchor of ``page``, repeated headings numbered as GitHub numbers them."""
+    seen: dict[str, int] = {}
+    found = set()
+    for _, line in prose(page.read_text(encoding="utf-8"), code=True):
+        match = HEADING.match(line)
+        if match:
+            base = slug(match[2])
+            count = seen.get(base, 0)
+            seen[base] = count + 1
+            found.add(base if count == 0 else f"{base}-{count}")
+    return found
+
+
+def relative_links() -> list[tuple[str, Path, str]]:
+    """Every relative link of the pages: (where, the page, the target as written)."""
+    links = []
+    for page in pages():
+        for number, line in prose(page.read_text(encoding="utf-8")):
+            for target in LINK.findall(line):
+                if not re.match(r"^[a-z][a-z0-9+.-]*:", target):  # http:, mailto: ...
+                    links.append((f"{page.relative_to(ROOT)}:{number}", page, target))
+    return links
+
+
+def broken(page: Path, target: str) -> str | None:
+    """Why ``target``, a relative link of ``page``, leads nowhere; None where it resolves."""
+    path, _, anchor = unquote(target).partition("#")
+    linked = (page.parent / path).resolve() if path else page
+    if not linked.exists():
+        return f"no file {path}"
+    if linked != ROOT and ROOT not in linked.parents:
+        return "leaves the repository"
+    if anchor and linked.suffix != ".md":
+        return f"an anchor into {linked.name}, which is not a page"
+    if anchor and anchor not in anchors(linked):
+        return f"{linked.name} has no heading #{anchor}"
+    return None
+
+
+def test_every_relative_link_resolves() -> None:
+    links = relative_links()
+    assert len(links) >= 50  # the pages do link to each other: the parser found them
+    failures = [
+        f"{where}: {target}: {why}"
+        for where, page, target in links
+        if (why := broken(page, target))
+    ]
+    assert failures == [], "\n".join(failures)
+
+
+def test_the_link_check_catches_a_broken_link() -> None:
+    readme = ROOT / "README.md"
+    assert broken(readme, "docs/experiments.md#seeds") is None
+    assert broken(readme, "docs/experiments.md#no-such-heading") is not None
+    assert broken(readme, "docs/no_such_page.md") is not None
