@@ -27,13 +27,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The documents whose blocks a reader copies (docs/scenarios.md is generated and has none).
-DOCUMENTS = (ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")))
+DOCUMENTS = (
+    ROOT / "README.md",
+    *sorted((ROOT / "docs").glob("*.md")),
+    *sorted((ROOT / "docs" / "results").glob("*.md")),
+)
 #: The repository folders a block may name relative to the repository root.
 LINKED = ("envs", "agents", "training")
 #: Fence info strings, by what the test does with the block. A block must be one of these, so
 #: that a ```py block, say, cannot slip past.
 RUN = {"python": None, "python ray": "ray"}  # info -> the extra it needs (None: the main venv's)
-NOT_RUN = {"", "bash", "yaml", "text"}
+NOT_RUN = {"", "bash", "yaml", "text", "{toctree}", "{eval-rst}"}  # and the site's MyST directives
 #: [s] the most one block may take (the experiment's and the RLlib block take the longest, Ray
 #: minutes to start its workers on a loaded machine).
 TIMEOUT = 480
@@ -85,7 +89,8 @@ def test_every_fence_is_one_the_test_knows() -> None:
     unknown = [f"{b.name} ```{b.info}" for b in ALL_BLOCKS if b.info not in {*RUN, *NOT_RUN}]
     assert not unknown, f"label these blocks python, python ray, bash, yaml or text: {unknown}"
     readme = [b for b in PYTHON_BLOCKS if b.document.name == "README.md"]
-    assert len(readme) >= 6 and any(b.info == "python ray" for b in readme)
+    assert len(readme) >= 5  # the loop, make_vec, the stack, loading and evaluating an agent
+    assert any(b.info == "python ray" and b.document.name == "ray.md" for b in PYTHON_BLOCKS)
 
 
 MAIN_BLOCKS = [block for block in PYTHON_BLOCKS if RUN[block.info] is None]

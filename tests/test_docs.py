@@ -1,5 +1,6 @@
-"""The docs match the code: every scenario key is documented, every id is in the README, the
-experiment's help describes every suite (the code blocks: tests/test_doc_blocks.py)."""
+"""The docs match the code: every scenario key is documented, every id is in the README's table,
+the README shows the canonical loop, the experiment's help describes every suite (the code
+blocks: tests/test_doc_blocks.py; the site and its links: tests/test_sphinx.py)."""
 
 import dataclasses
 import re
@@ -35,9 +36,38 @@ def test_every_scenario_key_is_documented():
     assert not missing, f"run cropnav_gym.envs.scenario_docs; missing: {missing}"
 
 
-def test_readme_lists_every_registered_id():
+def readme_id_table() -> str:
     text = (ROOT / "README.md").read_text()
-    assert all(env_id in text for env_id in cropnav_gym.ENV_IDS)
+    start, end = text.index("<!-- ids:start -->"), text.index("<!-- ids:end -->")
+    return text[start:end]
+
+
+def test_readme_lists_every_registered_id():
+    import gymnasium as gym
+
+    table = readme_id_table()
+    registered = sorted(env_id for env_id in gym.registry if env_id.startswith("CropNav-"))
+    assert set(cropnav_gym.ENV_IDS) <= set(registered)
+    rows = re.findall(r"^\| `(CropNav-[\w-]+)` \|", table, flags=re.MULTILINE)
+    assert sorted(rows) == registered, "the README's id table is not the registry's ids"
+    for env_id in registered:
+        limit = gym.spec(env_id).max_episode_steps
+        row = next(line for line in table.splitlines() if line.startswith(f"| `{env_id}` |"))
+        assert f"{limit:,}".replace(",", " ") in row, f"{env_id}: its step limit {limit}"
+
+
+def test_readme_shows_the_canonical_gymnasium_loop():
+    readme = (ROOT / "README.md").read_text()
+    for step in ("gym.make(", "reset(seed=", "while not (terminated or truncated):", "close()"):
+        assert step in readme, step
+    assert "gym.make_vec(" in readme
+
+
+def test_readme_stays_short():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(readme.encode()) <= 16 * 1024
+    for history in ("this round", "last round", "previous run", "earlier releases"):
+        assert history not in readme.lower(), f"history in the README: {history!r}: CHANGELOG.md"
 
 
 def test_readme_test_command_is_what_ci_runs():

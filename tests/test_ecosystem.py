@@ -1,5 +1,5 @@
-"""The README's "Using it with your tools": the clients it lists as working, and what it says of
-rl-baselines3-zoo (the recipes are zoo-style, not zoo configs)."""
+"""docs/integrations.md: the clients it lists as working, and what it says of rl-baselines3-zoo
+(the recipes are zoo-style, not zoo configs)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ ZOO_KEYS = {
 
 
 def _section(title: str) -> str:
-    text = (REPO / "README.md").read_text()
+    text = (REPO / "docs" / "integrations.md").read_text()
     start = text.index(f"## {title}")
     end = text.find("\n## ", start + 1)
     return text[start : end if end > 0 else None]
@@ -31,11 +31,11 @@ def _section(title: str) -> str:
 
 def test_the_readme_names_every_recipe_key_that_stops_the_zoo():
     """The zoo passes what it does not consume to PPO(), and passes seed itself: each recipe key
-    PPO does not take, and seed, is named in the README's explanation."""
+    PPO does not take, and seed, is named in the integrations page's explanation."""
     from stable_baselines3 import PPO
 
     accepted = set(inspect.signature(PPO.__init__).parameters)
-    section = _section("Using it with your tools")
+    section = _section("rl-baselines3-zoo")
     stopping = {"seed"}
     activations = []
     for env_id, recipe in load_yaml(REPO / "training" / "ppo.yaml").items():
@@ -46,7 +46,7 @@ def test_the_readme_names_every_recipe_key_that_stops_the_zoo():
     # the zoo evaluates policy_kwargs only when the whole of it is a string of Python
     assert "tanh" in activations
     missing = [key for key in sorted(stopping) if f"`{key}`" not in section]
-    assert not missing, f"the README's zoo paragraph misses {missing}"
+    assert not missing, f"docs/integrations.md's zoo section misses {missing}"
     assert "`policy_kwargs.activation_fn`" in section
 
 

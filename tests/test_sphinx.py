@@ -23,13 +23,20 @@ TIMEOUT = 300
 GENERATED = {"api", "_build"}  # docs/ folders the build writes
 
 
-def pages() -> list[Path]:
-    """README.md, CHANGELOG.md and every Markdown page under docs/ but the generated ones."""
-    found = [ROOT / "README.md", ROOT / "CHANGELOG.md"]
+def site_pages() -> list[Path]:
+    """Every Markdown page of the site: those under docs/ but the generated ones."""
+    found = []
     for page in sorted((ROOT / "docs").rglob("*.md")):
         if not GENERATED & set(page.relative_to(ROOT / "docs").parts):
             found.append(page)
     return found
+
+
+def pages() -> list[Path]:
+    """The site's pages, README.md, CHANGELOG.md and the READMEs of the repository's folders."""
+    folders = ("agents", "training", "references")
+    readmes = [page for folder in folders for page in sorted((ROOT / folder).rglob("README.md"))]
+    return [ROOT / "README.md", ROOT / "CHANGELOG.md", *readmes, *site_pages()]
 
 
 def test_the_site_builds_with_warnings_as_errors(tmp_path: Path) -> None:
@@ -42,7 +49,7 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path: Path) -> None:
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=TIMEOUT)
     assert done.returncode == 0, f"sphinx -W failed:\n{done.stderr[-6000:]}"
     html = tmp_path / "html"
-    built = {page.relative_to(ROOT / "docs").with_suffix(".html") for page in pages()[2:]}
+    built = {page.relative_to(ROOT / "docs").with_suffix(".html") for page in site_pages()}
     assert [page for page in built if not (html / page).is_file()] == []
     # the API reference reached the package's modules
     assert (html / "api" / "cropnav_gym.envs.html").is_file()
