@@ -37,7 +37,8 @@ LINKED = ("envs", "agents", "training")
 #: Fence info strings, by what the test does with the block. A block must be one of these, so
 #: that a ```py block, say, cannot slip past.
 RUN = {"python": None, "python ray": "ray"}  # info -> the extra it needs (None: the main venv's)
-NOT_RUN = {"", "bash", "yaml", "text", "{toctree}", "{eval-rst}"}  # and the site's MyST directives
+#: and the site's MyST directives (docs/index.md, api.md, changelog.md)
+NOT_RUN = {"", "bash", "yaml", "text", "{toctree}", "{eval-rst}", "{include} ../CHANGELOG.md"}
 #: [s] the most one block may take (the experiment's and the RLlib block take the longest, Ray
 #: minutes to start its workers on a loaded machine).
 TIMEOUT = 480

@@ -1,5 +1,7 @@
 """``cropnav experiment``: run a suite of protocols over seeds and write Table I, the figures
-and a video into one results folder::
+and a video into one results folder.
+
+The folder::
 
     results/paper/
       table.md        the summary table (ours beside the paper's), the paired comparisons and
