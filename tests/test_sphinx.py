@@ -17,9 +17,12 @@ import sys
 from pathlib import Path
 from urllib.parse import unquote
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
-#: [s] the most the build may take: about a minute on a loaded 2-core machine.
-TIMEOUT = 300
+#: [s] the most the build may take. It needs about 75 s of CPU (autodoc of every module, most
+#: of it): a minute and a half on a free 2-core machine, five minutes on a loaded one.
+TIMEOUT = 600
 GENERATED = {"api", "_build"}  # docs/ folders the build writes
 
 
@@ -39,6 +42,7 @@ def pages() -> list[Path]:
     return [ROOT / "README.md", ROOT / "CHANGELOG.md", *readmes, *site_pages()]
 
 
+@pytest.mark.slow
 def test_the_site_builds_with_warnings_as_errors(tmp_path: Path) -> None:
     env = {
         **os.environ,
@@ -53,9 +57,16 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path: Path) -> None:
     html = tmp_path / "html"
     built = {page.relative_to(ROOT / "docs").with_suffix(".html") for page in site_pages()}
     assert [page for page in built if not (html / page).is_file()] == []
-    # the API reference reached the package's modules
-    assert (html / "api" / "cropnav_gym.envs.html").is_file()
-    assert "CropNavEnv" in (html / "api" / "cropnav_gym.envs.html").read_text(encoding="utf-8")
+    # the API reference reached the package's modules: the env's class, wherever it lives, and
+    # its docstring's Markdown tables (docs/conf.py shows them as literal blocks)
+    import gymnasium as gym
+
+    import cropnav_gym  # noqa: F401  (registers the ids)
+
+    module, name = str(gym.spec("CropNav-v0").entry_point).split(":")
+    page = (html / "api" / f"{module}.html").read_text(encoding="utf-8")
+    assert f'id="{module}.{name}"' in page
+    assert "Observation Space" in page and "| ``lidar`` |" in page
 
 
 FENCE = re.compile(r"^\s*(```|~~~)")
