@@ -20,29 +20,21 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def case_digest(protocol: object, seeds: tuple[int, ...], steps: int) -> str:
-    """SHA-256 over the actions and true poses of ``protocol`` on ``seeds``."""
+    """SHA-256 over the actions and true poses of ``protocol`` on ``seeds``, one after another."""
     from cropnav_gym.experiments.drivers import make_driver
+    from cropnav_gym.experiments.run_store import digest_driving
 
     digest = hashlib.sha256()
     env = gym.make(protocol.env_id, **protocol.env_kwargs)
     driver = make_driver(protocol.driver)
     try:
         for seed in seeds:
-            observation, info = env.reset(seed=seed)
-            driver.reset(info)
-            for _ in range(steps):
-                action = np.asarray(driver.act(observation, info), dtype=np.float64)
-                digest.update(action.tobytes())
-                observation, _, terminated, truncated, info = env.step(action)
-                digest.update(np.asarray(info["pose"], dtype=np.float64).tobytes())
-                if terminated or truncated:
-                    break
+            digest_driving(env, driver, seed, steps, digest)
     finally:
         env.close()
     return digest.hexdigest()

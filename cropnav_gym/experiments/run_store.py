@@ -38,14 +38,10 @@ RUNS = "runs"
 BEHAVIOUR_STEPS = 300
 
 
-def behaviour_digest(
-    protocol: Protocol, seed: int, steps: int = BEHAVIOUR_STEPS, agent: str | None = None
-) -> str:
-    """SHA-256 (hex) of the actions ``protocol``'s driver takes and the true poses its env
-    reaches over the first ``steps`` steps of ``seed`` (fewer if the episode ends)."""
-    # the runner's per-process env and driver: a suite run in this process builds them once
-    env, driver = runner_env(protocol), runner_driver(protocol.driver, agent)
-    digest = hashlib.sha256()
+def digest_driving(env: Any, driver: Any, seed: int, steps: int, digest: Any) -> None:
+    """Feed ``digest`` (a :mod:`hashlib` object) the float64 bytes of every action ``driver``
+    takes and every true pose ``env`` reaches over the first ``steps`` steps of ``seed`` (fewer
+    if the episode ends)."""
     observation, info = env.reset(seed=seed)
     driver.reset(info)
     for _ in range(steps):
@@ -55,6 +51,16 @@ def behaviour_digest(
         digest.update(np.asarray(info["pose"], dtype=np.float64).tobytes())
         if terminated or truncated:
             break
+
+
+def behaviour_digest(
+    protocol: Protocol, seed: int, steps: int = BEHAVIOUR_STEPS, agent: str | None = None
+) -> str:
+    """SHA-256 (hex) of the actions ``protocol``'s driver takes and the true poses its env
+    reaches over the first ``steps`` steps of ``seed`` (:func:`digest_driving`)."""
+    # the runner's per-process env and driver: a suite run in this process builds them once
+    digest = hashlib.sha256()
+    digest_driving(runner_env(protocol), runner_driver(protocol.driver, agent), seed, steps, digest)
     return digest.hexdigest()
 
 
