@@ -42,6 +42,16 @@ def readme_id_table() -> str:
     return text[start:end]
 
 
+def test_readme_id_table_is_the_records():
+    from cropnav_gym.envs.id_docs import with_id_table
+
+    text = (ROOT / "README.md").read_text()
+    assert with_id_table(text) == text, (
+        "the README's id table is not envs/registration.py's records: run "
+        "python -m cropnav_gym.envs.id_docs README.md"
+    )
+
+
 def test_readme_lists_every_registered_id():
     import gymnasium as gym
 
@@ -53,7 +63,7 @@ def test_readme_lists_every_registered_id():
     for env_id in registered:
         limit = gym.spec(env_id).max_episode_steps
         row = next(line for line in table.splitlines() if line.startswith(f"| `{env_id}` |"))
-        assert f"{limit:,}".replace(",", " ") in row, f"{env_id}: its step limit {limit}"
+        assert f"{limit:,}" in row, f"{env_id}: its step limit {limit}"
 
 
 def test_readme_shows_the_canonical_gymnasium_loop():
