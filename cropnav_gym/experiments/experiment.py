@@ -83,9 +83,10 @@ QUICK_BANNER = (
 )
 
 
-#: Seeds per protocol when none are given: 30 for the learned suite's headline rows, 20 for
-#: Table I.
-DEFAULT_SEEDS = {"paper": 20, "stress": 10, "learned": 30, "sensitivity": 5, "rules": 10}
+#: Seeds per protocol when none are given: the headline suites (Table I, the learned suite) at
+#: the standard 100 evaluation seeds, on which the references (references/) are recorded and
+#: at which their cells have the counts a verdict needs (docs/experiments.md, power).
+DEFAULT_SEEDS = {"paper": 100, "stress": 10, "learned": 100, "sensitivity": 5, "rules": 10}
 
 
 def suite_seeds(

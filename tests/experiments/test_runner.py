@@ -272,8 +272,8 @@ def test_learned_suite_writes_paired_comparisons_on_evaluation_seeds(tmp_path: P
 
 
 def test_suite_seeds_come_from_the_evaluation_split_unless_told(tmp_path: Path) -> None:
-    assert suite_seeds("learned") == tuple(range(1_000_000, 1_000_030))
-    assert suite_seeds("paper") == tuple(range(1_000_000, 1_000_020))
+    assert suite_seeds("learned") == tuple(range(1_000_000, 1_000_100))
+    assert suite_seeds("paper") == tuple(range(1_000_000, 1_000_100))
     assert suite_seeds("paper", 3, "train") == (0, 1, 2)
     assert suite_seeds("paper", 2, first=5) == (5, 6)  # the split the seeds are in
     with pytest.raises(ValueError, match="not all in the eval split"):
