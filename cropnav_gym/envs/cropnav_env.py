@@ -59,34 +59,63 @@ class CropNavEnv(gym.Env):
 
     ## Description
 
-    A 2D pymunk cornfield — rows of 2 cm stalks 0.76 m apart with emergence gaps and long gaps,
-    optionally curved, headlands at both ends, terrain patches that change traction, and a canopy
-    that degrades GNSS and clutters the LiDAR — and a TerraSentia-like skid-steer robot. The robot
-    must drive a mission: a list of waypoints, one at each row entry and one at each row exit,
-    joined by straight lines (the paper's Fig. 7). A simulated person intervenes when the robot
-    is stuck or lost.
+    A 2D pymunk cornfield — rows of 2 cm stalks, by default 0.17 m apart in rows 0.76 m apart,
+    92 % of seeds emerged and long gaps of 1–3 m, optionally curved, with headlands at both
+    ends, terrain patches that change traction, and a canopy that degrades GNSS and clutters
+    the LiDAR — and a TerraSentia-like skid-steer robot. Stalks are static circles; the chassis
+    is a dynamic body. The robot must drive a mission: a list of waypoints, one at each row
+    entry and one at each row exit, joined by straight lines (the paper's Fig. 7). A simulated
+    person intervenes when the robot is stuck or lost. One step is ``scenario.control_period``
+    (0.1 s) of simulated time, in pymunk substeps at ``scenario.physics_rate`` (100 Hz).
+
+    The plant is not the paper's Eq. (1), ``v = μ·(v_l + v_r)/2``, ``ω = ν·(v_r − v_l)/L``:
+    a plant that is the stack's own model would flatter the stack
+    (:mod:`cropnav_gym.sim.robot`). Eq. (1), with the terrain's μ, ν under a slow random drift,
+    gives the velocity of a kinematic control body that drives the chassis through a pivot and
+    a gear joint whose ``max_force`` is the terrain's traction limit. Around it, ν falls with
+    speed and turn rate, μ with speed, the body slips sideways in turns (a centre of rotation
+    off the body centre and an outward drift), rough ground kicks its yaw rate, and the two
+    motors differ in gain and have a deadband. So on open ground the robot moves about as
+    Eq. (1) says, not exactly; pushed into a row, the stalks slide it along or stop it while
+    its wheels keep spinning. Every value, with its source, is in docs/realism.md.
 
     ## Action Space
 
     ``Box(-1, 1, (2,), float32)``: left and right wheel-speed commands as fractions of the
-    wheel-speed limit (1.2 m/s). Values outside [-1, 1] are clipped; NaN or inf, another shape,
-    or a dtype that is not an integer or float (complex, bool, string, object) raise
-    ``ValueError`` (:func:`~cropnav_gym.envs.action.real_action`). The wheels follow the
-    command with a first-order motor lag (0.1 s) and the body moves as v = μ·(v_l + v_r)/2,
-    ω = ν·(v_r − v_l)/L with the terrain's true μ, ν, unless stalks stop it.
+    wheel-speed limit (``scenario.robot.wheel_speed_max``, 1.2 m/s). Values outside [-1, 1]
+    are clipped, however large; NaN or inf, another shape, or a dtype that is not an integer or
+    float (complex, bool, string, object) raise ``ValueError``
+    (:func:`~cropnav_gym.envs.action.real_action`). The wheels follow the command through each
+    motor's deadband and gain and a first-order lag (``robot.motor_tau``, 0.1 s).
 
     ## Observation Space
 
     A ``Dict`` of float32 ``Box`` es, each the newest reading of a sensor at its own rate:
 
-    | key | shape | content |
-    |---|---|---|
-    | ``lidar`` | (1081,) | ranges [m] over 270°, right to left; no return reads 10 m (40 Hz) |
-    | ``gnss`` | (5,) | east, north [m], reported std [m], fix (0 none … 3 RTK), age [s] (5 Hz) |
-    | ``compass`` | (1,) | heading [rad] minus the episode's unknown offset Δθ, noisy (20 Hz) |
-    | ``imu`` | (k, 6) | the 100 Hz samples since the last step: gyro xyz, accel xyz |
-    | ``odometry`` | (2,) | measured wheel speeds [m/s] (they spin on when the robot is stuck) |
-    | ``mission`` | (4,) | the next two waypoints (x₁, y₁, x₂, y₂) [m] |
+    | key | shape | content | rate |
+    |---|---|---|---|
+    | ``lidar`` | (1081,) | ranges [m] over 270°, right to left; no return reads 10 m | 40 Hz |
+    | ``gnss`` | (5,) | east, north [m], reported std [m], fix (0 none … 3 RTK), age [s] | 5 Hz |
+    | ``compass`` | (1,) | heading [rad] minus the episode's constant offset Δθ | 20 Hz |
+    | ``imu`` | (k, 6) | the k samples since the last step: gyro, accel xyz [rad/s, m/s²] | 100 Hz |
+    | ``odometry`` | (2,) | measured left, right wheel speeds [m/s] | every step |
+    | ``mission`` | (4,) | the next two waypoints (x₁, y₁, x₂, y₂) [m] | every step |
+
+    Their errors, with the sensors' defaults (``scenario.sensors``):
+
+    - ``lidar``: ranges 0.06–10 m, σ 1 cm; under the canopy, leaf returns short of the stalks
+      and leaves on the window that blank a sector of beams.
+    - ``gnss``: RTK (σ 2 cm) in the open; under the canopy a slow Gauss–Markov multipath bias
+      (τ drawn in 30–60 s, σ up to 0.5 m, growing with the canopy's cover), degraded fixes
+      (float, single), dropouts and a reported std that is too small.
+    - ``compass``: Δθ drawn uniformly in ±20° per episode, σ 1° per reading.
+    - ``imu``: k = 10 at the 0.1 s step (``physics_rate`` × ``control_period``); white noise and
+      per-episode biases on each axis.
+    - ``odometry``: a per-episode scale error per wheel and white noise; the wheels spin on
+      when the robot is stuck.
+
+    The world frame is local ENU metres: x east, y north, the rows along +x. The values above
+    are the sensors' defaults (``scenario.sensors``).
 
     A reading saturates at its sensor's range, as a real sensor's does, and each space is that
     range, so an observation is always inside its space, whatever the scenario: LiDAR
@@ -110,22 +139,36 @@ class CropNavEnv(gym.Env):
 
     ## Starting State
 
-    The robot stands 2 m before the first waypoint, facing along the first lane, with a small
-    random lateral offset (σ 5 cm) and heading error (σ 0.05 rad). The field itself (every stalk,
-    gap and patch), the GNSS bias, the compass offset and the IMU biases are drawn from the seed.
-    Every random process draws from a stream of its own, keyed by its name under one root
-    drawn from the seed (:mod:`cropnav_gym.streams`): the same seed gives the same field, start
-    and disturbances at the same simulated time whatever the policy does, and a change of one
-    process's parameter changes that process alone.
+    The robot stands at rest, motors stopped, ``mission.start_distance`` (2 m) before the first
+    waypoint, facing along the first lane, with a random lateral offset (σ 5 cm) and heading
+    error (σ 0.05 rad). Everything else random is drawn from the seed too: with
+    ``scenario.randomize`` (``CropNav-RandomField-v0``) the episode's field, robot and sensor
+    parameters; every stalk, gap and random terrain patch; the lanes of a random mission; the
+    robot's traction drift and rough-ground yaw disturbance (their start), its two motors' gain
+    mismatch; the GNSS bias's correlation time and start, the compass offset Δθ, the IMU's
+    biases and the encoders' scale errors. Every random process draws from a stream of its own,
+    keyed by its name under one root drawn from the seed (:data:`cropnav_gym.streams.STREAMS`
+    lists them): the same seed gives the same field, start and disturbances at the same
+    simulated time whatever the policy does, and a change of one process's parameter changes
+    that process alone (docs/experiments.md, "Random streams").
+
+    ## Reset options
+
+    ``reset(seed=None, options=None)``: ``seed`` fixes the episode (the first reset without a
+    seed draws one from the OS, a later one goes on from the env's generator); ``options`` is
+    accepted for Gymnasium's signature and read by nothing: the scenario, fixed when the env
+    is made, decides the episode, so another field or mission is another ``gym.make``.
 
     ## Episode End
 
-    Terminates when the mission is complete (within 0.5 m of the end of the path) or, with
-    ``intervention="terminate"``, at the first intervention. Truncates at the registered
+    Terminates when the mission is complete (within ``intervention.goal_tolerance``, 0.5 m, of
+    the end of the path) or, with ``intervention="terminate"``, at the first intervention. The
+    env itself never truncates: ``gym.make`` truncates at the id's registered
     ``max_episode_steps``. An intervention happens when the robot is stuck (under 0.5 m of
-    progress in 30 s) or lost (over 2 m from the mission path, or outside the field); with
-    ``intervention="place"`` it is counted and the robot is put back on the path 1 m ahead of its
-    best progress.
+    mission progress in 30 s, long enough for a recovery manoeuvre to work first) or lost
+    (over 2 m from the mission path, or outside the field); with ``intervention="place"`` (the
+    default, for evaluation) the person counts it and puts the robot back on the path 1 m
+    ahead of its best progress (``scenario.intervention`` holds these values).
 
     After the end (``terminated``), as Gymnasium's own envs do, ``step`` warns once, goes on
     simulating and pays nothing more: every reward term is 0, no intervention happens or
@@ -142,10 +185,18 @@ class CropNavEnv(gym.Env):
 
     ## Arguments
 
-    - ``scenario``: a preset name, a YAML path or a dict overriding the id's preset
-      (see :mod:`cropnav_gym.envs.scenario`); unknown keys and bad values raise ``ConfigError``.
+    - ``preset``: the scenario preset the env starts from (``default``, ``serpentine``,
+      ``long_path``, ``random_field``; each id is registered with its own, in the table above);
+      an unknown name raises ``ConfigError``.
+    - ``scenario``: what changes the preset (:mod:`cropnav_gym.envs.scenario_loader`): a dict,
+      a YAML file or the name of a scenario of ``envs/`` (``"gappy_stand"``) overrides it key
+      by key (``base: <preset>`` names another preset to start from); a preset name or a
+      :class:`~cropnav_gym.envs.scenario.Scenario` replaces it. Unknown keys and bad values
+      raise ``ConfigError`` naming the dotted key, when the env is made.
     - ``intervention``: ``"place"`` or ``"terminate"``, overriding ``scenario.intervention.mode``.
-    - ``render_mode``: ``"rgb_array"`` or ``"human"`` (pygame; works headless).
+    - ``render_mode``: ``"rgb_array"`` or ``"human"`` (pygame, the ``render`` extra; works
+      headless), also under ``gymnasium.wrappers.RecordVideo``. An agent can draw its mode and
+      reference path in the frames with :meth:`set_render_overlay`.
 
     ## Info
 
@@ -156,7 +207,9 @@ class CropNavEnv(gym.Env):
 
     - ``pose`` (3,): true x, y [m] and heading [rad]; ``velocity`` (2,): true forward speed
       [m/s] and yaw rate [rad/s].
-    - ``mu``, ``nu`` (float): the terrain's true μ, ν. ``plot``, ``lane`` (int): where the
+    - ``mu``, ``nu`` (float): the true coefficients with which Eq. (1) reproduces the last
+      substep's motion: the ground's (the terrain's, under the slow drift), lowered by speed
+      and turn rate (Description). ``plot``, ``lane`` (int): where the
       robot is, −1 beside every plot; ``lane_offset`` (float) [m] from the lane centre, positive
       to the left, NaN beside every plot; ``in_row`` (bool): between two rows.
     - ``gnss_bias`` (2,) [m]: the latest epoch's multipath bias; ``compass_offset`` (float)

@@ -56,6 +56,11 @@ class AssistEnv(StackTaskEnv):
     The base env's (the robot 2 m before the first waypoint, facing along the first lane); the
     stack is reset and has proposed its first command.
 
+    ## Reset options
+
+    As ``CropNav-Supervisor-v0``'s: without a seed, the episode's seed is drawn from the env's
+    generator in the train split; ``options`` goes to the base env, which reads none of it.
+
     ## Episode End
 
     The base env's: the mission is complete or, with ``intervention="terminate"`` (the default),
@@ -67,7 +72,8 @@ class AssistEnv(StackTaskEnv):
     - ``preset``, ``scenario``: the base env's scenario (see :class:`CropNavEnv`).
     - ``intervention``: ``"terminate"`` (default, for training) or ``"place"`` (evaluation).
     - ``agent``: the stack's :class:`~cropnav_gym.stack.agent_config.AgentConfig` or a YAML path;
-      the defaults when None.
+      the defaults when None. Its ``control_period`` and ``wheel_speed_max`` must be the
+      scenario's, or ``ValueError`` names the one that differs.
     - ``residual_scale``: the residual's bound as a fraction of the wheel-speed limit, in
       (0, 2].
     - ``render_mode``: ``"rgb_array"`` or ``"human"``.
@@ -76,9 +82,10 @@ class AssistEnv(StackTaskEnv):
 
     The base env's info (ground truth, counters, rewards, the mission; the same keys and types
     at reset and at every step) with the stack's ``mode`` (an int,
-    :data:`~cropnav_gym.envs.tasks.stack_task.MODE_NAMES`) and ``recoveries``, its proposal
-    ``stack_action`` (2,) float32 for the step and the ``applied_action`` (2,) float32 the robot
-    got (zeros at reset).
+    :data:`~cropnav_gym.envs.tasks.stack_task.MODE_NAMES`) and ``recoveries``,
+    ``stack_action`` (2,) float32, the stack's proposal for the step just taken (at reset, its
+    first proposal, the one the observation ends with), and ``applied_action`` (2,) float32,
+    what the robot got (zeros at reset).
     """
 
     def __init__(

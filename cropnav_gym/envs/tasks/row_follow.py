@@ -88,9 +88,10 @@ class RowFollowEnv(gym.Env):
     across in 5 cm cells), each cell the returns in it / :data:`GRID_FULL`, at most 1; row
     by row from behind, each row from right to left (:meth:`grid`). A row of plants is a
     column of cells whichever stalks the beams happen to hit, so the grid moves smoothly with
-    the robot; imitating the stack from it reached the stack's accuracy, from sectors not.
+    the robot, which is why an imitation of the stack learns lane keeping from the grid and not
+    from sectors.
 
-    Earlier frames give a policy some memory of the row through a leaf on the window or a gap.
+    Older frames give a policy some memory of the row through a leaf on the window or a gap.
 
     ## Rewards
 
@@ -106,6 +107,11 @@ class RowFollowEnv(gym.Env):
 
     1 m before the rows of a random lane, offset and heading errors as above (see
     :data:`LANE_MISSION`); the field is drawn from the seed.
+
+    ## Reset options
+
+    ``reset(seed=None, options=None)`` resets the base env with the same seed; ``options``
+    goes to it, which reads none of it (see :class:`CropNavEnv`).
 
     ## Episode End
 
@@ -124,7 +130,7 @@ class RowFollowEnv(gym.Env):
     - ``scan_range``: the range [m] that reads 1 in the scan's features, nearer returns in
       proportion, farther ones clipped to 1; in [0.1, the LiDAR's range] (default the LiDAR's
       10 m). A short range spends the features' resolution on the rows beside the robot.
-    - ``centring_weight``: weight of the centring term per step, in [0, 10].
+    - ``centring_weight``: weight of the centring term per step, in [0, 10] (default 0.05).
     - ``speed_cap``: the speed [m/s] in (0, 10] above which progress earns no more reward, or
       None (default) for none.
     - ``scenario``: a dict merged over the chosen scenario (keys as in

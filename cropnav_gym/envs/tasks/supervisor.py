@@ -45,11 +45,12 @@ class SupervisorEnv(StackTaskEnv):
     ``Discrete(3)``: 0 in-row, 1 out-row, 2 recovery
     (:data:`cropnav_gym.envs.tasks.features.MODES`). Choosing recovery starts a recovery manoeuvre
     exactly as a detected failure does; choosing it again lets that recovery run until its path is
-    driven back or the supervisor's recovery timeout (15 s) passes, after which the in-row verdict
-    picks the mode until recovery is chosen anew. Choosing in-row or out-row abandons a running
-    recovery. See :meth:`cropnav_gym.stack.agent.CropNavAgent.act`. Anything but an integer 0, 1 or
-    2 (a Python or numpy number, or an array of one) raises ``ValueError``; so does a complex, bool,
-    string or object dtype.
+    driven back or the supervisor's recovery timeout (15 s by default) passes, after which the
+    in-row verdict picks the mode until recovery is chosen anew. Choosing in-row or out-row
+    abandons a running recovery. See :meth:`cropnav_gym.stack.agent.CropNavAgent.act`. An action
+    is a whole number 0, 1 or 2: a Python or numpy integer or float of that value (``1.0`` is
+    out-row), or an array of one such element; any other value (``1.5``, 3), size, or a
+    complex, bool, string or object dtype raises ``ValueError``.
 
     ## Observation Space
 
@@ -71,6 +72,12 @@ class SupervisorEnv(StackTaskEnv):
     The base env's (the robot 2 m before the first waypoint, facing along the first lane) with
     the stack reset: out-row mode, μ̂ and ν̂ at their priors.
 
+    ## Reset options
+
+    ``reset(seed=None, options=None)``: without a seed, the episode's seed is drawn from the
+    env's generator in the train split, so that a pickled copy can replay the episode from it;
+    ``options`` goes to the base env, which reads none of it (see :class:`CropNavEnv`).
+
     ## Episode End
 
     The base env's: the mission is complete or, with ``intervention="terminate"`` (the default),
@@ -83,7 +90,8 @@ class SupervisorEnv(StackTaskEnv):
     - ``preset``, ``scenario``: the base env's scenario (see :class:`CropNavEnv`).
     - ``intervention``: ``"terminate"`` (default, for training) or ``"place"`` (evaluation).
     - ``agent``: the stack's :class:`~cropnav_gym.stack.agent_config.AgentConfig` or a YAML path
-      (e.g. ``agents/cropnav.yaml``); the defaults when None.
+      (e.g. ``agents/cropnav.yaml``); the defaults when None. Its ``control_period`` and
+      ``wheel_speed_max`` must be the scenario's, or ``ValueError`` names the one that differs.
     - ``decision_period``: control steps per decision, an integer in [1, 100].
     - ``render_mode``: ``"rgb_array"`` or ``"human"``; the frame shows the stack's mode and
       reference.
