@@ -109,13 +109,12 @@ class CropNavEnv(gym.Env):
       (τ drawn in 30–60 s, σ up to 0.5 m, growing with the canopy's cover), degraded fixes
       (float, single), dropouts and a reported std that is too small.
     - ``compass``: Δθ drawn uniformly in ±20° per episode, σ 1° per reading.
-    - ``imu``: k = 10 at the 0.1 s step (``physics_rate`` × ``control_period``); white noise and
+    - ``imu``: k = 10 at the 0.1 s step (``sensors.imu.rate`` × ``control_period``); white noise and
       per-episode biases on each axis.
     - ``odometry``: a per-episode scale error per wheel and white noise; the wheels spin on
       when the robot is stuck.
 
-    The world frame is local ENU metres: x east, y north, the rows along +x. The values above
-    are the sensors' defaults (``scenario.sensors``).
+    The world frame is local ENU metres: x east, y north, the rows along +x.
 
     A reading saturates at its sensor's range, as a real sensor's does, and each space is that
     range, so an observation is always inside its space, whatever the scenario: LiDAR
@@ -125,8 +124,10 @@ class CropNavEnv(gym.Env):
     the field's reach if more.
 
     Each key but ``mission`` is a sensor of ``scenario.sensors``
-    (:class:`~cropnav_gym.sensors.base.Sensor`; :attr:`sensors`), its space the range it
-    declares; the ``gnss`` fields' indices are :class:`~cropnav_gym.readings.GnssField`.
+    (:class:`~cropnav_gym.sensors.base.Sensor`; :attr:`sensors`), which the env builds, resets,
+    reads and observes through one interface, so a new sensor is one module and one field
+    (docs/sensors.md); its space is the range it declares; the ``gnss`` fields' indices are
+    :class:`~cropnav_gym.readings.GnssField`.
     With ``sensors.gnss.report: latlon`` (a field with a geodetic origin) ``gnss`` is (9,):
     those five, then latitude and longitude [deg] as float32 pairs
     (:class:`~cropnav_gym.readings.GnssGeoField`; ``readings.gnss_latlon`` adds them up).
@@ -207,9 +208,10 @@ class CropNavEnv(gym.Env):
 
     - ``pose`` (3,): true x, y [m] and heading [rad]; ``velocity`` (2,): true forward speed
       [m/s] and yaw rate [rad/s].
-    - ``mu``, ``nu`` (float): the true coefficients with which Eq. (1) reproduces the last
-      substep's motion: the ground's (the terrain's, under the slow drift), lowered by speed
-      and turn rate (Description). ``plot``, ``lane`` (int): where the
+    - ``mu``, ``nu`` (float): the true effective coefficients of the last substep: the
+      ground's (the terrain's, under the slow drift), lowered by speed and turn rate; Eq. (1)
+      with them gives the drive's speed and, the rough-ground kick aside, its yaw rate
+      (Description). ``plot``, ``lane`` (int): where the
       robot is, −1 beside every plot; ``lane_offset`` (float) [m] from the lane centre, positive
       to the left, NaN beside every plot; ``in_row`` (bool): between two rows.
     - ``gnss_bias`` (2,) [m]: the latest epoch's multipath bias; ``compass_offset`` (float)

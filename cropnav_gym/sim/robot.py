@@ -18,11 +18,11 @@ is not the plant (each value and its source in docs/realism.md):
   grows with speed;
 - motors: a per-episode gain mismatch between the two sides and a command deadband.
 
-That velocity is given to a kinematic "control body" joined to the chassis by a pivot joint and
-a gear joint. With their error correction switched off, the joints only match velocities, and
-their ``max_force`` is the traction limit: on open ground the chassis moves as Eq. (1) says; when
-it is pushed against stalks, the contact forces win and it slides or stops while the wheels keep
-spinning, which is what the MHE's μ estimate must reveal.
+That velocity is given to a kinematic "control body" joined to the chassis by a pivot joint and a
+gear joint. With their error correction switched off, the joints only match velocities, and their
+``max_force`` is the traction limit: on open ground the chassis moves with the control body, about
+as Eq. (1) says but not exactly; when it is pushed against stalks, the contact forces win and it
+slides or stops while the wheels keep spinning, which is what the MHE's μ estimate must reveal.
 """
 
 from __future__ import annotations
