@@ -70,7 +70,7 @@ class SenseContext(NamedTuple):
     Ground truth: each sensor takes what it measures and adds its own errors. A reading due
     since the previous step is taken at this pose, at its own time (exact when a sensor's
     period divides the control period, as for the defaults). A tuple, not a frozen
-    dataclass: one is built every step, and a tuple builds several times faster.
+    dataclass: one is built every step, and a tuple is the cheaper to build.
     """
 
     time: float  # [s] simulated time now

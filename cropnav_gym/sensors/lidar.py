@@ -1,7 +1,7 @@
 """2-D scanning LiDAR (Hokuyo UST-10LX) over a field of circular stalks.
 
 The scan is computed analytically against circles rather than by ray casting in the physics
-space: pymunk ray casts cost milliseconds per scan and grow with the whole field, while the
+space: the cost of pymunk's ray casts grows with the whole field, while the
 stalks near the robot are a couple of thousand circles whose ray intersections are closed-form.
 The kernel is compiled with numba in two passes: a vectorised one gives every stalk the few
 beams it can cut, then only those stalk–beam pairs are intersected, nearest stalks first.

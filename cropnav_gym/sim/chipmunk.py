@@ -1,9 +1,9 @@
 """Straight calls into chipmunk, through pymunk's cffi library, for the 100 Hz substep loop.
 
-Each pymunk wrapper costs a microsecond or two (argument checks, a new ``Vec2d``, the step's
-bookkeeping for callbacks that add or remove objects mid-step, which this project never does).
-The robot's substep loop makes five such calls per substep, 50 per env step: through the
-wrappers they were a fifth of a whole step. :func:`handles` returns the raw chipmunk handles
+Each pymunk wrapper adds work this loop does not need (argument checks, a new ``Vec2d``, the
+step's bookkeeping for callbacks that add or remove objects mid-step, which this project never
+does), and the robot's substep loop makes five such calls per substep, 50 per env step: a
+large share of the step's cost. :func:`handles` returns the raw chipmunk handles
 when this pymunk release exposes them, and None otherwise, in which case the robot keeps to the
 public API (the tests run both paths and require the same trajectory).
 """

@@ -42,9 +42,9 @@ TERRAINS: dict[str, Terrain] = {
 #: Ground type names, in the order of TERRAINS.
 TERRAIN_KINDS = tuple(TERRAINS)
 
-#: Largest plot, field and planting a scenario may ask for: bounds on what one reset builds
-#: (every seed becomes a pymunk shape: ≈ 1 kB and 18 µs each). The presets plant at most
-#: ≈ 7 600 seeds; 250 000 take ≈ 5 s and ≈ 300 MB to build.
+#: Largest plot, field and planting a scenario may ask for: bounds on what one reset builds,
+#: since every seed becomes a pymunk shape, so that a reset's time and memory stay bounded.
+#: The presets plant at most ≈ 7 600 seeds.
 MAX_ROWS_PER_PLOT = 200
 MAX_PLOTS = 20
 MAX_SEEDS = 250_000

@@ -112,7 +112,8 @@ class World:
             idx = field.stalks_near(x, y, radius + refresh)
             offsets = field.centres[idx] - (x, y)
             # nearest first, to NEAR_ORDER_BIN: the LiDAR kernel then skips far stalks already
-            # hidden. Binned distances sort as small integers (a radix sort, 6x a float sort).
+            # hidden. Binned distances sort as small integers, which numpy sorts by radix,
+            # cheaper than a sort of floats.
             bins = np.sqrt(np.einsum("ij,ij->i", offsets, offsets)) / NEAR_ORDER_BIN
             keys = np.minimum(bins, np.iinfo(np.int16).max).astype(np.int16)
             idx = idx[np.argsort(keys, kind="stable")]
