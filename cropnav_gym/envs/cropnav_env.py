@@ -124,13 +124,12 @@ class CropNavEnv(gym.Env):
     the field's reach if more.
 
     Each key but ``mission`` is a sensor of ``scenario.sensors``
-    (:class:`~cropnav_gym.sensors.base.Sensor`; :attr:`sensors`), which the env builds, resets,
-    reads and observes through one interface, so a new sensor is one module and one field
+    (:class:`~cropnav_gym.sensors.base.Sensor`; :attr:`~CropNavEnv.sensors`), which the env builds,
+    resets, reads and observes through one interface, so a new sensor is one module and one field
     (docs/sensors.md); its space is the range it declares; the ``gnss`` fields' indices are
-    :class:`~cropnav_gym.readings.GnssField`.
-    With ``sensors.gnss.report: latlon`` (a field with a geodetic origin) ``gnss`` is (9,):
-    those five, then latitude and longitude [deg] as float32 pairs
-    (:class:`~cropnav_gym.readings.GnssGeoField`; ``readings.gnss_latlon`` adds them up).
+    :class:`~cropnav_gym.readings.GnssField`. With ``sensors.gnss.report: latlon`` (a field with a
+    geodetic origin) ``gnss`` is (9,): those five, then latitude and longitude [deg] as float32
+    pairs (:class:`~cropnav_gym.readings.GnssGeoField`; ``readings.gnss_latlon`` adds them up).
 
     ## Rewards
 
@@ -187,8 +186,9 @@ class CropNavEnv(gym.Env):
     ## Arguments
 
     - ``preset``: the scenario preset the env starts from (``default``, ``serpentine``,
-      ``long_path``, ``random_field``; each id is registered with its own, in the table above);
-      an unknown name raises ``ConfigError``.
+      ``long_path``, ``random_field``); each id is registered with its own (its record's
+      ``preset`` in :data:`~cropnav_gym.envs.registration.ENVS`); an unknown name raises
+      ``ConfigError``.
     - ``scenario``: what changes the preset (:mod:`cropnav_gym.envs.scenario_loader`): a dict,
       a YAML file or the name of a scenario of ``envs/`` (``"gappy_stand"``) overrides it key
       by key (``base: <preset>`` names another preset to start from); a preset name or a
@@ -197,7 +197,7 @@ class CropNavEnv(gym.Env):
     - ``intervention``: ``"place"`` or ``"terminate"``, overriding ``scenario.intervention.mode``.
     - ``render_mode``: ``"rgb_array"`` or ``"human"`` (pygame, the ``render`` extra; works
       headless), also under ``gymnasium.wrappers.RecordVideo``. An agent can draw its mode and
-      reference path in the frames with :meth:`set_render_overlay`.
+      reference path in the frames with :meth:`~CropNavEnv.set_render_overlay`.
 
     ## Info
 
