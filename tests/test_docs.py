@@ -42,13 +42,14 @@ def readme_id_table() -> str:
     return text[start:end]
 
 
-def test_readme_id_table_is_the_records():
+@pytest.mark.parametrize("page", ["README.md", "docs/environments.md"])
+def test_the_id_tables_are_the_records(page):
     from cropnav_gym.envs.id_docs import with_id_table
 
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / page).read_text()
     assert with_id_table(text) == text, (
-        "the README's id table is not envs/registration.py's records: run "
-        "python -m cropnav_gym.envs.id_docs README.md"
+        f"{page}'s id table is not envs/registration.py's records: run "
+        f"python -m cropnav_gym.envs.id_docs {page}"
     )
 
 
