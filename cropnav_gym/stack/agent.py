@@ -98,7 +98,6 @@ class CropNavAgent:
             if controller is None
             else controller
         )
-        self.telemetry: Telemetry | None = None
         self.history: list[Telemetry] = []
         self.record_history = False
         self.reset()
@@ -122,7 +121,7 @@ class CropNavAgent:
         self.supervisor.reset()
         self.recovery.reset()
         self.controller.reset()
-        self.telemetry = None
+        self._forget_step()
         self.history = []
         self._command = (0.0, 0.0)  # last commanded (v, ω) of Eq. (1)
         self.restarts = 0
@@ -169,7 +168,7 @@ class CropNavAgent:
             if readings.fix is None or readings.compass is None:
                 # nowhere to start from: stand still until a valid fix and heading arrive
                 self._command = (0.0, 0.0)
-                self.telemetry = None
+                self._forget_step()
                 return np.zeros(2, np.float32)
             localiser.start(readings.fix, readings.compass)
         self._learn_waypoints(readings.waypoints)
@@ -181,30 +180,48 @@ class CropNavAgent:
         supervision = self._supervise(estimate, perception, command, mode)
         reference = self._reference(estimate, perception, supervision)
         control = self._control(estimate, reference)
-        self.telemetry = Telemetry(
-            mode=supervision.mode.value,
-            pose=estimate.pose,
-            mu=estimate.mu,
-            nu=estimate.nu,
-            heading_offset=estimate.heading_offset,
-            d_lane=float(perception.lane.d_lane),
-            phi=float(perception.lane.phi),
-            lane_valid=bool(perception.lane.updated),
-            in_row=bool(perception.classifier.in_row),
-            inrow_count=int(perception.classifier.count),
-            failure=bool(supervision.failure),
-            mhe_solver=estimate.mhe_solver,
-            mhe_time=estimate.mhe_time,
-            mpc_solver=control.mpc_solver,
-            mpc_time=control.mpc_time,
-            mpc_status=control.mpc_status,
-            reference=reference.states,
-            wheels=control.wheels,
-            rejected={key: self.gate.rejected[key] - before[key] for key in SENSORS},
-        )
+        # the step's Telemetry is built from these when it is read (most steps nobody reads it)
+        self._step = (estimate, perception, supervision, reference, control)
+        self._rejected_span = (before, dict(self.gate.rejected))
+        self._telemetry = None
         if self.record_history:
             self.history.append(self.telemetry)
         return control.action
+
+    def _forget_step(self) -> None:
+        """No step to tell of (before the first, or while it waits for a fix): no telemetry."""
+        self._step: tuple[StateEstimate, Perception, Supervision, Reference, Control] | None = None
+        self._rejected_span: tuple[dict[str, int], dict[str, int]] = ({}, {})
+        self._telemetry: Telemetry | None = None
+
+    @property
+    def telemetry(self) -> Telemetry | None:
+        """What the stack thought and did in the last step; None before it moved."""
+        if self._telemetry is None and self._step is not None:
+            estimate, perception, supervision, reference, control = self._step
+            before, after = self._rejected_span
+            self._telemetry = Telemetry(
+                mode=supervision.mode.value,
+                pose=estimate.pose,
+                mu=estimate.mu,
+                nu=estimate.nu,
+                heading_offset=estimate.heading_offset,
+                d_lane=float(perception.lane.d_lane),
+                phi=float(perception.lane.phi),
+                lane_valid=bool(perception.lane.updated),
+                in_row=bool(perception.classifier.in_row),
+                inrow_count=int(perception.classifier.count),
+                failure=bool(supervision.failure),
+                mhe_solver=estimate.mhe_solver,
+                mhe_time=estimate.mhe_time,
+                mpc_solver=control.mpc_solver,
+                mpc_time=control.mpc_time,
+                mpc_status=control.mpc_status,
+                reference=reference.states,
+                wheels=control.wheels,
+                rejected={key: after[key] - before[key] for key in SENSORS},
+            )
+        return self._telemetry
 
     def _restart(self) -> None:
         """The localisation started afresh (a carry, a detected jump, a lockout): perception,

@@ -153,8 +153,9 @@ class Localiser:
         self._commands_since_fix.append(command)
         mhe_solver, mhe_time = self._fuse_fix(readings) if readings.fresh else ("", 0.0)
         self.ekf.predict_imu(command[0], readings.yaw_rates, self._mu, cfg.imu_period)
-        if np.all(np.isfinite(self.ekf.state)) and np.all(np.isfinite(self.ekf.covariance)):
-            self._last_good = (self.ekf.state.copy(), self.ekf.covariance.copy())
+        if self.ekf.finite:
+            # no copies: the EKF replaces its arrays at every step and never writes into them
+            self._last_good = (self.ekf.state, self.ekf.covariance)
         else:  # a guard behind the gate: the estimate never leaves the last finite one
             self.ekf.reset(*self._last_good)
         x, y, theta = (float(v) for v in self.ekf.state)

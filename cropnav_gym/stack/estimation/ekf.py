@@ -69,6 +69,9 @@ class Ekf:
         config: The noise parameters.
         state: ``(3,)`` the current estimate ``(p_x, p_y, θ)``, θ in ``[−π, π)``.
         covariance: ``(3, 3)`` its covariance.
+        finite: Whether the state and covariance that :meth:`predict_imu` last left are finite
+            (a non-finite entry stays non-finite through a prediction, so this also tells of a
+            correction before it).
     """
 
     def __init__(self, config: EkfConfig | None = None) -> None:
@@ -80,6 +83,7 @@ class Ekf:
         self.config = config or EkfConfig()
         self.state = np.zeros(3)
         self.covariance = self._initial_covariance()
+        self.finite = True
         cfg = self.config
         self._input_density = np.array([cfg.speed_noise**2, cfg.yaw_rate_noise**2])
         self._slip_density = cfg.slip_noise**2
@@ -116,6 +120,7 @@ class Ekf:
             if covariance.shape != (3, 3) or not np.all(np.isfinite(covariance)):
                 raise ValueError(f"covariance: expected a finite (3, 3) array, got {covariance!r}")
             self.covariance = covariance.copy()
+        self.finite = True
 
     def predict(self, v_command: float, yaw_rate: float, mu_hat: float, dt: float) -> np.ndarray:
         """One prediction step (one IMU sample).
@@ -145,17 +150,15 @@ class Ekf:
         Returns:
             The predicted state (3,) after the last sample.
         """
-        rates = np.asarray(yaw_rates, dtype=float).reshape(-1)
+        rates = np.ascontiguousarray(yaw_rates, dtype=np.float64).reshape(-1)
         if rates.size:
-            self.state, self.covariance = self.predict_batch(
-                self.state,
-                self.covariance,
-                mu_hat * v_command,
-                rates,
-                sample_dt,
-                self._input_density,
-                self._slip_density,
-            )
+            density = self._input_density
+            self.state, self.covariance, self.finite = _predict_batch(
+                self.state, self.covariance, float(mu_hat * v_command), rates, float(sample_dt),
+                float(density[0]), float(density[1]), float(self._slip_density),
+            )  # fmt: skip
+        else:
+            self.finite = _all_finite(self.state, self.covariance)
         return self.state
 
     def correct(self, z: np.ndarray, covariance: np.ndarray | None = None) -> np.ndarray:
@@ -278,11 +281,12 @@ class Ekf:
         Returns:
             ``(x⁺, P⁺)`` after the last sample, θ wrapped.
         """
-        return _predict_batch(
+        x_next, p_next, _ = _predict_batch(
             np.asarray(x, dtype=np.float64), np.asarray(p, dtype=np.float64), float(speed),
             np.ascontiguousarray(yaw_rates, dtype=np.float64).reshape(-1), float(dt),
             float(input_density[0]), float(input_density[1]), float(slip_density),
         )  # fmt: skip
+        return x_next, p_next
 
     @staticmethod
     def innovation(x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -335,8 +339,9 @@ def _predict_batch(
     speed_density: float,
     yaw_density: float,
     slip_density: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`Ekf.predict_batch`, compiled (≈ 1 µs for an env step's ten samples)."""
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:meth:`Ekf.predict_batch`, compiled, and whether its result is finite (every entry
+    carries its own previous value, so a non-finite input stays non-finite)."""
     px, py, theta = x[0], x[1], x[2]
     p00, p01, p02, p11, p12, p22 = p[0, 0], p[0, 1], p[0, 2], p[1, 1], p[1, 2], p[2, 2]
     speed_q, yaw_q = speed_density / dt, yaw_density / dt
@@ -373,7 +378,21 @@ def _predict_batch(
     covariance[0, 0], covariance[0, 1], covariance[0, 2] = p00, p01, p02
     covariance[1, 0], covariance[1, 1], covariance[1, 2] = p01, p11, p12
     covariance[2, 0], covariance[2, 1], covariance[2, 2] = p02, p12, p22
-    return np.array([px, py, wrap_angle_compiled(theta)]), covariance
+    state = np.array([px, py, wrap_angle_compiled(theta)])
+    return state, covariance, _all_finite(state, covariance)
+
+
+@numba.njit(cache=True, nogil=True)
+def _all_finite(x: np.ndarray, p: np.ndarray) -> bool:
+    """Whether every entry of the state ``x`` and the covariance ``p`` is finite."""
+    for value in x:
+        if not math.isfinite(value):
+            return False
+    for i in range(p.shape[0]):
+        for j in range(p.shape[1]):
+            if not math.isfinite(p[i, j]):
+                return False
+    return True
 
 
 @numba.njit(cache=True, nogil=True)
