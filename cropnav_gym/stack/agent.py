@@ -1,7 +1,8 @@
 """CropNavAgent: the whole stack of the paper's Fig. 2 as one policy over the env's observations.
 
 Every control step runs the pipeline, one stage each, each returning a small frozen result
-(:mod:`cropnav_gym.stack.telemetry`) that the step's :class:`Telemetry` is built from: *estimate*,
+(:mod:`cropnav_gym.stack.telemetry`) that the step's :class:`Telemetry` is built from when it is
+read: *estimate*,
 the localisation (:class:`~cropnav_gym.stack.localisation.Localiser`: the MHE at the GNSS rate,
 the EKF at the IMU rate) gives the pose and μ, ν, Δθ; *perceive*, the LiDAR gives the lane
 estimate and the in-row verdict; *supervise*, the failure detector watches μ̂ and the supervisor

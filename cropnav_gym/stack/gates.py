@@ -15,9 +15,10 @@ The gate is one mechanism for every sensor: :meth:`ReadingGate.admit` takes the 
 its physical range and, for the outlier test, a normalised innovation; the sensor-specific part
 is only which range and which innovation (and, for a batch of IMU samples,
 :meth:`ReadingGate.admit_imu`, which adds the free-fall test). :meth:`ReadingGate.read` applies
-the range checks to a whole observation and returns its :class:`Readings`, what may reach the
-estimators; the outlier checks against the prediction are the localisation's
-(:class:`~cropnav_gym.stack.localisation.Localiser`), which holds the prediction.
+the same range checks to a whole observation in one compiled pass and returns its
+:class:`Readings`, what may reach the estimators; the outlier checks against the prediction are
+the localisation's (:class:`~cropnav_gym.stack.localisation.Localiser`), which holds the
+prediction.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from numpy.typing import ArrayLike
 
 from cropnav_gym.config import check_range
 from cropnav_gym.geometry import LidarGeometry
-from cropnav_gym.readings import GNSS_LATLON_SIZE, GNSS_POSITION, GNSS_SIZE, GnssField
+from cropnav_gym.readings import GNSS_LATLON_SIZE, GNSS_SIZE, GnssField
 
 __all__ = [
     "GNSS_FRESH",
@@ -52,9 +53,9 @@ SENSORS = ("gnss", "compass", "imu", "lidar", "odometry", "mission", "action")
 RANGE_SLACK = 1.0 + 1e-6
 GNSS_FRESH = 0.05  # [s] a GNSS reading younger than this arrived during the last step
 WAYPOINT_MATCH = 1e-3  # [m] an observed waypoint this close to a known one is that one
-_FIX_QUALITIES = (0.0, 1.0, 2.0, 3.0)  # none, single, float, RTK
 _NO_WAYPOINTS = np.zeros((0, 2))  # no known mission: every waypoint in range is taken
 _VALID, _OUT_OF_RANGE, _UNKNOWN = 0, 1, 2  # a mission waypoint's verdict
+_EAST, _NORTH, _STD_FIELD, _QUALITY, _AGE = (int(f) for f in GnssField)
 
 
 @dataclass(frozen=True)
@@ -161,6 +162,78 @@ def _imu_good(
     return good
 
 
+# where _read_verdicts writes each sensor's verdict, and the range limits it reads
+_GNSS, _COMPASS, _ODOMETRY, _IMU, _LIDAR, _WAYPOINT_0, _WAYPOINT_1, _MISSION = range(8)
+_COORDINATE, _STD, _HEADING, _WHEEL, _GYRO, _ACCEL, _ACCEL_NORM, _RANGE_LOW, _RANGE_HIGH = range(9)
+_ACCEPTED, _DROPPED, _ABSENT = 0, 1, 2  # a reading's verdict: absent ones are not counted
+
+
+@numba.njit(cache=True, nogil=True)
+def _read_verdicts(
+    gnss: np.ndarray,
+    heading: np.ndarray,
+    odometry: np.ndarray,
+    samples: np.ndarray,
+    ranges: np.ndarray,
+    waypoints: np.ndarray,
+    known: np.ndarray,
+    limits: np.ndarray,
+    verdicts: np.ndarray,
+    good: np.ndarray,
+) -> bool:
+    """The range checks of a whole observation (:meth:`ReadingGate.read`) in one pass.
+
+    Writes each sensor's verdict into ``verdicts`` (indexed ``_GNSS`` … ``_MISSION``) and
+    which IMU samples are readings into ``good``; returns whether anything was dropped.
+    The GNSS verdict is ``_ACCEPTED`` for a valid fix, ``_DROPPED`` for an out-of-range
+    position or status, ``_ABSENT`` for no fix; the IMU's is its count of dropped samples
+    (every sample when ``samples`` has not six columns); the LiDAR's whether a beam is out of
+    range; the waypoints' those of :func:`_mission_verdicts` (``_MISSION`` set: not four
+    values, both dropped)."""
+    verdicts[:] = _ACCEPTED
+    if gnss.shape[0] != GNSS_SIZE:
+        verdicts[_GNSS] = _ABSENT
+    else:
+        coordinate = limits[_COORDINATE]
+        std, quality, age = gnss[_STD_FIELD], gnss[_QUALITY], gnss[_AGE]
+        position = _all_between(gnss[_EAST : _NORTH + 1], -coordinate, coordinate)
+        # a std, quality and age a receiver can report
+        status = (
+            0.0 <= std <= limits[_STD]
+            and (quality == 0.0 or quality == 1.0 or quality == 2.0 or quality == 3.0)  # none … RTK
+            and 0.0 <= age < math.inf
+        )
+        if not (position and status):
+            verdicts[_GNSS] = _DROPPED
+        elif not quality > 0:
+            verdicts[_GNSS] = _ABSENT
+    if heading.shape[0] != 1:
+        verdicts[_COMPASS] = _ABSENT
+    elif not _all_between(heading, -limits[_HEADING], limits[_HEADING]):
+        verdicts[_COMPASS] = _DROPPED
+    if not _all_between(odometry, -limits[_WHEEL], limits[_WHEEL]):
+        verdicts[_ODOMETRY] = _DROPPED
+    if samples.shape[1] == 6:
+        good[:] = _imu_good(samples, limits[_GYRO], limits[_ACCEL], limits[_ACCEL_NORM])
+    else:  # not gyro xyz and accel xyz: no sample is a reading
+        good[:] = False
+    for ok in good:
+        if not ok:
+            verdicts[_IMU] += 1
+    if not _all_between(ranges, limits[_RANGE_LOW], limits[_RANGE_HIGH]):
+        verdicts[_LIDAR] = _DROPPED
+    if waypoints.shape[0] != 4:
+        verdicts[_MISSION] = _DROPPED
+    else:
+        verdicts[_WAYPOINT_0 : _WAYPOINT_1 + 1] = _mission_verdicts(
+            waypoints, limits[_COORDINATE], known
+        )
+    dropped = verdicts[_GNSS] == _DROPPED or verdicts[_COMPASS] == _DROPPED
+    dropped = dropped or verdicts[_ODOMETRY] != 0 or verdicts[_IMU] != 0
+    dropped = dropped or verdicts[_LIDAR] != 0 or verdicts[_MISSION] != 0
+    return dropped or verdicts[_WAYPOINT_0] != _VALID or verdicts[_WAYPOINT_1] != _VALID
+
+
 class ReadingGate:
     """Admits or drops readings, counting the drops per sensor.
 
@@ -181,6 +254,17 @@ class ReadingGate:
         self.config = config or GateConfig()
         self.lidar = lidar or LidarGeometry()
         self.rejected: Counter[str] = Counter(dict.fromkeys(SENSORS, 0))
+        cfg, spec = self.config, self.lidar
+        limits = np.empty(9)
+        limits[_COORDINATE], limits[_STD] = cfg.coordinate_max, cfg.gnss_std_max
+        limits[_HEADING] = math.pi * RANGE_SLACK
+        limits[_WHEEL] = cfg.wheel_speed_range * RANGE_SLACK
+        limits[_GYRO], limits[_ACCEL] = cfg.gyro_range * RANGE_SLACK, cfg.accel_range * RANGE_SLACK
+        limits[_ACCEL_NORM] = cfg.accel_norm_min
+        limits[_RANGE_LOW] = spec.range_min / RANGE_SLACK
+        limits[_RANGE_HIGH] = spec.range_max * RANGE_SLACK
+        self._limits = limits  # what _read_verdicts checks against, indexed _COORDINATE …
+        self._verdicts = np.zeros(8, dtype=np.int64)  # the last observation's, _GNSS …
         self.reset()
 
     def reset(self, mission: np.ndarray | None = None) -> None:
@@ -208,88 +292,79 @@ class ReadingGate:
             range, the yaw rates with dropped samples filled, the scan with invalid beams as no
             return, and the valid waypoints.
         """
-        cfg = self.config
         gnss = np.asarray(obs["gnss"], dtype=np.float64).reshape(-1)
-        fix = None
         # the local fields come first in both layouts; the stack navigates in local metres
         if gnss.shape == (GNSS_LATLON_SIZE,):
             gnss = gnss[:GNSS_SIZE]
-        if (
-            gnss.shape == (GNSS_SIZE,)
-            and self.admit("gnss", gnss[GNSS_POSITION], cfg.coordinate_max)
-            and self._admit_gnss_status(gnss)
-            and gnss[GnssField.FIX] > 0
-        ):
-            fix = gnss[: GnssField.AGE].copy()
-        fresh = fix is not None and gnss[GnssField.AGE] < GNSS_FRESH
         heading = np.asarray(obs["compass"], dtype=np.float64).reshape(-1)[:1]
-        valid = heading.size == 1 and self.admit("compass", heading, math.pi * RANGE_SLACK)
-        compass = float(heading[0]) if valid else None
-        self.admit("odometry", obs["odometry"], cfg.wheel_speed_range * RANGE_SLACK)
+        odometry = np.asarray(obs["odometry"], dtype=np.float64).reshape(-1)
+        samples = np.asarray(obs["imu"], dtype=np.float64)
+        samples = samples.reshape(len(samples), -1) if samples.ndim else samples.reshape(1, 1)
+        samples = np.ascontiguousarray(samples)
+        ranges = np.asarray(obs["lidar"], dtype=np.float64).reshape(-1)
+        mission = np.asarray(obs["mission"], dtype=np.float64).reshape(-1)
+        verdicts, good = self._verdicts, np.empty(len(samples), dtype=np.bool_)
+        if _read_verdicts(
+            gnss, heading, odometry, samples, ranges, mission, self._mission, self._limits,
+            verdicts, good,
+        ):  # fmt: skip
+            self._count(verdicts)
+        fix = gnss[: GnssField.AGE].copy() if verdicts[_GNSS] == _ACCEPTED else None
         return Readings(
             fix=fix,
-            fresh=fresh,
-            compass=compass,
-            yaw_rates=self._yaw_rates(obs["imu"], predicted_yaw_rate),
-            lidar=self._scan(obs["lidar"]),
-            waypoints=self._waypoints(obs["mission"]),
+            fresh=fix is not None and gnss[GnssField.AGE] < GNSS_FRESH,
+            compass=float(heading[0]) if verdicts[_COMPASS] == _ACCEPTED else None,
+            yaw_rates=self._yaw_rates(samples, good, int(verdicts[_IMU]), predicted_yaw_rate),
+            lidar=ranges if verdicts[_LIDAR] == _ACCEPTED else self._scan(ranges),
+            waypoints=self._waypoints(mission, verdicts),
         )
 
-    def _admit_gnss_status(self, gnss: np.ndarray) -> bool:
-        """Whether the fix's reported std, quality and age are ones a receiver can report."""
-        std, quality, age = (float(gnss[f]) for f in (GnssField.STD, GnssField.FIX, GnssField.AGE))
-        valid = (
-            0.0 <= std <= self.config.gnss_std_max
-            and quality in _FIX_QUALITIES
-            and 0.0 <= age < math.inf
-        )
-        if not valid:
-            self.rejected["gnss"] += 1
-        return valid
+    def _count(self, verdicts: np.ndarray) -> None:
+        """Counts the drops of :func:`_read_verdicts` but the LiDAR's (:meth:`_scan` counts its
+        beams)."""
+        rejected = self.rejected
+        for sensor, index in (("gnss", _GNSS), ("compass", _COMPASS), ("odometry", _ODOMETRY)):
+            if verdicts[index] == _DROPPED:
+                rejected[sensor] += 1
+        rejected["imu"] += int(verdicts[_IMU])
+        if verdicts[_MISSION]:
+            rejected["mission"] += 2  # not two waypoints' values: both dropped
+        else:
+            rejected["mission"] += int(np.count_nonzero(verdicts[_WAYPOINT_0 : _WAYPOINT_1 + 1]))
 
-    def _yaw_rates(self, imu: np.ndarray, predicted: float) -> np.ndarray:
+    @staticmethod
+    def _yaw_rates(
+        samples: np.ndarray, good: np.ndarray, dropped: int, predicted: float
+    ) -> np.ndarray:
         """The batch's yaw rates, a dropped sample replaced by the mean of the valid ones, or by
         the ``predicted`` rate when none is."""
-        samples = np.asarray(imu, dtype=np.float64)
-        samples = samples.reshape(len(samples), -1) if samples.ndim else samples.reshape(1, 1)
-        if samples.shape[1] != 6:
-            self.rejected["imu"] += len(samples)
+        if not dropped:
+            return samples[:, 2]
+        if dropped == len(samples):
             return np.full(len(samples), predicted)
-        good = self.admit_imu(samples)
         rates = samples[:, 2]
-        if good.all():
-            return rates
-        fill = float(np.mean(rates[good])) if good.any() else predicted
-        return np.where(good, rates, fill)
+        return np.where(good, rates, float(np.mean(rates[good])))
 
     def _scan(self, ranges: np.ndarray) -> np.ndarray:
         """The scan with every invalid beam (non-finite, below range_min, beyond range_max) as
         no return."""
-        spec = self.lidar
-        ranges = np.asarray(ranges, dtype=np.float64).reshape(-1)
-        low, high = spec.range_min / RANGE_SLACK, spec.range_max * RANGE_SLACK
-        if _all_between(ranges, low, high):  # the usual scan: one compiled pass, no copies
-            return ranges
+        low, high = self._limits[_RANGE_LOW], self._limits[_RANGE_HIGH]
         with np.errstate(invalid="ignore"):
             valid = (ranges >= low) & (ranges <= high)
         self.rejected["lidar"] += int(len(valid) - np.count_nonzero(valid))
-        return np.where(valid, ranges, spec.range_max)
+        return np.where(valid, ranges, self.lidar.range_max)
 
-    def _waypoints(self, mission: np.ndarray) -> list[np.ndarray]:
+    @staticmethod
+    def _waypoints(mission: np.ndarray, verdicts: np.ndarray) -> list[np.ndarray]:
         """The observation's valid waypoints: finite, in range and, when the mission is known,
         one of its waypoints."""
-        values = np.asarray(mission, dtype=np.float64).reshape(-1)
-        if values.shape != (4,):
-            self.rejected["mission"] += 2
+        if verdicts[_MISSION]:
             return []
-        verdicts = _mission_verdicts(values, self.config.coordinate_max, self._mission)
-        points = []
-        for i, verdict in enumerate(verdicts):
-            if verdict == _VALID:
-                points.append(values[2 * i : 2 * i + 2].copy())
-            else:  # out of range, or not a waypoint of the known mission
-                self.rejected["mission"] += 1
-        return points
+        return [
+            mission[2 * i : 2 * i + 2].copy()
+            for i in range(2)
+            if verdicts[_WAYPOINT_0 + i] == _VALID
+        ]
 
     def admit(self, sensor: str, values: ArrayLike, limit: np.ndarray | float) -> bool:
         """Whether every value is finite and within ``±limit``; counts one drop if not.
