@@ -86,7 +86,7 @@ class Localiser:
         cfg = self.config
         self.mhe.reset()
         self._started = False
-        self._commands_since_fix: list[tuple[float, float]] = []
+        self._forget_commands()
         self._mu = cfg.mu_init
         self._nu = cfg.nu_init
         self._offset = 0.0
@@ -103,7 +103,7 @@ class Localiser:
     @property
     def pose(self) -> tuple[float, float, float]:
         """The EKF's pose ``(p_x [m], p_y [m], θ [rad])``."""
-        x, y, theta = (float(v) for v in self.ekf.state)
+        x, y, theta = self.ekf.state.tolist()
         return x, y, theta
 
     @property
@@ -150,7 +150,10 @@ class Localiser:
         """
         cfg = self.config
         self._restarted = False
-        self._commands_since_fix.append(command)
+        # the commands since the last fused fix, summed in order from 0.0 as np.mean sums them
+        v_sum, w_sum = self._command_sum
+        self._command_sum = (v_sum + command[0], w_sum + command[1])
+        self._command_count += 1
         mhe_solver, mhe_time = self._fuse_fix(readings) if readings.fresh else ("", 0.0)
         self.ekf.predict_imu(command[0], readings.yaw_rates, self._mu, cfg.imu_period)
         if self.ekf.finite:
@@ -158,7 +161,7 @@ class Localiser:
             self._last_good = (self.ekf.state, self.ekf.covariance)
         else:  # a guard behind the gate: the estimate never leaves the last finite one
             self.ekf.reset(*self._last_good)
-        x, y, theta = (float(v) for v in self.ekf.state)
+        x, y, theta = self.ekf.state.tolist()
         return StateEstimate(
             pose=(x, y, theta),
             mu=self._mu,
@@ -195,8 +198,9 @@ class Localiser:
                 gnss_ok = True
         if not gnss_ok and compass is None:
             return "", 0.0  # nothing left to fuse: the next epoch spans this one
-        u_mean = np.mean(self._commands_since_fix, axis=0)
-        span = cfg.control_period * len(self._commands_since_fix)
+        count = self._command_count
+        u_mean = np.array([self._command_sum[0] / count, self._command_sum[1] / count])
+        span = cfg.control_period * count
         estimate = self.mhe.update(
             (float(fix[GnssField.EAST]), float(fix[GnssField.NORTH])) if gnss_ok else None,
             float(fix[GnssField.STD]),
@@ -205,12 +209,17 @@ class Localiser:
             span,
             gnss_fix=int(fix[GnssField.FIX]) if gnss_ok else 0,
         )
-        self._commands_since_fix = []
+        self._forget_commands()
         if estimate.success:
             self._mu, self._nu = float(estimate.mu), float(estimate.nu)
             self._offset = float(estimate.heading_offset)
             self.ekf.correct(np.asarray(estimate.state, dtype=float))
         return estimate.solver, estimate.solve_time
+
+    def _forget_commands(self) -> None:
+        """Starts the MHE's next epoch input: no commands since the last fused fix."""
+        self._command_sum = (0.0, 0.0)  # [m/s, rad/s] their sums
+        self._command_count = 0
 
     def _outliers(self, fix: np.ndarray, compass: float | None) -> tuple[bool, float | None]:
         """The outlier gate on a fresh fix and the compass against the EKF's prediction:
