@@ -293,10 +293,12 @@ class CropNavAgent:
         if not self.gate.admit("action", (left, right), limit):
             left, right = 0.0, 0.0  # the final guard: a command that cannot be is a stop
         self._command = self.skid.command(left, right)
-        action = np.clip(np.array([left, right]) / cfg.wheel_speed_max, -1.0, 1.0)
+        top = cfg.wheel_speed_max
+        # the fractions clipped to [-1, 1] as np.clip does, then rounded to float32
+        fractions = (min(max(left / top, -1.0), 1.0), min(max(right / top, -1.0), 1.0))
         return Control(
             wheels=(float(left), float(right)),
-            action=action.astype(np.float32),
+            action=np.array(fractions, dtype=np.float32),
             mpc_solver=solution.solver,
             mpc_time=solution.solve_time,
             mpc_status=solution.status,

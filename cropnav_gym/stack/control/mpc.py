@@ -341,10 +341,11 @@ class Mpc:
         """The input to apply now, tracking the reference from the estimated state."""
         cfg = self.config
         n = cfg.horizon
-        if np.shape(ref_states) != (n + 1, 3) or np.shape(ref_inputs) != (n, 2):
+        ref_states, ref_inputs = np.asarray(ref_states), np.asarray(ref_inputs)
+        if ref_states.shape != (n + 1, 3) or ref_inputs.shape != (n, 2):
             raise ValueError(
                 f"reference: expected states ({n + 1}, 3) and inputs ({n}, 2) for horizon {n}, "
-                f"got {np.shape(ref_states)} and {np.shape(ref_inputs)}"
+                f"got {ref_states.shape} and {ref_inputs.shape}"
             )
         began = time.perf_counter()
         mu = max(float(mu_hat), cfg.mu_floor)

@@ -513,6 +513,7 @@ class MpcSqpCall:
         self._int_work = np.zeros(ints, dtype=np.int64)
         self._counts = np.zeros(4)
         self._code = -1
+        self._stats: dict | None = None  # the latest solve's, made when first asked for
 
     def __call__(self) -> None:
         """Solve from ``args`` into ``res``; :meth:`stats` says how it went."""
@@ -520,10 +521,13 @@ class MpcSqpCall:
             self.args["p"], self._guess, self.settings, self.weights, self.res["x"],
             self._counts, self._work, self._int_work,
         )  # fmt: skip
+        self._stats = None
 
     def stats(self) -> dict:
         """The latest solve's statistics: ``success``, ``return_status``, ``iter_count`` (SQP
         iterations), ``qp_iter_count`` (active-set steps, all QPs together),
         ``gauss_newton_count`` (iterations whose exact Hessian was indefinite) and ``cost``."""
-        counts = self._counts
-        return solve_stats(self._code, counts[0], counts[1], counts[2], 2.0 * counts[3])
+        if self._stats is None:
+            counts = self._counts
+            self._stats = solve_stats(self._code, counts[0], counts[1], counts[2], 2.0 * counts[3])
+        return self._stats

@@ -341,6 +341,7 @@ class MheNewtonCall:
         self._int_work = np.zeros(12, dtype=np.int64)
         self._counts = np.zeros(4)
         self._code = -1
+        self._stats: dict | None = None  # the latest solve's, made when first asked for
 
     def __call__(self) -> None:
         """Solve from ``args`` into ``res``; :meth:`stats` says how it went."""
@@ -350,10 +351,13 @@ class MheNewtonCall:
             self._states, self._counts, self._work, self._int_work,
         )  # fmt: skip
         self.res["f"][0] = self._counts[2]
+        self._stats = None
 
     def stats(self) -> dict:
         """The latest solve's statistics: ``success``, ``return_status``, ``iter_count``,
         ``qp_iter_count`` (active-set steps, all QPs together), ``gauss_newton_count``
         (iterations whose exact Hessian was indefinite) and ``cost``."""
-        counts = self._counts
-        return solve_stats(self._code, counts[0], counts[1], counts[3], counts[2])
+        if self._stats is None:
+            counts = self._counts
+            self._stats = solve_stats(self._code, counts[0], counts[1], counts[3], counts[2])
+        return self._stats
