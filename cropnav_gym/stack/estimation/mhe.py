@@ -481,7 +481,7 @@ class Mhe:
     @staticmethod
     def _checked_input(u_mean: tuple[float, float] | np.ndarray) -> tuple[float, float]:
         try:
-            v, omega = (float(value) for value in np.asarray(u_mean, dtype=float).reshape(2))
+            v, omega = np.asarray(u_mean, dtype=float).reshape(2).tolist()
         except (TypeError, ValueError) as err:
             raise ValueError(f"u_mean: expected 2 numbers (v, ω), got {u_mean!r}") from err
         if not (math.isfinite(v) and math.isfinite(omega)):
@@ -495,7 +495,7 @@ class Mhe:
         if z_gnss is None or not gnss_fix > 0:
             return None, 0.0
         try:
-            east, north = (float(value) for value in np.asarray(z_gnss, dtype=float).reshape(2))
+            east, north = np.asarray(z_gnss, dtype=float).reshape(2).tolist()
             std = float(gnss_std)
         except (TypeError, ValueError):
             return None, 0.0
