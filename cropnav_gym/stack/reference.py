@@ -127,6 +127,33 @@ def _feed_forward_kernel(
     return out
 
 
+@_jit
+def _track(
+    theta0: float, states: np.ndarray, dt: float, yaw_rate_max: float, reverse: bool
+) -> np.ndarray:
+    """The headings of ``states`` unwrapped from ``theta0`` in place (:func:`_unwrapped_from`),
+    and the feed-forward that drives them (:func:`_feed_forward_kernel`)."""
+    states[:, 2] = _unwrapped_from(theta0, np.ascontiguousarray(states[:, 2]))
+    return _feed_forward_kernel(states, dt, yaw_rate_max, reverse)
+
+
+@_jit
+def _lane_reference(
+    x: float,
+    y: float,
+    heading: float,
+    theta0: float,
+    step: float,
+    steps: int,
+    dt: float,
+    yaw_rate_max: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`perception_reference`'s states along the line (:func:`_line`) and their
+    feed-forward (:func:`_track`), in one compiled call."""
+    states = _line(x, y, heading, step, steps)
+    return states, _track(theta0, states, dt, yaw_rate_max, False)
+
+
 @dataclass(frozen=True)
 class ReferenceConfig:
     """Speeds and recovery buffer (the horizon they are sampled on is the MPC's)."""
@@ -236,8 +263,8 @@ class WaypointPath:
         turn = abs(wrap_angle(float(ahead[-1, 2] - ahead[0, 2])))
         speed = cfg.turn_speed if turn > cfg.sharp_turn else cfg.speed
         states = self.path.sample(s0 + speed * dt * np.arange(n + 1))
-        states[:, 2] = _unwrap_from(pose[2], states[:, 2])
-        return Reference(states, _feed_forward(states, dt, cfg.yaw_rate_max))
+        inputs = _track(float(pose[2]), states, float(dt), float(cfg.yaw_rate_max), False)
+        return Reference(states, inputs)
 
     @property
     def finished(self) -> bool:
@@ -261,9 +288,11 @@ def perception_reference(
     psi = theta - phi
     cx = x + d_lane * math.sin(psi)
     cy = y - d_lane * math.cos(psi)
-    states = _line(cx, cy, psi, cfg.speed * horizon.dt, horizon.steps)
-    states[:, 2] = _unwrap_from(theta, states[:, 2])
-    return Reference(states, _feed_forward(states, horizon.dt, cfg.yaw_rate_max))
+    states, inputs = _lane_reference(
+        cx, cy, psi, float(theta), cfg.speed * horizon.dt, horizon.steps, float(horizon.dt),
+        float(cfg.yaw_rate_max),
+    )  # fmt: skip
+    return Reference(states, inputs)
 
 
 def hold_reference(pose: Pose, horizon: Horizon) -> Reference:
