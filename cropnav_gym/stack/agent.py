@@ -76,6 +76,12 @@ class CropNavAgent:
         restarts: The restarts after the robot was carried (told or detected) this episode.
     """
 
+    # the last step's stage results and the gate's counts before and after it, which the
+    # telemetry is built from when read; the telemetry once built
+    _step: tuple[StateEstimate, Perception, Supervision, Reference, Control] | None
+    _rejected_span: tuple[dict[str, int], dict[str, int]]
+    _telemetry: Telemetry | None
+
     def __init__(
         self,
         config: AgentConfig | None = None,
@@ -186,43 +192,54 @@ class CropNavAgent:
         self._rejected_span = (before, dict(self.gate.rejected))
         self._telemetry = None
         if self.record_history:
-            self.history.append(self.telemetry)
+            self._telemetry = self._step_telemetry(*self._step)
+            self.history.append(self._telemetry)
         return control.action
 
     def _forget_step(self) -> None:
         """No step to tell of (before the first, or while it waits for a fix): no telemetry."""
-        self._step: tuple[StateEstimate, Perception, Supervision, Reference, Control] | None = None
-        self._rejected_span: tuple[dict[str, int], dict[str, int]] = ({}, {})
-        self._telemetry: Telemetry | None = None
+        self._step = None
+        self._rejected_span = ({}, {})
+        self._telemetry = None
 
     @property
     def telemetry(self) -> Telemetry | None:
         """What the stack thought and did in the last step; None before it moved."""
         if self._telemetry is None and self._step is not None:
-            estimate, perception, supervision, reference, control = self._step
-            before, after = self._rejected_span
-            self._telemetry = Telemetry(
-                mode=supervision.mode.value,
-                pose=estimate.pose,
-                mu=estimate.mu,
-                nu=estimate.nu,
-                heading_offset=estimate.heading_offset,
-                d_lane=float(perception.lane.d_lane),
-                phi=float(perception.lane.phi),
-                lane_valid=bool(perception.lane.updated),
-                in_row=bool(perception.classifier.in_row),
-                inrow_count=int(perception.classifier.count),
-                failure=bool(supervision.failure),
-                mhe_solver=estimate.mhe_solver,
-                mhe_time=estimate.mhe_time,
-                mpc_solver=control.mpc_solver,
-                mpc_time=control.mpc_time,
-                mpc_status=control.mpc_status,
-                reference=reference.states,
-                wheels=control.wheels,
-                rejected={key: after[key] - before[key] for key in SENSORS},
-            )
+            self._telemetry = self._step_telemetry(*self._step)
         return self._telemetry
+
+    def _step_telemetry(
+        self,
+        estimate: StateEstimate,
+        perception: Perception,
+        supervision: Supervision,
+        reference: Reference,
+        control: Control,
+    ) -> Telemetry:
+        """The step's :class:`Telemetry` from its stages' results."""
+        before, after = self._rejected_span
+        return Telemetry(
+            mode=supervision.mode.value,
+            pose=estimate.pose,
+            mu=estimate.mu,
+            nu=estimate.nu,
+            heading_offset=estimate.heading_offset,
+            d_lane=float(perception.lane.d_lane),
+            phi=float(perception.lane.phi),
+            lane_valid=bool(perception.lane.updated),
+            in_row=bool(perception.classifier.in_row),
+            inrow_count=int(perception.classifier.count),
+            failure=bool(supervision.failure),
+            mhe_solver=estimate.mhe_solver,
+            mhe_time=estimate.mhe_time,
+            mpc_solver=control.mpc_solver,
+            mpc_time=control.mpc_time,
+            mpc_status=control.mpc_status,
+            reference=reference.states,
+            wheels=control.wheels,
+            rejected={key: after[key] - before[key] for key in SENSORS},
+        )
 
     def _restart(self) -> None:
         """The localisation started afresh (a carry, a detected jump, a lockout): perception,

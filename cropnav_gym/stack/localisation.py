@@ -74,6 +74,10 @@ class Localiser:
         ekf: The extended Kalman filter (IMU rate), whose state is the pose.
     """
 
+    # the commands since the last fused fix: their sums [m/s, rad/s] and their count
+    _command_sum: tuple[float, float]
+    _command_count: int
+
     def __init__(self, config: AgentConfig, gate: ReadingGate) -> None:
         self.config = config
         self.gate = gate
@@ -218,7 +222,7 @@ class Localiser:
 
     def _forget_commands(self) -> None:
         """Starts the MHE's next epoch input: no commands since the last fused fix."""
-        self._command_sum = (0.0, 0.0)  # [m/s, rad/s] their sums
+        self._command_sum = (0.0, 0.0)
         self._command_count = 0
 
     def _outliers(self, fix: np.ndarray, compass: float | None) -> tuple[bool, float | None]:
