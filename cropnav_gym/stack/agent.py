@@ -1,7 +1,8 @@
 """CropNavAgent: the whole stack of the paper's Fig. 2 as one policy over the env's observations.
 
 Every control step runs the pipeline, one stage each, each returning a small frozen result
-(:mod:`cropnav_gym.stack.telemetry`) that the step's :class:`Telemetry` is built from: *estimate*,
+(:mod:`cropnav_gym.stack.telemetry`) that the step's :class:`Telemetry` is built from when it is
+read: *estimate*,
 the localisation (:class:`~cropnav_gym.stack.localisation.Localiser`: the MHE at the GNSS rate,
 the EKF at the IMU rate) gives the pose and μ, ν, Δθ; *perceive*, the LiDAR gives the lane
 estimate and the in-row verdict; *supervise*, the failure detector watches μ̂ and the supervisor
@@ -75,6 +76,12 @@ class CropNavAgent:
         restarts: The restarts after the robot was carried (told or detected) this episode.
     """
 
+    # the last step's stage results and the gate's counts before and after it, which the
+    # telemetry is built from when read; the telemetry once built
+    _step: tuple[StateEstimate, Perception, Supervision, Reference, Control] | None
+    _rejected_span: tuple[dict[str, int], dict[str, int]]
+    _telemetry: Telemetry | None
+
     def __init__(
         self,
         config: AgentConfig | None = None,
@@ -98,7 +105,6 @@ class CropNavAgent:
             if controller is None
             else controller
         )
-        self.telemetry: Telemetry | None = None
         self.history: list[Telemetry] = []
         self.record_history = False
         self.reset()
@@ -122,7 +128,7 @@ class CropNavAgent:
         self.supervisor.reset()
         self.recovery.reset()
         self.controller.reset()
-        self.telemetry = None
+        self._forget_step()
         self.history = []
         self._command = (0.0, 0.0)  # last commanded (v, ω) of Eq. (1)
         self.restarts = 0
@@ -169,7 +175,7 @@ class CropNavAgent:
             if readings.fix is None or readings.compass is None:
                 # nowhere to start from: stand still until a valid fix and heading arrive
                 self._command = (0.0, 0.0)
-                self.telemetry = None
+                self._forget_step()
                 return np.zeros(2, np.float32)
             localiser.start(readings.fix, readings.compass)
         self._learn_waypoints(readings.waypoints)
@@ -181,7 +187,39 @@ class CropNavAgent:
         supervision = self._supervise(estimate, perception, command, mode)
         reference = self._reference(estimate, perception, supervision)
         control = self._control(estimate, reference)
-        self.telemetry = Telemetry(
+        # the step's Telemetry is built from these when it is read (most steps nobody reads it)
+        self._step = (estimate, perception, supervision, reference, control)
+        self._rejected_span = (before, dict(self.gate.rejected))
+        self._telemetry = None
+        if self.record_history:
+            self._telemetry = self._step_telemetry(*self._step)
+            self.history.append(self._telemetry)
+        return control.action
+
+    def _forget_step(self) -> None:
+        """No step to tell of (before the first, or while it waits for a fix): no telemetry."""
+        self._step = None
+        self._rejected_span = ({}, {})
+        self._telemetry = None
+
+    @property
+    def telemetry(self) -> Telemetry | None:
+        """What the stack thought and did in the last step; None before it moved."""
+        if self._telemetry is None and self._step is not None:
+            self._telemetry = self._step_telemetry(*self._step)
+        return self._telemetry
+
+    def _step_telemetry(
+        self,
+        estimate: StateEstimate,
+        perception: Perception,
+        supervision: Supervision,
+        reference: Reference,
+        control: Control,
+    ) -> Telemetry:
+        """The step's :class:`Telemetry` from its stages' results."""
+        before, after = self._rejected_span
+        return Telemetry(
             mode=supervision.mode.value,
             pose=estimate.pose,
             mu=estimate.mu,
@@ -200,11 +238,8 @@ class CropNavAgent:
             mpc_status=control.mpc_status,
             reference=reference.states,
             wheels=control.wheels,
-            rejected={key: self.gate.rejected[key] - before[key] for key in SENSORS},
+            rejected={key: after[key] - before[key] for key in SENSORS},
         )
-        if self.record_history:
-            self.history.append(self.telemetry)
-        return control.action
 
     def _restart(self) -> None:
         """The localisation started afresh (a carry, a detected jump, a lockout): perception,
@@ -275,10 +310,12 @@ class CropNavAgent:
         if not self.gate.admit("action", (left, right), limit):
             left, right = 0.0, 0.0  # the final guard: a command that cannot be is a stop
         self._command = self.skid.command(left, right)
-        action = np.clip(np.array([left, right]) / cfg.wheel_speed_max, -1.0, 1.0)
+        top = cfg.wheel_speed_max
+        # the fractions clipped to [-1, 1] as np.clip does, then rounded to float32
+        fractions = (min(max(left / top, -1.0), 1.0), min(max(right / top, -1.0), 1.0))
         return Control(
             wheels=(float(left), float(right)),
-            action=action.astype(np.float32),
+            action=np.array(fractions, dtype=np.float32),
             mpc_solver=solution.solver,
             mpc_time=solution.solve_time,
             mpc_status=solution.status,
