@@ -15,6 +15,7 @@ decides what an intervention is; docs/experiments.md explains them at length):
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import time
@@ -54,6 +55,8 @@ class Episode:
     in_row_steps: int
     wall_time: float  # [s] of the episode loop alone
     episode_return: float = 0.0  # the sum of the env's rewards
+    # SHA-256 (hex) of the first ``digest_steps`` actions and true poses (None: not asked for)
+    behaviour: str | None = None
 
 
 def run_episode(
@@ -64,6 +67,7 @@ def run_episode(
     *,
     progress: bool | None = None,
     on_step: StepHook | None = None,
+    digest_steps: int = 0,
 ) -> Episode:
     """Drive one episode (at most ``max_steps`` steps), recording the truth.
 
@@ -74,6 +78,9 @@ def run_episode(
         max_steps: Stop after this many steps (the env's own limit applies too).
         progress: A tqdm bar of mission metres: True, False, or None for "on a terminal".
         on_step: Called after every step.
+        digest_steps: Digest the float64 bytes of the first this many actions and true poses
+            into :attr:`Episode.behaviour` (0: none): what the run store keys a run by
+            (:mod:`cropnav_gym.experiments.run_store`).
     """
     observation, info = env.reset(seed=seed)
     info_at_reset = info
@@ -92,6 +99,7 @@ def run_episode(
         mininterval=0.5,
         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} m [{elapsed}]",
     )
+    digest = hashlib.sha256() if digest_steps > 0 else None
     started = time.perf_counter()
     with bar, logging_redirect_tqdm():
         shown = 0.0
@@ -106,6 +114,9 @@ def run_episode(
                 logger.debug("recovery %d at t = %.1f s", driver.recoveries, info["time"])
             observation, reward, terminated, truncated, info = env.step(action)
             steps += 1
+            if digest is not None and steps <= digest_steps:
+                digest.update(np.asarray(action, dtype=np.float64).tobytes())
+                digest.update(np.asarray(info["pose"], dtype=np.float64).tobytes())
             episode_return += float(reward)
             if info["in_row"]:
                 in_row_steps += 1
@@ -153,6 +164,7 @@ def run_episode(
         in_row_steps=in_row_steps,
         wall_time=wall_time,
         episode_return=episode_return,
+        behaviour=None if digest is None else digest.hexdigest(),
     )
 
 
@@ -187,4 +199,5 @@ def episode_metrics(env_id: str, seed: int, episode: Episode) -> dict[str, Any]:
         "steps_per_s": episode.steps / max(episode.wall_time, 1e-9),
         "intervention_events": episode.interventions,
         "recovery_events": episode.recoveries,
+        "behaviour": episode.behaviour,
     }

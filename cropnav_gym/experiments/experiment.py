@@ -68,7 +68,7 @@ from cropnav_gym.experiments.report import (
     verdict,
 )
 from cropnav_gym.experiments.results_page import results_page
-from cropnav_gym.experiments.run_store import RUNS, RunStore, normalised, protocol_key
+from cropnav_gym.experiments.run_store import RUNS, RunStore, normalised
 from cropnav_gym.experiments.runner import Task, run_tasks
 from cropnav_gym.experiments.video import write_mp4
 from cropnav_gym.fileio import write_json_atomic, write_text_atomic
@@ -252,17 +252,17 @@ def _run_or_reuse(tasks: list[Task], settings: Settings, out: Path) -> list[dict
     if settings.fresh:
         shutil.rmtree(out / RUNS, ignore_errors=True)
     protocols = {task.protocol.name: task.protocol for task in tasks}
-    keys = {
-        name: protocol_key(protocol, settings.seeds, settings.max_steps, settings.agent)
-        for name, protocol in protocols.items()
-    }
-    store = RunStore(out, keys)
-    records = {(t.protocol.name, t.seed): store.load(t.protocol.name, t.seed) for t in tasks}
-    todo = [t for t in tasks if records[t.protocol.name, t.seed] is None]
-    if len(todo) < len(tasks):
+    store = RunStore(out, protocols, settings.max_steps, settings.agent)
+    records: dict[tuple[str, int], dict[str, Any]] = {}
+    for name in protocols:
+        seeds = [t.seed for t in tasks if t.protocol.name == name]
+        for seed, run in store.reusable(name, seeds).items():
+            records[name, seed] = run
+    todo = [t for t in tasks if (t.protocol.name, t.seed) not in records]
+    if records:
         logger.info(
             "reusing %d stored runs of %d from %s (--fresh runs them again)",
-            len(tasks) - len(todo),
+            len(records),
             len(tasks),
             out / RUNS,
         )
@@ -277,7 +277,7 @@ def _run_or_reuse(tasks: list[Task], settings: Settings, out: Path) -> list[dict
         )
         for task, record in zip(todo, fresh, strict=True):
             records[task.protocol.name, task.seed] = normalised(record)
-    return [records[t.protocol.name, t.seed] for t in tasks]  # type: ignore[misc]
+    return [records[t.protocol.name, t.seed] for t in tasks]
 
 
 def run_experiment(settings: Settings, out: str | Path) -> Results:

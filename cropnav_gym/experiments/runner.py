@@ -41,6 +41,16 @@ class Task:
     agent: str | None = None  # the stack drivers' config YAML (None: the defaults)
 
 
+#: [control steps] A run digests its first this many actions and true poses (30 s of driving,
+#: into the first row): the run store's check that a stored run still behaves as now.
+BEHAVIOUR_STEPS = 300
+
+
+def behaviour_steps(max_steps: int | None) -> int:
+    """The steps a run of at most ``max_steps`` steps digests."""
+    return BEHAVIOUR_STEPS if max_steps is None else min(BEHAVIOUR_STEPS, max_steps)
+
+
 #: Called with each finished run's record as it arrives (e.g. to store it on disk).
 ResultHook = Callable[[dict[str, Any]], None]
 
@@ -75,6 +85,7 @@ def run_task(task: Task) -> dict[str, Any]:
         cached_driver(protocol.driver, task.agent),
         task.max_steps,
         progress=False,
+        digest_steps=behaviour_steps(task.max_steps),
     )
     record = episode_metrics(protocol.env_id, task.seed, episode)
     record["protocol"] = protocol.name

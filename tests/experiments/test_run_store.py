@@ -80,7 +80,7 @@ def test_runs_of_another_behaviour_step_limit_or_damaged_files_run_again(tmp_pat
     folder = tmp_path / RUNS / "cropnav"
     (folder / "1000000.json").write_text("{not json")
     stored = json.loads((folder / "1000001.json").read_text())
-    stored["key"]["behaviour"] = "0" * 64  # as if the driver had changed since
+    stored["run"]["behaviour"] = "0" * 64  # as if the driver had changed since it ran
     (folder / "1000001.json").write_text(json.dumps(stored))
     counting = Counting()
     monkeypatch.setattr(experiment, "run_tasks", counting)
@@ -94,12 +94,17 @@ def test_runs_of_another_behaviour_step_limit_or_damaged_files_run_again(tmp_pat
     assert len(counting.ran) == 2
 
 
-def test_the_behaviour_key_tells_drivers_and_seeds_apart():
+def test_a_run_digests_what_driving_it_again_digests():
+    # the behaviour a run records as it drives is the digest the store checks it against
     from cropnav_gym.experiments.protocols import suite_protocols
+    from cropnav_gym.experiments.runner import BEHAVIOUR_STEPS
 
     named = {p.name: p for p in suite_protocols("paper")}
-    cropnav = behaviour_digest(named["cropnav"], 1_000_000)
-    assert behaviour_digest(named["cropnav"], 1_000_000) == cropnav
-    assert behaviour_digest(named["cropnav"], 1_000_001) != cropnav
-    # the ablations drive alike in the headland: the default steps reach the first row
-    assert behaviour_digest(named["gnss_only"], 1_000_000) != cropnav
+    from cropnav_gym.experiments.runner import Task, run_task
+
+    record = run_task(Task(named["cropnav"], 1_000_000, max_steps=BEHAVIOUR_STEPS + 20))
+    assert record["behaviour"] == behaviour_digest(named["cropnav"], 1_000_000, BEHAVIOUR_STEPS)
+    assert behaviour_digest(named["cropnav"], 1_000_001, BEHAVIOUR_STEPS) != record["behaviour"]
+    # the ablations drive alike in the headland: the digested steps reach the first row
+    gnss_only = behaviour_digest(named["gnss_only"], 1_000_000, BEHAVIOUR_STEPS)
+    assert gnss_only != record["behaviour"]
