@@ -4,9 +4,9 @@
                                      [--solvers condensed casadi]
 
 For each solver family (``--solvers``: ``condensed`` sets ``mpc.solver`` and ``mhe.solver`` to
-the stack's own compiled solvers, the default; ``casadi`` sets both to casadi's, as in earlier
-releases; the first is measured, the others are its references in the same process, so the
-ratios compare like with like on a shared machine), it prints:
+the stack's own compiled solvers, the default; ``casadi`` sets both to casadi's; the first is
+measured, the others are its references in the same process, so the ratios compare like with
+like on a shared machine), it prints:
 
 - **The stack on its own mission** (``CropNav-Serpentine-v0``, ``--steps`` control steps): the
   median time per call of the MPC solve, the MHE solve (at 5 Hz, on the steps that have one),
@@ -22,7 +22,8 @@ ratios compare like with like on a shared machine), it prints:
 - **The learning tasks' rates**: supervisor decisions per second and assist steps per second
   under random actions (what PPO sees early in training).
 
-Issue 16's targets are printed beside each row. Speed is a benchmark's business, never a test's.
+The speed issue's targets are printed beside each row. Speed is a benchmark's business, never
+a test's.
 """
 
 from __future__ import annotations
@@ -49,12 +50,13 @@ WARM_UP = "warm-up"  # the source of the solves left out: first calls, compiles
 
 TARGETS = {
     "mpc": "<= 0.1 ms median, <= 0.3 ms p99, <= 2 ms max",
-    "success": ">= 99.9 %",
+    "success": ">= 99.9 % first attempt",
     "mhe": "<= 0.05 ms",
     "rows": "<= 0.05 ms",
-    "predict": "<= 0.3 ms",
-    "loop": ">= 2000 steps/s",
-    "supervisor": ">= 300 decisions/s",
+    "predict": "<= 0.15 ms (<= 1 BipedalWalker step)",
+    "loop": ">= 2500 steps/s (>= 0.4 x BipedalWalker)",
+    "supervisor": ">= 500 decisions/s",
+    "assist": ">= 2000 steps/s",
 }
 
 
@@ -301,7 +303,10 @@ def main() -> None:
             f"  CropNav-Supervisor-v0, random actions {r['supervisor']:6.1f} decisions/s   "
             f"target {TARGETS['supervisor']}"
         )
-        print(f"  CropNav-Assist-v0, random actions     {r['assist']:6.1f} steps/s")
+        print(
+            f"  CropNav-Assist-v0, random actions     {r['assist']:6.1f} steps/s   "
+            f"target {TARGETS['assist']}"
+        )
         print(f"MPC solves (target {TARGETS['mpc']}; primary success {TARGETS['success']})")
         for label, solves in r["solves"].items():
             print(mpc_row(label, solves))
