@@ -71,7 +71,6 @@ class CropNavAgent:
         gate: The validity gate every reading passes (the localisation's outlier tests too).
         failure: The failure detector on μ̂ (§II.B).
         recovery: The recorded path a recovery drives back.
-        telemetry: What the stack thought and did in the last step (None before it moved).
         history: Every step's telemetry since :meth:`reset`, while ``record_history`` is set.
         restarts: The restarts after the robot was carried (told or detected) this episode.
     """
