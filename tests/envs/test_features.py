@@ -55,7 +55,7 @@ def test_features_are_clipped_to_their_scale():
 
 
 @pytest.fixture(scope="module")
-def drive():
+def in_row_drive():
     """The Supervisor env on CropNav-v0's field, with a simple in-row rule as the policy (out of
     the row once the classifier has said so for two decisions in a row, 1 s: one flickering
     verdict mid-lane would turn the robot into the stalks, a drive these checks are not about);
@@ -78,8 +78,8 @@ def drive():
     return mission, records
 
 
-def test_waypoint_distance_and_bearing_match_the_true_pose(drive):
-    mission, records = drive
+def test_waypoint_distance_and_bearing_match_the_true_pose(in_row_drive):
+    mission, records = in_row_drive
     headland = []
     for obs, info, telemetry, _ in records:
         k = int(np.searchsorted(mission.waypoint_s, info["progress"] + 1e-6))
@@ -104,8 +104,8 @@ def test_waypoint_distance_and_bearing_match_the_true_pose(drive):
     assert len(headland) > 10 and max(headland) < 0.25
 
 
-def test_lane_and_traction_features_match_the_ground_truth(drive):
-    mission, records = drive
+def test_lane_and_traction_features_match_the_ground_truth(in_row_drive):
+    mission, records = in_row_drive
     in_row = [(obs, info) for obs, info, *_ in records if info["in_row"]]
     assert len(in_row) > 60  # the first lane is 40 m long
     verdicts = [obs[FEATURE["in_row"]] for obs, _ in in_row]
@@ -122,8 +122,8 @@ def test_lane_and_traction_features_match_the_ground_truth(drive):
     assert np.mean(mu_hat) == pytest.approx(np.mean(mu), abs=0.1)
 
 
-def test_mode_and_time_in_mode_follow_the_stack(drive):
-    _, records = drive
+def test_mode_and_time_in_mode_follow_the_stack(in_row_drive):
+    _, records = in_row_drive
     previous = None
     for obs, info, telemetry, time_in_mode in records:
         one_hot = obs[[FEATURE["mode_in_row"], FEATURE["mode_out_row"], FEATURE["mode_recovery"]]]

@@ -305,7 +305,7 @@ def test_the_example_field_comes_in_from_its_files_and_goes_back_on_the_map(tmp_
 #: The geodesy package's modules, as paths in the package.
 GEO_MODULES = sorted(
     f"geo/{path.name}"
-    for path in (Path(__file__).resolve().parents[1] / "cropnav_gym" / "geo").glob("*.py")
+    for path in (Path(__file__).resolve().parents[2] / "cropnav_gym" / "geo").glob("*.py")
 )
 
 
@@ -362,7 +362,7 @@ def test_the_wheel_ships_the_files_the_shipped_scenarios_read():
 
     from cropnav_gym.config import load_yaml
 
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     pyproject = tomllib.loads((repo / "pyproject.toml").read_text())
     patterns = pyproject["tool"]["setuptools"]["package-data"]["cropnav_gym._data.envs"]
     named = [

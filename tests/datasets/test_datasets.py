@@ -16,7 +16,7 @@ from cropnav_gym.datasets.ids import default_dataset_id
 from cropnav_gym.errors import UsageError
 from cropnav_gym.seeds import EVAL, TRAIN
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 STEPS = 12  # per episode: short, truncated episodes
 
 

@@ -269,7 +269,7 @@ def test_the_help_of_each_command_says_which_ids_it_accepts(
 ) -> None:
     from cropnav_gym.config import load_yaml
 
-    recipes = list(load_yaml(Path(__file__).resolve().parents[1] / "training" / "ppo.yaml"))
+    recipes = list(load_yaml(Path(__file__).resolve().parents[2] / "training" / "ppo.yaml"))
     expected = {"serpentine": DRIVABLE_IDS, "render": DRIVABLE_IDS, "train": recipes}
     for command, ids in expected.items():
         with pytest.raises(SystemExit):
@@ -348,7 +348,7 @@ def test_out_as_a_folder_writes_inside_it(
 
 def test_main_sh_keeps_its_documented_output() -> None:
     """scripts/main.sh passes --out, so the main job still writes results/serpentine.*."""
-    script = (Path(__file__).parents[1] / "scripts" / "main.sh").read_text()
+    script = (Path(__file__).parents[2] / "scripts" / "main.sh").read_text()
     assert '--out "$REPO_ROOT/results/serpentine"' in script
     assert output_base("/repo/results/serpentine", "NAME") == Path("/repo/results/serpentine")
 
@@ -386,7 +386,7 @@ def test_train_without_the_rl_extra_says_what_to_install(
     assert "torch" in line and 'pip install -c constraints.txt -e ".[rl]"' in line
     assert "bash scripts/test.sh" in line
     # What the message promises of the scripts is what they do.
-    root = Path(__file__).parents[1]
+    root = Path(__file__).parents[2]
     assert '_venv.sh" "rl,dev,docs"' in (root / "scripts" / "test.sh").read_text()
     venv_script = (root / "scripts" / "_venv.sh").read_text()
     assert (
