@@ -26,8 +26,8 @@ from cropnav_gym.stack.model import Horizon
 Pose = tuple[float, float, float]
 
 # The per-step geometry, compiled: on 20-point horizons and 30-segment paths numpy's per-call
-# cost, not the arithmetic, was the reference's time (≈ 0.2 ms a step). Each kernel is the
-# numpy expression in its docstring, in one loop.
+# cost, not the arithmetic, would be most of the reference's time. Each kernel is the numpy
+# expression in its docstring, in one loop.
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 

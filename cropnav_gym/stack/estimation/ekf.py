@@ -17,9 +17,10 @@ IMU's roll/pitch rates are pure error), so this EKF is the planar version of it:
 
 The maths are small pure functions: :meth:`Ekf.predict_step` (numpy, the reference: Eq. (1)'s
 step and Jacobians from :class:`~cropnav_gym.stack.model.KinodynamicModel`),
-:meth:`Ekf.predict_batch` (the same per IMU sample, written out in scalars: ≈ 2 µs a sample
-instead of ≈ 10 µs), :meth:`Ekf.innovation` and :meth:`Ekf.update_step`; the :class:`Ekf` object
-only holds the state and covariance between calls.
+:meth:`Ekf.predict_batch` (the same per IMU sample, written out in scalars and compiled: on
+3×3 arrays numpy's per-call cost is most of the work), :meth:`Ekf.innovation` and
+:meth:`Ekf.update_step`; the :class:`Ekf` object only holds the state and covariance between
+calls.
 """
 
 from __future__ import annotations
@@ -262,10 +263,9 @@ class Ekf:
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`predict_step` once per IMU sample, written out in scalars.
 
-        A numpy call costs about a microsecond on 3×3 arrays, which made one prediction ≈ 10 µs
-        and an env step's ten samples ≈ 0.1 ms; written out in Python the ten took ≈ 20 µs,
-        compiled (numba) ≈ 2 µs. The step's
-        Jacobian is ``F = I + (a, b, 0)ᵀ·e₃ᵀ`` with ``(a, b) = chord·(−sin, cos)`` at the mid
+        On 3×3 arrays numpy's per-call cost, not the arithmetic, dominates, so the samples run
+        in one compiled loop of scalars (:func:`_predict_batch`). The step's Jacobian is
+        ``F = I + (a, b, 0)ᵀ·e₃ᵀ`` with ``(a, b) = chord·(−sin, cos)`` at the mid
         heading, so ``F·P·Fᵀ`` has the closed form below; ``B`` is
         :meth:`KinodynamicModel.jacobian_input` at ``μ = ν = 1``.
 

@@ -4,8 +4,8 @@
 :func:`~cropnav_gym.stack.perception.row_lines.fit_line` calls :func:`fit`. They do the region, the
 smoothed y-histogram and its peaks, the boxes, the line fits and the re-acquisition sweep in one
 pass over the points without temporaries: a scan is ≈ 400 points, and at that size numpy's
-per-call cost, not the arithmetic, was the perception's time (≈ 0.3 ms of its 0.33 ms, when it
-was numpy). ``tests/stack/test_rows.py`` checks them against the same steps in numpy; the sums
+per-call cost, not the arithmetic, would be most of the perception's time.
+``tests/stack/test_rows.py`` checks them against the same steps in numpy; the sums
 run in sequence where numpy's sum pairwise, so the two differ in the last bits.
 """
 
