@@ -75,7 +75,7 @@ def test_the_observation_is_the_min_pooled_scan_and_the_wheel_speeds():
     scan = np.full(1081, 10.0, np.float32)
     scan[600] = 2.5
     scan[595] = 3.0  # the same sector: the nearer return counts
-    features = env._features({"lidar": scan, "odometry": np.array([0.6, -3.0], np.float32)})
+    features = env.features({"lidar": scan, "odometry": np.array([0.6, -3.0], np.float32)})
     assert features.shape == (92,) and features.dtype == np.float32
     sector = int(600 // (1081 / 90))  # sectors of 12 or 13 beams
     expected = np.ones(90)
@@ -87,11 +87,11 @@ def test_the_observation_is_the_min_pooled_scan_and_the_wheel_speeds():
 def test_a_short_scan_range_rescales_near_returns_and_clips_far_ones():
     env = gym.make("CropNav-RowFollow-v0", n_beams=1081, scan_range=2.0).unwrapped
     scan = np.array([0.38, 1.0, 2.0, 2.5, 10.0] * 216 + [0.5], np.float32)
-    features = env._features({"lidar": scan, "odometry": np.zeros(2, np.float32)})
+    features = env.features({"lidar": scan, "odometry": np.zeros(2, np.float32)})
     # one beam per sector: each range over 2 m, clipped to 1
     np.testing.assert_allclose(features[:1081], np.minimum(scan / 2.0, 1.0), rtol=1e-6)
     default = gym.make("CropNav-RowFollow-v0", n_beams=1081).unwrapped
-    plain = default._features({"lidar": scan, "odometry": np.zeros(2, np.float32)})
+    plain = default.features({"lidar": scan, "odometry": np.zeros(2, np.float32)})
     np.testing.assert_allclose(plain[:1081], scan / 10.0, rtol=1e-6)  # the LiDAR's 10 m
 
 
@@ -110,7 +110,7 @@ def test_the_grid_counts_returns_per_cell_in_the_sensor_frame():
     expected[3, 32] = 0.5  # two returns of GRID_FULL = 4
     expected[13, 24] = 0.25
     np.testing.assert_allclose(grid, expected)
-    features = env._features({"lidar": ranges, "odometry": np.array([0.6, 0.0], np.float32)})
+    features = env.features({"lidar": ranges, "odometry": np.array([0.6, 0.0], np.float32)})
     assert features.shape == (18 * 48 + 2,) == env.observation_space.shape
     np.testing.assert_allclose(features[:-2], expected.ravel(), atol=1e-7)
 

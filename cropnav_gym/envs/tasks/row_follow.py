@@ -224,7 +224,7 @@ class RowFollowEnv(gym.Env):
         self.raw_observation = observation
         base = self.base
         self.target_lane = lane_table(base.field)[base.mission.lanes[0]]
-        frame = self._features(observation)
+        frame = self.features(observation)
         self._frames.extend([frame] * self.history)
         return self._stacked(), {**info, "rewards": {**info["rewards"], "centring": 0.0}}
 
@@ -237,7 +237,7 @@ class RowFollowEnv(gym.Env):
             step = self.speed_cap * self.base.base_scenario.control_period
             rewards["progress"] = min(rewards["progress"], step)
         reward = float(sum(rewards.values()))
-        self._frames.append(self._features(observation))
+        self._frames.append(self.features(observation))
         return (
             self._stacked(),
             reward,
@@ -276,7 +276,10 @@ class RowFollowEnv(gym.Env):
     def _stacked(self) -> np.ndarray:
         return np.concatenate(self._frames) if self.history > 1 else self._frames[-1]
 
-    def _features(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+    def features(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """One frame of the agent's observation from a base observation (its ``lidar`` and
+        ``odometry``): the pooled scan (or the grid) and the wheel speeds, as the env scales
+        them; the observation stacks the last ``history`` frames."""
         if self.observation == "grid":
             scan = self.grid(observation["lidar"]).ravel()
         else:
