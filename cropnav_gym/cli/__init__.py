@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -120,12 +121,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     logging.getLogger("cropnav_gym").setLevel(level)
     try:
-        return COMMANDS[args.command].run(args)
+        code = COMMANDS[args.command].run(args)
+        sys.stdout.flush()  # inside the try: a reader that went away is reported below
+        return code
     except (UsageError, ConfigError) as error:
         return _report(f"cropnav {args.command}", error)
     except KeyboardInterrupt:
         sys.stderr.write("cropnav: interrupted\n")
         return 130
+    except BrokenPipeError:
+        # the reader went away (``cropnav envs | head``): stop quietly, as Unix tools do; the
+        # interpreter's flush of stdout at exit would raise again, so stdout goes to devnull
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, the shell's code for a command its reader closed
 
 
 def _command_name(argv: Sequence[str] | None) -> str:

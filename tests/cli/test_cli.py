@@ -6,6 +6,8 @@ import json
 import logging
 import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -162,6 +164,19 @@ def test_envs_lists_every_registered_id(capsys: pytest.CaptureFixture) -> None:
             else:
                 assert str(space.shape if space.shape else space.n) in fields[name]
         env.close()
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly() -> None:
+    # cropnav envs | true: the reader closes the pipe before the command writes (it imports and
+    # makes the envs first), whatever buffering the command's stdout has
+    command = [sys.executable, "-m", "cropnav_gym.cli", "envs"]
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as process:
+        assert process.stdout is not None and process.stderr is not None
+        process.stdout.close()
+        err = process.stderr.read().decode()
+        code = process.wait(timeout=120)
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert code == 141
 
 
 def test_render_writes_one_frame(tmp_path: Path) -> None:
