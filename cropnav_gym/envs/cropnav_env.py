@@ -234,6 +234,11 @@ class CropNavEnv(gym.Env):
     repeats them. A mission has at most
     :data:`~cropnav_gym.sim.mission.MAX_WAYPOINTS` (64) waypoints, 32 lanes; a scenario whose
     mission has more raises ``ConfigError`` at reset.
+
+    ## Version History
+
+    - v0: the first release (cropnav-gym 0.1.0), frozen: its episodes are recorded in
+      ``tests/env_versions.json`` and a change that moves them makes a ``-v1``.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}  # noqa: RUF012

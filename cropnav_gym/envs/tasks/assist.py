@@ -86,6 +86,11 @@ class AssistEnv(StackTaskEnv):
     ``stack_action`` (2,) float32, the stack's proposal for the step just taken (at reset, its
     first proposal, the one the observation ends with), and ``applied_action`` (2,) float32,
     what the robot got (zeros at reset).
+
+    ## Version History
+
+    - v0: the first release (cropnav-gym 0.1.0), frozen: its episodes are recorded in
+      ``tests/env_versions.json`` and a change that moves them makes a ``-v1``.
     """
 
     def __init__(

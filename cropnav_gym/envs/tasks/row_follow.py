@@ -143,6 +143,11 @@ class RowFollowEnv(gym.Env):
     and types at reset and at every step), its ``rewards`` with ``centring`` added (0.0 at
     reset). The base env's own last observation, every sensor, is
     ``env.unwrapped.raw_observation``.
+
+    ## Version History
+
+    - v0: the first release (cropnav-gym 0.1.0), frozen: its episodes are recorded in
+      ``tests/env_versions.json`` and a change that moves them makes a ``-v1``.
     """
 
     metadata = CropNavEnv.metadata
