@@ -2,14 +2,18 @@
 
 Every control step runs the pipeline, one stage each, each returning a small frozen result
 (:mod:`cropnav_gym.stack.telemetry`) that the step's :class:`Telemetry` is built from when it is
-read: *estimate*,
-the localisation (:class:`~cropnav_gym.stack.localisation.Localiser`: the MHE at the GNSS rate,
-the EKF at the IMU rate) gives the pose and μ, ν, Δθ; *perceive*, the LiDAR gives the lane
-estimate and the in-row verdict; *supervise*, the failure detector watches μ̂ and the supervisor
-picks the mode (or takes the caller's); *reference*, the mode's path (perception, waypoint or
-recovery); *control*, the unified MPC, whose wheel commands are the action. Before them the
-validity gate (:meth:`ReadingGate.read <cropnav_gym.stack.gates.ReadingGate.read>`) checks every
-reading.
+read: *estimate*, the localisation (:class:`~cropnav_gym.stack.localisation.Localiser`: the MHE
+at the GNSS rate, the EKF at the IMU rate) gives the pose and μ, ν, Δθ; *perceive*, the LiDAR
+gives the lane estimate and the in-row verdict, and the failure detector watches μ̂;
+*supervise*, the supervisor picks the mode (or takes the caller's); *reference*, the mode's path
+(perception, waypoint or recovery); *control*, the unified MPC, whose wheel commands are the
+action. Before them the validity gate
+(:meth:`ReadingGate.read <cropnav_gym.stack.gates.ReadingGate.read>`) checks every reading.
+
+A step is two calls: :meth:`~CropNavAgent.sense` runs what does not depend on the mode (the
+gate, estimate, perceive and the failure detector) and :meth:`~CropNavAgent.decide` the rest
+(supervise, reference, control), so that a caller choosing the mode reads what this step sensed
+before it chooses; :meth:`~CropNavAgent.act` is the two in a row.
 
 The row perception, the localisation, the supervisor and the controller are seams
 (:mod:`cropnav_gym.stack.components`): the constructor takes any object with their methods in
@@ -24,6 +28,7 @@ mission at once.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -52,7 +57,17 @@ from cropnav_gym.stack.reference import (
 from cropnav_gym.stack.supervisor import Mode, Supervisor
 from cropnav_gym.stack.telemetry import Control, Perception, StateEstimate, Supervision, Telemetry
 
-__all__ = ["CropNavAgent"]
+__all__ = ["CropNavAgent", "Sensing"]
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """What a step found before its decision (:meth:`CropNavAgent.sense`): nothing in it
+    depends on the mode the step then takes."""
+
+    estimate: StateEstimate  # estimate: the pose and μ̂, ν̂, Δθ̂ this step is planned from
+    perception: Perception  # perceive: the lane estimate and the in-row verdict
+    failure: bool  # the failure detector's verdict on μ̂ this step (§II.B)
 
 
 class CropNavAgent:
@@ -128,6 +143,9 @@ class CropNavAgent:
         self.recovery.reset()
         self.controller.reset()
         self._forget_step()
+        self._undecided = False  # a step was sensed and waits for decide()
+        self._sensing: Sensing | None = None  # its result (None: it waits for a fix)
+        self._rejected_before: dict[str, int] = {}  # the gate's counts before it
         self.history = []
         self._command = (0.0, 0.0)  # last commanded (v, ω) of Eq. (1)
         self.restarts = 0
@@ -154,7 +172,8 @@ class CropNavAgent:
         """The wheel-speed action in [-1, 1]² for one (unbatched) observation.
 
         The paper's pipeline (Fig. 2), one stage each, after the validity gate and the
-        mission's waypoints: estimate → perceive → supervise → reference → control.
+        mission's waypoints: estimate → perceive → supervise → reference → control; that is
+        :meth:`sense` then :meth:`decide`.
 
         Args:
             obs: One observation of the env.
@@ -167,15 +186,35 @@ class CropNavAgent:
                 OUT_ROW abandons a running recovery. The supervisor's ablation switches do not
                 restrict the caller.
         """
+        self.sense(obs)
+        return self.decide(mode)
+
+    def sense(self, obs: dict[str, np.ndarray]) -> Sensing | None:
+        """The first half of a step, every stage the mode does not change: the validity gate,
+        the mission's waypoints, estimate, perceive, and the failure detector on μ̂ (§II.B).
+
+        A caller that chooses the mode reads the result before :meth:`decide` finishes the
+        step (the Supervisor task's features come from it).
+
+        Args:
+            obs: One (unbatched) observation of the env.
+
+        Returns:
+            What the stages found this step; None while the stack waits for its first valid
+            fix and heading (:meth:`decide` then stands still).
+
+        Raises:
+            RuntimeError: The step sensed last has not been decided.
+        """
+        if self._undecided:
+            raise RuntimeError("sense: the last sensed step is not decided yet (call decide())")
         localiser = self.localiser
-        before = dict(self.gate.rejected)
+        self._rejected_before = dict(self.gate.rejected)
         readings = self.gate.read(obs, localiser.nu * self._command[1])
+        self._undecided, self._sensing = True, None
         if not localiser.started:
             if readings.fix is None or readings.compass is None:
-                # nowhere to start from: stand still until a valid fix and heading arrive
-                self._command = (0.0, 0.0)
-                self._forget_step()
-                return np.zeros(2, np.float32)
+                return None  # nowhere to start from: decide stands still
             localiser.start(readings.fix, readings.compass)
         self._learn_waypoints(readings.waypoints)
         command = self._command  # the (v, ω) of Eq. (1) commanded over the last step
@@ -183,12 +222,39 @@ class CropNavAgent:
         if estimate.restarted:
             self._restart()
         perception = self.perception.perceive(readings, estimate, command)
-        supervision = self._supervise(estimate, perception, command, mode)
+        failure = self.failure.update(estimate.mu, command[0], self.config.control_period)
+        self._sensing = Sensing(estimate=estimate, perception=perception, failure=failure)
+        return self._sensing
+
+    def decide(self, mode: Mode | None = None) -> np.ndarray:
+        """The second half of the step :meth:`sense` began: supervise → reference → control.
+
+        Args:
+            mode: The caller's navigation mode for this step, or None (see :meth:`act`).
+
+        Returns:
+            The wheel-speed action in [-1, 1]²; a stop while the stack waits for a fix.
+
+        Raises:
+            RuntimeError: No sensed step waits to be decided.
+            ValueError: ``mode`` is neither a Mode nor None (the step still waits).
+        """
+        if not self._undecided:
+            raise RuntimeError("decide: no sensed step to decide (call sense(observation) first)")
+        if mode is not None and not isinstance(mode, Mode):
+            raise ValueError(f"mode: expected a Mode or None, got {mode!r}")
+        sensing, self._sensing, self._undecided = self._sensing, None, False
+        if sensing is None:
+            self._command = (0.0, 0.0)
+            self._forget_step()
+            return np.zeros(2, np.float32)
+        estimate, perception = sensing.estimate, sensing.perception
+        supervision = self._supervise(sensing, mode)
         reference = self._reference(estimate, perception, supervision)
         control = self._control(estimate, reference)
         # the step's Telemetry is built from these when it is read (most steps nobody reads it)
         self._step = (estimate, perception, supervision, reference, control)
-        self._rejected_span = (before, dict(self.gate.rejected))
+        self._rejected_span = (self._rejected_before, dict(self.gate.rejected))
         self._telemetry = None
         if self.record_history:
             self._telemetry = self._step_telemetry(*self._step)
@@ -251,21 +317,19 @@ class CropNavAgent:
         self.controller.reset()
         self.restarts += 1
 
-    def _supervise(
-        self,
-        estimate: StateEstimate,
-        perception: Perception,
-        command: tuple[float, float],
-        requested: Mode | None,
-    ) -> Supervision:
-        """Supervise: the failure detector on μ̂ (§II.B), then the supervisor's mode (§II.D),
-        or the caller's request, which the supervisor takes."""
-        dt = self.config.control_period
-        failure = self.failure.update(estimate.mu, command[0], dt)
+    def _supervise(self, sensing: Sensing, requested: Mode | None) -> Supervision:
+        """Supervise: the supervisor's mode (§II.D) from the failure verdict and the in-row
+        verdict, or the caller's request, which the supervisor takes."""
         previous = self.supervisor.mode
         finished = self.recovery.active is False and previous is Mode.RECOVERY
-        mode = self.supervisor.update(failure, perception.in_row, finished, dt, requested)
-        return Supervision(failure=failure, previous_mode=previous, mode=mode)
+        mode = self.supervisor.update(
+            sensing.failure,
+            sensing.perception.in_row,
+            finished,
+            self.config.control_period,
+            requested,
+        )
+        return Supervision(failure=sensing.failure, previous_mode=previous, mode=mode)
 
     def _reference(
         self, estimate: StateEstimate, perception: Perception, supervision: Supervision
