@@ -111,6 +111,13 @@ TASK_ENVS: tuple[EnvRecord, ...] = (
         commands=_LEARNED,
     ),
     EnvRecord(
+        id="CropNav-Supervisor-v1",
+        entry_point="cropnav_gym.envs.tasks.supervisor_v1:SupervisorV1Env",
+        max_episode_steps=1_600,
+        purpose="learning task: pick the stack's mode every 0.5 s, on what it just sensed",
+        commands=_LEARNED,
+    ),
+    EnvRecord(
         id="CropNav-RowFollow-v0",
         entry_point="cropnav_gym.envs.tasks.row_follow:RowFollowEnv",
         max_episode_steps=2_500,

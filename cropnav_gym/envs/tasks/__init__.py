@@ -69,6 +69,13 @@ LEARNING_TASKS: dict[str, LearningTask] = {
             baselines="cropnav_gym.experiments.protocols:supervisor_baselines",
         ),
         LearningTask(
+            id="CropNav-Supervisor-v1",
+            base_id="CropNav-RandomField-v0",
+            decision_steps=5,
+            episodes="missions",
+            baselines="cropnav_gym.experiments.protocols:supervisor_baselines",
+        ),
+        LearningTask(
             id="CropNav-RowFollow-v0",
             base_id="CropNav-v0",
             decision_steps=1,

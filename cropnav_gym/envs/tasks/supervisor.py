@@ -15,6 +15,7 @@ from cropnav_gym.envs.tasks import LEARNING_TASKS
 from cropnav_gym.envs.tasks.features import FEATURE_NAMES, MODES, stack_features
 from cropnav_gym.envs.tasks.stack_task import StackTaskEnv
 from cropnav_gym.stack.agent_config import AgentConfig
+from cropnav_gym.stack.supervisor import Mode
 
 MAX_DECISION_PERIOD = 100  # [control steps] 10 s at the default 0.1 s step
 #: [control steps] per decision by default: the task's declaration owns it (envs.tasks).
@@ -103,7 +104,17 @@ class SupervisorEnv(StackTaskEnv):
     the decision, ``intervention`` the code of the first intervention within it (0 none), and
     the stack's ``mode`` (an int: :data:`~cropnav_gym.envs.tasks.stack_task.MODE_NAMES`, the
     order of the actions) and ``recoveries`` (recoveries started this episode).
+
+    ## Version History
+
+    - v1 (:class:`~cropnav_gym.envs.tasks.supervisor_v1.SupervisorV1Env`): the features are
+      sensed from the newest observation, and add what the hand-built rules read over time.
+    - v0: the first release, frozen: the committed agent ``agents/ppo_supervisor`` is trained on
+      its 17 features.
     """
+
+    #: The observation's features, in order (:mod:`cropnav_gym.envs.tasks.features`).
+    feature_names: tuple[str, ...] = FEATURE_NAMES
 
     def __init__(
         self,
@@ -126,10 +137,11 @@ class SupervisorEnv(StackTaskEnv):
         super().__init__(preset, scenario, intervention, agent, render_mode)
         self.decision_period = int(decision_period)
         self.action_space = spaces.Discrete(len(MODES))
-        self.observation_space = spaces.Box(-1.0, 1.0, (len(FEATURE_NAMES),), np.float32)
+        shape = (len(self.feature_names),)
+        self.observation_space = spaces.Box(-1.0, 1.0, shape, np.float32)
 
     def _start(self, info: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
-        return stack_features(self.agent, self._observation), self._info(info)
+        return self._features(), self._info(info)
 
     def _checked(self, action: Any) -> int:
         value = real_action(action)
@@ -146,7 +158,7 @@ class SupervisorEnv(StackTaskEnv):
         rewards: dict[str, float] = {}
         reason = INTERVENTION_NONE
         for _ in range(self.decision_period):
-            _, terminated, info = self._base_step(self._stack_action(mode))
+            terminated, info = self._control_step(mode)
             for term, value in info["rewards"].items():
                 rewards[term] = rewards.get(term, 0.0) + value
             if reason == INTERVENTION_NONE:
@@ -154,5 +166,15 @@ class SupervisorEnv(StackTaskEnv):
             if terminated:
                 break
         info = self._info({**info, "rewards": rewards, "intervention": reason})
-        observation = stack_features(self.agent, self._observation)
-        return observation, float(sum(rewards.values())), terminated, False, info
+        return self._features(), float(sum(rewards.values())), terminated, False, info
+
+    def _control_step(self, mode: Mode) -> tuple[bool, dict[str, Any]]:
+        """One control step in ``mode``: the stack's step on the newest observation, then the
+        base env's; whether it terminated, and its info."""
+        _, terminated, info = self._base_step(self._stack_action(mode))
+        return terminated, info
+
+    def _features(self) -> np.ndarray:
+        """The observation: the stack's features after its last step and the newest
+        observation's."""
+        return stack_features(self.agent, self._observation)
