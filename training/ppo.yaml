@@ -30,6 +30,30 @@ CropNav-Supervisor-v0:
   n_eval_episodes: 3
   checkpoint_freq: 10_000
 
+# The same task on what the stack sensed from the newest observation, with the time since the
+# in-row verdict, mu-hat's recent minimum and trend and whether a recovery goes on (21 features;
+# the cropnav-hold rule is a function of them): v0's recipe, for a like-for-like comparison.
+CropNav-Supervisor-v1:
+  policy: MlpPolicy
+  n_envs: 2
+  n_timesteps: 80_000
+  seed: 0
+  learning_rate: 3.0e-4
+  n_steps: 1024
+  batch_size: 128
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.01
+  policy_kwargs:
+    net_arch: [64, 64]
+    activation_fn: tanh
+  env_kwargs: {}
+  eval_freq: 20_000
+  n_eval_episodes: 3
+  checkpoint_freq: 10_000
+
 # End to end: the scan's returns as a bird's-eye grid (18 x 48 cells of 0.6 m behind to 3 m
 # ahead, 5 cm across; the last 2 frames) and odometry to wheel commands, in a lane. First it
 # imitates the stack's LiDAR row follower (the stack without recovery drives 100 lanes with

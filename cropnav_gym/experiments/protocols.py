@@ -179,16 +179,19 @@ def assist_baselines(agents: Path) -> tuple[Baseline, ...]:
     return (PAPER_STACK,)
 
 
+_SUPERVISOR_ORACLE = Baseline(
+    "oracle-supervisor",
+    "privileged oracle: CropNav stack, its mode from the truth",
+    "oracle-supervisor",
+)
+
 #: Each learning task's privileged oracle (:mod:`cropnav_gym.experiments.oracles`): the task's
 #: decision taken from the simulator's truth. The learned suite runs it beside the task's
 #: baselines on the same fields and seeds, paired with the paper's stack (the row follower's
 #: with the stack as a row follower): how far the stack is from what the decision could reach.
 TASK_ORACLES: dict[str, Baseline] = {
-    "CropNav-Supervisor-v0": Baseline(
-        "oracle-supervisor",
-        "privileged oracle: CropNav stack, its mode from the truth",
-        "oracle-supervisor",
-    ),
+    # the two versions choose the same mode on other features: one oracle, run once
+    **dict.fromkeys(("CropNav-Supervisor-v0", "CropNav-Supervisor-v1"), _SUPERVISOR_ORACLE),
     "CropNav-RowFollow-v0": Baseline(
         "oracle-row-follow",
         "privileged oracle: the stack's MPC on the true lane",
@@ -263,18 +266,21 @@ def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
                     baselines=tuple(f"{name}/{b.key}" for b in baselines[task.id]),
                 )
             )
-        for env_id in missions:
-            if env_id in baselines and env_id in TASK_ORACLES:
-                oracle = TASK_ORACLES[env_id]
-                protocols.append(
-                    Protocol(
-                        f"{name}/{oracle.key}",
-                        f"{name}: {oracle.title}",
-                        base_id,
-                        oracle.driver,
-                        baselines=(f"{name}/{PAPER_STACK.key}",),
-                    )
+        oracles = {
+            TASK_ORACLES[env_id].key: TASK_ORACLES[env_id]
+            for env_id in missions
+            if env_id in baselines and env_id in TASK_ORACLES
+        }
+        for oracle in oracles.values():
+            protocols.append(
+                Protocol(
+                    f"{name}/{oracle.key}",
+                    f"{name}: {oracle.title}",
+                    base_id,
+                    oracle.driver,
+                    baselines=(f"{name}/{PAPER_STACK.key}",),
                 )
+            )
     lane_ids = {task.id for task in tasks_of("lanes")}
     followers = [path for path in trained if env_ids[path] in lane_ids]
     if followers:
