@@ -253,6 +253,7 @@ def test_wrong_action_shape_raises():
 ACTING_IDS = {
     "CropNav-v0": np.zeros(2),
     "CropNav-Supervisor-v0": 1,
+    "CropNav-Supervisor-v1": 1,
     "CropNav-RowFollow-v0": np.zeros(2),
     "CropNav-Assist-v0": np.zeros(2),
 }

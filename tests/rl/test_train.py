@@ -304,7 +304,14 @@ def test_recipe_lookup_and_env_errors(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    "env_id", ["CropNav-Supervisor-v0", "CropNav-RowFollow-v0", "CropNav-Assist-v0", "CropNav-v0"]
+    "env_id",
+    [
+        "CropNav-Supervisor-v0",
+        "CropNav-Supervisor-v1",
+        "CropNav-RowFollow-v0",
+        "CropNav-Assist-v0",
+        "CropNav-v0",
+    ],
 )
 def test_the_shipped_recipes_are_valid_and_named_by_stem(env_id: str) -> None:
     recipe = load_recipe("ppo", env_id)
