@@ -4,6 +4,8 @@ baseline's modes step for step."""
 
 import itertools
 import math
+import shutil
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -223,3 +225,23 @@ def test_the_hold_rule_is_the_drivers_and_reads_one_observation_or_a_batch():
         rule.mode(np.zeros(17))
     assert math.isclose(HoldRule(hold=1.0).hold, 1.0)
     assert MODES[HoldRule(hold=1.0).predict(in_row)[0]] is Mode.OUT_ROW
+
+
+def test_v1_agents_join_the_learned_suite_beside_v0_with_one_oracle(tmp_path):
+    from cropnav_gym.experiments.protocols import learned_protocols
+
+    committed = Path(__file__).resolve().parents[2] / "agents" / "ppo_supervisor"
+    shutil.copytree(committed, tmp_path / "ppo_supervisor")
+    # a folder the suite reads as a v1 agent (its config's id; the suite does not run it here)
+    v1 = tmp_path / "ppo_v1"
+    shutil.copytree(committed, v1)
+    config = (v1 / "config.yml").read_text(encoding="utf-8")
+    (v1 / "config.yml").write_text(config.replace("CropNav-Supervisor-v0:", f"{V1}:", 1))
+    suite = {p.name: p for p in learned_protocols(tmp_path)}
+    for field in ("serpentine", "random"):
+        assert suite[f"{field}/ppo_v1"].env_id == V1
+        assert suite[f"{field}/ppo_v1"].baselines == (f"{field}/cropnav", f"{field}/cropnav-hold")
+        assert suite[f"{field}/ppo_supervisor"].env_id == "CropNav-Supervisor-v0"
+    names = [p.name for p in learned_protocols(tmp_path)]
+    assert len(names) == len(set(names))  # the oracle both versions share runs once per field
+    assert {"serpentine/oracle-supervisor", "random/oracle-supervisor"} <= set(names)
