@@ -415,3 +415,37 @@ def test_the_telemetry_keeps_its_fields():
         "inrow_count", "failure", "mhe_solver", "mhe_time", "mpc_solver", "mpc_time",
         "reference", "wheels", "rejected", "mpc_status",
     ]  # fmt: skip
+
+
+def test_a_step_is_sense_then_decide_and_each_half_runs_once():
+    """act is sense (the stages the mode does not change) then decide: two agents, one stepped
+    by act and one by the halves, take the same actions; what sense returns is what the step's
+    telemetry then reports; the halves refuse to run out of turn."""
+    from cropnav_gym.stack.agent import Sensing
+    from cropnav_gym.stack.supervisor import Mode
+
+    env = gym.make("CropNav-v0")
+    obs, info = env.reset(seed=3)
+    whole, halves = CropNavAgent(), CropNavAgent()
+    whole.reset(info)
+    halves.reset(info)
+    with pytest.raises(RuntimeError, match="decide: no sensed step"):
+        halves.decide()
+    for step in range(30):
+        mode = Mode.IN_ROW if step >= 10 else None
+        expected = whole.act(obs, mode)
+        sensing = halves.sense(obs)
+        assert isinstance(sensing, Sensing)
+        with pytest.raises(RuntimeError, match="sense: the last sensed step is not decided"):
+            halves.sense(obs)
+        with pytest.raises(ValueError, match="mode: expected a Mode or None"):
+            halves.decide("in-row")  # refused before anything runs: the step still waits
+        action = halves.decide(mode)
+        np.testing.assert_array_equal(action, expected, err_msg=f"step {step}")
+        telemetry = halves.telemetry
+        assert telemetry.pose == sensing.estimate.pose and telemetry.failure == sensing.failure
+        assert telemetry.in_row == sensing.perception.classifier.in_row
+        assert (telemetry.mode, telemetry.wheels) == (whole.telemetry.mode, whole.telemetry.wheels)
+        obs, *_ = env.step(action)
+    assert halves.supervisor.mode is Mode.IN_ROW
+    env.close()
