@@ -38,11 +38,12 @@ control steps the simulator ran):
 | 0–16 | as above | sensed now; the mode and time in it: the last step's | as above |
 | 17 | ``time_since_in_row`` | time since the in-row verdict last said in-row [s] | t / 5 s |
 | 18 | ``mu_min`` | μ̂'s minimum over the last 2 s (20 control steps) | as is |
-| 19 | ``mu_trend`` | μ̂ now minus μ̂ 2 s ago (the window's oldest step) | as is |
+| 19 | ``mu_trend`` | μ̂ now minus μ̂ at the oldest of those 20 steps | as is |
 | 20 | ``recovery_running`` | a recovery is under way and goes on this step | 0 or 1 |
 
 ``time_since_in_row`` follows the verdict the supervisor takes (the classifier's, through any
-gate configured): 0 while it says in-row, 1 also before it has said so this episode.
+gate configured): 0 while it says in-row, 1 (5 s or more) also before it has said so this
+episode.
 ``recovery_running`` is 1 while the mode is recovery, its path not yet driven back and
 ``supervisor.recovery_timeout`` not reached at this step: the supervisor's own test of whether
 a recovery it is asked to hold goes on.
@@ -210,11 +211,15 @@ class SensedHistory:
 
     Args:
         control_period: [s] the simulated time of one control step.
+        mu_init: μ̂ while the stack waits for its first fix (its ``mu_init``).
         scales: The scaling (its ``mu_window``); the defaults when None.
     """
 
-    def __init__(self, control_period: float, scales: FeatureScales | None = None) -> None:
+    def __init__(
+        self, control_period: float, mu_init: float, scales: FeatureScales | None = None
+    ) -> None:
         self.control_period = control_period
+        self.mu_init = mu_init
         self.scales = scales or FeatureScales()
         steps = max(1, round(self.scales.mu_window / control_period))
         self._mu: deque[float] = deque(maxlen=steps)
@@ -225,13 +230,13 @@ class SensedHistory:
         self.since_in_row = math.inf  # [s]
         self._mu.clear()
 
-    def update(self, agent: CropNavAgent, sensing: Sensing | None) -> None:
+    def update(self, sensing: Sensing | None) -> None:
         """One control step: what the stack sensed (None: it waits for a fix, no verdict)."""
         if sensing is not None and sensing.perception.in_row:
             self.since_in_row = 0.0
         else:
             self.since_in_row += self.control_period
-        self._mu.append(agent.config.mu_init if sensing is None else sensing.estimate.mu)
+        self._mu.append(self.mu_init if sensing is None else sensing.estimate.mu)
 
     @property
     def mu_min(self) -> float:

@@ -133,7 +133,8 @@ class SupervisorV1Env(SupervisorEnv):
         render_mode: str | None = None,
     ) -> None:
         super().__init__(preset, scenario, intervention, agent, decision_period, render_mode)
-        self.history = SensedHistory(self.agent_config.control_period)
+        config = self.agent_config
+        self.history = SensedHistory(config.control_period, config.mu_init)
         self._sensing: Sensing | None = None  # what the stack sensed from the newest observation
 
     def _start(self, info: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
@@ -153,7 +154,7 @@ class SupervisorV1Env(SupervisorEnv):
     def _sense(self) -> None:
         """The first half of the stack's control step on the newest observation."""
         self._sensing = self.agent.sense(self._observation)
-        self.history.update(self.agent, self._sensing)
+        self.history.update(self._sensing)
 
     def _features(self) -> np.ndarray:
         return sensed_features(self.agent, self._observation, self._sensing, self.history)
