@@ -2,7 +2,7 @@
 
 Importing the package registers the environment ids with Gymnasium: the benchmark's
 (``CropNav-v0``, ``CropNav-Serpentine-v0``, ``CropNav-LongPath-v0``, ``CropNav-RandomField-v0``)
-and the learning tasks around the CropNav stack (``CropNav-Supervisor-v0``,
+and the learning tasks around the CropNav stack (``CropNav-Supervisor-v0`` and ``-v1``,
 ``CropNav-RowFollow-v0``, ``CropNav-Assist-v0``).
 
 :func:`load` turns an agent's files (a trained agent's folder, the stack's YAML config) into the
