@@ -12,8 +12,9 @@ The shared helpers, one copy each instead of one per test file:
 - ``make_env`` (fixture): ``make_env(env_id, **kwargs)`` is ``gym.make``, and every env it made
   is closed when the test ends, passed or failed.
 - ``drive`` (fixture): ``drive(env, policy, steps)`` is :func:`rollout`, one rollout of a
-  policy from a seeded reset, returned as a :class:`Rollout` (the observations, actions,
-  rewards and infos, and whatever the test asked to record).
+  policy (a driver, a CropNavAgent, a function, random or fixed actions) from a seeded reset,
+  returned as a :class:`Rollout` (the observations, actions, rewards and infos, and whatever
+  the test asked to record).
 - ``headless`` (fixture): pygame draws without a display and matplotlib without a window, in
   this process and in the subprocesses a test starts with ``os.environ``.
 """
@@ -21,6 +22,7 @@ The shared helpers, one copy each instead of one per test file:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol
@@ -81,10 +83,21 @@ class Driver(Protocol):
     def act(self, observation: Any, info: dict[str, Any]) -> Any: ...
 
 
-#: A policy for :func:`rollout`: a driver, a function of the observation and the last info,
-#: ``"random"`` (the action space's draws, seeded by the reset's seed) or one action for
-#: every step.
-Policy = Driver | Callable[[Any, dict[str, Any]], Any] | str | np.ndarray
+class StackAgent(Protocol):
+    """The CropNav stack (:class:`cropnav_gym.stack.agent.CropNavAgent`, whatever its
+    components)."""
+
+    def reset(self, info: dict[str, Any] | None = None) -> None: ...
+
+    def predict(self, observation: Any) -> tuple[np.ndarray, Any]: ...
+
+    def carried(self) -> None: ...
+
+
+#: A policy for :func:`rollout`: a driver, a stack agent, a function of the observation and
+#: the last info, ``"random"`` (the action space's draws, seeded by the reset's seed) or one
+#: action for every step.
+Policy = Driver | StackAgent | Callable[[Any, dict[str, Any]], Any] | str | np.ndarray
 
 
 @dataclasses.dataclass
@@ -132,15 +145,18 @@ def rollout(
     options: dict[str, Any] | None = None,
     record: Callable[[gym.Env, Any], Any] | None = None,
     until_done: bool = True,
+    observe: Callable[[gym.Env, Any], Any] | None = None,
 ) -> Rollout:
     """Reset ``env`` on ``seed`` and step it under ``policy``.
 
     Args:
         env: The env (``make_env``'s, or any).
         policy: A :class:`Driver` (reset with the reset's info, then ``act(observation,
-            info)`` each step), a function ``(observation, info) -> action``, ``"random"``
-            (the action space's draws, the space seeded with ``seed``) or an action to send
-            on every step.
+            info)`` each step), a :class:`StackAgent` (driven as the experiments'
+            ``StackDriver`` drives the stack: reset with the info, told ``carried()`` after
+            an intervention, ``predict`` each step), a function ``(observation, info) ->
+            action``, ``"random"`` (the action space's draws, the space seeded with
+            ``seed``) or an action to send on every step.
         steps: At most this many steps; None: until the episode ends.
         seed: The reset's seed.
         options: The reset's options.
@@ -148,6 +164,9 @@ def rollout(
             rollout's ``records`` (what the env or the policy holds beyond the info).
         until_done: Stop when the episode ends; False: reset (unseeded) and go on from the
             new episode's reset (kept in ``resets``).
+        observe: What the policy reads in place of each observation, ``observe(env,
+            observation)`` (a learning task's base observation, which the stack reads when
+            it labels the task's steps); the rollout keeps the env's own.
     """
     if steps is None and not until_done:
         raise ValueError("drive: steps=None needs until_done=True")
@@ -158,7 +177,7 @@ def rollout(
         reset(info)
     run = Rollout([observation], [info], [], [], [])
     while steps is None or run.steps < steps:
-        action = act(observation, info)
+        action = act(observation if observe is None else observe(env, observation), info)
         observation, reward, terminated, truncated, info = env.step(action)
         run.actions.append(action)
         run.rewards.append(float(reward))
@@ -184,11 +203,22 @@ def _actor(env: gym.Env, policy: Policy, seed: int | None) -> Callable[[Any, dic
             raise ValueError(f"drive: unknown policy {policy!r} (a driver, a function, 'random')")
         env.action_space.seed(seed)
         return lambda observation, info: env.action_space.sample()
+    if hasattr(policy, "carried"):
+        return functools.partial(_stack_act, policy)
     if hasattr(policy, "act"):
         return policy.act
     if callable(policy):
         return policy
     return lambda observation, info: policy
+
+
+def _stack_act(agent: StackAgent, observation: Any, info: dict[str, Any]) -> np.ndarray:
+    """The stack's action: after an intervention the person who put the robot back on the
+    path restarts it there, as in the experiments."""
+    if info.get("intervention"):
+        agent.carried()
+    action, _ = agent.predict(observation)
+    return action
 
 
 @pytest.fixture(scope="session")

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from cropnav_gym.oracle import OraclePursuit
+from cropnav_gym.oracle import OracleConfig, OraclePursuit
 
 
 class Driver:
@@ -44,12 +44,16 @@ class Driver:
 
 
 class OracleDriver(Driver):
-    """Pure pursuit on the true pose: an upper bound, not a navigation system."""
+    """Pure pursuit on the true pose: an upper bound, not a navigation system.
+
+    Args:
+        config: The pursuit's settings (its speed, look-ahead); None: the defaults.
+    """
 
     label = "ground-truth oracle (OraclePursuit, reads the true pose)"
 
-    def __init__(self) -> None:
-        self.oracle = OraclePursuit()
+    def __init__(self, config: OracleConfig | None = None) -> None:
+        self.oracle = OraclePursuit(config)
 
     def reset(self, info: dict[str, Any]) -> None:
         self.oracle.reset(info)

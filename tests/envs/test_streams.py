@@ -19,7 +19,8 @@ import pytest
 
 import cropnav_gym  # noqa: F401 (registers the ids)
 from cropnav_gym import streams
-from cropnav_gym.oracle import OracleConfig, OraclePursuit
+from cropnav_gym.experiments.drivers import OracleDriver
+from cropnav_gym.oracle import OracleConfig
 from cropnav_gym.readings import GnssField
 from cropnav_gym.sensors import Compass, Gnss, Imu, Lidar, Odometry
 from cropnav_gym.sim.field import Field
@@ -38,40 +39,33 @@ def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
-def rollout(scenario: dict[str, Any], speed: float = 0.6, steps: int = STEPS) -> dict:
+def _truth(env: gym.Env, driver: OracleDriver) -> dict[str, Any]:
+    """The ground truth of the processes after a step: the states the env reports."""
+    env_u = env.unwrapped
+    return {
+        "gnss_state": env_u.gnss.state,
+        "exposure": env_u.world.site.exposure,
+        "clutter": env_u.world.site.clutter,
+        "occluded": env_u.lidar.occluded,
+        "variation": env_u.world.robot.variation,
+        "yaw_state": env_u.world.robot.yaw_state,
+    }
+
+
+def rollout(drive, scenario: dict[str, Any], speed: float = 0.6, steps: int = STEPS) -> dict:
     """The oracle's episode on ``SEED``: every step's observation and the ground truth of the
     processes, keyed by name."""
     env = gym.make("CropNav-v0", scenario=scenario)
     env_u = env.unwrapped
-    oracle = OraclePursuit(OracleConfig(speed=speed))
-    obs, info = env.reset(seed=SEED)
-    oracle.reset(info)
-    record: dict[str, list] = {key: [] for key in (*SENSORS, "time", "pose", "gnss_bias")}
-    truth: dict[str, list] = {
-        "gnss_state": [],
-        "exposure": [],
-        "clutter": [],
-        "occluded": [],
-        "variation": [],
-        "yaw_state": [],
-    }
-    for _ in range(steps):
-        obs, _, terminated, truncated, info = env.step(oracle.act(info))
-        for key in SENSORS:
-            record[key].append(obs[key])
-        record["time"].append(info["time"])
-        record["pose"].append(info["pose"])
-        record["gnss_bias"].append(info["gnss_bias"])
-        site = env_u.world.site
-        truth["gnss_state"].append(env_u.gnss.state)
-        truth["exposure"].append(site.exposure)
-        truth["clutter"].append(site.clutter)
-        truth["occluded"].append(env_u.lidar.occluded)
-        truth["variation"].append(env_u.world.robot.variation)
-        truth["yaw_state"].append(env_u.world.robot.yaw_state)
-        assert not (terminated or truncated)
+    run = drive(env, OracleDriver(OracleConfig(speed=speed)), steps, seed=SEED, record=_truth)
+    assert run.steps == steps and not run.done
+    record = {key: [obs[key] for obs in run.observations[1:]] for key in SENSORS}
+    record.update(
+        {key: [info[key] for info in run.infos[1:]] for key in ("time", "pose", "gnss_bias")}
+    )
+    record.update({key: [truth[key] for truth in run.records] for key in run.records[0]})
     field = env_u.field
-    result = {key: np.array(values) for key, values in {**record, **truth}.items()}
+    result = {key: np.array(values) for key, values in record.items()}
     result.update(
         centres=field.centres,
         radii=field.radii,
@@ -91,8 +85,8 @@ def rollout(scenario: dict[str, Any], speed: float = 0.6, steps: int = STEPS) ->
 
 
 @pytest.fixture(scope="module")
-def baseline() -> dict:
-    return rollout({})
+def baseline(drive) -> dict:
+    return rollout(drive, {})
 
 
 # (the sensor a parameter belongs to, the override): each changes its own sensor's readings
@@ -110,8 +104,8 @@ CHANGES = [
 
 
 @pytest.mark.parametrize(("owner", "change"), CHANGES, ids=lambda v: str(v))
-def test_a_sensor_parameter_changes_its_own_readings_alone(baseline, owner, change):
-    changed = rollout(change)
+def test_a_sensor_parameter_changes_its_own_readings_alone(baseline, owner, change, drive):
+    changed = rollout(drive, change)
     np.testing.assert_array_equal(changed["pose"], baseline["pose"])  # the oracle's path
     for key in SENSORS:
         if key == owner:
@@ -120,40 +114,40 @@ def test_a_sensor_parameter_changes_its_own_readings_alone(baseline, owner, chan
             np.testing.assert_array_equal(changed[key], baseline[key], err_msg=key)
 
 
-def test_the_gnss_bias_is_a_stream_apart_from_the_fix():
+def test_the_gnss_bias_is_a_stream_apart_from_the_fix(drive):
     # dropouts and noise draw from the fix's stream: the bias process stays as it was ...
-    dropouts = rollout({"sensors": {"gnss": {"dropout_prob": 0.3}}}, steps=120)
-    plain = rollout({}, steps=120)
+    dropouts = rollout(drive, {"sensors": {"gnss": {"dropout_prob": 0.3}}}, steps=120)
+    plain = rollout(drive, {}, steps=120)
     np.testing.assert_array_equal(dropouts["gnss_state"], plain["gnss_state"])
     assert dropouts["gnss_tau"] == plain["gnss_tau"]
     # ... and a larger bias moves the positions but not the fix states, which follow the
     # exposure and the fix's own stream
-    biased = rollout({"sensors": {"gnss": {"bias_std": 0.8}}}, steps=120)
+    biased = rollout(drive, {"sensors": {"gnss": {"bias_std": 0.8}}}, steps=120)
     fix = GnssField.FIX
     np.testing.assert_array_equal(biased["gnss"][:, fix], plain["gnss"][:, fix])
     assert not np.array_equal(biased["gnss"][:, GnssField.EAST], plain["gnss"][:, GnssField.EAST])
 
 
-def test_the_leaves_on_the_window_are_a_stream_apart_from_the_scan_noise(baseline):
+def test_the_leaves_on_the_window_are_a_stream_apart_from_the_scan_noise(baseline, drive):
     # noise and leaf returns leave the leaf process as it was
-    noisier = rollout({"sensors": {"lidar": {"noise_std": 0.03, "leaf_return_prob": 0.15}}})
+    noisier = rollout(drive, {"sensors": {"lidar": {"noise_std": 0.03, "leaf_return_prob": 0.15}}})
     assert noisier["candidates"] == baseline["candidates"]
     assert noisier["occlusions"] == baseline["occlusions"]
     # and no leaves leave every scan that no leaf covers as it was, beam for beam
-    clear = rollout({"sensors": {"lidar": {"occlusion_rate": 0.0}}})
+    clear = rollout(drive, {"sensors": {"lidar": {"occlusion_rate": 0.0}}})
     assert clear["occlusions"] == [] and baseline["occlusions"]
     uncovered = ~baseline["occluded"]
     assert uncovered.sum() < len(uncovered)
     np.testing.assert_array_equal(clear["lidar"][uncovered], baseline["lidar"][uncovered])
 
 
-def test_field_start_and_episode_errors_are_the_seeds_whatever_else_changes(baseline):
+def test_field_start_and_episode_errors_are_the_seeds_whatever_else_changes(baseline, drive):
     # another policy, another sensor suite's parameters, another robot: the same field and
     # start, and the same per-episode errors of every process that did not change
     others = [
-        rollout({}, speed=0.9, steps=20),
-        rollout({"sensors": {"lidar": {"occlusion_rate": 0.3}}}, steps=20),
-        rollout({"robot": {"yaw_disturbance": 0.2, "traction_variation": 0.1}}, steps=20),
+        rollout(drive, {}, speed=0.9, steps=20),
+        rollout(drive, {"sensors": {"lidar": {"occlusion_rate": 0.3}}}, steps=20),
+        rollout(drive, {"robot": {"yaw_disturbance": 0.2, "traction_variation": 0.1}}, steps=20),
     ]
     for other in others:
         np.testing.assert_array_equal(other["centres"], baseline["centres"])
@@ -168,29 +162,31 @@ def test_field_start_and_episode_errors_are_the_seeds_whatever_else_changes(base
         assert other["gnss_tau"] == baseline["gnss_tau"]
 
 
-def test_the_field_planting_terrain_and_the_missions_lanes_and_start_are_apart():
-    plain = rollout({}, steps=1)
-    patched = rollout({"field": {"random_patches": 6}}, steps=1)
+def test_the_field_planting_terrain_and_the_missions_lanes_and_start_are_apart(drive):
+    plain = rollout(drive, {}, steps=1)
+    patched = rollout(drive, {"field": {"random_patches": 6}}, steps=1)
     # random terrain patches draw from their own stream: every stalk stays where it was
     np.testing.assert_array_equal(patched["centres"], plain["centres"])
     assert len(patched["patches"]) == len(plain["patches"]) + 6
-    gappy = rollout({"field": {"emergence": 0.7}}, steps=1)
+    gappy = rollout(drive, {"field": {"emergence": 0.7}}, steps=1)
     assert gappy["patches"] == plain["patches"]  # and the planting moves no patch
     assert len(gappy["centres"]) < len(plain["centres"])
     # the start's errors draw apart from the random lanes: a straight start keeps the lanes
-    straight = rollout({"mission": {"start_lateral_std": 0.0, "start_heading_std": 0.0}}, steps=1)
+    straight = rollout(
+        drive, {"mission": {"start_lateral_std": 0.0, "start_heading_std": 0.0}}, steps=1
+    )
     assert straight["lanes"] == plain["lanes"]
     assert straight["start"] != plain["start"]
 
 
 @pytest.fixture(scope="module")
-def two_policies() -> tuple[dict, dict]:
+def two_policies(drive) -> tuple[dict, dict]:
     # many candidate leaves (1 per second) so that the comparison has events to compare
     leafy = {"sensors": {"lidar": {"occlusion_rate": 1.0}}}
-    return rollout(leafy, speed=0.4), rollout(leafy, speed=0.8)
+    return rollout(drive, leafy, speed=0.4), rollout(drive, leafy, speed=0.8)
 
 
-def test_two_policies_meet_the_same_gnss_bias_process(two_policies):
+def test_two_policies_meet_the_same_gnss_bias_process(two_policies, drive):
     slow, fast = two_policies
     assert not np.array_equal(slow["pose"], fast["pose"])
     assert slow["gnss_tau"] == fast["gnss_tau"]
@@ -209,7 +205,7 @@ def test_two_policies_meet_the_same_gnss_bias_process(two_policies):
         np.testing.assert_allclose(scaled, run["gnss_state"][exposed], rtol=1e-12)
 
 
-def test_two_policies_meet_the_same_leaves_where_their_clutter_is_equal(two_policies):
+def test_two_policies_meet_the_same_leaves_where_their_clutter_is_equal(two_policies, drive):
     slow, fast = two_policies
     # the candidate onsets are the same times, whatever the policy did
     times = [onset for onset, _, _ in slow["candidates"]]
@@ -238,7 +234,7 @@ def test_two_policies_meet_the_same_leaves_where_their_clutter_is_equal(two_poli
     assert len(both_deep) >= 3
 
 
-def test_two_policies_meet_the_same_robot_disturbances(two_policies):
+def test_two_policies_meet_the_same_robot_disturbances(two_policies, drive):
     slow, fast = two_policies
     assert slow["motor_gains"] == fast["motor_gains"]
     # the traction drift and the rough-ground state run on the steps' and substeps' clocks
@@ -246,7 +242,7 @@ def test_two_policies_meet_the_same_robot_disturbances(two_policies):
     np.testing.assert_array_equal(slow["yaw_state"], fast["yaw_state"])
 
 
-def test_two_policies_meet_the_same_sensor_noise(two_policies):
+def test_two_policies_meet_the_same_sensor_noise(two_policies, drive):
     slow, fast = two_policies
     np.testing.assert_array_equal(slow["imu_bias"], fast["imu_bias"])
     assert slow["compass_offset"] == fast["compass_offset"]
@@ -260,7 +256,7 @@ def test_two_policies_meet_the_same_sensor_noise(two_policies):
     np.testing.assert_allclose(compass_noise(slow), compass_noise(fast), atol=1e-6)
 
 
-def test_every_stream_that_draws_is_registered_and_described():
+def test_every_stream_that_draws_is_registered_and_described(drive):
     owners = (Lidar, Gnss, Compass, Imu, Odometry, Robot, Field, Mission)
     drawn = {name for owner in owners for name in owner.STREAMS}
     assert drawn <= set(streams.STREAMS)
@@ -270,7 +266,7 @@ def test_every_stream_that_draws_is_registered_and_described():
         streams.split(np.random.default_rng(0), ["sensors.lidar.unknown"])
 
 
-def test_a_stream_is_keyed_by_its_name_not_its_place():
+def test_a_stream_is_keyed_by_its_name_not_its_place(drive):
     rng_state = np.random.default_rng(3).bit_generator.state
     first = streams.split(np.random.default_rng(3), ["sensors.gnss.bias", "sensors.gnss.fix"])
     alone = streams.split(np.random.default_rng(3), ["sensors.gnss.fix"])
@@ -283,7 +279,7 @@ def test_a_stream_is_keyed_by_its_name_not_its_place():
     )
 
 
-def test_streams_import_nothing_of_the_simulation():
+def test_streams_import_nothing_of_the_simulation(drive):
     tree = ast.parse(Path(streams.__file__).read_text())
     imported = {
         alias.name
