@@ -20,24 +20,21 @@ from cropnav_gym.stack.reference import hold_reference
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def run(agent: CropNavAgent, seed: int, env_id: str = "CropNav-v0") -> dict:
+def run(drive, agent: CropNavAgent, seed: int, env_id: str = "CropNav-v0") -> dict:
+    """The agent's episode on ``seed`` (its history recorded): the last info, with the lateral
+    RMS of the lane offset in the rows' middle stretch."""
     env = gym.make(env_id)
-    obs, info = env.reset(seed=seed)
-    agent.reset(info)
     agent.record_history = True
-    offsets = []
-    while True:
-        action, _ = agent.predict(obs)
+    episode = drive(env, agent, seed=seed)
+    env.close()
+    for action in episode.actions:
         assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
-        obs, _, terminated, truncated, info = env.step(action)
-        if info["intervention"]:
-            agent.carried()  # the person who put it back restarts it, as in the experiments
-        if info["in_row"] and 8.0 < info["pose"][0] < 32.0:
-            offsets.append(info["lane_offset"])
-        if terminated or truncated:
-            break
-    info["lateral_rms"] = float(np.sqrt(np.mean(np.square(offsets))))
-    return info
+    offsets = [
+        info["lane_offset"]
+        for info in episode.infos[1:]
+        if info["in_row"] and 8.0 < info["pose"][0] < 32.0
+    ]
+    return {**episode.info, "lateral_rms": float(np.sqrt(np.mean(np.square(offsets))))}
 
 
 def lanes_have_a_row_beside_everywhere(seed: int, env_id: str = "CropNav-v0") -> bool:
@@ -68,9 +65,9 @@ FULL_RUN_SEED = next(seed for seed in range(1, 50) if lanes_have_a_row_beside_ev
 
 
 @pytest.fixture(scope="module")
-def full_run() -> tuple[CropNavAgent, dict]:
+def full_run(drive) -> tuple[CropNavAgent, dict]:
     agent = CropNavAgent()
-    return agent, run(agent, seed=FULL_RUN_SEED)
+    return agent, run(drive, agent, seed=FULL_RUN_SEED)
 
 
 def test_completes_a_mission_from_observations(full_run):
@@ -109,10 +106,10 @@ def test_telemetry_reports_solvers_and_times(full_run):
     assert all(abs(w) <= 1.2 + 1e-9 for t in history for w in t.wheels)
 
 
-def test_gnss_only_drifts_under_the_canopy_and_collides(full_run):
+def test_gnss_only_drifts_under_the_canopy_and_collides(full_run, drive):
     _, full = full_run
     agent = CropNavAgent(AgentConfig().ablation("gnss_only"))
-    info = run(agent, seed=FULL_RUN_SEED)
+    info = run(drive, agent, seed=FULL_RUN_SEED)
     assert {t.mode for t in agent.history} <= {"out-row", "recovery"}
     # the multipath bias pushes it off the lane centre and into the plants (paper Fig. 5)
     assert info["lateral_rms"] > 5 * full["lateral_rms"]
@@ -208,13 +205,13 @@ def test_render_overlay_shows_mode_and_reference(full_run):
 
 
 @pytest.mark.slow
-def test_completes_the_serpentine_mission():
-    info = run(CropNavAgent(AgentConfig()), seed=0, env_id="CropNav-Serpentine-v0")
+def test_completes_the_serpentine_mission(drive):
+    info = run(drive, CropNavAgent(AgentConfig()), seed=0, env_id="CropNav-Serpentine-v0")
     assert info["is_success"]
     assert info["distance"] == pytest.approx(580.0, abs=15.0)
 
 
-def test_in_narrow_rows_the_failure_detector_starts_recoveries():
+def test_in_narrow_rows_the_failure_detector_starts_recoveries(make_env, drive):
     """The robot, 10 cm from the stalks on each side (envs/narrow_rows.yaml), runs into the
     rows; the failure detector on μ̂ sees it stopped and the supervisor reverses along the
     recorded path. Without the recovery (the ablation) none starts. Whether recovering saves
@@ -223,16 +220,8 @@ def test_in_narrow_rows_the_failure_detector_starts_recoveries():
     scenario = load_yaml(ROOT / "envs" / "narrow_rows.yaml")
     for ablation, recovers in (("full", True), ("no_recovery", False)):
         agent = CropNavAgent(AgentConfig().ablation(ablation))
-        env = gym.make("CropNav-Serpentine-v0", scenario=scenario)
-        obs, info = env.reset(seed=0)
-        agent.reset(info)
-        for _ in range(3000):
-            action, _ = agent.predict(obs)
-            obs, _, terminated, truncated, info = env.step(action)
-            if info["intervention"]:
-                agent.carried()
-            if terminated or truncated:
-                break
+        env = make_env("CropNav-Serpentine-v0", scenario=scenario)
+        info = drive(env, agent, 3000, seed=0).info
         assert info["interventions"] > 0  # it does run into the rows
         assert (agent.supervisor.recoveries > 0) is recovers
 
