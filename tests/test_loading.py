@@ -13,6 +13,7 @@ import pytest
 import cropnav_gym
 from cropnav_gym.config import ConfigError
 from cropnav_gym.errors import UsageError
+from cropnav_gym.experiments.drivers import PolicyDriver
 from cropnav_gym.stack.agent import CropNavAgent
 
 REPO = Path(__file__).resolve().parents[1]
@@ -20,23 +21,23 @@ AGENTS = sorted(path.parent for path in (REPO / "agents").glob("ppo_*/model.zip"
 STEPS = 4
 
 
-def _run(agent, env: gym.Env, steps: int = STEPS) -> None:
-    observation, info = env.reset(seed=1_000_000)
-    if isinstance(agent, CropNavAgent):
-        agent.reset(info)
-    for _ in range(steps):
-        action, _ = agent.predict(observation, deterministic=True)
+def _run(drive, agent, env: gym.Env, steps: int = STEPS) -> None:
+    """``agent`` on ``env`` for ``steps`` steps, driven as the experiments drive a policy: every
+    action lies in the action space and every observation in the observation space."""
+    episode = drive(env, PolicyDriver(agent, "loaded"), steps, seed=1_000_000)
+    assert episode.steps == steps
+    for action in episode.actions:
         assert env.action_space.contains(np.asarray(action, dtype=env.action_space.dtype))
-        observation, *_ = env.step(action)
+    for observation in episode.observations:
         assert observation in env.observation_space
 
 
 @pytest.mark.parametrize("folder", AGENTS, ids=[path.name for path in AGENTS])
-def test_every_committed_agent_runs_on_the_env_load_gives_it(folder):
+def test_every_committed_agent_runs_on_the_env_load_gives_it(folder, drive):
     agent, env = cropnav_gym.load(folder)
     try:
         assert agent.observation_space == env.observation_space
-        _run(agent, env)
+        _run(drive, agent, env)
     finally:
         env.close()
 
@@ -65,24 +66,24 @@ def test_a_model_zip_and_its_folder_load_the_same_env():
         from_zip.close()
 
 
-def test_a_trained_run_folder_elsewhere_loads(tmp_path):
+def test_a_trained_run_folder_elsewhere_loads(tmp_path, drive):
     folder = tmp_path / "CropNav-Assist-v0_seed0"
     shutil.copytree(REPO / "agents" / "ppo_assist", folder)
     agent, env = cropnav_gym.load(folder)
     try:
         assert env.spec.id == "CropNav-Assist-v0"
-        _run(agent, env, steps=2)
+        _run(drive, agent, env, steps=2)
     finally:
         env.close()
 
 
-def test_the_stack_yaml_loads_from_outside_the_repo(tmp_path, monkeypatch):
+def test_the_stack_yaml_loads_from_outside_the_repo(tmp_path, monkeypatch, drive):
     monkeypatch.chdir(tmp_path)
     agent, env = cropnav_gym.load("agents/cropnav.yaml", env_id="CropNav-Serpentine-v0")
     try:
         assert isinstance(agent, CropNavAgent)
         assert env.spec.id == "CropNav-Serpentine-v0"
-        _run(agent, env)
+        _run(drive, agent, env)
     finally:
         env.close()
 

@@ -12,6 +12,7 @@ import pytest
 import cropnav_gym
 from cropnav_gym.config import load_yaml
 from cropnav_gym.envs.tasks import LEARNING_TASKS
+from cropnav_gym.experiments.drivers import PolicyDriver
 from cropnav_gym.rl.train import load_recipe, read_state, recipe_hash
 
 AGENTS = Path(__file__).resolve().parents[2] / "agents"
@@ -24,7 +25,7 @@ def test_the_three_learning_tasks_have_a_committed_agent() -> None:
 
 
 @pytest.mark.parametrize("folder", FOLDERS, ids=[p.name for p in FOLDERS])
-def test_a_committed_agent_loads_and_acts_in_its_env(folder: Path) -> None:
+def test_a_committed_agent_loads_and_acts_in_its_env(folder: Path, drive) -> None:
     (env_id,) = load_yaml(folder / "config.yml")
     state = read_state(folder)
     assert state is not None and state.complete and state.env_id == env_id
@@ -48,11 +49,10 @@ def test_a_committed_agent_loads_and_acts_in_its_env(folder: Path) -> None:
     try:
         assert model.observation_space == env.observation_space
         assert model.action_space == env.action_space
-        observation, _ = env.reset(seed=0)
-        for _ in range(3):
-            action, _ = model.predict(observation, deterministic=True)
+        episode = drive(env, PolicyDriver(model, folder.name), 3, seed=0)
+        assert episode.steps == 3
+        for action in episode.actions:
             assert env.action_space.contains(np.asarray(action, dtype=env.action_space.dtype))
-            observation, *_ = env.step(action)
     finally:
         env.close()
 
