@@ -35,20 +35,25 @@ def fresh_model(seed: int = 0) -> PPO:
     return PPO("MlpPolicy", env, policy_kwargs={"net_arch": [32, 32]}, seed=seed, device="cpu")
 
 
-def disagreement(model: PPO, seed: int) -> float:
-    """Mean squared difference of the policy's and the stack's actions along an episode that
-    the stack drives (a seed the imitation never saw)."""
+def stack_episode(drive, seed: int) -> Any:
+    """The stack's episode on ``seed`` (a seed the imitation never saw): it reads the base env's
+    observation (the task's own is what the policy reads)."""
     env = gym.make(ENV_ID, **ENV_KWARGS)
-    stack = CropNavAgent()
-    observation, info = env.reset(seed=seed)
-    stack.reset(info)
-    errors, done = [], False
-    while not done:
-        label = stack.act(env.unwrapped.raw_observation)
-        action, _ = model.predict(observation, deterministic=True)
-        errors.append(float(np.sum((action - label) ** 2)))
-        observation, _, terminated, truncated, _ = env.step(label)
-        done = terminated or truncated
+    episode = drive(
+        env, CropNavAgent(), seed=seed, observe=lambda env, _: env.unwrapped.raw_observation
+    )
+    env.close()
+    assert episode.done
+    return episode
+
+
+def disagreement(model: PPO, episode: Any) -> float:
+    """Mean squared difference of the policy's and the stack's actions along ``episode``, an
+    episode the stack drove."""
+    errors = [
+        float(np.sum((model.predict(observation, deterministic=True)[0] - label) ** 2))
+        for observation, label in zip(episode.observations[:-1], episode.actions, strict=True)
+    ]
     return float(np.mean(errors))
 
 
@@ -58,7 +63,7 @@ def imitated() -> tuple[PPO, dict[str, Any]]:
     return model, imitate(model, ENV_ID, ENV_KWARGS, TINY, seed=0)
 
 
-def test_the_fit_brings_the_policy_to_the_stack(imitated):
+def test_the_fit_brings_the_policy_to_the_stack(imitated, drive):
     model, report = imitated
     expert, dagger = report["phases"]
     assert expert["policy_loss"] < 0.5 * expert["policy_loss_before"]
@@ -67,9 +72,10 @@ def test_the_fit_brings_the_policy_to_the_stack(imitated):
     # the lane and it backs up to its first waypoint, half a metre ahead, a start that the
     # imitation's three expert episodes hardly show, and that an untrained policy's near-zero
     # actions happen to match closely
-    unseen = range(7, 11)
-    imitated_error = np.mean([disagreement(model, seed) for seed in unseen])
-    assert imitated_error < 0.5 * np.mean([disagreement(fresh_model(), seed) for seed in unseen])
+    unseen = [stack_episode(drive, seed) for seed in range(7, 11)]
+    imitated_error = np.mean([disagreement(model, episode) for episode in unseen])
+    fresh = fresh_model()
+    assert imitated_error < 0.5 * np.mean([disagreement(fresh, episode) for episode in unseen])
     assert report["value_loss"] < 0.5 * report["value_loss_before"]
     assert report["samples"] == expert["steps"] + dagger["steps"] == 4 * 40
 
