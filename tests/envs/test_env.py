@@ -95,15 +95,10 @@ def test_reset_without_seed_continues_the_generator():
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_observations_stay_in_their_spaces(env_id):
-    env = gym.make(env_id)
-    env.action_space.seed(0)
-    obs, _ = env.reset(seed=0)
-    space = env.observation_space
-    for _ in range(100):
-        assert space.contains(obs), {k: space[k].contains(v) for k, v in obs.items()}
-        obs, *_ = env.step(env.action_space.sample())
-    for key, box in space.items():
+def test_observations_stay_in_their_spaces(env_id, make_env, drive):
+    env = make_env(env_id)
+    assert_inside(drive, env, 100)
+    for key, box in env.observation_space.items():
         assert box.dtype == np.float32, key
 
 
@@ -140,26 +135,24 @@ SATURATING = {
 }
 
 
-def assert_inside(env, steps, seed=0):
-    env.action_space.seed(seed)
-    obs, _ = env.reset(seed=seed)
+def assert_inside(drive, env, steps, seed=0):
+    """Random actions for ``steps`` steps (a new episode after an end): every observation, the
+    resets' included, lies inside the observation space."""
+    run = drive(env, "random", steps, seed=seed, until_done=False)
+    assert run.steps == steps
     space = env.observation_space
-    for _ in range(steps):
+    for obs in [*run.observations, *(obs for obs, _ in run.resets)]:
         assert space.contains(obs), {k: space[k].contains(v) for k, v in obs.items()}
-        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            obs, _ = env.reset()
-    assert space.contains(obs)
 
 
 @pytest.mark.parametrize("scenario", SATURATING.values(), ids=SATURATING.keys())
-def test_observations_stay_in_their_spaces_at_in_range_extremes(scenario):
-    assert_inside(gym.make("CropNav-v0", scenario=scenario), 60)
+def test_observations_stay_in_their_spaces_at_in_range_extremes(scenario, make_env, drive):
+    assert_inside(drive, make_env(scenario=scenario), 60)
 
 
 @pytest.mark.parametrize("seed", [0, 11, 12, 13])
-def test_random_fields_observe_inside_their_spaces(seed):
-    assert_inside(gym.make("CropNav-RandomField-v0"), 60, seed)
+def test_random_fields_observe_inside_their_spaces(seed, make_env, drive):
+    assert_inside(drive, make_env("CropNav-RandomField-v0"), 60, seed)
 
 
 def test_the_saturated_readings_are_the_ranges():

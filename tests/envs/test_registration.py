@@ -97,17 +97,13 @@ def test_registration_is_idempotent_and_keeps_the_base_table():
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_observations_stay_in_their_space(env_id):
-    env = gym.make(env_id)
-    env.action_space.seed(1)
-    obs, _ = env.reset(seed=1)
+def test_observations_stay_in_their_space(env_id, make_env, drive):
+    env = make_env(env_id)
     space = env.observation_space
     assert space.dtype == np.float32
-    for _ in range(100):
+    run = drive(env, "random", 100, seed=1, until_done=False)
+    for obs in [*run.observations, *(obs for obs, _ in run.resets)]:
         assert space.contains(obs), obs
-        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            obs, _ = env.reset()
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

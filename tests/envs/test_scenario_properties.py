@@ -170,17 +170,14 @@ def scenarios(draw: Any) -> dict[str, Any]:
     }
 
 
-def run(env: gym.Env, seed: int) -> None:
-    """Reset and step a few steps; every reward is finite and every observation lies inside
+def run(drive, env: gym.Env, seed: int) -> None:
+    """Reset and step :data:`ACTIONS`; every reward is finite and every observation lies inside
     the observation space (the sensors saturate as real ones do)."""
-    obs, _ = env.reset(seed=seed)
-    assert env.observation_space.contains(obs), outside(env, obs)
-    for action in ACTIONS:
-        obs, reward, terminated, truncated, _ = env.step(action)
-        assert math.isfinite(reward)
+    actions = iter(ACTIONS)
+    episode = drive(env, lambda obs, info: next(actions), len(ACTIONS), seed=seed)
+    assert all(math.isfinite(reward) for reward in episode.rewards)
+    for obs in episode.observations:
         assert env.observation_space.contains(obs), outside(env, obs)
-        if terminated or truncated:
-            break
 
 
 def outside(env: gym.Env, obs: dict[str, np.ndarray]) -> list[str]:
@@ -192,20 +189,24 @@ def outside(env: gym.Env, obs: dict[str, np.ndarray]) -> list[str]:
 
 @settings(max_examples=50)
 @given(override=scenarios(), seed=st.integers(0, 2**31 - 1))
-def test_in_range_scenarios_build_reset_and_step(override: dict[str, Any], seed: int) -> None:
+def test_in_range_scenarios_build_reset_and_step(
+    drive, override: dict[str, Any], seed: int
+) -> None:
     scenario = load_scenario("default", override)
     assert from_dict(Scenario, to_dict(scenario), "scenario") == scenario
     env = CropNavEnv(scenario=scenario)
-    run(env, seed)
+    run(drive, env, seed)
     env.close()
 
 
 @settings(max_examples=30)
 @given(ranges=table(RandomizeSpec, SMALL["randomize"]), seed=st.integers(0, 2**31 - 1))
-def test_in_range_randomisation_draws_valid_scenarios(ranges: dict[str, Any], seed: int) -> None:
+def test_in_range_randomisation_draws_valid_scenarios(
+    drive, ranges: dict[str, Any], seed: int
+) -> None:
     env = CropNavEnv(scenario={"base": "random_field", "randomize": ranges})
     for episode in range(2):
-        run(env, seed + episode)
+        run(drive, env, seed + episode)
     env.close()
 
 
