@@ -34,22 +34,19 @@ from cropnav_gym.stack.telemetry import Perception, StateEstimate
 ROW_ENTRY = 73
 
 
-def drive(agent: CropNavAgent, steps: int) -> tuple[list[str | None], list[np.ndarray]]:
+def run(drive, agent: CropNavAgent, steps: int) -> tuple[list[str | None], list[np.ndarray]]:
     """The agent on CropNav-v0, seed 0: each step's mode (None before it moved) and action."""
     env = gym.make("CropNav-v0")
-    obs, info = env.reset(seed=0)
-    agent.reset(info)
-    modes, actions = [], []
-    for _ in range(steps):
-        action, _ = agent.predict(obs)
-        obs, _, terminated, truncated, info = env.step(action)
-        if info["intervention"]:
-            agent.carried()
-        modes.append(None if agent.telemetry is None else agent.telemetry.mode)
-        actions.append(action)
-        assert not (terminated or truncated)
+    episode = drive(
+        env,
+        agent,
+        steps,
+        seed=0,
+        record=lambda env, agent: None if agent.telemetry is None else agent.telemetry.mode,
+    )
     env.close()
-    return modes, actions
+    assert episode.steps == steps and not episode.done
+    return episode.records, episode.actions
 
 
 class NoRows:
@@ -178,13 +175,13 @@ def test_the_defaults_and_the_trivial_components_have_the_protocols_methods():
             assert not missing, (type(component).__name__, missing)
 
 
-def test_a_perception_that_never_sees_a_row_keeps_the_supervisor_out_of_it():
+def test_a_perception_that_never_sees_a_row_keeps_the_supervisor_out_of_it(drive):
     steps = ROW_ENTRY + 20
-    default_modes, _ = drive(CropNavAgent(), steps)
+    default_modes, _ = run(drive, CropNavAgent(), steps)
     assert "in-row" in default_modes  # the stack's own perception finds the row
     perception = NoRows()
     agent = CropNavAgent(perception=perception)
-    modes, _ = drive(agent, steps)
+    modes, _ = run(drive, agent, steps)
     assert agent.perception is perception
     assert "in-row" not in modes and set(modes) <= {"out-row", None}
     assert perception.calls == sum(mode is not None for mode in modes) > ROW_ENTRY
@@ -192,10 +189,10 @@ def test_a_perception_that_never_sees_a_row_keeps_the_supervisor_out_of_it():
     assert agent.telemetry.inrow_count == 0 and agent.telemetry.lane_valid is False
 
 
-def test_a_fixed_controller_is_what_predict_returns():
+def test_a_fixed_controller_is_what_predict_returns(drive):
     controller = FixedCommand()
     agent = CropNavAgent(AgentConfig(wheel_speed_max=1.2), controller=controller)
-    modes, actions = drive(agent, 30)
+    modes, actions = run(drive, agent, 30)
     expected = (np.array(FixedCommand.wheels) / 1.2).astype(np.float32)
     moved = [action for mode, action in zip(modes, actions, strict=True) if mode is not None]
     assert len(moved) > 20
@@ -206,37 +203,37 @@ def test_a_fixed_controller_is_what_predict_returns():
     assert controller.resets == 2  # the agent's construction and reset(info)
 
 
-def test_a_supervisor_that_decides_in_row_sets_the_mode_from_the_first_step():
-    default_modes, _ = drive(CropNavAgent(), 20)
+def test_a_supervisor_that_decides_in_row_sets_the_mode_from_the_first_step(drive):
+    default_modes, _ = run(drive, CropNavAgent(), 20)
     assert "in-row" not in default_modes  # the stack's own waits for the row
     supervisor = AlwaysInRow()
     agent = CropNavAgent(supervisor=supervisor)
-    modes, _ = drive(agent, 20)
+    modes, _ = run(drive, agent, 20)
     assert all(mode == "in-row" for mode in modes if mode is not None)
     # it is given the perception's verdict (out of the row at the start)
     assert supervisor.in_row_verdicts and not any(supervisor.in_row_verdicts)
     assert agent.supervisor.mode is Mode.IN_ROW
 
 
-def test_a_localisation_with_a_low_mu_makes_the_failure_detector_start_a_recovery():
-    default_modes, _ = drive(CropNavAgent(), 20)
+def test_a_localisation_with_a_low_mu_makes_the_failure_detector_start_a_recovery(drive):
+    default_modes, _ = run(drive, CropNavAgent(), 20)
     assert "recovery" not in default_modes
     localiser = FixOnly(mu=0.1)  # below the failure threshold μ_failure (0.2)
     agent = CropNavAgent(localiser=localiser)
-    modes, _ = drive(agent, 20)
+    modes, _ = run(drive, agent, 20)
     assert "recovery" in modes
     assert agent.telemetry.mu == pytest.approx(0.1) and agent.telemetry.pose == localiser.pose
     assert agent.telemetry.mhe_solver == ""  # no MHE behind it
     assert agent.restarts == 0
 
 
-def test_a_restart_the_localisation_reports_restarts_the_rest_of_the_stack():
+def test_a_restart_the_localisation_reports_restarts_the_rest_of_the_stack(drive):
     perception = NoRows()
     controller = FixedCommand()
     agent = CropNavAgent(
         localiser=FixOnly(mu=0.9, restart_at=5), perception=perception, controller=controller
     )
-    drive(agent, 10)
+    run(drive, agent, 10)
     assert agent.restarts == 1
     # the agent's construction and reset(info), then the restart
     assert perception.resets == 3 and controller.resets == 3
