@@ -360,9 +360,8 @@ class Lidar:
         #: Every occlusion begun since the reset, as (onset [s], duration [s]): ground truth,
         #: including those that came and went between two scans the caller took.
         self.occlusions: list[tuple[float, float]] = []
-        #: Every candidate onset of the leaf process so far, as (onset [s], clutter [-],
-        #: taken): ground truth of the thinning (:meth:`measure`), the same times whoever
-        #: drives.
+        #: Every candidate onset of the leaf process so far, as (onset [s], clutter [-], taken):
+        #: ground truth of the thinning (:meth:`measure`), the same times whoever drives.
         self.candidates: list[tuple[float, float, bool]] = []
         self._candidate = self._next_candidate(0.0)
 
@@ -450,10 +449,6 @@ class Lidar:
             RuntimeError: If called before ``reset``.
             ValueError: If ``clutter`` is outside ``[0, 1]`` or ``time`` goes backwards.
         """
-        if self._noise_rng is None:
-            raise RuntimeError("Lidar.measure called before Lidar.reset")
-        if not 0.0 <= clutter <= 1.0:
-            raise ValueError(f"Lidar.measure clutter must be in [0, 1], got {clutter}")
         return self._noisy(self.true_ranges(pose, centres, radii), clutter, time)
 
     def _noisy(self, truth: np.ndarray, clutter: float, time: float | None) -> np.ndarray:
@@ -530,6 +525,11 @@ class Lidar:
     def occluded(self) -> bool:
         """Whether a leaf covers part of the window at the last scan."""
         return self._time < self._occluded_until
+
+    @property
+    def occluded_beams(self) -> slice:
+        """The beams the last leaf covers (ground truth): ``range_max`` while :attr:`occluded`."""
+        return self._occluded_beams
 
     def measure_set(
         self,

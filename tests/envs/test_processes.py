@@ -72,7 +72,7 @@ def test_an_occluded_scan_blanks_a_sector_of_the_observation():
             break
     assert base.lidar.occluded
     blank = obs["lidar"] == base.lidar.spec.range_max
-    sector = base.lidar._occluded_beams
+    sector = base.lidar.occluded_beams
     assert blank[sector].all() and sector.stop - sector.start > 100
 
 

@@ -71,15 +71,23 @@ def test_biases_are_drawn_per_episode_with_the_spec_std() -> None:
 
 
 def test_one_rng_call_per_measure() -> None:
-    """Exactly k × 6 float32 normals are drawn from the noise stream: the stream after
-    matches a direct draw, and the biases come from a stream of their own."""
+    """Exactly k × 6 float32 normals are drawn from the noise stream: the samples are a direct
+    draw's, two batches read as one batch of both sizes, and the biases come from a stream of
+    their own."""
     imu = Imu()
     imu.reset(np.random.default_rng(5))
-    imu.measure(np.zeros(9), np.zeros((9, 2)))
+    first = imu.measure(np.zeros(9), np.zeros((9, 2)))
+    second = imu.measure(np.zeros(4), np.zeros((4, 2)))
     bias, noise = split(np.random.default_rng(5), Imu.STREAMS)
     np.testing.assert_array_equal(imu.bias, BIAS_STD * bias.standard_normal(6))
-    noise.standard_normal((9, 6), dtype=np.float32)
-    assert imu._rng.standard_normal() == noise.standard_normal()
+    at_rest = imu.bias + np.array([0.0, 0.0, 0.0, 0.0, 0.0, SPEC.gravity])
+    expected = at_rest + NOISE_STD * noise.standard_normal((9, 6), dtype=np.float32)
+    np.testing.assert_allclose(first, expected, rtol=1e-6, atol=1e-6)
+    whole = Imu()
+    whole.reset(np.random.default_rng(5))
+    np.testing.assert_array_equal(
+        np.concatenate([first, second]), whole.measure(np.zeros(13), np.zeros((13, 2)))
+    )
 
 
 def test_same_seed_gives_identical_samples() -> None:
