@@ -14,7 +14,7 @@ import cropnav_gym  # noqa: F401 (registers the ids)
 from cropnav_gym.config import ConfigError
 from cropnav_gym.envs.cropnav_env import CropNavEnv
 from cropnav_gym.envs.observation import READ_ORDER
-from cropnav_gym.envs.scenario import SensorsSpec
+from cropnav_gym.envs.scenario import RandomizeSpec, SensorsSpec
 from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.readings import GNSS_POSITION, GNSS_SIZE, GnssField
 from cropnav_gym.sensors import (
@@ -139,12 +139,20 @@ def test_a_randomised_sensor_is_rebuilt_from_the_drawn_spec():
     assert len(drawn) == 3
 
 
-def test_a_drawn_sensor_must_keep_its_observation_space():
-    env = CropNavEnv()
-    scenario = env.base_scenario
-    narrow = dataclasses.replace(scenario.sensors, lidar=LidarSpec(n_beams=11))
-    with pytest.raises(ConfigError, match=r"sensors\.lidar"):
-        env._rebuild_sensors(dataclasses.replace(scenario, sensors=narrow))
+def test_a_drawn_sensor_must_keep_its_observation_space(monkeypatch):
+    # the shipped ranges draw no sensor parameter that moves a reading's range: a randomiser
+    # that draws another beam count stands in for one that would
+    draw = RandomizeSpec.draw
+
+    def narrowing(self, scenario, rng):
+        drawn = draw(self, scenario, rng)
+        narrow = dataclasses.replace(drawn.sensors, lidar=LidarSpec(n_beams=11))
+        return dataclasses.replace(drawn, sensors=narrow)
+
+    env = CropNavEnv(scenario={"base": "random_field"})
+    monkeypatch.setattr(RandomizeSpec, "draw", narrowing)
+    with pytest.raises(ConfigError, match=r"drawn sensors\.lidar changes the range"):
+        env.reset(seed=0)
 
 
 def test_the_gnss_fields_are_the_receivers_reading():
