@@ -1,5 +1,7 @@
 """The stack's one solver policy: attempts in order, the first acceptable result wins."""
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -49,25 +51,40 @@ def chain(*attempts: Attempt, valid=anything) -> FallbackNlp:
     return nlp
 
 
-def recorded(monkeypatch, attempts: list[Attempt], order: list[str], raises=None) -> None:
-    """Record the order the attempts run in; the ones named in ``raises`` raise instead."""
-    for attempt in attempts:
-        real = attempt.call._evaluate
+class Recorded:
+    """A solver call that notes its attempt's name in ``order`` when it runs, and raises
+    ``error`` in place of solving when given one (a solver that crashes inside)."""
 
-        def evaluate(name=attempt.name, real=real) -> None:
-            order.append(name)
-            if raises and name in raises:
-                raise raises[name]
-            real()
+    def __init__(self, call: BufferedCall, name: str, order: list[str], error=None) -> None:
+        self.call, self.name, self.order, self.error = call, name, order, error
+        self.args, self.res = call.args, call.res
 
-        monkeypatch.setattr(attempt.call, "_evaluate", evaluate)
+    def __call__(self) -> None:
+        self.order.append(self.name)
+        if self.error is not None:
+            raise self.error
+        self.call()
+
+    def stats(self) -> dict:
+        return self.call.stats()
 
 
-def test_the_first_acceptable_attempt_wins_and_the_rest_do_not_run(monkeypatch):
-    attempts = [Attempt("sqp", sqp()), Attempt("ipopt", ipopt())]
-    nlp = chain(*attempts)
+def recorded(attempts: list[Attempt], order: list[str], raises=None) -> list[Attempt]:
+    """``attempts`` whose calls record the order they run in; those named in ``raises`` raise
+    instead."""
+    raises = raises or {}
+    return [
+        dataclasses.replace(
+            attempt, call=Recorded(attempt.call, attempt.name, order, raises.get(attempt.name))
+        )
+        for attempt in attempts
+    ]
+
+
+def test_the_first_acceptable_attempt_wins_and_the_rest_do_not_run():
     order: list[str] = []
-    recorded(monkeypatch, attempts, order)
+    attempts = recorded([Attempt("sqp", sqp()), Attempt("ipopt", ipopt())], order)
+    nlp = chain(*attempts)
     outcome = nlp.solve()
     assert order == ["sqp"]
     assert outcome.solver == "sqp" and outcome.call is attempts[0].call and outcome.failed == ()
@@ -77,11 +94,10 @@ def test_the_first_acceptable_attempt_wins_and_the_rest_do_not_run(monkeypatch):
     assert nlp.stats["ipopt"].calls == 0
 
 
-def test_a_result_the_predicate_rejects_goes_to_the_next_attempt_in_order(monkeypatch):
-    attempts = [Attempt("a", ipopt()), Attempt("b", sqp()), Attempt("c", ipopt())]
-    nlp = chain(*attempts, valid=lambda call: call is attempts[2].call)
+def test_a_result_the_predicate_rejects_goes_to_the_next_attempt_in_order():
     order: list[str] = []
-    recorded(monkeypatch, attempts, order)
+    attempts = recorded([Attempt("a", ipopt()), Attempt("b", sqp()), Attempt("c", ipopt())], order)
+    nlp = chain(*attempts, valid=lambda call: call is attempts[2].call)
     outcome = nlp.solve()
     assert order == ["a", "b", "c"]
     assert outcome.solver == "c" and outcome.failed == ("a", "b")
@@ -89,21 +105,23 @@ def test_a_result_the_predicate_rejects_goes_to_the_next_attempt_in_order(monkey
     assert nlp.stats["c"].accepted == 1 and nlp.stats["a"].failures == 1
 
 
-def test_a_solver_that_raises_is_a_failed_attempt(monkeypatch):
-    attempts = [Attempt("sqp", sqp()), Attempt("ipopt", ipopt())]
-    nlp = chain(*attempts)
+def test_a_solver_that_raises_is_a_failed_attempt():
     order: list[str] = []
-    recorded(monkeypatch, attempts, order, raises={"sqp": RuntimeError("qrqp crashed")})
+    attempts = recorded(
+        [Attempt("sqp", sqp()), Attempt("ipopt", ipopt())],
+        order,
+        raises={"sqp": RuntimeError("qrqp crashed")},
+    )
+    nlp = chain(*attempts)
     outcome = nlp.solve()
     assert order == ["sqp", "ipopt"] and outcome.solver == "ipopt"
     assert nlp.stats["sqp"].raised == 1 and nlp.stats["sqp"].failures == 1
     assert outcome.call.res["x"] == pytest.approx([1.0, 2.0], abs=1e-2)
 
 
-def test_an_exception_that_is_not_casadis_is_a_bug_and_propagates(monkeypatch):
+def test_an_exception_that_is_not_casadis_is_a_bug_and_propagates():
     attempts = [Attempt("sqp", sqp()), Attempt("ipopt", ipopt())]
-    nlp = chain(*attempts)
-    recorded(monkeypatch, attempts, [], raises={"sqp": TypeError("wrong buffer")})
+    nlp = chain(*recorded(attempts, [], raises={"sqp": TypeError("wrong buffer")}))
     with pytest.raises(TypeError, match="wrong buffer"):
         nlp.solve()
 

@@ -261,6 +261,8 @@ def test_both_solvers_failing_gives_the_prediction_and_recovers(monkeypatch, sol
     def broken(*args: object) -> None:
         raise RuntimeError("solver crashed")
 
+    # white-box fault injection: casadi's evaluation and the Newton kernel are where a solver
+    # crashes or fails from inside, under the fallback chain this test is about
     first, ipopt = (attempt.call for attempt in mhe.nlp.attempts)
     if solver == "casadi":
         monkeypatch.setattr(first, "_evaluate", broken)
@@ -286,13 +288,13 @@ def test_nan_parameters_reaching_the_solver_are_a_failed_solve(monkeypatch) -> N
     epochs = synthetic_drive(0.8, 0.6, 0.2, duration=4.0)
     mhe = Mhe()
     run(mhe, epochs[:10])
-    original = mhe._fill_parameters
+    solve = mhe.nlp.solve
 
-    def poisoned(*args, **kwargs) -> None:
-        original(*args, **kwargs)
-        mhe._p[:3] = np.nan
+    def poisoned():
+        mhe.nlp.args["p"][:3] = np.nan  # the problem's parameters, as the MHE filled them
+        return solve()
 
-    monkeypatch.setattr(mhe, "_fill_parameters", poisoned)
+    monkeypatch.setattr(mhe.nlp, "solve", poisoned)
     estimate = mhe.update(epochs[10].gnss, 0.02, epochs[10].compass, epochs[10].u, GNSS_PERIOD)
     assert estimate.solver == "prediction" and not estimate.success
     check_bounds(estimate)

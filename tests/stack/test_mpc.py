@@ -117,7 +117,7 @@ def test_casadi_primary_failure_falls_back_to_ipopt(monkeypatch):
 
     sqp = mpc.nlp.attempts[0]
     assert sqp.name == "sqp"
-    monkeypatch.setattr(sqp.call, "_evaluate", failing)
+    monkeypatch.setattr(sqp.call, "_evaluate", failing)  # white-box: casadi's call crashes
     sol = mpc.solve(np.array([0.0, 0.1, 0.0]), ref.states, ref.inputs, MU, NU)
     assert sol.solver == "ipopt"
     assert sol.wheels[0] > 0.0 and abs(sol.wheels[0]) <= 1.2
