@@ -63,7 +63,7 @@ def fake_scores(monkeypatch: pytest.MonkeyPatch, gain_of: dict[str, dict[float, 
             out[c] = [value] * (len(seeds) * len(LEARNED_FIELDS))
         return out
 
-    monkeypatch.setattr(tuning, "_score", score)
+    monkeypatch.setattr(tuning, "_score", score)  # white-box: the search apart from episodes
     return scored
 
 

@@ -372,6 +372,7 @@ def test_spec_validation_names_the_field(field: str, kwargs: dict[str, float]) -
 
 
 def test_rough_bearing_stays_within_its_error_bound() -> None:
+    # white-box: the compiled scan's private bearing approximation against its public bound
     from cropnav_gym.sensors.lidar import ROUGH_BEARING_ERROR, _rough_bearing
 
     angles = np.linspace(-math.pi, math.pi, 20001)

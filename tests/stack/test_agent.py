@@ -13,7 +13,7 @@ import cropnav_gym  # noqa: F401
 from cropnav_gym.config import ConfigError, load_yaml, to_dict
 from cropnav_gym.geometry import LidarGeometry
 from cropnav_gym.stack.agent import CropNavAgent
-from cropnav_gym.stack.agent_config import AgentConfig, _dotted_keys
+from cropnav_gym.stack.agent_config import AgentConfig
 from cropnav_gym.stack.model import Horizon
 from cropnav_gym.stack.reference import hold_reference
 
@@ -58,6 +58,11 @@ def lanes_have_a_row_beside_everywhere(seed: int, env_id: str = "CropNav-v0") ->
         if any(a0 < b1 and b0 < a1 for a0, a1 in gaps[0] for b0, b1 in gaps[1]):
             return False
     return True
+
+
+def leaves(data: dict) -> int:
+    """How many values nested mappings hold (a config's settings)."""
+    return sum(leaves(value) if isinstance(value, dict) else 1 for value in data.values())
 
 
 #: The first seed from 1 whose mission has a row beside the robot everywhere (the rule).
@@ -131,8 +136,7 @@ def test_config_file_and_ablations(tmp_path):
     path = ROOT / "agents" / "cropnav.yaml"
     config = AgentConfig.from_yaml(path)
     assert config == AgentConfig()
-    given = _dotted_keys(load_yaml(path))
-    assert 0 < len(given) < len(_dotted_keys(to_dict(AgentConfig())))
+    assert 0 < leaves(load_yaml(path)) < leaves(to_dict(AgentConfig()))
     # a value changed in a copy changes the config; the keys it leaves out keep the defaults
     copy = tmp_path / "copy.yaml"
     copy.write_text(path.read_text().replace("mu_floor: 0.5", "mu_floor: 0.6"))
@@ -353,7 +357,8 @@ def test_each_step_runs_the_pipeline_and_its_stages_build_the_telemetry(monkeypa
     agent = CropNavAgent()
     agent.reset(info)
     stages: list[tuple[str, object]] = []
-    # the estimate and the perception are the components' own, the rest the agent's
+    # the estimate and the perception are the components' own, the rest the agent's private
+    # stages: white-box, as the order of the stages is what this test is about
     pipeline = (
         ("_estimate", agent.localiser, "estimate"),
         ("_perceive", agent.perception, "perceive"),

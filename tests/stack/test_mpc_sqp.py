@@ -1,5 +1,10 @@
 """The MPC's SQP of Eq. (3): its derivatives in closed form against finite differences, its
-solutions against IPOPT on the multiple-shooting problem, its box, its caps and bad input."""
+solutions against IPOPT on the multiple-shooting problem, its box, its caps and bad input.
+
+The derivative tests are the unit tests of the compiled kernels, white-box: they call the
+module's private ``_rollout``, ``_gradient``, ``_gauss_newton_hessian`` and ``_add_curvature``
+directly, as no public call shows a gradient or a Hessian.
+"""
 
 import casadi as ca
 import numpy as np

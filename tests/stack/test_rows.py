@@ -282,6 +282,7 @@ def test_the_compiled_lines_are_the_numpy_description() -> None:
         rotation = rng.uniform(-0.3, 0.3)
         expected_left = 0.5 * SPACING + rng.uniform(-0.1, 0.1)
         search = perception.config.peak_search
+        # white-box: the step that calls the compiled kernel, against its numpy description
         n_roi, left, right = perception._scan_lines(points, rotation, expected_left, search)
         reference_roi, reference = _numpy_lines(perception, points, rotation, expected_left)
         assert n_roi == reference_roi

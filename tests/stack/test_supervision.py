@@ -138,6 +138,7 @@ def test_polyline_projection_and_sampling():
 def test_the_compiled_path_geometry_is_its_numpy_description():
     """Polyline.project and sample, the heading unwrap and the feed-forward (compiled in
     reference.py) against the same maths in numpy, on random paths and windows."""
+    # white-box: the private compiled kernels against the maths they compile
     from cropnav_gym.stack.reference import _feed_forward, _unwrap_from
 
     rng = np.random.default_rng(3)
