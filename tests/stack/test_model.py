@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from cropnav_gym.stack.model import KinodynamicModel, SkidSteer, wrap_angle
+from cropnav_gym.stack.model import Horizon, KinodynamicModel, SkidSteer, wrap_angle
 
 MODEL = KinodynamicModel()
 
@@ -181,3 +181,9 @@ def test_wrap_angle(angle: float, expected: float) -> None:
     wrapped = wrap_angle(angle)
     assert wrapped == pytest.approx(expected, abs=1e-12)
     assert -math.pi <= wrapped < math.pi
+
+
+@pytest.mark.parametrize(("key", "value"), [("horizon", (0, 0.1)), ("dt", (20, 5.0))])
+def test_the_horizon_names_a_bad_value(key, value):
+    with pytest.raises(ValueError, match=key):
+        Horizon(*value)
