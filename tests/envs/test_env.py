@@ -409,15 +409,13 @@ def test_contacts_are_counted_and_penalised():
     assert contact_reward == pytest.approx(-0.5 * info["contacts"])
 
 
-def test_gnss_degrades_under_the_canopy():
+def test_gnss_degrades_under_the_canopy(make_env, drive):
     # canopy_height 0: no wall of crop beside the headland, so the headland is open sky
-    env = gym.make("CropNav-Serpentine-v0", scenario={"field": {"canopy_height": 0.0}})
-    obs, info = env.reset(seed=3)
-    oracle = OraclePursuit()
-    oracle.reset(info)
+    env = make_env("CropNav-Serpentine-v0", scenario={"field": {"canopy_height": 0.0}})
+    run = drive(env, OracleDriver(), 1000, seed=3)  # the approach and 55 m into the first lane
+    assert run.steps == 1000
     open_sky, deep = [], []
-    for _ in range(1000):  # the approach and 55 m into the first lane
-        obs, *_, info = env.step(oracle.act(info))
+    for obs, info in zip(run.observations[1:], run.infos[1:], strict=True):
         gnss = obs["gnss"]
         if gnss[GnssField.AGE] > 0.01 or gnss[GnssField.FIX] == FIX_NONE:
             continue  # not a fresh fix
@@ -437,13 +435,10 @@ def test_gnss_degrades_under_the_canopy():
     assert np.mean(deep[:, 2]) < deep_rms  # the reported std is optimistic
 
 
-def test_lidar_observation_matches_the_analytic_scan_of_the_whole_field():
-    env = gym.make("CropNav-Serpentine-v0")
-    obs, info = env.reset(seed=5)
-    oracle = OraclePursuit()
-    oracle.reset(info)
-    for _ in range(15):  # still in the open headland: no leaf clutter
-        obs, *_, info = env.step(oracle.act(info))
+def test_lidar_observation_matches_the_analytic_scan_of_the_whole_field(make_env, drive):
+    env = make_env("CropNav-Serpentine-v0")
+    run = drive(env, OracleDriver(), 15, seed=5)  # still in the open headland: no leaf clutter
+    obs, info = run.observations[-1], run.info
     unwrapped = env.unwrapped
     assert unwrapped.world.site.clutter == 0.0
     field = unwrapped.field
@@ -456,17 +451,14 @@ def test_lidar_observation_matches_the_analytic_scan_of_the_whole_field():
     np.testing.assert_array_equal(obs["lidar"][~hit], 10.0)
 
 
-def test_each_sensor_reads_at_its_own_rate():
+def test_each_sensor_reads_at_its_own_rate(make_env, drive):
     scenario = {"sensors": {"lidar": {"rate": 5.0}, "imu": {"rate": 50.0}, "gnss": {"rate": 1.0}}}
-    env = gym.make("CropNav-v0", scenario=scenario)
-    obs, _ = env.reset(seed=0)
+    env = make_env(scenario=scenario)
     assert env.observation_space["imu"].shape == (5, 6)
-    scans, fixes = [obs["lidar"]], [obs["gnss"]]
-    for _ in range(20):
-        obs, *_ = env.step(np.array([0.5, 0.5], np.float32))
-        scans.append(obs["lidar"])
-        fixes.append(obs["gnss"])
-        assert obs["imu"].shape == (5, 6)
+    run = drive(env, np.array([0.5, 0.5], np.float32), 20, seed=0)
+    scans = [obs["lidar"] for obs in run.observations]
+    fixes = [obs["gnss"] for obs in run.observations]
+    assert all(obs["imu"].shape == (5, 6) for obs in run.observations)
     new_scan = [not np.array_equal(a, b) for a, b in itertools.pairwise(scans)]
     assert new_scan == [k % 2 == 1 for k in range(20)]  # 5 Hz: every other 0.1 s step
     ages = np.array([f[GnssField.AGE] for f in fixes])
