@@ -22,32 +22,29 @@ def baseline(drive, seed, steps):
     return run.actions, [info["pose"] for info in run.infos[1:]]
 
 
-def test_zero_residual_reproduces_the_stack_exactly(drive):
+def test_zero_residual_reproduces_the_stack_exactly(make_env, drive):
     actions, poses = baseline(drive, seed=3, steps=400)
     assert len(actions) == 400
-    env = gym.make("CropNav-Assist-v0")
-    obs, _ = env.reset(seed=3)
-    for step, (action, pose) in enumerate(zip(actions, poses, strict=True)):
+    run = drive(make_env("CropNav-Assist-v0"), np.zeros(2, np.float32), 400, seed=3)
+    steps = zip(run.observations[:-1], run.infos[1:], actions, poses, strict=True)
+    assert run.steps == 400
+    for step, (obs, info, action, pose) in enumerate(steps):
         np.testing.assert_array_equal(obs[N_FEATURES:], action, err_msg=f"step {step}")
-        obs, _, _, _, info = env.step(np.zeros(2, np.float32))
         np.testing.assert_array_equal(info["stack_action"], action)
         np.testing.assert_array_equal(info["applied_action"], action)
         np.testing.assert_array_equal(info["pose"], pose, err_msg=f"step {step}")
 
 
-def test_the_residual_is_scaled_added_and_clipped():
-    env = gym.make("CropNav-Assist-v0", residual_scale=0.5)
-    obs, _ = env.reset(seed=4)
+def test_the_residual_is_scaled_added_and_clipped(make_env, drive):
+    env = make_env("CropNav-Assist-v0", residual_scale=0.5)
     rng = np.random.default_rng(0)
-    for _ in range(50):
-        residual = rng.uniform(-1.5, 1.5, 2).astype(np.float32)
+    run = drive(env, lambda obs, info: rng.uniform(-1.5, 1.5, 2).astype(np.float32), 50, seed=4)
+    assert run.steps > 0
+    for obs, residual, info in zip(run.observations[:-1], run.actions, run.infos[1:], strict=True):
         proposal = obs[N_FEATURES:]
-        obs, _, terminated, _, info = env.step(residual)
         np.testing.assert_array_equal(info["stack_action"], proposal)
         expected = np.clip(proposal + 0.5 * np.clip(residual, -1, 1), -1, 1)
         np.testing.assert_allclose(info["applied_action"], expected, atol=1e-6)
-        if terminated:
-            break
 
 
 def test_the_stack_integrates_the_command_the_robot_got():
