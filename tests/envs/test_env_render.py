@@ -28,12 +28,8 @@ def test_agent_overlay_is_drawn():
     assert np.any(env.render() != plain)
 
 
-def test_human_mode_runs_headless():
-    env = gym.make("CropNav-v0", render_mode="human")
-    env.reset(seed=0)
-    for _ in range(3):
-        env.step(np.array([0.5, 0.5], np.float32))
-    env.close()
+def test_human_mode_runs_headless(make_env, drive):
+    assert drive(make_env(render_mode="human"), np.array([0.5, 0.5], np.float32), 3).steps == 3
 
 
 def test_render_without_mode_warns():
@@ -48,14 +44,12 @@ def test_bad_render_mode_is_refused():
         gym.make("CropNav-v0", render_mode="ascii")
 
 
-def test_record_video(tmp_path):
+def test_record_video(tmp_path, drive):
     env = gym.make("CropNav-v0", render_mode="rgb_array")
     env = gym.wrappers.RecordVideo(
         env, str(tmp_path), episode_trigger=lambda _: True, video_length=20, disable_logger=True
     )
-    env.reset(seed=0)
-    for _ in range(25):
-        env.step(np.array([0.5, 0.5], np.float32))
+    drive(env, np.array([0.5, 0.5], np.float32), 25)
     env.close()
     videos = list(tmp_path.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000

@@ -29,7 +29,7 @@ def _env(report: str) -> gym.Env:
     return gym.make("CropNav-Serpentine-v0", scenario=scenario)
 
 
-def test_a_latlon_reading_converts_back_to_its_local_position_within_a_millimetre():
+def test_a_latlon_reading_converts_back_to_its_local_position_within_a_millimetre(drive):
     frame = LocalFrame(*ORIGIN, BEARING)
     plain, geo = _env("local"), _env("latlon")
     assert plain.observation_space["gnss"].shape == (GNSS_SIZE,)
@@ -39,14 +39,11 @@ def test_a_latlon_reading_converts_back_to_its_local_position_within_a_millimetr
     sensor = geo.unwrapped.sensors["gnss"]
     sensor.reset(np.random.default_rng(0))
     assert gnss_latlon(sensor.observation()) == pytest.approx(tuple(ORIGIN), abs=1e-9)
-    obs_plain, _ = plain.reset(seed=5)
-    obs_geo, _ = geo.reset(seed=5)
     action = np.array([0.6, 0.5], np.float32)
+    runs = [drive(env, action, 40, seed=5) for env in (plain, geo)]
+    assert all(run.steps == 40 for run in runs)
     worst, moved = 0.0, []
-    for step in range(41):
-        if step:
-            obs_plain, *_ = plain.step(action)
-            obs_geo, *_ = geo.step(action)
+    for obs_plain, obs_geo in zip(runs[0].observations, runs[1].observations, strict=True):
         gnss = obs_geo["gnss"]
         assert geo.observation_space["gnss"].contains(gnss)
         # the local fields are the default observation's, bit for bit: the same draws

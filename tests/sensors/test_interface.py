@@ -89,7 +89,7 @@ class SensorsWithOdometer(SensorsSpec):
     odometer: OdometerSpec = dataclasses.field(default_factory=OdometerSpec)
 
 
-def test_a_new_sensor_plugs_in_through_its_spec():
+def test_a_new_sensor_plugs_in_through_its_spec(drive):
     scenario = load_scenario("default")
     plugged = CropNavEnv(scenario=dataclasses.replace(scenario, sensors=SensorsWithOdometer()))
     plain = CropNavEnv(scenario=scenario)
@@ -97,20 +97,20 @@ def test_a_new_sensor_plugs_in_through_its_spec():
     assert space == gym.spaces.Box(0.0, 50.0, (1,), np.float32)
     odometer = plugged.sensors["odometer"]
     assert odometer.setup.coord_range == plugged.coord_range
-    obs, _ = plugged.reset(seed=4)
-    reference, _ = plain.reset(seed=4)
+    action = np.array([0.8, 0.8], np.float32)
+    run, reference = (drive(env, action, 12, seed=4) for env in (plugged, plain))
+    assert run.steps == reference.steps == 12
     # the sensor's own generator, keyed by its name under the episode's root
     assert odometer.rng is not plugged.np_random
     own = plugged.streams.sensor("odometer")
     # the observation's keys in the suite's order, the new sensor's before the mission
-    assert list(obs) == ["lidar", "gnss", "compass", "imu", "odometry", "odometer", "mission"]
-    action = np.array([0.8, 0.8], np.float32)
-    for _ in range(12):
-        obs, *_ = plugged.step(action)
-        reference, *_ = plain.step(action)
+    keys = ["lidar", "gnss", "compass", "imu", "odometry", "odometer", "mission"]
+    assert list(run.observations[0]) == keys
+    for obs, expected in zip(run.observations[1:], reference.observations[1:], strict=True):
         assert obs in plugged.observation_space
-        for key, value in reference.items():  # it draws, from a stream of its own
+        for key, value in expected.items():  # it draws, from a stream of its own
             np.testing.assert_array_equal(obs[key], value)
+    obs = run.observations[-1]
     np.testing.assert_allclose(odometer.times, np.arange(3) * 0.5)  # 2 Hz over 1.2 s
     np.testing.assert_array_equal(odometer.draws, own.random(3))
     x, y, _ = plugged.world.pose
