@@ -16,18 +16,12 @@ STEPS = 6  # per episode: short episodes, each truncated
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:.*is set to None:UserWarning")  # the dataset's metadata
 @pytest.mark.parametrize("env_id", ALL_IDS)
-def test_data_collector_records_infos(env_id, tmp_path, monkeypatch):
+def test_data_collector_records_infos(env_id, tmp_path, monkeypatch, drive):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     env = minari.DataCollector(gym.make(env_id, max_episode_steps=STEPS), record_infos=True)
-    env.action_space.seed(0)
-    counts = []
     try:
-        for seed in (0, 1):
-            _, info = env.reset(seed=seed)
-            counts.append(info["mission_count"])
-            truncated = terminated = False
-            while not (terminated or truncated):
-                *_, terminated, truncated, info = env.step(env.action_space.sample())
+        runs = [drive(env, "random", seed=seed) for seed in (0, 1)]
+        counts = [run.infos[0]["mission_count"] for run in runs]
         dataset = env.create_dataset(
             dataset_id=f"test/{env_id.lower()}/random-v0", eval_env=env_id, algorithm_name="random"
         )
