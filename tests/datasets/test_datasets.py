@@ -31,7 +31,7 @@ def _flat(observations) -> dict[str, np.ndarray]:
     return observations if isinstance(observations, dict) else {"obs": observations}
 
 
-def test_the_stack_round_trips_through_minari():
+def test_the_stack_round_trips_through_minari(drive):
     """Collect, load, recover the env and replay the recorded actions from the recorded seeds:
     the same observations, rewards and infos' rewards, step for step."""
     dataset = collect(plan("cropnav", "CropNav-v0", 2, max_episode_steps=STEPS), progress=False)
@@ -47,15 +47,16 @@ def test_the_stack_round_trips_through_minari():
             recorded = _flat(episode.observations)
             assert len(episode.actions) == STEPS
             assert set(episode.infos) >= {"mission", "rewards", "intervention"}
-            observation, _ = env.reset(seed=meta["seed"])
-            for key, values in recorded.items():
-                np.testing.assert_array_equal(_flat(observation)[key], values[0], err_msg=key)
-            for step, action in enumerate(episode.actions):
-                observation, reward, *_ = env.step(action)
-                assert reward == pytest.approx(episode.rewards[step], abs=1e-6)
+            actions = iter(episode.actions)
+            replay = drive(
+                env, lambda obs, info, actions=actions: next(actions), STEPS, seed=meta["seed"]
+            )
+            assert replay.steps == STEPS
+            assert replay.rewards == pytest.approx(list(episode.rewards), abs=1e-6)
+            for step, observation in enumerate(replay.observations):
                 for key, values in recorded.items():
                     np.testing.assert_array_equal(
-                        _flat(observation)[key], values[step + 1], err_msg=f"{key} {step}"
+                        _flat(observation)[key], values[step], err_msg=f"{key} {step}"
                     )
     finally:
         env.close()
