@@ -158,21 +158,18 @@ def test_the_supervisor_oracle_requests_the_true_in_row_state_and_reads_only_its
 
 
 def test_the_supervisor_oracle_takes_the_supervisor_tasks_decision(
-    supervised: tuple[Recording, list[dict[str, Any]]],
+    supervised: tuple[Recording, list[dict[str, Any]]], make_env, drive
 ) -> None:
     # its requests, replayed as the task's actions, drive the task's env along the same path
     recording, steps = supervised
     period = recording.driver.decision_steps
-    actions = [MODES.index(mode) for mode in recording.requests[::period]]
-    task = gym.make("CropNav-Supervisor-v0", intervention="place")
-    try:
-        task.reset(seed=SEED)
-        for k, action in enumerate(actions[:20]):
-            *_, info = task.step(action)
-            expected = steps[(k + 1) * period - 1]["after"]
-            np.testing.assert_allclose(info["pose"], expected["pose"], atol=1e-9)
-    finally:
-        task.close()
+    actions = iter(MODES.index(mode) for mode in recording.requests[::period])
+    task = make_env("CropNav-Supervisor-v0", intervention="place")
+    replay = drive(task, lambda observation, info: next(actions), 20, seed=SEED)
+    assert replay.steps == 20
+    for k, info in enumerate(replay.infos[1:]):
+        expected = steps[(k + 1) * period - 1]["after"]
+        np.testing.assert_allclose(info["pose"], expected["pose"], atol=1e-9)
 
 
 def test_the_supervisor_oracle_decides_at_the_tasks_period(random_field: gym.Env) -> None:
@@ -245,7 +242,7 @@ def test_the_row_follow_oracle_keeps_the_true_offset_small_on_a_straight_lane(
 
 
 def test_the_assist_oracle_corrects_within_the_tasks_bounds_as_the_task_applies_them(
-    random_field: gym.Env, drive: Any
+    random_field: gym.Env, make_env: Any, drive: Any
 ) -> None:
     scale = inspect.signature(AssistEnv).parameters["residual_scale"].default
     assert scale == ASSIST_RESIDUAL_SCALE  # the task's own bound
@@ -266,15 +263,12 @@ def test_the_assist_oracle_corrects_within_the_tasks_bounds_as_the_task_applies_
     assert np.all(np.abs(residuals_array) <= 1.0)
     assert np.any(np.abs(residuals_array) > 0.01)  # it corrects the stack
     # replayed as the task's actions, its residuals drive the task's env along the same path
-    task = gym.make("CropNav-Assist-v0", intervention="place")
-    try:
-        task.reset(seed=SEED)
-        for residual, step in zip(residuals, steps, strict=True):
-            *_, info = task.step(residual)
-            np.testing.assert_array_equal(info["applied_action"], step["action"])
-            np.testing.assert_allclose(info["pose"], step["after"]["pose"], atol=1e-9)
-    finally:
-        task.close()
+    task = make_env("CropNav-Assist-v0", intervention="place")
+    replayed = iter(residuals)
+    replay = drive(task, lambda observation, info: next(replayed), len(residuals), seed=SEED)
+    for info, step in zip(replay.infos[1:], steps, strict=True):
+        np.testing.assert_array_equal(info["applied_action"], step["action"])
+        np.testing.assert_allclose(info["pose"], step["after"]["pose"], atol=1e-9)
 
 
 # -- in the learned suite -----------------------------------------------------------------------
