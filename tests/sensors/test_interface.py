@@ -14,7 +14,7 @@ import cropnav_gym  # noqa: F401 (registers the ids)
 from cropnav_gym.config import ConfigError
 from cropnav_gym.envs.cropnav_env import CropNavEnv
 from cropnav_gym.envs.observation import READ_ORDER
-from cropnav_gym.envs.scenario import SensorsSpec
+from cropnav_gym.envs.scenario import RandomizeSpec, SensorsSpec
 from cropnav_gym.envs.scenario_loader import load_scenario
 from cropnav_gym.readings import GNSS_POSITION, GNSS_SIZE, GnssField
 from cropnav_gym.sensors import (
@@ -89,7 +89,7 @@ class SensorsWithOdometer(SensorsSpec):
     odometer: OdometerSpec = dataclasses.field(default_factory=OdometerSpec)
 
 
-def test_a_new_sensor_plugs_in_through_its_spec():
+def test_a_new_sensor_plugs_in_through_its_spec(drive):
     scenario = load_scenario("default")
     plugged = CropNavEnv(scenario=dataclasses.replace(scenario, sensors=SensorsWithOdometer()))
     plain = CropNavEnv(scenario=scenario)
@@ -97,20 +97,20 @@ def test_a_new_sensor_plugs_in_through_its_spec():
     assert space == gym.spaces.Box(0.0, 50.0, (1,), np.float32)
     odometer = plugged.sensors["odometer"]
     assert odometer.setup.coord_range == plugged.coord_range
-    obs, _ = plugged.reset(seed=4)
-    reference, _ = plain.reset(seed=4)
+    action = np.array([0.8, 0.8], np.float32)
+    run, reference = (drive(env, action, 12, seed=4) for env in (plugged, plain))
+    assert run.steps == reference.steps == 12
     # the sensor's own generator, keyed by its name under the episode's root
     assert odometer.rng is not plugged.np_random
     own = plugged.streams.sensor("odometer")
     # the observation's keys in the suite's order, the new sensor's before the mission
-    assert list(obs) == ["lidar", "gnss", "compass", "imu", "odometry", "odometer", "mission"]
-    action = np.array([0.8, 0.8], np.float32)
-    for _ in range(12):
-        obs, *_ = plugged.step(action)
-        reference, *_ = plain.step(action)
+    keys = ["lidar", "gnss", "compass", "imu", "odometry", "odometer", "mission"]
+    assert list(run.observations[0]) == keys
+    for obs, expected in zip(run.observations[1:], reference.observations[1:], strict=True):
         assert obs in plugged.observation_space
-        for key, value in reference.items():  # it draws, from a stream of its own
+        for key, value in expected.items():  # it draws, from a stream of its own
             np.testing.assert_array_equal(obs[key], value)
+    obs = run.observations[-1]
     np.testing.assert_allclose(odometer.times, np.arange(3) * 0.5)  # 2 Hz over 1.2 s
     np.testing.assert_array_equal(odometer.draws, own.random(3))
     x, y, _ = plugged.world.pose
@@ -139,12 +139,20 @@ def test_a_randomised_sensor_is_rebuilt_from_the_drawn_spec():
     assert len(drawn) == 3
 
 
-def test_a_drawn_sensor_must_keep_its_observation_space():
-    env = CropNavEnv()
-    scenario = env.base_scenario
-    narrow = dataclasses.replace(scenario.sensors, lidar=LidarSpec(n_beams=11))
-    with pytest.raises(ConfigError, match=r"sensors\.lidar"):
-        env._rebuild_sensors(dataclasses.replace(scenario, sensors=narrow))
+def test_a_drawn_sensor_must_keep_its_observation_space(monkeypatch):
+    # the shipped ranges draw no sensor parameter that moves a reading's range: a randomiser
+    # that draws another beam count stands in for one that would
+    draw = RandomizeSpec.draw
+
+    def narrowing(self, scenario, rng):
+        drawn = draw(self, scenario, rng)
+        narrow = dataclasses.replace(drawn.sensors, lidar=LidarSpec(n_beams=11))
+        return dataclasses.replace(drawn, sensors=narrow)
+
+    env = CropNavEnv(scenario={"base": "random_field"})
+    monkeypatch.setattr(RandomizeSpec, "draw", narrowing)
+    with pytest.raises(ConfigError, match=r"drawn sensors\.lidar changes the range"):
+        env.reset(seed=0)
 
 
 def test_the_gnss_fields_are_the_receivers_reading():

@@ -13,31 +13,28 @@ import cropnav_gym  # noqa: F401
 from cropnav_gym.config import ConfigError, load_yaml, to_dict
 from cropnav_gym.geometry import LidarGeometry
 from cropnav_gym.stack.agent import CropNavAgent
-from cropnav_gym.stack.agent_config import AgentConfig, _dotted_keys
+from cropnav_gym.stack.agent_config import AgentConfig
 from cropnav_gym.stack.model import Horizon
 from cropnav_gym.stack.reference import hold_reference
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def run(agent: CropNavAgent, seed: int, env_id: str = "CropNav-v0") -> dict:
+def run(drive, agent: CropNavAgent, seed: int, env_id: str = "CropNav-v0") -> dict:
+    """The agent's episode on ``seed`` (its history recorded): the last info, with the lateral
+    RMS of the lane offset in the rows' middle stretch."""
     env = gym.make(env_id)
-    obs, info = env.reset(seed=seed)
-    agent.reset(info)
     agent.record_history = True
-    offsets = []
-    while True:
-        action, _ = agent.predict(obs)
+    episode = drive(env, agent, seed=seed)
+    env.close()
+    for action in episode.actions:
         assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
-        obs, _, terminated, truncated, info = env.step(action)
-        if info["intervention"]:
-            agent.carried()  # the person who put it back restarts it, as in the experiments
-        if info["in_row"] and 8.0 < info["pose"][0] < 32.0:
-            offsets.append(info["lane_offset"])
-        if terminated or truncated:
-            break
-    info["lateral_rms"] = float(np.sqrt(np.mean(np.square(offsets))))
-    return info
+    offsets = [
+        info["lane_offset"]
+        for info in episode.infos[1:]
+        if info["in_row"] and 8.0 < info["pose"][0] < 32.0
+    ]
+    return {**episode.info, "lateral_rms": float(np.sqrt(np.mean(np.square(offsets))))}
 
 
 def lanes_have_a_row_beside_everywhere(seed: int, env_id: str = "CropNav-v0") -> bool:
@@ -63,14 +60,19 @@ def lanes_have_a_row_beside_everywhere(seed: int, env_id: str = "CropNav-v0") ->
     return True
 
 
+def leaves(data: dict) -> int:
+    """How many values nested mappings hold (a config's settings)."""
+    return sum(leaves(value) if isinstance(value, dict) else 1 for value in data.values())
+
+
 #: The first seed from 1 whose mission has a row beside the robot everywhere (the rule).
 FULL_RUN_SEED = next(seed for seed in range(1, 50) if lanes_have_a_row_beside_everywhere(seed))
 
 
 @pytest.fixture(scope="module")
-def full_run() -> tuple[CropNavAgent, dict]:
+def full_run(drive) -> tuple[CropNavAgent, dict]:
     agent = CropNavAgent()
-    return agent, run(agent, seed=FULL_RUN_SEED)
+    return agent, run(drive, agent, seed=FULL_RUN_SEED)
 
 
 def test_completes_a_mission_from_observations(full_run):
@@ -109,10 +111,10 @@ def test_telemetry_reports_solvers_and_times(full_run):
     assert all(abs(w) <= 1.2 + 1e-9 for t in history for w in t.wheels)
 
 
-def test_gnss_only_drifts_under_the_canopy_and_collides(full_run):
+def test_gnss_only_drifts_under_the_canopy_and_collides(full_run, drive):
     _, full = full_run
     agent = CropNavAgent(AgentConfig().ablation("gnss_only"))
-    info = run(agent, seed=FULL_RUN_SEED)
+    info = run(drive, agent, seed=FULL_RUN_SEED)
     assert {t.mode for t in agent.history} <= {"out-row", "recovery"}
     # the multipath bias pushes it off the lane centre and into the plants (paper Fig. 5)
     assert info["lateral_rms"] > 5 * full["lateral_rms"]
@@ -134,8 +136,7 @@ def test_config_file_and_ablations(tmp_path):
     path = ROOT / "agents" / "cropnav.yaml"
     config = AgentConfig.from_yaml(path)
     assert config == AgentConfig()
-    given = _dotted_keys(load_yaml(path))
-    assert 0 < len(given) < len(_dotted_keys(to_dict(AgentConfig())))
+    assert 0 < leaves(load_yaml(path)) < leaves(to_dict(AgentConfig()))
     # a value changed in a copy changes the config; the keys it leaves out keep the defaults
     copy = tmp_path / "copy.yaml"
     copy.write_text(path.read_text().replace("mu_floor: 0.5", "mu_floor: 0.6"))
@@ -208,13 +209,13 @@ def test_render_overlay_shows_mode_and_reference(full_run):
 
 
 @pytest.mark.slow
-def test_completes_the_serpentine_mission():
-    info = run(CropNavAgent(AgentConfig()), seed=0, env_id="CropNav-Serpentine-v0")
+def test_completes_the_serpentine_mission(drive):
+    info = run(drive, CropNavAgent(AgentConfig()), seed=0, env_id="CropNav-Serpentine-v0")
     assert info["is_success"]
     assert info["distance"] == pytest.approx(580.0, abs=15.0)
 
 
-def test_in_narrow_rows_the_failure_detector_starts_recoveries():
+def test_in_narrow_rows_the_failure_detector_starts_recoveries(make_env, drive):
     """The robot, 10 cm from the stalks on each side (envs/narrow_rows.yaml), runs into the
     rows; the failure detector on μ̂ sees it stopped and the supervisor reverses along the
     recorded path. Without the recovery (the ablation) none starts. Whether recovering saves
@@ -223,16 +224,8 @@ def test_in_narrow_rows_the_failure_detector_starts_recoveries():
     scenario = load_yaml(ROOT / "envs" / "narrow_rows.yaml")
     for ablation, recovers in (("full", True), ("no_recovery", False)):
         agent = CropNavAgent(AgentConfig().ablation(ablation))
-        env = gym.make("CropNav-Serpentine-v0", scenario=scenario)
-        obs, info = env.reset(seed=0)
-        agent.reset(info)
-        for _ in range(3000):
-            action, _ = agent.predict(obs)
-            obs, _, terminated, truncated, info = env.step(action)
-            if info["intervention"]:
-                agent.carried()
-            if terminated or truncated:
-                break
+        env = make_env("CropNav-Serpentine-v0", scenario=scenario)
+        info = drive(env, agent, 3000, seed=0).info
         assert info["interventions"] > 0  # it does run into the rows
         assert (agent.supervisor.recoveries > 0) is recovers
 
@@ -364,7 +357,8 @@ def test_each_step_runs_the_pipeline_and_its_stages_build_the_telemetry(monkeypa
     agent = CropNavAgent()
     agent.reset(info)
     stages: list[tuple[str, object]] = []
-    # the estimate and the perception are the components' own, the rest the agent's
+    # the estimate and the perception are the components' own, the rest the agent's private
+    # stages: white-box, as the order of the stages is what this test is about
     pipeline = (
         ("_estimate", agent.localiser, "estimate"),
         ("_perceive", agent.perception, "perceive"),
