@@ -34,6 +34,19 @@ import cropnav_gym  # noqa: F401  (registers the ids)
 from cropnav_gym.oracle import OraclePursuit
 
 FOUR_PLOTS = {"field": {"rows_per_plot": [7, 7, 7, 7]}}
+REFERENCE = "BipedalWalker-v3"  # the speed reference every benchmark runs beside its cases
+
+
+def round_ratio(a: list[float], b: list[float]) -> float:
+    """The median over rounds of ``a / b`` taken within each round (load from other processes
+    on a shared machine hits both sides of a round alike)."""
+    return statistics.median(x / y for x, y in zip(a, b, strict=True))
+
+
+def tails(seconds: list[float]) -> tuple[float, float, float]:
+    """``(median, p99, max)`` of per-call wall times, in milliseconds."""
+    ms = 1e3 * np.asarray(seconds)
+    return float(np.median(ms)), float(np.quantile(ms, 0.99)), float(ms.max())
 
 
 @dataclass
@@ -86,7 +99,7 @@ def main() -> None:
     args = parser.parse_args()
 
     cases = [
-        Case("BipedalWalker-v3", "BipedalWalker-v3", "random"),
+        Case(REFERENCE, REFERENCE, "random"),
         Case("CropNav-Serpentine-v0", "CropNav-Serpentine-v0", "random"),
         Case("CropNav-LongPath-v0", "CropNav-LongPath-v0", "random"),
         Case("CropNav-Serpentine-v0", "CropNav-Serpentine-v0", "oracle"),
@@ -103,7 +116,7 @@ def main() -> None:
     walker, serp_random, long_random, serp_oracle, long_oracle, four_plots = cases
 
     def ratio(a: Case, b: Case) -> float:
-        return statistics.median(x / y for x, y in zip(a.rates, b.rates, strict=True))
+        return round_ratio(a.rates, b.rates)
 
     print(
         f"env steps/s: {args.rounds} interleaved rounds of {args.chunk} steps per env; "
