@@ -16,8 +16,11 @@ turn, one iteration (a rollout of ``n_steps`` per env and its update) each, for 
 rounds. Interleaving means that load from other processes on a shared machine hits all cases
 alike; each ratio is taken within a round before the median over rounds is printed. A case's
 rate is its rollout's env steps over the wall time of the whole iteration, update included.
-Target: each learned agent trains within an hour on 2 CPU cores. torch runs one thread, as in
-``cropnav train`` (``--torch-threads`` to compare).
+``BipedalWalker-v3`` under random actions (``--walker-steps`` a round, no learning) measures
+the machine's speed in the same rounds, and the speed issue's target row is printed beside
+it: PPO on ``CropNav-Supervisor-v0`` with 2 envs on 2 cores at ≥ 450 env steps/s (≥ 0.072 ×
+the walker's random steps). Each learned agent trains within an hour on 2 CPU cores. torch
+runs one thread, as in ``cropnav train`` (``--torch-threads`` to compare).
 
 ``--engines sb3 rllib`` (in the Ray venv, ``.venv-ray``) adds RLlib's PPO on the same ids with
 the same settings (``n_envs`` remote env runners of one env each, ``rollout_fragment_length``
@@ -39,16 +42,21 @@ from typing import Any
 
 import gymnasium as gym
 import torch
+from env_speed import REFERENCE, round_ratio
+from env_speed import Case as EnvCase
 from stable_baselines3 import PPO
 
 import cropnav_gym  # noqa: F401  (registers the ids)
 from cropnav_gym.rl.train import make_vec_env
 
-REFERENCE = "BipedalWalker-v3"
 CROPNAV_IDS = ("CropNav-v0", "CropNav-Supervisor-v0", "CropNav-RowFollow-v0", "CropNav-Assist-v0")
 #: Measured beside their env id: env_kwargs that change the cost of a step or of the network,
 #: as the committed row follower's (a 1 732-wide bird's-eye input instead of 92 sectors).
 VARIANTS = {"CropNav-RowFollow-v0": {"grid": {"observation": "grid", "history": 2}}}
+#: The speed issue's target: PPO on the supervisor task with 2 envs on 2 cores, in env steps/s,
+#: and the ratio to BipedalWalker-v3's random steps it stands for (the walker's 6 250 steps/s
+#: that the issue's other ratios imply).
+TARGET_ID, TARGET_ENVS, TARGET_RATE, TARGET_RATIO = "CropNav-Supervisor-v0", 2, 450.0, 0.072
 
 
 @dataclass
@@ -152,6 +160,9 @@ def main() -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--walker-steps", type=int, default=500, help="random walker steps per round"
+    )
+    parser.add_argument(
         "--torch-threads", type=int, default=1, help="torch threads (cropnav train's default: 1)"
     )
     args = parser.parse_args()
@@ -179,9 +190,14 @@ def main() -> None:
             include_dashboard=False,
         )
         cases += rllib
+    walker = EnvCase(REFERENCE, REFERENCE, "random")  # env steps alone: the machine's speed
+    walker.start(args.seed)
+    walker.run(50)
+    walker.rates.clear()
     for case in cases:
         case.start(ppo_kwargs, args.seed)
     for _ in range(args.rounds):
+        walker.run(args.walker_steps)
         for case in cases:
             case.run()
 
@@ -189,7 +205,7 @@ def main() -> None:
         return next(c for c in cases if c.name == name and c.n_envs == n_envs and type(c) is kind)
 
     def ratio(a: Case, b: Case) -> float:
-        return statistics.median(x / y for x, y in zip(a.rates, b.rates, strict=True))
+        return round_ratio(a.rates, b.rates)
 
     print(
         f"PPO env steps/s: {args.rounds} interleaved rounds of one iteration per case "
@@ -235,6 +251,21 @@ def main() -> None:
         ]
     for name, value in rows:
         print(f"  {name:<50} {value:5.2f}")
+    walker_rate = statistics.median(walker.rates)
+    print(f"{REFERENCE}, random actions (no learning), same rounds: {walker_rate:.0f} steps/s")
+    if TARGET_ID in env_ids and TARGET_ENVS in args.n_envs:
+        case = find(TARGET_ID, TARGET_ENVS)
+        rate, to_walker = statistics.median(case.rates), round_ratio(case.rates, walker.rates)
+        to_ppo = ratio(case, find(REFERENCE, TARGET_ENVS))
+        print("| what | now | target | / walker's random steps | target | met |")
+        print("|---|---|---|---|---|---|")
+        print(
+            f"| PPO on {TARGET_ID}, {TARGET_ENVS} envs | {rate:.0f} env steps/s "
+            f"({min(case.rates):.0f}-{max(case.rates):.0f}; {to_ppo:.2f} x {REFERENCE}'s PPO) | "
+            f">= {TARGET_RATE:.0f} env steps/s | {to_walker:.3f} x | >= {TARGET_RATIO} x | "
+            f"{'met' if rate >= TARGET_RATE else 'not met'}; "
+            f"{'met' if to_walker >= TARGET_RATIO else 'not met'} beside the walker |"
+        )
     for case in cases:
         case.close()
 
