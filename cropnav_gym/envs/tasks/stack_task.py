@@ -133,7 +133,8 @@ class StackTaskEnv(gym.Env):
     def _stack_action(self, mode: Mode | None = None) -> np.ndarray:
         """One control step of the stack on the newest observation: its wheel action."""
         action = self.agent.act(self._observation, mode)
-        self.base.set_render_overlay(**self.agent.render_overlay())
+        if self.render_mode is not None:  # the overlay reads the step's whole telemetry
+            self.base.set_render_overlay(**self.agent.render_overlay())
         return action
 
     def _base_step(self, action: np.ndarray) -> tuple[float, bool, dict[str, Any]]:
