@@ -11,7 +11,41 @@ from __future__ import annotations
 import math
 from typing import cast
 
+import numba
 import numpy as np
+
+# Compiled so that the row perception's whole tracking update runs as one compiled call
+# (rows.py); the arithmetic is written in the order of the Python it replaced, so the results
+# are the same to the bit.
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def predict_terms(
+    d_lane: float,
+    phi: float,
+    p00: float,
+    p01: float,
+    p11: float,
+    v: float,
+    omega: float,
+    mu: float,
+    nu: float,
+    dt: float,
+    q_offset: float,
+    q_heading: float,
+) -> tuple[float, float, float, float, float]:
+    """:func:`predict_lane` on scalars, ``q_offset``, ``q_heading`` the process variances per
+    second (σ²): the predicted ``(d_lane, φ, P00, P01, P11)``."""
+    f = mu * v * math.cos(phi) * dt  # F = [[1, f], [0, 1]]; F P Fᵀ + Q written out
+    cross = p01 + f * p11
+    return (
+        d_lane + mu * v * math.sin(phi) * dt,
+        phi + nu * omega * dt,
+        p00 + f * (p01 + cross) + q_offset * dt,
+        cross,
+        p11 + q_heading * dt,
+    )
 
 
 def predict_lane(
@@ -41,17 +75,30 @@ def predict_lane(
         The predicted state and covariance.
     """
     v, omega = u
-    d_lane, phi = float(state[0]), float(state[1])
-    f = mu * v * math.cos(phi) * dt  # F = [[1, f], [0, 1]]; F P Fᵀ + Q written out
-    p00, p01, p11 = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1])
-    cross = p01 + f * p11
-    predicted = np.array([d_lane + mu * v * math.sin(phi) * dt, phi + nu * omega * dt])
-    return predicted, np.array(
-        [
-            [p00 + f * (p01 + cross) + process_std[0] ** 2 * dt, cross],
-            [cross, p11 + process_std[1] ** 2 * dt],
-        ]
-    )
+    d_lane, phi, p00, cross, p11 = predict_terms(
+        float(state[0]), float(state[1]), float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1]),
+        float(v), float(omega), float(mu), float(nu), float(dt),
+        process_std[0] ** 2, process_std[1] ** 2,
+    )  # fmt: skip
+    return np.array([d_lane, phi]), np.array([[p00, cross], [cross, p11]])
+
+
+@_jit
+def correct_terms(state: np.ndarray, cov: np.ndarray, measurement: np.ndarray) -> None:
+    """:func:`kalman_correct` in place on ``state`` and ``cov``, with ``measurement``
+    ``(z0, z1, R00, R01, R10, R11)``."""
+    p00, p01, p10, p11 = cov[0, 0], cov[0, 1], cov[1, 0], cov[1, 1]
+    z0, z1 = measurement[0], measurement[1]
+    s00, s01 = p00 + measurement[2], p01 + measurement[3]
+    s10, s11 = p10 + measurement[4], p11 + measurement[5]
+    det = s00 * s11 - s01 * s10
+    i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+    k00, k01 = p00 * i00 + p01 * i10, p00 * i01 + p01 * i11
+    k10, k11 = p10 * i00 + p11 * i10, p10 * i01 + p11 * i11
+    e0, e1 = z0 - state[0], z1 - state[1]
+    state[0], state[1] = state[0] + k00 * e0 + k01 * e1, state[1] + k10 * e0 + k11 * e1
+    cov[0, 0], cov[0, 1] = p00 - (k00 * p00 + k01 * p10), p01 - (k00 * p01 + k01 * p11)
+    cov[1, 0], cov[1, 1] = p10 - (k10 * p00 + k11 * p10), p11 - (k10 * p01 + k11 * p11)
 
 
 def kalman_correct(
@@ -59,27 +106,28 @@ def kalman_correct(
 ) -> tuple[np.ndarray, np.ndarray]:
     """EKF correction with a direct measurement of the state (H = I), written out for 2 × 2:
     K = P (P + R)⁻¹, x + K (z − x), P − K P."""
-    p00, p01, p10, p11 = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 0]), float(cov[1, 1])
-    s00, s01 = p00 + float(noise[0, 0]), p01 + float(noise[0, 1])
-    s10, s11 = p10 + float(noise[1, 0]), p11 + float(noise[1, 1])
-    det = s00 * s11 - s01 * s10
-    i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-    k00, k01 = p00 * i00 + p01 * i10, p00 * i01 + p01 * i11
-    k10, k11 = p10 * i00 + p11 * i10, p10 * i01 + p11 * i11
-    e0, e1 = float(z[0] - state[0]), float(z[1] - state[1])
-    corrected = np.array([state[0] + k00 * e0 + k01 * e1, state[1] + k10 * e0 + k11 * e1])
-    return corrected, np.array(
-        [
-            [p00 - (k00 * p00 + k01 * p10), p01 - (k00 * p01 + k01 * p11)],
-            [p10 - (k10 * p00 + k11 * p10), p11 - (k10 * p01 + k11 * p11)],
-        ]
-    )
+    corrected = np.array(state, dtype=np.float64)
+    covariance = np.array(cov, dtype=np.float64)
+    measurement = np.concatenate([np.ravel(z), np.ravel(noise)]).astype(np.float64)
+    correct_terms(corrected, covariance, measurement)
+    return corrected, covariance
 
 
 def _inverse(matrix: np.ndarray) -> np.ndarray:
     """Inverse of a 2 × 2 matrix in closed form (np.linalg.inv costs more than the maths)."""
     (p, q), (r, t) = matrix
     return np.array([[t, -q], [-r, p]]) / (p * t - q * r)
+
+
+@_jit
+def wrap_terms(d_lane: float, phi: float, row_spacing: float) -> tuple[float, float]:
+    """:func:`wrap_lane` on scalars."""
+    turns = math.floor((phi + 0.5 * math.pi) / math.pi)
+    if turns % 2:
+        d_lane = -d_lane
+    phi -= turns * math.pi
+    d_lane -= row_spacing * math.floor(d_lane / row_spacing + 0.5)
+    return d_lane, phi
 
 
 def wrap_lane(state: np.ndarray, row_spacing: float) -> np.ndarray:
@@ -89,13 +137,7 @@ def wrap_lane(state: np.ndarray, row_spacing: float) -> np.ndarray:
     two rows is never farther than s/2 from its lane's centre: an estimate beyond that says it
     is in the neighbouring lane (after a gap, a turn or a placement).
     """
-    d_lane, phi = float(state[0]), float(state[1])
-    turns = math.floor((phi + 0.5 * math.pi) / math.pi)
-    if turns % 2:
-        d_lane = -d_lane
-    phi -= turns * math.pi
-    d_lane -= row_spacing * math.floor(d_lane / row_spacing + 0.5)
-    return np.array([d_lane, phi])
+    return np.array(wrap_terms(float(state[0]), float(state[1]), float(row_spacing)))
 
 
 def mahalanobis(

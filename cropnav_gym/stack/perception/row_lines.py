@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 
 from cropnav_gym.stack.perception.kernels import LINE_FIELDS, fit
@@ -81,6 +82,33 @@ def fit_line(x: np.ndarray, y: np.ndarray, outlier_distance: float) -> RowLine |
     return row_line(row)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def measurement_terms(
+    row: np.ndarray,
+    side: float,
+    row_spacing: float,
+    rotation: float,
+    floors: tuple[float, float],
+    fit_scale: float,
+    out: np.ndarray,
+) -> None:
+    """:func:`lane_from_line` on one side's row of the kernels' output (the columns
+    ``LINE_FIELDS``), the floors as variances: ``(d_lane, φ, R00, R01, R10, R11)`` into
+    ``out`` (compiled: the row perception's tracking update calls it, rows.py)."""
+    a, b = row[1], row[2]
+    norm_sq = 1.0 + b * b
+    norm = math.sqrt(norm_sq)
+    out[0], out[1] = side * 0.5 * row_spacing - a / norm, rotation - math.atan(b)
+    # J = [[j00, j01], [0, j11]]; J Σ Jᵀ written out
+    j00, j01, j11 = -1.0 / norm, a * b / (norm_sq * norm), -1.0 / norm_sq
+    var_a, cov_ab, var_b = row[7], row[8], row[9]
+    scale = fit_scale * fit_scale
+    n00 = scale * (j00 * j00 * var_a + 2.0 * j00 * j01 * cov_ab + j01 * j01 * var_b)
+    n01 = scale * j11 * (j00 * cov_ab + j01 * var_b)
+    n11 = scale * j11 * j11 * var_b
+    out[2], out[3], out[4], out[5] = n00 + floors[0], n01, n01, n11 + floors[1]
+
+
 def lane_from_line(
     line: RowLine,
     side: float,
@@ -108,26 +136,25 @@ def lane_from_line(
     Returns:
         ``(2,)`` measurement (d_lane [m], φ [rad]) and its ``(2, 2)`` covariance.
     """
-    a, b = line.intercept, line.slope
-    norm_sq = 1.0 + b * b
-    norm = math.sqrt(norm_sq)
-    z = np.array([side * 0.5 * row_spacing - a / norm, rotation - math.atan(b)])
-    # J = [[j00, j01], [0, j11]]; J Σ Jᵀ written out
-    j00, j01, j11 = -1.0 / norm, a * b / (norm_sq * norm), -1.0 / norm_sq
-    var_a, cov_ab, var_b = line.cov
-    scale = fit_scale * fit_scale
-    n00 = scale * (j00 * j00 * var_a + 2.0 * j00 * j01 * cov_ab + j01 * j01 * var_b)
-    n01 = scale * j11 * (j00 * cov_ab + j01 * var_b)
-    n11 = scale * j11 * j11 * var_b
-    return z, np.array([[n00 + std_min[0] ** 2, n01], [n01, n11 + std_min[1] ** 2]])
+    row = np.array([2.0, line.intercept, line.slope, 0.0, 0.0, 0.0, 0.0, *line.cov])
+    out = np.empty(6)
+    floors = (float(std_min[0] ** 2), float(std_min[1] ** 2))
+    measurement_terms(
+        row, float(side), float(row_spacing), float(rotation), floors, float(fit_scale), out
+    )
+    return out[:2].copy(), out[2:].reshape(2, 2).copy()
 
 
-def row_line(row: np.ndarray) -> RowLine | None:
-    """The :class:`RowLine` of one side's row of the kernel's output (None without a line)."""
+def row_line(row: np.ndarray, verdict: RejectReason | None = None) -> RowLine | None:
+    """The :class:`RowLine` of one side's row of the kernel's output (None without a line),
+    not yet judged, or with a ``verdict`` judged (valid when ``""``)."""
     if row[0] != 2.0:
         return None
     _, intercept, slope, n, x_min, x_max, residual_std, var_a, cov_ab, var_b = row.tolist()
-    return RowLine(intercept, slope, int(n), x_min, x_max, residual_std, (var_a, cov_ab, var_b))
+    cov = (var_a, cov_ab, var_b)
+    if verdict is None:
+        return RowLine(intercept, slope, int(n), x_min, x_max, residual_std, cov)
+    return RowLine(intercept, slope, int(n), x_min, x_max, residual_std, cov, not verdict, verdict)
 
 
 def reject(line: RowLine, reason: RejectReason) -> RowLine:

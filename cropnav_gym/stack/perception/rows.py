@@ -31,21 +31,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from cropnav_gym.config import check_range
 from cropnav_gym.stack.perception.kernels import LINE_FIELDS, scan_lines, sharpest
 from cropnav_gym.stack.perception.lane_filter import (
+    correct_terms,
     fuse,
-    kalman_correct,
     mahalanobis,
     predict_lane,
+    predict_terms,
     wrap_lane,
+    wrap_terms,
 )
 from cropnav_gym.stack.perception.row_lines import (
+    RejectReason,
     RowLine,
     judged,
     lane_from_line,
+    measurement_terms,
     perpendicular,
     reject,
     row_line,
@@ -150,6 +155,106 @@ class LaneEstimate:
         return 0 if self.right is None else self.right.n_points
 
 
+#: Why a side's line was rejected, indexed by the verdict :func:`_track` writes
+#: (``_NO_LINE``: no line; 0: valid).
+REASONS: tuple[RejectReason, ...] = (
+    "", "few_points", "short", "residual", "offset_jump", "heading_jump", "lane_width",
+)  # fmt: skip
+_NO_LINE, _VALID, _FEW, _SHORT, _RESIDUAL, _OFFSET_JUMP, _HEADING_JUMP, _LANE_WIDTH = range(-1, 7)
+# where _track reads each parameter (RowPerception._params)
+_SPACING, _SEARCH, _Q_OFFSET, _Q_HEADING, _FIT_SCALE, _MIN_POINTS, _MIN_LENGTH = range(7)
+_MAX_RESIDUAL, _MAX_OFFSET_JUMP, _MAX_HEADING_JUMP, _GATE_SIGMAS, _WIDTH_TOLERANCE = range(7, 12)
+
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def _track(
+    points: np.ndarray,
+    state: np.ndarray,
+    cov: np.ndarray,
+    command: tuple[float, float, float, float, float],
+    params: np.ndarray,
+    floors: tuple[float, float],
+    roi: np.ndarray,
+    expected: np.ndarray,
+    lines: np.ndarray,
+    work: np.ndarray,
+    counts: np.ndarray,
+    mask: np.ndarray,
+    measurements: np.ndarray,
+    verdicts: np.ndarray,
+) -> tuple[int, float, bool]:
+    """One tracking update of :meth:`RowPerception.update` in one compiled call, in place on
+    ``state`` and ``cov``: the prediction, the scan's lines (:func:`scan_lines`), each side's
+    measurement (``measurements``, :func:`measurement_terms`) and verdict (``verdicts``, an
+    index of :data:`REASONS` or ``_NO_LINE``), and the corrections by the valid sides.
+
+    ``command`` is ``(v, ω, μ, ν, dt)``. Returns the points in the region of interest, the
+    scan's rotation (the predicted φ) and whether the pair's lane width is off: then the state
+    is the prediction, and the caller picks the side to keep and corrects (:func:`_correct`).
+    """
+    v, omega, mu, nu, dt = command
+    spacing = params[_SPACING]
+    d_lane, phi, p00, cross, p11 = predict_terms(
+        state[0], state[1], cov[0, 0], cov[0, 1], cov[1, 1], v, omega, mu, nu, dt,
+        params[_Q_OFFSET], params[_Q_HEADING],
+    )  # fmt: skip
+    state[0], state[1] = wrap_terms(d_lane, phi, spacing)
+    cov[0, 0], cov[0, 1], cov[1, 0], cov[1, 1] = p00, cross, cross, p11
+    rotation = state[1]
+    expected_left = 0.5 * spacing - state[0]
+    expected[0], expected[1] = expected_left, expected_left - spacing
+    n_roi = scan_lines(points, rotation, roi, expected, params[_SEARCH], lines, work, counts, mask)
+    offset_gate = params[_MAX_OFFSET_JUMP] + params[_GATE_SIGMAS] * math.sqrt(cov[0, 0])
+    heading_gate = params[_MAX_HEADING_JUMP] + params[_GATE_SIGMAS] * math.sqrt(cov[1, 1])
+    for side in range(2):
+        row, z = lines[side], measurements[side]
+        if row[0] != 2.0:
+            verdicts[side] = _NO_LINE
+            continue
+        measurement_terms(row, 1.0 - 2.0 * side, spacing, rotation, floors, params[_FIT_SCALE], z)
+        if row[3] < params[_MIN_POINTS]:
+            verdicts[side] = _FEW
+        elif row[5] - row[4] < params[_MIN_LENGTH]:
+            verdicts[side] = _SHORT
+        elif row[6] > params[_MAX_RESIDUAL]:
+            verdicts[side] = _RESIDUAL
+        elif abs(z[0] - state[0]) > offset_gate:
+            verdicts[side] = _OFFSET_JUMP
+        elif abs(z[1] - state[1]) > heading_gate:
+            verdicts[side] = _HEADING_JUMP
+        else:
+            verdicts[side] = _VALID
+    if verdicts[0] == _VALID and verdicts[1] == _VALID:
+        left, right = lines[0], lines[1]
+        width = left[1] / math.sqrt(1.0 + left[2] * left[2])
+        width -= right[1] / math.sqrt(1.0 + right[2] * right[2])
+        if abs(width - spacing) > params[_WIDTH_TOLERANCE]:
+            return n_roi, rotation, True
+    _correct(state, cov, measurements, verdicts, spacing)
+    return n_roi, rotation, False
+
+
+@_jit
+def _correct(
+    state: np.ndarray,
+    cov: np.ndarray,
+    measurements: np.ndarray,
+    verdicts: np.ndarray,
+    spacing: float,
+) -> None:
+    """The EKF corrected by each valid side's measurement in turn (left, then right), in
+    place, and the state wrapped into the lane."""
+    corrected = False
+    for side in range(2):
+        if verdicts[side] == _VALID:
+            correct_terms(state, cov, measurements[side])
+            corrected = True
+    if corrected:
+        state[0], state[1] = wrap_terms(state[0], state[1], spacing)
+
+
 class RowPerception:
     """LiDAR lane estimation with an EKF on (d_lane, φ) (paper §II.C).
 
@@ -203,6 +308,22 @@ class RowPerception:
         self._sweep_counts = np.zeros(math.ceil(2.0 * self._sweep_radius / cfg.histogram_bin) + 1)
         self._work = np.zeros((4, 0))
         self._mask = np.zeros(0, dtype=np.bool_)
+        # the tracking kernel's parameters (indexed _SPACING …), the measurement floors as
+        # variances, and its outputs: each side's (d_lane, φ, R) and verdict
+        params = np.empty(12)
+        params[_SPACING], params[_SEARCH] = cfg.row_spacing, cfg.peak_search
+        params[_Q_OFFSET] = cfg.offset_process_std**2
+        params[_Q_HEADING] = cfg.heading_process_std**2
+        params[_FIT_SCALE], params[_MIN_POINTS] = cfg.fit_std_scale, cfg.min_points
+        params[_MIN_LENGTH], params[_MAX_RESIDUAL] = cfg.min_length, cfg.max_residual_std
+        params[_MAX_OFFSET_JUMP] = cfg.max_offset_jump
+        params[_MAX_HEADING_JUMP] = cfg.max_heading_jump
+        params[_GATE_SIGMAS] = cfg.gate_sigmas
+        params[_WIDTH_TOLERANCE] = cfg.lane_width_tolerance
+        self._params = params
+        self._floors = (cfg.offset_meas_std_min**2, cfg.heading_meas_std_min**2)
+        self._measurements = np.zeros((2, 6))
+        self._verdicts = np.zeros(2, dtype=np.int64)
         self.reset()
 
     def reset(self, d_lane: float = 0.0, phi: float = 0.0) -> None:
@@ -265,26 +386,59 @@ class RowPerception:
         points_body = np.asarray(points_body, dtype=np.float64)
         if points_body.ndim != 2 or points_body.shape[1] != 2:
             raise ValueError(f"points_body: expected shape (k, 2), got {points_body.shape}")
-        self.predict(u, mu, nu, dt)
-        tracking = self.tracking
-        cfg = self.config
-        if tracking:
-            rotation = float(self.state[1])
-            expected_left = 0.5 * cfg.row_spacing - float(self.state[0])
-            search = cfg.peak_search
-        else:
-            rotation = self._sharpest_rotation(points_body, float(self.state[1]))
-            # the robot is between the two rows of its lane: seek each within a half lane
-            expected_left = 0.5 * cfg.row_spacing
-            search = 0.5 * cfg.row_spacing
-        n_roi, left, right = self._scan_lines(points_body, rotation, expected_left, search)
-        left, right, measurements = self._validate(left, right, rotation, tracking)
-        if measurements:
-            if tracking:
-                for z, noise in measurements:
-                    self.state, self.cov = kalman_correct(self.state, self.cov, z, noise)
+        if not dt >= 0.0:
+            raise ValueError(f"dt: must be >= 0 s, got {dt!r}")
+        if self._blind_time + dt >= self.config.reacquire_after:  # not tracking once predicted
+            return self._reacquire(points_body, u, mu, nu, dt)
+        if points_body.shape[0] > self._work.shape[1]:
+            self._grow(points_body.shape[0])
+        state, cov = self.state.copy(), self.cov.copy()
+        self._blind_time += dt
+        measurements, verdicts = self._measurements, self._verdicts
+        n_roi, rotation, conflict = _track(
+            points_body, state, cov, (float(u[0]), float(u[1]), float(mu), float(nu), float(dt)),
+            self._params, self._floors, self._roi, self._expected, self._lines, self._work,
+            self._counts, self._mask, measurements, verdicts,
+        )  # fmt: skip
+        if conflict:  # both lines valid, not a lane apart: keep the one nearer the prediction
+            left, right = ((z[:2].copy(), z[2:].reshape(2, 2).copy()) for z in measurements)
+            if mahalanobis(left, state, cov) <= mahalanobis(right, state, cov):
+                verdicts[1] = _LANE_WIDTH
             else:
-                self.state, self.cov = fuse(measurements)
+                verdicts[0] = _LANE_WIDTH
+            _correct(state, cov, measurements, verdicts, self.config.row_spacing)
+        self.state, self.cov = state, cov
+        left_verdict, right_verdict = verdicts.tolist()
+        updated = left_verdict == _VALID or right_verdict == _VALID
+        if updated:
+            self._blind_time = 0.0
+        return LaneEstimate(
+            d_lane=float(state[0]),
+            phi=float(state[1]),
+            d_lane_std=math.sqrt(cov[0, 0]),
+            phi_std=math.sqrt(cov[1, 1]),
+            left=_judged_line(self._lines[0], left_verdict),
+            right=_judged_line(self._lines[1], right_verdict),
+            n_roi=int(n_roi),
+            rotation=rotation,
+            updated=updated,
+            tracking=self.tracking,
+        )
+
+    def _reacquire(
+        self, points_body: np.ndarray, u: tuple[float, float], mu: float, nu: float, dt: float
+    ) -> LaneEstimate:
+        """:meth:`update` once the lane is no longer tracked: the rotation from the heading
+        sweep, each row sought within half a lane, and only a consistent pair trusted."""
+        self.predict(u, mu, nu, dt)
+        cfg = self.config
+        rotation = self._sharpest_rotation(points_body, float(self.state[1]))
+        # the robot is between the two rows of its lane: seek each within a half lane
+        half_lane = 0.5 * cfg.row_spacing
+        n_roi, left, right = self._scan_lines(points_body, rotation, half_lane, half_lane)
+        left, right, measurements = self._validate(left, right, rotation)
+        if measurements:
+            self.state, self.cov = fuse(measurements)
             self.state = wrap_lane(self.state, cfg.row_spacing)
             self._blind_time = 0.0
         return LaneEstimate(
@@ -300,6 +454,11 @@ class RowPerception:
             tracking=self.tracking,
         )
 
+    def _grow(self, n_points: int) -> None:
+        """Work space for a scan of ``n_points`` points."""
+        self._work = np.zeros((4, n_points))
+        self._mask = np.zeros(n_points, dtype=np.bool_)
+
     def _scan_lines(
         self, points: np.ndarray, rotation: float, expected_left: float, search: float
     ) -> tuple[int, RowLine | None, RowLine | None]:
@@ -309,8 +468,7 @@ class RowPerception:
         :func:`~cropnav_gym.stack.perception.kernels.scan_lines`); None where no point lies
         near the prediction or the box has too few points for a line."""
         if points.shape[0] > self._work.shape[1]:
-            self._work = np.zeros((4, points.shape[0]))
-            self._mask = np.zeros(points.shape[0], dtype=np.bool_)
+            self._grow(points.shape[0])
         expected = self._expected
         expected[0], expected[1] = expected_left, expected_left - self.config.row_spacing
         lines = self._lines
@@ -338,87 +496,48 @@ class RowPerception:
         return float(trials[sharpest(px, py, trials, radius, width, counts)])
 
     def _validate(
-        self, left: RowLine | None, right: RowLine | None, rotation: float, tracking: bool
+        self, left: RowLine | None, right: RowLine | None, rotation: float
     ) -> tuple[RowLine | None, RowLine | None, list[tuple[np.ndarray, np.ndarray]]]:
-        """Checks each side and the pair; returns the lines marked valid or not, and the
-        measurements (z, R) of the valid ones."""
+        """While re-acquiring: checks each side and the pair; returns the lines marked valid or
+        not, and the measurements (z, R) of a valid pair (only a consistent pair is trusted)."""
         cfg = self.config
         std_min = (cfg.offset_meas_std_min, cfg.heading_meas_std_min)
-        sides: dict[str, tuple[RowLine | None, tuple[np.ndarray, np.ndarray] | None]] = {}
-        for name, line, side in (("left", left, 1.0), ("right", right, -1.0)):
-            if line is None:
-                sides[name] = (None, None)
-                continue
-            z, noise = lane_from_line(
-                line, side, cfg.row_spacing, rotation, std_min, cfg.fit_std_scale
-            )
-            sides[name] = (_check_line(line, z, self.state, self.cov, cfg, tracking), (z, noise))
-        left, left_meas = sides["left"]
-        right, right_meas = sides["right"]
-        if (
-            left is not None
-            and right is not None
-            and left.valid
-            and right.valid
-            and left_meas is not None  # a side's measurement is None exactly when its line is
-            and right_meas is not None
-        ):
-            width = perpendicular(left) - perpendicular(right)
-            if abs(width - cfg.row_spacing) > cfg.lane_width_tolerance:
-                if not tracking:
-                    left = reject(left, "lane_width")
-                    right = reject(right, "lane_width")
-                # keep the side that agrees better with the prediction
-                elif mahalanobis(left_meas, self.state, self.cov) <= mahalanobis(
-                    right_meas, self.state, self.cov
-                ):
-                    right = reject(right, "lane_width")
-                else:
-                    left = reject(left, "lane_width")
         measurements = []
-        if tracking:
-            measurements = [
-                meas
-                for line, meas in ((left, left_meas), (right, right_meas))
-                if line is not None and line.valid and meas is not None
-            ]
-        elif (
-            left is not None
-            and right is not None
-            and left.valid
-            and right.valid
-            and left_meas is not None
-            and right_meas is not None
+        for line, side in ((left, 1.0), (right, -1.0)):
+            if line is not None:
+                measurements.append(
+                    lane_from_line(
+                        line, side, cfg.row_spacing, rotation, std_min, cfg.fit_std_scale
+                    )
+                )
+        left = None if left is None else _check_line(left, cfg)
+        right = None if right is None else _check_line(right, cfg)
+        if left is None or right is None or not (left.valid and right.valid):
+            return left, right, []
+        if (
+            abs(perpendicular(left) - perpendicular(right) - cfg.row_spacing)
+            > cfg.lane_width_tolerance
         ):
-            # re-acquiring: only a consistent pair is trusted
-            measurements = [left_meas, right_meas]
+            return reject(left, "lane_width"), reject(right, "lane_width"), []
         return left, right, measurements
 
 
-def _check_line(
-    line: RowLine,
-    z: np.ndarray,
-    state: np.ndarray,
-    cov: np.ndarray,
-    cfg: RowPerceptionConfig,
-    tracking: bool,
-) -> RowLine:
-    """The line marked valid, or rejected with the first check it fails."""
+def _judged_line(row: np.ndarray, verdict: int) -> RowLine | None:
+    """The line of one side's row of the kernels' output with :func:`_track`'s verdict."""
+    if verdict == _NO_LINE:
+        return None
+    return row_line(row, REASONS[verdict])
+
+
+def _check_line(line: RowLine, cfg: RowPerceptionConfig) -> RowLine:
+    """While re-acquiring: the line marked valid, or rejected with the first check it fails."""
     if line.n_points < cfg.min_points:
         return reject(line, "few_points")
     if line.x_max - line.x_min < cfg.min_length:
         return reject(line, "short")
     if line.residual_std > cfg.max_residual_std:
         return reject(line, "residual")
-    if not tracking:
-        # re-acquiring: the sweep lined the rows up with x, so a row's line lies along x
-        if abs(math.atan(line.slope)) > cfg.max_heading_jump:
-            return reject(line, "heading_jump")
-    else:
-        offset_gate = cfg.max_offset_jump + cfg.gate_sigmas * math.sqrt(cov[0, 0])
-        heading_gate = cfg.max_heading_jump + cfg.gate_sigmas * math.sqrt(cov[1, 1])
-        if abs(z[0] - state[0]) > offset_gate:
-            return reject(line, "offset_jump")
-        if abs(z[1] - state[1]) > heading_gate:
-            return reject(line, "heading_jump")
+    # the sweep lined the rows up with x, so a row's line lies along x
+    if abs(math.atan(line.slope)) > cfg.max_heading_jump:
+        return reject(line, "heading_jump")
     return judged(line, "")
