@@ -87,7 +87,7 @@ from cropnav_gym.stack.estimation.mhe_nlp import (
 )
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
 from cropnav_gym.stack.solvers.casadi_call import BufferedCall
-from cropnav_gym.stack.solvers.fallback import Attempt, FallbackNlp, SolverCall
+from cropnav_gym.stack.solvers.fallback import Attempt, FallbackNlp, SolverCall, all_finite
 
 __all__ = ["Mhe", "MheConfig", "MheEstimate"]
 
@@ -561,7 +561,7 @@ class Mhe:
         if outcome.call is None:
             return "prediction", outcome.solve_time, None
         lam_x, lam_g = outcome.call.res["lam_x"], outcome.call.res["lam_g"]
-        finite = np.isfinite(lam_x).all() and np.isfinite(lam_g).all()
+        finite = all_finite(lam_x) and all_finite(lam_g)
         args = self.nlp.args
         args["lam_x0"][:] = lam_x if finite else 0.0
         args["lam_g0"][:] = lam_g if finite else 0.0

@@ -29,11 +29,13 @@ converged for one solver is its :attr:`Attempt.converged`.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+import numba
 import numpy as np
 
 __all__ = [
@@ -42,6 +44,7 @@ __all__ = [
     "FallbackNlp",
     "NlpOutcome",
     "SolverCall",
+    "all_finite",
     "reported_success",
 ]
 
@@ -65,6 +68,16 @@ class SolverCall(Protocol):
 
 
 logger = logging.getLogger(__name__)
+
+
+@numba.njit(cache=True, nogil=True)
+def all_finite(values: np.ndarray) -> bool:
+    """Whether every value is finite (``np.isfinite(values).all()`` in one compiled call: it
+    runs on every solve)."""
+    for value in values.ravel():  # noqa: SIM110 (a plain loop compiles to a tight one)
+        if not math.isfinite(value):
+            return False
+    return True
 
 
 def reported_success(stats: dict) -> bool:
@@ -175,7 +188,7 @@ class FallbackNlp:
         if not converged:
             stats.not_converged += 1
             return False
-        if not (np.isfinite(call.res["x"]).all() and self.valid(call)):
+        if not (all_finite(call.res["x"]) and self.valid(call)):
             stats.invalid += 1
             return False
         stats.accepted += 1
