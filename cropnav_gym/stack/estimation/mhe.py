@@ -74,9 +74,11 @@ import math
 from dataclasses import dataclass
 from typing import Literal, cast
 
+import numba
 import numpy as np
 
 from cropnav_gym.config import check_range
+from cropnav_gym.geometry import wrap_angle_compiled
 from cropnav_gym.stack.estimation.mhe_newton import MheNewtonCall
 from cropnav_gym.stack.estimation.mhe_nlp import (
     build_nlp,
@@ -86,6 +88,7 @@ from cropnav_gym.stack.estimation.mhe_nlp import (
     sqp_solver,
 )
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
+from cropnav_gym.stack.solvers.arc import sinc_pair
 from cropnav_gym.stack.solvers.casadi_call import BufferedCall
 from cropnav_gym.stack.solvers.fallback import Attempt, FallbackNlp, SolverCall, all_finite
 
@@ -97,6 +100,112 @@ SolverName = Literal["condensed", "sqp", "ipopt", "prediction", "none"]
 Transcription = Literal["single", "multiple"]
 MheSolver = Literal["condensed", "casadi"]
 SOLVERS = ("condensed", "casadi")  # MheConfig.solver's values
+
+
+# The window's bookkeeping around the solve, compiled (:meth:`Mhe.update`): some forty numpy
+# calls on arrays of a dozen numbers each cost more than the condensed solve itself. The
+# arithmetic is that of the numpy it replaced (KinodynamicModel.step, wrap_angle, np.clip).
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def _advance_window(
+    first: bool,
+    states: np.ndarray,
+    m_previous: np.ndarray,
+    command: tuple[float, float, float],
+    fix: tuple[float, float, float, float],
+    compass: tuple[float, float, float],
+    u: np.ndarray,
+    dts: np.ndarray,
+    z: np.ndarray,
+    w_gnss: np.ndarray,
+    w_compass: np.ndarray,
+    lam_g: np.ndarray,
+    x_prior: np.ndarray,
+    guess: np.ndarray,
+) -> None:
+    """The new epoch into the window, and the warm start ``guess`` from the last solution.
+
+    After the first epoch the inputs ``u``, ``dts`` and the multipliers ``lam_g`` shift by one
+    interval, the new interval's ``command`` ``(v, ω, dt)`` enters, and the guess is the last
+    solution's ``states`` shifted with its newest state stepped by Eq. (1) under
+    ``m_previous``'s μ, ν. The measurements shift by one epoch and the new one enters: ``fix``
+    ``(present, east, north, weight)`` (not present: the previous position repeated) and
+    ``compass`` ``(present, heading, weight)`` (not present: 0 with weight 0). The guess's
+    and the prior's headings then move by whole turns so that the first lies within π of 0.
+    """
+    if first:
+        guess[:] = states
+    else:
+        v, omega, dt = command
+        u[:-1] = u[1:]
+        u[-1, 0], u[-1, 1] = v, omega
+        dts[:-1] = dts[1:]
+        dts[-1] = dt
+        guess[:-1] = states[1:]
+        newest = states[-1]
+        half = 0.5 * m_previous[1] * omega * dt  # Eq. (1)'s arc step (KinodynamicModel.step)
+        chord = m_previous[0] * v * dt * sinc_pair(half)[0]
+        mid = newest[2] + half
+        guess[-1, 0] = newest[0] + chord * math.cos(mid)
+        guess[-1, 1] = newest[1] + chord * math.sin(mid)
+        guess[-1, 2] = newest[2] + 2.0 * half
+        if lam_g.size:
+            lam_g[:-3] = lam_g[3:]
+            lam_g[-3:] = 0.0
+    z[:-1] = z[1:]
+    w_gnss[:-1] = w_gnss[1:]
+    w_compass[:-1] = w_compass[1:]
+    if fix[0]:
+        z[-1, 0], z[-1, 1] = fix[1], fix[2]
+    else:
+        z[-1, 0], z[-1, 1] = z[-2, 0], z[-2, 1]
+    z[-1, 2] = compass[1] if compass[0] else 0.0
+    w_gnss[-1] = fix[3]
+    w_compass[-1] = compass[2] if compass[0] else 0.0
+    turns = np.rint(guess[0, 2] / _TWO_PI)  # round(): to the nearest, halves to even
+    if turns != 0.0:
+        for i in range(guess.shape[0]):
+            guess[i, 2] -= turns * _TWO_PI
+        x_prior[2] -= turns * _TWO_PI
+
+
+@_jit
+def _pose_problem(
+    guess: np.ndarray,
+    m_guess: np.ndarray,
+    x_arrival: np.ndarray,
+    m_arrival: np.ndarray,
+    arrival: np.ndarray,
+    lbx: np.ndarray,
+    ubx: np.ndarray,
+) -> tuple[float, float]:
+    """The arrival cost's centre ``arrival`` (``x_arrival``, ``m_arrival``'s μ, ν and its Δθ
+    wrapped), ``m_guess``'s Δθ within π of it, and Δθ's bounds in ``lbx``, ``ubx`` (within π
+    of its prior: the paper's [−π, π) without a bound at the ±π seam); returns the guess's
+    first position, the window-local frame's origin."""
+    offset_prior = wrap_angle_compiled(m_arrival[2])
+    m_guess[2] = offset_prior + wrap_angle_compiled(m_guess[2] - offset_prior)
+    arrival[0], arrival[1], arrival[2] = x_arrival[0], x_arrival[1], x_arrival[2]
+    arrival[3], arrival[4], arrival[5] = m_arrival[0], m_arrival[1], offset_prior
+    lbx[-1] = offset_prior - math.pi
+    ubx[-1] = offset_prior + math.pi
+    return guess[0, 0], guess[0, 1]
+
+
+@_jit
+def _place_solution(states: np.ndarray, m: np.ndarray, origin: tuple[float, float]) -> None:
+    """The window's ``states`` back from the window-local frame (``origin`` added) and ``m``'s
+    μ, ν clipped to [0, 1] as ``np.clip`` does, its Δθ wrapped, in place."""
+    for i in range(states.shape[0]):
+        states[i, 0] += origin[0]
+        states[i, 1] += origin[1]
+    for k in range(2):
+        value = m[k]
+        value = value if math.isnan(value) or value > 0.0 else 0.0
+        m[k] = value if math.isnan(value) or value < 1.0 else 1.0
+    m[2] = wrap_angle_compiled(m[2])
 
 
 @dataclass(frozen=True)
@@ -371,26 +480,15 @@ class Mhe:
             self._initialise(np.array([gnss_xy[0], gnss_xy[1], wrap_angle(heading + self._m[2])]))
 
         m_previous = self._m
-        if first:
-            guess = self._states.copy()
-        else:
-            self._push_input(v, omega, dt)
-            guess = np.empty_like(self._states)
-            guess[:-1] = self._states[1:]
-            guess[-1] = self.model.step(
-                self._states[-1], (v, omega), m_previous[0], m_previous[1], dt
-            )
-            lam_g = self.nlp.args["lam_g0"]
-            if lam_g.size:
-                lam_g[:-3] = lam_g[3:]
-                lam_g[-3:] = 0.0
-        self._push_measurement(gnss_xy, w_gnss, compass)
+        guess = np.empty_like(self._states)
+        _advance_window(
+            first, self._states, m_previous, (v, omega, float(dt)),
+            (0.0, 0.0, 0.0, w_gnss) if gnss_xy is None else (1.0, *gnss_xy, w_gnss),
+            (0.0, 0.0, 0.0) if compass is None else (1.0, compass, self._w_compass),
+            self._u, self._dt, self._z, self._w_gnss_window, self._w_compass_window,
+            self.nlp.args["lam_g0"], self._x_prior, guess,
+        )  # fmt: skip
         self._epochs += 1
-
-        turns = round(guess[0, 2] / _TWO_PI)
-        if turns:
-            guess[:, 2] -= turns * _TWO_PI
-            self._x_prior[2] -= turns * _TWO_PI
         # full once the first epoch of the window is one that an older solution also covered
         if self._epochs > cfg.horizon + 1:
             x_arrival, m_arrival = guess[0], m_previous
@@ -398,32 +496,22 @@ class Mhe:
         else:
             x_arrival, m_arrival = self._x_prior, self._m_prior
             w_x, w_m = self._w_x_prior, self._w_m_init
-        offset_prior = wrap_angle(float(m_arrival[2]))
         m_guess = m_previous.copy()
         if not self._course_checked:
             self._course_warm_start(guess, m_guess)
-        m_guess[2] = offset_prior + wrap_angle(float(m_guess[2]) - offset_prior)
-
-        origin_x, origin_y = float(guess[0, 0]), float(guess[0, 1])
-        arrival = self._arrival
-        arrival[:3] = x_arrival
-        arrival[3:5] = m_arrival[:2]
-        arrival[5] = offset_prior
-        self._fill_parameters(guess, m_guess, arrival, w_x, w_m)
         args = self.nlp.args
-        # Δθ within π of its prior: the paper's [−π, π) without a bound at the ±π seam
-        args["lbx"][-1] = offset_prior - math.pi
-        args["ubx"][-1] = offset_prior + math.pi
+        arrival = self._arrival
+        origin = _pose_problem(
+            guess, m_guess, x_arrival, m_arrival, arrival, args["lbx"], args["ubx"]
+        )
+        self._fill_parameters(guess, m_guess, arrival, w_x, w_m)
 
         solver, solve_time, call = self._solve()
         if call is None:
             states, m = guess, m_guess
         else:
             states, m = self._window_states(call), call.res["x"][-3:].copy()
-        states[:, 0] += origin_x
-        states[:, 1] += origin_y
-        m[0:2] = np.clip(m[0:2], 0.0, 1.0)
-        m[2] = wrap_angle(float(m[2]))
+        _place_solution(states, m, origin)
         self._states, self._m = states, m
         epochs = min(self._epochs, cfg.horizon + 1)
         newest = states[-1]
@@ -515,24 +603,6 @@ class Mhe:
         except (TypeError, ValueError, IndexError):
             return None
         return value if math.isfinite(value) else None
-
-    def _push_input(self, v: float, omega: float, dt: float) -> None:
-        self._u[:-1] = self._u[1:]
-        self._u[-1] = (v, omega)
-        self._dt[:-1] = self._dt[1:]
-        self._dt[-1] = dt
-
-    def _push_measurement(
-        self, gnss_xy: tuple[float, float] | None, w_gnss: float, compass: float | None
-    ) -> None:
-        z, w_gnss_window, w_compass_window = self._z, self._w_gnss_window, self._w_compass_window
-        z[:-1] = z[1:]
-        w_gnss_window[:-1] = w_gnss_window[1:]
-        w_compass_window[:-1] = w_compass_window[1:]
-        z[-1, :2] = z[-2, :2] if gnss_xy is None else gnss_xy
-        z[-1, 2] = 0.0 if compass is None else compass
-        w_gnss_window[-1] = w_gnss
-        w_compass_window[-1] = 0.0 if compass is None else self._w_compass
 
     def _fill_parameters(
         self,
