@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike
 from cropnav_gym.config import check_range
 from cropnav_gym.geometry import wrap_angle_compiled
 from cropnav_gym.stack.model import KinodynamicModel, wrap_angle
+from cropnav_gym.stack.solvers.fallback import all_finite
 
 __all__ = ["Ekf", "EkfConfig"]
 
@@ -174,7 +175,7 @@ class Ekf:
             correction, if ``z`` is not three finite numbers (a failed MHE output is skipped).
         """
         z = np.asarray(z, dtype=float)
-        if z.shape != (3,) or not np.all(np.isfinite(z)):
+        if z.shape != (3,) or not all_finite(z):
             return np.full(3, np.nan)
         r = self._mhe_covariance if covariance is None else np.asarray(covariance, dtype=float)
         self.state, self.covariance, innovation = self.update_step(

@@ -394,10 +394,10 @@ class RowPerception:
             self._grow(points_body.shape[0])
         state, cov = self.state.copy(), self.cov.copy()
         self._blind_time += dt
-        measurements, verdicts = self._measurements, self._verdicts
+        measurements, verdicts, lines = self._measurements, self._verdicts, self._lines
         n_roi, rotation, conflict = _track(
             points_body, state, cov, (float(u[0]), float(u[1]), float(mu), float(nu), float(dt)),
-            self._params, self._floors, self._roi, self._expected, self._lines, self._work,
+            self._params, self._floors, self._roi, self._expected, lines, self._work,
             self._counts, self._mask, measurements, verdicts,
         )  # fmt: skip
         if conflict:  # both lines valid, not a lane apart: keep the one nearer the prediction
@@ -417,8 +417,10 @@ class RowPerception:
             phi=float(state[1]),
             d_lane_std=math.sqrt(cov[0, 0]),
             phi_std=math.sqrt(cov[1, 1]),
-            left=_judged_line(self._lines[0], left_verdict),
-            right=_judged_line(self._lines[1], right_verdict),
+            left=None if left_verdict == _NO_LINE else row_line(lines[0], REASONS[left_verdict]),
+            right=(
+                None if right_verdict == _NO_LINE else row_line(lines[1], REASONS[right_verdict])
+            ),
             n_roi=int(n_roi),
             rotation=rotation,
             updated=updated,
@@ -520,13 +522,6 @@ class RowPerception:
         ):
             return reject(left, "lane_width"), reject(right, "lane_width"), []
         return left, right, measurements
-
-
-def _judged_line(row: np.ndarray, verdict: int) -> RowLine | None:
-    """The line of one side's row of the kernels' output with :func:`_track`'s verdict."""
-    if verdict == _NO_LINE:
-        return None
-    return row_line(row, REASONS[verdict])
 
 
 def _check_line(line: RowLine, cfg: RowPerceptionConfig) -> RowLine:
