@@ -34,7 +34,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import casadi as ca
 import numba
@@ -226,6 +226,24 @@ class Mpc:
         args["lbg"][:] = np.r_[np.zeros(self._n_x), np.full(2 * n, -vmax)]
         args["ubg"][:] = np.r_[np.zeros(self._n_x), np.full(2 * n, vmax)]
         self.reset()
+        if cfg.solver == "condensed" and not Mpc._kernels_loaded:
+            Mpc._kernels_loaded = True
+            self._load_kernels()
+
+    #: Whether this process has loaded the condensed solver's compiled kernels.
+    _kernels_loaded: ClassVar[bool] = False
+
+    def _load_kernels(self) -> None:
+        """Loads the compiled kernels of a solve (from numba's cache, or compiles them) at
+        construction, so that a first solve is not a tenth of a second: two solves, cold and
+        warm-started, of a throwaway controller that shares no buffer with this one."""
+        n = self.config.horizon
+        spare = Mpc(self.config, skid=self.skid, wheel_speed_max=self.wheel_speed_max)
+        states = np.zeros((n + 1, 3))
+        states[:, 0] = np.linspace(0.0, 0.5 * n * self.config.dt, n + 1)
+        inputs = np.tile([0.5, 0.0], (n, 1))
+        for _ in range(2):
+            spare.solve(np.zeros(3), states, inputs, 1.0, 1.0)
 
     def _condensed_attempts(self) -> list[Attempt]:
         """The structured SQP, then the same from the reference inputs with more iterations."""

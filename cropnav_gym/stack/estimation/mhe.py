@@ -72,7 +72,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, cast
+from typing import ClassVar, Literal, cast
 
 import numba
 import numpy as np
@@ -380,6 +380,20 @@ class Mhe:
         self._w_compass = 1.0 / cfg.compass_std**2
         self._arrival = np.zeros(6)  # (x̃_k, m̃) of this window, world frame
         self.reset()
+        if cfg.solver == "condensed" and not Mhe._kernels_loaded:
+            Mhe._kernels_loaded = True
+            self._load_kernels()
+
+    #: Whether this process has loaded the condensed solver's compiled kernels.
+    _kernels_loaded: ClassVar[bool] = False
+
+    def _load_kernels(self) -> None:
+        """Loads the compiled kernels of an update (from numba's cache, or compiles them) at
+        construction, so that a first update is not a fifth of a second: a few epochs of a
+        throwaway estimator that shares no buffer with this one."""
+        spare = Mhe(self.config, KinodynamicModel())
+        for epoch in range(3):
+            spare.update((0.1 * epoch, 0.0), 0.02, 0.0, (0.5, 0.0), 0.2)
 
     def reset(
         self,
