@@ -439,7 +439,9 @@ class ReadingGate:
         """Forgets the consecutive outliers of a sensor (its prediction was restarted)."""
         self._outliers[sensor] = 0
 
-    def gnss_distance(self, innovation: np.ndarray, std: float, variance: float) -> float:
+    def gnss_distance(
+        self, innovation: tuple[float, float] | np.ndarray, std: float, variance: float
+    ) -> float:
         """A fix's distance from the EKF position in units of its gate.
 
         Args:

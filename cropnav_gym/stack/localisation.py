@@ -203,7 +203,7 @@ class Localiser:
         if not gnss_ok and compass is None:
             return "", 0.0  # nothing left to fuse: the next epoch spans this one
         count = self._command_count
-        u_mean = np.array([self._command_sum[0] / count, self._command_sum[1] / count])
+        u_mean = (self._command_sum[0] / count, self._command_sum[1] / count)
         span = cfg.control_period * count
         estimate = self.mhe.update(
             (float(fix[GnssField.EAST]), float(fix[GnssField.NORTH])) if gnss_ok else None,
@@ -228,15 +228,15 @@ class Localiser:
     def _outliers(self, fix: np.ndarray, compass: float | None) -> tuple[bool, float | None]:
         """The outlier gate on a fresh fix and the compass against the EKF's prediction:
         whether the fix is kept, and the compass reading if kept."""
-        x, y, theta = self.ekf.state
+        x, y, theta = self.ekf.state.tolist()
         covariance = self.ekf.covariance
         variance = max(float(covariance[0, 0]), float(covariance[1, 1]))
-        innovation = np.array([fix[GnssField.EAST] - x, fix[GnssField.NORTH] - y])
+        innovation = (float(fix[GnssField.EAST]) - x, float(fix[GnssField.NORTH]) - y)
         gnss_ok = not self.gate.outlier(
             "gnss", self.gate.gnss_distance(innovation, float(fix[GnssField.STD]), variance)
         )
         if compass is not None:
-            turned = wrap_angle(compass + self._offset - float(theta))
+            turned = wrap_angle(compass + self._offset - theta)
             heading = self.gate.compass_distance(turned, float(covariance[2, 2]))
             if self.gate.outlier("compass", heading):
                 compass = None
@@ -246,13 +246,13 @@ class Localiser:
         """Whether fresh fixes or the compass have jumped away from the estimate at
         ``relocation_epochs`` consecutive epochs."""
         cfg = self.config
-        x, y, theta = self.ekf.state
+        x, y, theta = self.ekf.state.tolist()
         moved = (
             math.hypot(float(fix[GnssField.EAST]) - x, float(fix[GnssField.NORTH]) - y)
             > cfg.relocation_distance
         )
         turned = compass is not None and (
-            abs(wrap_angle(compass + self._offset - float(theta))) > cfg.relocation_heading
+            abs(wrap_angle(compass + self._offset - theta)) > cfg.relocation_heading
         )
         self._far_fixes = self._far_fixes + 1 if moved or turned else 0
         return self._far_fixes >= cfg.relocation_epochs

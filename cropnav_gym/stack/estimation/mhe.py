@@ -583,7 +583,10 @@ class Mhe:
     @staticmethod
     def _checked_input(u_mean: tuple[float, float] | np.ndarray) -> tuple[float, float]:
         try:
-            v, omega = np.asarray(u_mean, dtype=float).reshape(2).tolist()
+            if isinstance(u_mean, tuple) and len(u_mean) == 2:  # the localiser's: no array
+                v, omega = float(u_mean[0]), float(u_mean[1])
+            else:
+                v, omega = np.asarray(u_mean, dtype=float).reshape(2).tolist()
         except (TypeError, ValueError) as err:
             raise ValueError(f"u_mean: expected 2 numbers (v, ω), got {u_mean!r}") from err
         if not (math.isfinite(v) and math.isfinite(omega)):
@@ -597,7 +600,10 @@ class Mhe:
         if z_gnss is None or not gnss_fix > 0:
             return None, 0.0
         try:
-            east, north = np.asarray(z_gnss, dtype=float).reshape(2).tolist()
+            if isinstance(z_gnss, tuple) and len(z_gnss) == 2:  # the localiser's: no array
+                east, north = float(z_gnss[0]), float(z_gnss[1])
+            else:
+                east, north = np.asarray(z_gnss, dtype=float).reshape(2).tolist()
             std = float(gnss_std)
         except (TypeError, ValueError):
             return None, 0.0
@@ -612,6 +618,8 @@ class Mhe:
         """The compass reading [rad], or None if missing or not finite."""
         if z_compass is None:
             return None
+        if isinstance(z_compass, float):  # the localiser's: no array
+            return z_compass if math.isfinite(z_compass) else None
         try:
             value = float(np.asarray(z_compass, dtype=float).reshape(-1)[0])
         except (TypeError, ValueError, IndexError):
