@@ -443,3 +443,24 @@ def test_a_step_is_sense_then_decide_and_each_half_runs_once():
         obs, *_ = env.step(action)
     assert halves.supervisor.mode is Mode.IN_ROW
     env.close()
+
+
+def test_the_telemetry_is_built_once_per_step_when_read():
+    env = gym.make("CropNav-v0")
+    obs, info = env.reset(seed=3)
+    agent = CropNavAgent()
+    agent.reset(info)
+    assert agent.telemetry is None
+    before = agent.rejected
+    obs["lidar"][:2] = math.nan
+    action, _ = agent.predict(obs)
+    first = agent.telemetry
+    assert first is agent.telemetry  # built once, then kept
+    assert first.rejected["lidar"] == 2 == agent.rejected["lidar"] - before["lidar"]
+    assert first.wheels == pytest.approx(tuple(action * agent.config.wheel_speed_max), rel=1e-6)
+    obs, *_ = env.step(action)
+    agent.predict(obs)
+    assert agent.telemetry is not first and agent.telemetry.rejected["lidar"] == 0
+    agent.reset(info)
+    assert agent.telemetry is None
+    env.close()

@@ -207,3 +207,20 @@ def test_simulator_drive_tracks_truth(seed: int) -> None:
     # plant's side slip and motor mismatch, which the model leaves out, eat into its margin
     assert open_rms[0] < 0.98 * open_rms[2]
     assert open_rms[0] < 0.06
+
+
+def test_the_ekf_says_whether_its_prediction_is_finite():
+    ekf = Ekf()
+    ekf.reset((0.0, 0.0, 0.0))
+    ekf.predict_imu(0.5, np.full(10, 0.1), 1.0, 0.01)
+    assert ekf.finite and np.all(np.isfinite(ekf.state))
+    ekf.predict_imu(0.5, np.array([0.1, math.inf]), 1.0, 0.01)
+    assert not ekf.finite and not np.all(np.isfinite(ekf.state))
+    ekf.predict_imu(0.5, np.zeros(0), 1.0, 0.01)  # no samples: the state as it is
+    assert not ekf.finite
+    ekf.reset((1.0, 2.0, 0.3))
+    assert ekf.finite
+    ekf.covariance = ekf.covariance.copy()
+    ekf.covariance[2, 1] = math.nan
+    ekf.predict_imu(0.5, np.zeros(0), 1.0, 0.01)
+    assert not ekf.finite

@@ -1,5 +1,5 @@
-"""The per-step glue between the stack's compiled kernels: the gate's one-pass read, the EKF's
-finite flag and the telemetry built when it is read."""
+"""The validity gate (:class:`~cropnav_gym.stack.gates.ReadingGate`): its one-pass read of an
+observation, what it drops and how it counts the drops."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import pytest
 
 from cropnav_gym.geometry import LidarGeometry
 from cropnav_gym.readings import GNSS_LATLON_SIZE, GnssField
-from cropnav_gym.stack.estimation.ekf import Ekf
 from cropnav_gym.stack.gates import ReadingGate
 
 GRAVITY = 9.81
@@ -94,46 +93,3 @@ def test_the_latlon_layout_reads_its_local_fields(gate):
     obs = observation(gate.lidar)
     obs["gnss"] = np.concatenate([obs["gnss"], np.zeros(GNSS_LATLON_SIZE - len(obs["gnss"]))])
     assert gate.read(obs, 0.0).fix.tolist() == pytest.approx([3.0, -2.0, 0.02, 3.0])
-
-
-def test_the_ekf_says_whether_its_prediction_is_finite():
-    ekf = Ekf()
-    ekf.reset((0.0, 0.0, 0.0))
-    ekf.predict_imu(0.5, np.full(10, 0.1), 1.0, 0.01)
-    assert ekf.finite and np.all(np.isfinite(ekf.state))
-    ekf.predict_imu(0.5, np.array([0.1, math.inf]), 1.0, 0.01)
-    assert not ekf.finite and not np.all(np.isfinite(ekf.state))
-    ekf.predict_imu(0.5, np.zeros(0), 1.0, 0.01)  # no samples: the state as it is
-    assert not ekf.finite
-    ekf.reset((1.0, 2.0, 0.3))
-    assert ekf.finite
-    ekf.covariance = ekf.covariance.copy()
-    ekf.covariance[2, 1] = math.nan
-    ekf.predict_imu(0.5, np.zeros(0), 1.0, 0.01)
-    assert not ekf.finite
-
-
-def test_the_telemetry_is_built_once_per_step_when_read():
-    import gymnasium as gym
-
-    import cropnav_gym  # noqa: F401 (registers the envs)
-    from cropnav_gym.stack.agent import CropNavAgent
-
-    env = gym.make("CropNav-v0")
-    obs, info = env.reset(seed=3)
-    agent = CropNavAgent()
-    agent.reset(info)
-    assert agent.telemetry is None
-    before = agent.rejected
-    obs["lidar"][:2] = math.nan
-    action, _ = agent.predict(obs)
-    first = agent.telemetry
-    assert first is agent.telemetry  # built once, then kept
-    assert first.rejected["lidar"] == 2 == agent.rejected["lidar"] - before["lidar"]
-    assert first.wheels == pytest.approx(tuple(action * agent.config.wheel_speed_max), rel=1e-6)
-    obs, *_ = env.step(action)
-    agent.predict(obs)
-    assert agent.telemetry is not first and agent.telemetry.rejected["lidar"] == 0
-    agent.reset(info)
-    assert agent.telemetry is None
-    env.close()
