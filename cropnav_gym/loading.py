@@ -46,6 +46,7 @@ class TrainedRun:
     env_id: str  # the registered id it was trained on
     env_kwargs: dict[str, Any]  # gym.make(env_id, **env_kwargs), as trained
     model: Path  # the model zip: the one named, else the folder's model.zip
+    algo: str = "ppo"  # the algorithm its recipe names (cropnav_gym.rl.recipe.ALGOS)
 
     @property
     def config(self) -> Path:
@@ -92,8 +93,13 @@ def trained_run(path: str | Path) -> TrainedRun:
     env_kwargs = (recipe or {}).get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict) or not all(isinstance(k, str) for k in env_kwargs):
         raise ConfigError(f"{config_path}: {env_id}.env_kwargs must be a mapping of names")
+    from cropnav_gym.rl.recipe import ALGOS
+
+    algo = (recipe or {}).get("algo", "ppo")
+    if algo not in ALGOS:
+        raise ConfigError(f"{config_path}: {env_id}.algo must be one of {list(ALGOS)}, got {algo!r}")
     _check_state(folder, env_id)
-    return TrainedRun(folder, env_id, dict(env_kwargs), model)
+    return TrainedRun(folder, env_id, dict(env_kwargs), model, algo)
 
 
 def _check_state(folder: Path, env_id: str) -> None:
@@ -164,7 +170,7 @@ def load(
     recorded = f"{run.config} ({run.env_id}.env_kwargs)"
     env = _make(run.env_id, render_mode, run.env_kwargs, env_kwargs, recorded)
     try:
-        agent = _load_trained(run.model, env.observation_space, env.action_space)
+        agent = _load_trained(run.model, env.observation_space, env.action_space, run.algo)
     except BaseException:
         env.close()
         raise

@@ -3,22 +3,27 @@
 :func:`cropnav_gym.rl.train.train` trains one env id's recipe into a run folder,
 ``<out>/<recipe stem>/<env id>_seed<seed>/`` (:func:`run_folder`)::
 
-    config.yml          the recipe used, as ``{env id: {...}}``: itself a recipe file
+    config.yml          the recipe used, as ``{env id: {...}}``: itself a recipe file; its
+                        ``algo`` names the algorithm
     state.json          timesteps done, seed, recipe hash, the checkpoint to resume from
-    checkpoints/        ppo_<timesteps>_steps.zip, every ``checkpoint_freq`` env steps
+    checkpoints/        <algo>_<timesteps>_steps.zip, every ``checkpoint_freq`` env steps; for
+                        an off-policy algorithm (SAC, QR-DQN) with its replay buffer,
+                        <algo>_<timesteps>_steps_replay_buffer.pkl, kept for the
+                        KEPT_BUFFERS newest checkpoints
     evaluations.json    every evaluation: timesteps, mean and std reward, each episode's values
     episodes.json       the training episodes (VecMonitor): timesteps at their end, reward, length
     imitation.json      the imitation's report, for a recipe that imitates the stack first
     best_model.zip      the model with the best mean evaluation reward so far
     model.zip           the final model
     training_curve.png  evaluation mean ± std and the training episodes' rewards vs timesteps
-    tb/PPO_1/           TensorBoard event files
+    tb/<ALGO>_1/        TensorBoard event files
 
 Every file is written atomically (a temporary file beside it, then ``os.replace``) and
-``state.json`` after the files it refers to, so an interrupted run always points at a complete
-checkpoint. Evaluations and checkpoints happen at rollout boundaries, right after a PPO update,
-so their timesteps are multiples of ``n_steps * n_envs``; so is the final count, the first such
-multiple at or above ``n_timesteps``.
+``state.json`` after the files it refers to (a replay buffer before its model zip), so an
+interrupted run always points at a complete checkpoint. Evaluations and checkpoints happen at
+rollout boundaries, right after an update, so their timesteps are multiples of the recipe's
+``rollout`` (``n_steps * n_envs`` for PPO, ``train_freq * n_envs`` off-policy); so is the final
+count, the first such multiple at or above ``n_timesteps``.
 
 Resume: a run folder whose ``state.json`` names a checkpoint of the same recipe (the same
 :func:`~cropnav_gym.rl.recipe.recipe_hash`, which leaves ``n_timesteps`` out so that a run can
@@ -31,9 +36,10 @@ part of the run is redone. A run folder holding a different recipe is refused
 Damaged files (a disk that filled up, a copy cut short, a file from elsewhere) are checked for
 before they are used, and each one passed over is named in a :mod:`logging` warning:
 
-- a checkpoint is used only if it loads as a PPO model (not another algorithm's zip, which
-  ``PPO.load`` would accept) with the env's spaces, the recipe's rollout and update settings
-  and the env steps its name and ``state.json`` say; otherwise the newest intact one of
+- a checkpoint is used only if it loads as a model of the recipe's algorithm (not another
+  algorithm's zip, which ``PPO.load`` would accept) with the env's spaces, the recipe's rollout
+  and update settings, the env steps its name and ``state.json`` say and, off-policy, an
+  intact replay buffer of the env's spaces; otherwise the newest intact one of
   ``checkpoints/`` is, and with none left :class:`~cropnav_gym.errors.RunFileError` says so
   in one line (the CLI exits 2);
 - a damaged ``state.json`` is rebuilt from ``config.yml`` and the newest checkpoint;
@@ -66,11 +72,12 @@ import yaml
 from cropnav_gym.config import ConfigError, from_dict, to_dict
 from cropnav_gym.errors import RunFileError
 from cropnav_gym.fileio import write_atomic, write_text_atomic
-from cropnav_gym.rl.recipe import Recipe, load_recipe, recipe_hash, recipe_identity
+from cropnav_gym.rl.algorithms import ALGORITHMS, Algorithm, algorithm_of
+from cropnav_gym.rl.recipe import AnyRecipe, load_recipe, recipe_hash, recipe_identity
 from cropnav_gym.version import __version__
 
 if TYPE_CHECKING:
-    from stable_baselines3 import PPO
+    from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import VecEnv
 
 logger = logging.getLogger(__name__)
@@ -87,6 +94,11 @@ RUN_FILES = (
     "training_curve.png",
 )
 RUN_FOLDERS = ("checkpoints", "tb")
+#: Off-policy checkpoints whose replay buffer is kept, the newest: a buffer is the bulk of a
+#: checkpoint, and two let a resume pass over a damaged newest one.
+KEPT_BUFFERS = 2
+#: What a checkpoint's replay buffer is called, after the zip's stem.
+BUFFER_SUFFIX = "_replay_buffer.pkl"
 
 
 @dataclass(frozen=True)
@@ -196,13 +208,13 @@ def run_folder(out_dir: str | Path, recipe_name: str, env_id: str, seed: int) ->
     return Path(out_dir) / recipe_name / f"{env_id}_seed{seed}"
 
 
-def write_config(path: Path, env_id: str, config: Recipe) -> None:
+def write_config(path: Path, env_id: str, config: AnyRecipe) -> None:
     """The run's ``config.yml``: its recipe keyed by env id, as rl-baselines3-zoo writes it."""
     text = yaml.safe_dump({env_id: to_dict(config)}, sort_keys=False)
     write_text_atomic(path, text)
 
 
-def save_model(model: PPO, path: Path) -> None:
+def save_model(model: BaseAlgorithm, path: Path) -> None:
     """``model.save`` to ``path``, atomically."""
 
     def write(temp_name: str) -> None:
@@ -210,6 +222,27 @@ def save_model(model: PPO, path: Path) -> None:
             model.save(handle)
 
     write_atomic(path, write)
+
+
+def buffer_path(checkpoint: Path) -> Path:
+    """Where the replay buffer of the checkpoint zip ``checkpoint`` is kept."""
+    return checkpoint.with_name(checkpoint.stem + BUFFER_SUFFIX)
+
+
+def save_replay_buffer(model: Any, path: Path) -> None:
+    """``model.save_replay_buffer`` to ``path``, atomically."""
+
+    def write(temp_name: str) -> None:
+        with open(temp_name, "wb") as handle:
+            model.save_replay_buffer(handle)
+
+    write_atomic(path, write)
+
+
+def prune_buffers(run_dir: Path, algo: str) -> None:
+    """Delete the replay buffers of all but the :data:`KEPT_BUFFERS` newest checkpoints."""
+    for path, _ in checkpoint_candidates(run_dir, None, algo)[KEPT_BUFFERS:]:
+        buffer_path(path).unlink(missing_ok=True)
 
 
 def versions() -> dict[str, str]:
@@ -254,14 +287,14 @@ def resume_state(run_dir: Path, env_id: str) -> RunState | None:
     except ConfigError as error:
         problem = " ".join(str(error).split())
     logger.warning("%s is damaged (%s): rebuilding it from the run's files", run_dir, problem)
-    numbered = [
-        candidate for candidate in checkpoint_candidates(run_dir, None) if candidate[0].is_file()
-    ]
+    numbered: list[tuple[Path, int]] = []
     try:
         config = load_recipe(run_dir / "config.yml", env_id)
     except ConfigError as error:
         config_problem = " ".join(str(error).split())
     else:
+        candidates = checkpoint_candidates(run_dir, None, config.algo)
+        numbered = [candidate for candidate in candidates if candidate[0].is_file()]
         config_problem = None if numbered else "no checkpoints"
     if config_problem is not None:
         raise RunFileError(
@@ -289,7 +322,7 @@ def clear_run(run_dir: Path) -> None:
 
 
 def check_same_recipe(
-    run_dir: Path, state: RunState, digest: str, env_id: str, config: Recipe
+    run_dir: Path, state: RunState, digest: str, env_id: str, config: AnyRecipe
 ) -> None:
     """Refuse to resume a run in ``run_dir`` that was started with another recipe.
 
@@ -332,27 +365,31 @@ LOAD_ERRORS = (
 
 #: What a PPO zip holds and an A2C one does not, so that a zip of another algorithm, which
 #: stable-baselines3's ``PPO.load`` accepts, is told apart.
-PPO_ONLY_KEYS = ("batch_size", "n_epochs", "clip_range")
+PPO_ONLY_KEYS = ALGORITHMS["ppo"].only_keys
 
 
 class _UnusableCheckpointError(Exception):
     """Why a checkpoint cannot be resumed from."""
 
 
-def checkpoint_candidates(run_dir: Path, state: RunState | None) -> list[tuple[Path, int]]:
+def checkpoint_candidates(
+    run_dir: Path, state: RunState | None, algo: str = "ppo"
+) -> list[tuple[Path, int]]:
     """The zips a resume may start from, with the env steps each must hold: the one
-    ``state`` names, then ``checkpoints/ppo_<steps>_steps.zip`` newest first."""
+    ``state`` names, then ``checkpoints/<algo>_<steps>_steps.zip`` newest first."""
     candidates = [] if state is None else [(run_dir / state.checkpoint, state.num_timesteps)]
     numbered = []
-    for path in (run_dir / "checkpoints").glob("ppo_*_steps.zip"):
-        steps = path.name.removeprefix("ppo_").removesuffix("_steps.zip")
+    for path in (run_dir / "checkpoints").glob(f"{algo}_*_steps.zip"):
+        steps = path.name.removeprefix(f"{algo}_").removesuffix("_steps.zip")
         if steps.isdigit():
             numbered.append((path, int(steps)))
     numbered.sort(key=lambda candidate: candidate[1], reverse=True)
     return candidates + [c for c in numbered if c not in candidates]
 
 
-def newest_usable_checkpoint(run_dir: Path, state: RunState, config: Recipe, env: VecEnv) -> PPO:
+def newest_usable_checkpoint(
+    run_dir: Path, state: RunState, config: AnyRecipe, env: VecEnv
+) -> BaseAlgorithm:
     """The first of :func:`checkpoint_candidates` that :func:`_load_usable` accepts; each
     one passed over is named in a warning.
 
@@ -360,9 +397,10 @@ def newest_usable_checkpoint(run_dir: Path, state: RunState, config: Recipe, env
         RunFileError: none is usable.
     """
     rejected = []
-    for path, steps in checkpoint_candidates(run_dir, state):
+    algorithm = ALGORITHMS[config.algo]
+    for path, steps in checkpoint_candidates(run_dir, state, algorithm.name):
         try:
-            model = _load_usable(path, steps, config, env, run_dir)
+            model = _load_usable(path, steps, config, env, run_dir, algorithm)
         except _UnusableCheckpointError as error:
             logger.warning("%s is not usable, passed over: %s", path, error)
             rejected.append(path.relative_to(run_dir).as_posix())
@@ -376,15 +414,16 @@ def newest_usable_checkpoint(run_dir: Path, state: RunState, config: Recipe, env
     )
 
 
-def _load_usable(path: Path, steps: int, config: Recipe, env: VecEnv, run_dir: Path) -> PPO:
-    """The PPO in ``path`` if it is one this run can go on from: a complete zip of a PPO model
-    with ``config``'s rollout and update settings, ``steps`` env steps done, and the spaces
-    of ``env`` (which ``PPO.load`` checks).
+def _load_usable(
+    path: Path, steps: int, config: AnyRecipe, env: VecEnv, run_dir: Path, algorithm: Algorithm
+) -> BaseAlgorithm:
+    """The model in ``path`` if it is one this run can go on from: a complete zip of a model of
+    ``algorithm`` with ``config``'s rollout and update settings, ``steps`` env steps done, the
+    spaces of ``env`` (which ``load`` checks) and, off-policy, its replay buffer beside it.
 
     Raises:
         _UnusableCheckpointError: what is wrong with it.
     """
-    from stable_baselines3 import PPO
     from stable_baselines3.common.save_util import load_from_zip_file
 
     if not path.is_file():
@@ -393,17 +432,23 @@ def _load_usable(path: Path, steps: int, config: Recipe, env: VecEnv, run_dir: P
         data, _, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
         if data is None:
             raise _UnusableCheckpointError("it holds no model data")
-        missing = [key for key in PPO_ONLY_KEYS if key not in data]
+        missing = [key for key in algorithm.only_keys if key not in data]
         if missing:
-            raise _UnusableCheckpointError(f"not a PPO model (no {', '.join(missing)})")
-        model = PPO.load(path, env=env, device="cpu", tensorboard_log=str(run_dir / "tb"))
+            raise _UnusableCheckpointError(
+                f"not a {algorithm.title} model (no {', '.join(missing)})"
+            )
+        if not algorithm.holds(data):
+            raise _UnusableCheckpointError(f"not a {algorithm.title} model (its policy class)")
+        model = algorithm.model().load(
+            path, env=env, device="cpu", tensorboard_log=str(run_dir / "tb")
+        )
     except LOAD_ERRORS as error:
         reason = " ".join(str(error).split())[:200]
         raise _UnusableCheckpointError(f"{type(error).__name__}: {reason}") from None
     differing = [
         key
-        for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "n_envs")
-        if getattr(model, key) != getattr(config, key)
+        for key in algorithm.checked
+        if algorithm.setting(model, key) != getattr(config, key)
     ]
     if differing:
         raise _UnusableCheckpointError(
@@ -413,7 +458,35 @@ def _load_usable(path: Path, steps: int, config: Recipe, env: VecEnv, run_dir: P
         raise _UnusableCheckpointError(
             f"it holds {model.num_timesteps} env steps, its name or state.json says {steps}"
         )
+    if algorithm.off_policy:
+        _load_buffer(model, buffer_path(path), env)
     return model
+
+
+def _load_buffer(model: Any, path: Path, env: VecEnv) -> None:
+    """Load the replay buffer at ``path`` into ``model``, checked against ``env``.
+
+    Raises:
+        _UnusableCheckpointError: it is missing, damaged, or of other spaces or envs.
+    """
+    if not path.is_file():
+        raise _UnusableCheckpointError(f"its replay buffer {path.name} is missing")
+    try:
+        model.load_replay_buffer(path)
+    except Exception as error:  # as _damaged: unpickling damaged bytes raises anything
+        reason = " ".join(str(error).split())[:200]
+        raise _UnusableCheckpointError(
+            f"its replay buffer {path.name} is damaged ({type(error).__name__}: {reason})"
+        ) from None
+    buffer = model.replay_buffer
+    if (
+        buffer.observation_space != env.observation_space
+        or buffer.action_space != env.action_space
+        or buffer.n_envs != env.num_envs
+    ):
+        raise _UnusableCheckpointError(
+            f"its replay buffer {path.name} is of other spaces or another number of envs"
+        )
 
 
 def _read_history_file(path: Path, check: Callable[[Any], str | None]) -> dict[str, Any] | None:
@@ -484,27 +557,28 @@ def _load_trained(
     path: str | Path,
     observation_space: gym.Space | None = None,
     action_space: gym.Space | None = None,
-) -> PPO:
+    algo: str = "ppo",
+) -> BaseAlgorithm:
     """A trained agent's model, for evaluation: a model zip, or a folder holding ``model.zip``.
 
-    :func:`cropnav_gym.load` is the public loader (the agent with the env its folder recorded);
-    this reads the model it finds.
+    :func:`cropnav_gym.load` is the public loader (the agent with the env its folder recorded,
+    and the algorithm its ``config.yml`` names); this reads the model it finds.
 
     The file named is the file loaded: ``path`` ending in ``.zip`` is that zip, whatever its
     name. The model is checked before it is returned: a zip that is cut short, damaged, of
-    another algorithm or without its policy, and, where ``observation_space`` and
+    another algorithm than ``algo`` or without its policy, and, where ``observation_space`` and
     ``action_space`` are given (the env it is to drive), a policy made for other spaces, are
     refused. The returned model's ``predict(observation, state=None, episode_start=None,
     deterministic=True)`` is the policy interface the CropNav stack's agent also has.
 
     Raises:
         FileNotFoundError: no such zip.
-        ConfigError: the zip is damaged, not a PPO model, or for other spaces; the message
-            names the file.
+        ConfigError: the zip is damaged, not a model of ``algo``, or for other spaces; the
+            message names the file.
     """
-    from stable_baselines3 import PPO
     from stable_baselines3.common.save_util import load_from_zip_file
 
+    algorithm = ALGORITHMS[algo]
     path = Path(path)
     zip_path = path / "model.zip" if path.is_dir() else path
     if not zip_path.is_file():
@@ -513,9 +587,9 @@ def _load_trained(
         data, _, _ = load_from_zip_file(zip_path, device="cpu", print_system_info=False)
     except Exception as error:  # see _damaged: any error is the file's damage
         raise _damaged(zip_path, error) from None
-    problem = _model_data_problem(data)
+    problem = _model_data_problem(data, algorithm)
     if problem is not None:
-        raise ConfigError(f"{zip_path}: not a trained PPO agent ({problem})")
+        raise ConfigError(f"{zip_path}: not a trained {algorithm.title} agent ({problem})")
     for what, wanted in (("observation", observation_space), ("action", action_space)):
         recorded = data[f"{what}_space"]
         if wanted is not None and recorded != wanted:
@@ -525,7 +599,7 @@ def _load_trained(
                 "kwargs) are of different tasks"
             )
     try:
-        return PPO.load(zip_path, device="cpu")
+        return algorithm.model().load(zip_path, device="cpu")
     except Exception as error:  # see _damaged: any error is the file's damage
         raise _damaged(zip_path, error) from None
 
@@ -544,16 +618,22 @@ def _damaged(path: Path, error: Exception) -> ConfigError:
     )
 
 
-def _model_data_problem(data: Any) -> str | None:
-    """What is missing from a model zip's ``data`` for a PPO agent to act, or ``None``."""
+def _model_data_problem(data: Any, algorithm: Algorithm) -> str | None:
+    """What is missing from a model zip's ``data`` for an agent of ``algorithm`` to act, or
+    ``None``."""
     if not isinstance(data, dict):
         return "it holds no readable model data: damaged or cut short"
-    missing = [key for key in PPO_ONLY_KEYS if key not in data]
+    missing = [key for key in algorithm.only_keys if key not in data]
     if missing:
-        return f"no {', '.join(missing)}: another algorithm's model"
+        found = algorithm_of(data)
+        of = f"a {found.title} model" if found is not None else "another algorithm's model"
+        return f"no {', '.join(missing)}: {of}"
     for key in ("observation_space", "action_space", "policy_class"):
         if not isinstance(data.get(key), gym.Space if key.endswith("space") else type):
             return f"its {key} is missing or unreadable"
+    if not algorithm.holds(data):
+        found = algorithm_of(data)
+        return f"its policy is {'another algorithm' if found is None else found.title}'s"
     return None
 
 

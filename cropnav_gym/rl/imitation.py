@@ -1,4 +1,4 @@
-"""Imitation of the CropNav stack before PPO: a policy that starts from the stack's driving.
+"""Imitation of the CropNav stack before RL: a policy that starts from the stack's driving.
 
 PPO from scratch on ``CropNav-RowFollow-v0`` learns to drive along a lane, not to hold its
 centre: 2 M steps ended at 14 cm lateral RMS, the stack's LiDAR row follower holds 6 cm; with
@@ -16,6 +16,12 @@ does, then PPO goes on from there:
 3. After the expert episodes and after each round, the policy's mean action is fitted to every
    label so far (mean squared error, Adam); at the end the value function is fitted to the
    episodes' discounted returns, so that PPO's first advantages are not noise.
+
+The learner is PPO's actor-critic or SAC's actor and critics (:class:`_Learner`): for SAC the
+mean action is the squashed Gaussian's (``tanh`` of its mean), the critics are fitted to the
+discounted returns of the actions applied, and every transition of the episodes can go into its
+replay buffer (:func:`prefill_replay_buffer`): off-policy learning seeded with the
+demonstrations.
 
 The env must expose the base env's observation (``env.unwrapped.raw_observation``, as
 :class:`cropnav_gym.envs.tasks.row_follow.RowFollowEnv` does): the stack reads the full sensor
@@ -40,7 +46,7 @@ from cropnav_gym import seeds
 from cropnav_gym.config import ConfigError, check_range
 
 if TYPE_CHECKING:
-    from stable_baselines3 import PPO
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 logger = logging.getLogger(__name__)
 
@@ -94,6 +100,70 @@ class Imitation:
         return self.episodes + self.round_episodes * len(self.rounds)
 
 
+@dataclass(frozen=True)
+class Episode:
+    """One imitation episode's transitions, as a replay buffer takes them."""
+
+    observations: np.ndarray  # every observation, the last one after the last step included
+    actions: np.ndarray  # the actions applied (the noisy stack's, or the policy's)
+    rewards: np.ndarray
+    terminated: bool  # the last step ended the episode (not a time limit)
+
+
+class _Learner:
+    """What the imitation fits, for PPO's actor-critic or SAC's actor and critics."""
+
+    def __init__(self, model: BaseAlgorithm) -> None:
+        from stable_baselines3.sac.policies import SACPolicy
+
+        self.model = model
+        self.sac = isinstance(model.policy, SACPolicy)
+
+    def mean_action(self, observations: Any) -> Any:
+        """The policy's deterministic action (before clipping), differentiable."""
+        policy = self.model.policy
+        if self.sac:
+            import torch
+
+            actor = policy.actor
+            features = actor.extract_features(observations, actor.features_extractor)
+            return torch.tanh(actor.mu(actor.latent_pi(features)))
+        latent, _ = policy.mlp_extractor(policy.extract_features(observations))
+        return policy.action_net(latent)
+
+    def actor_parameters(self) -> list[Any]:
+        policy = self.model.policy
+        if self.sac:
+            return list(policy.actor.parameters())
+        return [
+            *policy.features_extractor.parameters(),
+            *policy.mlp_extractor.policy_net.parameters(),
+            *policy.action_net.parameters(),
+        ]
+
+    def value_error(self, observations: Any, actions: Any, returns: Any) -> Any:
+        """Mean squared error of the value function (each critic's Q, for SAC) against the
+        discounted returns, differentiable."""
+        policy = self.model.policy
+        if self.sac:
+            values = policy.critic(observations, actions)
+            return sum(((q.squeeze(1) - returns) ** 2).mean() for q in values) / len(values)
+        _, latent = policy.mlp_extractor(policy.extract_features(observations))
+        return ((policy.value_net(latent).squeeze(1) - returns) ** 2).mean()
+
+    def value_parameters(self) -> list[Any]:
+        policy = self.model.policy
+        if self.sac:
+            return list(policy.critic.parameters())
+        return [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+
+    def value_fitted(self) -> None:
+        """After the value fit: SAC's target critics start as the fitted critics."""
+        if self.sac:
+            policy = self.model.policy
+            policy.critic_target.load_state_dict(policy.critic.state_dict())
+
+
 @dataclass
 class _Data:
     """Observations, the stack's labels and the discounted returns, episode by episode."""
@@ -101,25 +171,61 @@ class _Data:
     observations: list[np.ndarray]
     labels: list[np.ndarray]
     returns: list[np.ndarray]
+    actions: list[np.ndarray]  # the actions applied
+    episodes: list[Episode] | None = None  # every episode's transitions, where they are kept
 
-    def tensors(self) -> tuple[Any, Any, Any]:
+    def add(
+        self,
+        observations: np.ndarray,
+        labels: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        gamma: float,
+        terminated: bool,
+    ) -> None:
+        """One episode: ``observations`` holds the one after its last step too."""
+        returns = np.empty(len(rewards))
+        running = 0.0
+        for i in range(len(rewards) - 1, -1, -1):
+            running = rewards[i] + gamma * running
+            returns[i] = running
+        self.observations.append(observations[:-1])
+        self.labels.append(labels)
+        self.returns.append(returns)
+        self.actions.append(actions)
+        if self.episodes is not None:
+            self.episodes.append(Episode(observations, actions, rewards, terminated))
+
+    def tensors(self) -> tuple[Any, Any, Any, Any]:
         """Everything so far as float32 torch tensors (one copy, shared by a phase's fits)."""
         import torch
 
         return tuple(
             torch.as_tensor(np.concatenate(parts).astype(np.float32))
-            for parts in (self.observations, self.labels, self.returns)
+            for parts in (self.observations, self.labels, self.returns, self.actions)
         )
 
 
 def imitate(
-    model: PPO,
+    model: BaseAlgorithm,
     env_id: str,
     env_kwargs: dict[str, Any],
     imitation: Imitation,
     seed: int,
+    *,
+    fit: bool = True,
+    episodes: list[Episode] | None = None,
 ) -> dict[str, Any]:
     """Fit ``model``'s policy to the stack on ``env_id`` (see the module's description).
+
+    Args:
+        model: a PPO or SAC model, whose policy is fitted in place.
+        env_id, env_kwargs: the task's env.
+        imitation: the recipe's imitation section.
+        seed: the recipe's seed.
+        fit: fit the policy and the value function; False collects the episodes alone (the
+            DAgger rounds' policy is then the model's as it is).
+        episodes: where given, every episode's transitions are appended to it.
 
     Returns:
         A JSON-ready report: each phase's episodes, steps, share of lanes completed, who drove,
@@ -144,7 +250,8 @@ def imitate(
     expert = CropNavAgent(AgentConfig().ablation(imitation.expert))
     rng = np.random.default_rng([seed, IMITATION_SEED_OFFSET])
     generator = torch.Generator().manual_seed(seed)
-    data = _Data([], [], [])
+    learner = _Learner(model)
+    data = _Data([], [], [], [], episodes)
     phases = [("expert", 0.0, imitation.episodes, imitation.epochs)] + [
         (f"dagger {k + 1}", beta, imitation.round_episodes, imitation.round_epochs)
         for k, beta in enumerate(imitation.rounds)
@@ -171,9 +278,13 @@ def imitate(
                     _episode(env, next_seed, expert, model, policy_drives, imitation, rng, data)
                 )
                 next_seed += 1
-            observations, labels, returns = data.tensors()
-            before = _policy_loss(model, observations, labels)
-            loss = _fit_policy(model, observations, labels, imitation, epochs, generator)
+            observations, labels, returns, actions = data.tensors()
+            before = _policy_loss(learner, observations, labels)
+            loss = (
+                _fit_policy(learner, observations, labels, imitation, epochs, generator)
+                if fit
+                else before
+            )
             phase = _phase_report(name, beta, stats, before, loss)
             report["phases"].append(phase)
             logger.info(
@@ -188,7 +299,7 @@ def imitate(
             )
         # the last phase's tensors hold all the data
         report["value_loss_before"], report["value_loss"] = _fit_value(
-            model, observations, returns, imitation, generator
+            learner, observations, actions, returns, imitation, generator, fit
         )
     finally:
         env.close()
@@ -201,7 +312,7 @@ def _episode(
     env: gym.Env,
     seed: int,
     expert: Any,
-    model: PPO,
+    model: BaseAlgorithm,
     policy_drives: bool,
     imitation: Imitation,
     rng: np.random.Generator,
@@ -211,8 +322,8 @@ def _episode(
     observation, info = env.reset(seed=seed)
     expert.reset(info)
     gamma = float(model.gamma)
-    observations, labels, rewards = [], [], []
-    done = False
+    observations, labels, actions, rewards = [], [], [], []
+    done = terminated = False
     while not done:
         label = expert.act(env.unwrapped.raw_observation)
         if policy_drives:
@@ -224,17 +335,19 @@ def _episode(
         expert.set_applied_action(action)
         observations.append(observation)
         labels.append(label)
+        actions.append(action)
         observation, reward, terminated, truncated, info = env.step(action)
         rewards.append(float(reward))
         done = terminated or truncated
-    returns = np.empty(len(rewards))
-    running = 0.0
-    for i in range(len(rewards) - 1, -1, -1):
-        running = rewards[i] + gamma * running
-        returns[i] = running
-    data.observations.append(np.asarray(observations))
-    data.labels.append(np.asarray(labels))
-    data.returns.append(returns)
+    observations.append(observation)
+    data.add(
+        np.asarray(observations),
+        np.asarray(labels),
+        np.asarray(actions),
+        np.asarray(rewards),
+        gamma,
+        bool(terminated),
+    )
     return {"steps": len(rewards), "completed": bool(info["is_success"]), "policy": policy_drives}
 
 
@@ -242,7 +355,7 @@ def _dataset_episodes(
     imitation: Imitation,
     env_id: str,
     env_kwargs: dict[str, Any],
-    model: PPO,
+    model: BaseAlgorithm,
     data: _Data,
 ) -> list[dict[str, Any]]:
     """The expert phase from a Minari dataset: its first ``imitation.episodes`` episodes, the
@@ -299,14 +412,9 @@ def _dataset_episodes(
                 f"{train}: a learner must not train on evaluation episodes"
             )
         rewards = np.asarray(episode.rewards, dtype=float)
-        returns = np.empty(len(rewards))
-        running = 0.0
-        for i in range(len(rewards) - 1, -1, -1):
-            running = rewards[i] + gamma * running
-            returns[i] = running
-        data.observations.append(np.asarray(episode.observations[:-1]))
-        data.labels.append(np.asarray(episode.actions))
-        data.returns.append(returns)
+        actions = np.asarray(episode.actions)
+        terminated = bool(np.asarray(episode.terminations)[-1])
+        data.add(np.asarray(episode.observations), actions, actions, rewards, gamma, terminated)
         success = episode.infos.get("is_success") if isinstance(episode.infos, dict) else None
         completed = bool(np.asarray(success)[-1]) if success is not None else False
         stats.append({"steps": len(rewards), "completed": completed, "policy": False})
@@ -340,70 +448,111 @@ def _minibatches(n: int, batch_size: int, generator: Any) -> list[Any]:
     return list(torch.randperm(n, generator=generator).split(batch_size))
 
 
-def _policy_loss(model: PPO, observations: Any, labels: Any) -> float:
+def _policy_loss(learner: _Learner, observations: Any, labels: Any) -> float:
     """Mean squared error of the policy's mean action against the labels."""
     import torch
 
-    policy = model.policy
     with torch.no_grad():
-        latent, _ = policy.mlp_extractor(policy.extract_features(observations))
-        return float(((policy.action_net(latent) - labels) ** 2).sum(dim=1).mean())
+        return float(((learner.mean_action(observations) - labels) ** 2).sum(dim=1).mean())
 
 
 def _fit_policy(
-    model: PPO, observations: Any, labels: Any, imitation: Imitation, epochs: int, generator: Any
+    learner: _Learner,
+    observations: Any,
+    labels: Any,
+    imitation: Imitation,
+    epochs: int,
+    generator: Any,
 ) -> float:
     """Fit the policy's mean action to the labels; the mean squared error after the fit."""
     import torch
 
-    policy = model.policy
-    parameters = [
-        *policy.features_extractor.parameters(),
-        *policy.mlp_extractor.policy_net.parameters(),
-        *policy.action_net.parameters(),
-    ]
-    optimizer = torch.optim.Adam(parameters, lr=imitation.learning_rate)
+    optimizer = torch.optim.Adam(learner.actor_parameters(), lr=imitation.learning_rate)
     for _ in range(epochs):
         for batch in _minibatches(len(observations), imitation.batch_size, generator):
-            features = policy.extract_features(observations[batch])
-            latent, _ = policy.mlp_extractor(features)
-            error = policy.action_net(latent) - labels[batch]
+            error = learner.mean_action(observations[batch]) - labels[batch]
             loss = (error**2).sum(dim=1).mean()
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-    return _policy_loss(model, observations, labels)
+    return _policy_loss(learner, observations, labels)
 
 
-def _value_loss(model: PPO, observations: Any, returns: Any) -> float:
+def _value_loss(learner: _Learner, observations: Any, actions: Any, returns: Any) -> float:
     """Mean squared error of the value function against the discounted returns."""
     import torch
 
-    policy = model.policy
     with torch.no_grad():
-        _, latent = policy.mlp_extractor(policy.extract_features(observations))
-        return float(((policy.value_net(latent).squeeze(1) - returns) ** 2).mean())
+        return float(learner.value_error(observations, actions, returns))
 
 
 def _fit_value(
-    model: PPO, observations: Any, returns: Any, imitation: Imitation, generator: Any
+    learner: _Learner,
+    observations: Any,
+    actions: Any,
+    returns: Any,
+    imitation: Imitation,
+    generator: Any,
+    fit: bool = True,
 ) -> tuple[float, float]:
     """Fit the value function to the discounted returns; its error before and after."""
     import torch
 
-    before = _value_loss(model, observations, returns)
-    policy = model.policy
-    parameters = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
-    optimizer = torch.optim.Adam(parameters, lr=imitation.learning_rate)
+    before = _value_loss(learner, observations, actions, returns)
+    if not fit:
+        return before, before
+    optimizer = torch.optim.Adam(learner.value_parameters(), lr=imitation.learning_rate)
     for _ in range(imitation.value_epochs):
         for batch in _minibatches(len(observations), imitation.batch_size, generator):
-            features = policy.extract_features(observations[batch])
-            _, latent = policy.mlp_extractor(features)
-            loss = ((policy.value_net(latent).squeeze(1) - returns[batch]) ** 2).mean()
+            loss = learner.value_error(observations[batch], actions[batch], returns[batch])
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-    return before, _value_loss(model, observations, returns)
+    learner.value_fitted()
+    return before, _value_loss(learner, observations, actions, returns)
 
 
-__all__ = ["IMITATION_SEED_OFFSET", "Imitation", "imitate"]
+def prefill_replay_buffer(model: BaseAlgorithm, episodes: list[Episode]) -> dict[str, int]:
+    """Every transition of ``episodes`` into ``model``'s replay buffer, before its first step.
+
+    The buffer's rows hold one transition per env; the episodes' transitions fill the rows in
+    order, one column after the other, and the last ``< n_envs`` transitions that do not fill a
+    row are left out. A time limit is marked as one (``TimeLimit.truncated``), so that the
+    target bootstraps there, as for the envs' own steps.
+
+    Returns:
+        The transitions put in and those left out.
+    """
+    buffer = model.replay_buffer
+    n_envs = buffer.n_envs
+    steps = []
+    for episode in episodes:
+        last = len(episode.rewards) - 1
+        for t in range(len(episode.rewards)):
+            done = t == last
+            steps.append(
+                (
+                    episode.observations[t],
+                    episode.observations[t + 1],
+                    episode.actions[t],
+                    episode.rewards[t],
+                    done,
+                    {"TimeLimit.truncated": done and not episode.terminated},
+                )
+            )
+    rows = len(steps) // n_envs
+    for row in range(rows):
+        chunk = steps[row * n_envs : (row + 1) * n_envs]
+        observations, next_observations, actions, rewards, dones, infos = zip(*chunk, strict=True)
+        buffer.add(
+            np.asarray(observations),
+            np.asarray(next_observations),
+            np.asarray(actions, dtype=np.float32),
+            np.asarray(rewards, dtype=np.float32),
+            np.asarray(dones),
+            list(infos),
+        )
+    return {"transitions": rows * n_envs, "left_out": len(steps) - rows * n_envs}
+
+
+__all__ = ["IMITATION_SEED_OFFSET", "Episode", "Imitation", "imitate", "prefill_replay_buffer"]

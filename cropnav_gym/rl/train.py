@@ -1,12 +1,19 @@
-"""Train stable-baselines3 PPO agents from the recipes in ``training/``.
+"""Train stable-baselines3 agents (PPO, SAC, QR-DQN) from the recipes in ``training/``.
 
-:func:`train` trains one env id's recipe (:mod:`cropnav_gym.rl.recipe`) into a run folder
-whose files, resume and damage checks :mod:`cropnav_gym.rl.artifacts` describes; the training
-curve is drawn by :func:`cropnav_gym.plotting.plot_training_curve` and ``cropnav train`` is the
-command line's (:mod:`cropnav_gym.cli`). Evaluations and checkpoints happen at rollout
-boundaries, right after a PPO update, so their timesteps are multiples of
-``n_steps * n_envs``; so is the final count, the first such multiple at or above
-``n_timesteps``.
+:func:`train` trains one env id's recipe (:mod:`cropnav_gym.rl.recipe`) with the algorithm it
+names (:mod:`cropnav_gym.rl.algorithms`) into a run folder whose files, resume and damage
+checks :mod:`cropnav_gym.rl.artifacts` describes; the training curve is drawn by
+:func:`cropnav_gym.plotting.plot_training_curve` and ``cropnav train`` is the command line's
+(:mod:`cropnav_gym.cli`). Evaluations and checkpoints happen at rollout boundaries, right after
+an update, so their timesteps are multiples of the recipe's ``rollout`` (``n_steps * n_envs``
+for PPO, ``train_freq * n_envs`` off-policy); so is the final count, the first such multiple at
+or above ``n_timesteps``. An off-policy checkpoint carries its replay buffer, so that a resumed
+SAC or QR-DQN run goes on learning from what it had collected.
+
+Two remedies for an RL phase that falls below the imitation it starts from are recipe options:
+PPO's ``critic_warmup`` (the actor frozen for the first updates, while the value function
+learns the imitated policy's returns) and SAC's ``imitation`` (the imitation's episodes in the
+replay buffer before the first step, the actor and critics fitted to them with ``bc_init``).
 
 The recipe's and the run folder's names are re-exported here (``from cropnav_gym.rl.train
 import Recipe, load_recipe, train``), as users have imported them from this module; a trained
@@ -32,27 +39,33 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 from cropnav_gym.config import ConfigError, to_dict
 from cropnav_gym.fileio import write_json_atomic
 from cropnav_gym.plotting import plot_training_curve
+from cropnav_gym.rl.algorithms import ALGORITHMS, Algorithm
 from cropnav_gym.rl.artifacts import (
     RUN_FILES,
     RUN_FOLDERS,
     History,
     RunState,
+    buffer_path,
     check_same_recipe,
     clear_run,
     newest_usable_checkpoint,
+    prune_buffers,
     read_state,
     resume_state,
     run_folder,
     save_model,
+    save_replay_buffer,
     versions,
     write_config,
 )
-from cropnav_gym.rl.imitation import imitate
+from cropnav_gym.rl.imitation import Episode, imitate, prefill_replay_buffer
 from cropnav_gym.rl.recipe import (
     ACTIVATIONS,
     EVAL_SEED_OFFSET,
+    MAX_BUFFER_BYTES,
     PPO_KEYS,
     RECIPE_DIRS,
+    AnyRecipe,
     NetArch,
     PolicyKwargs,
     Recipe,
@@ -62,7 +75,7 @@ from cropnav_gym.rl.recipe import (
 )
 
 if TYPE_CHECKING:
-    from stable_baselines3 import PPO
+    from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecEnv
 
@@ -78,6 +91,8 @@ __all__ = [
     "PolicyKwargs",
     "Recipe",
     "RunState",
+    "replay_buffer_bytes",
+    "set_actor_frozen",
     "clear_run",
     "cropnav_ids",
     "load_recipe",
@@ -110,10 +125,12 @@ def train(
     torch_threads: int = 1,
     progress: bool | None = None,
 ) -> Path:
-    """Train ``env_id``'s recipe from ``recipe`` (a file, or a name in ``training/``).
+    """Train ``env_id``'s recipe from ``recipe`` (a file, or a name in ``training/``), with
+    the algorithm the recipe names.
 
     Args:
-        recipe: the recipe file, or its stem (``"ppo"``) in :data:`RECIPE_DIRS`.
+        recipe: the recipe file, or its stem (``"ppo"``, ``"sac"``, ``"qrdqn"``) in
+            :data:`RECIPE_DIRS`.
         env_id: the registered env id, also the recipe file's key.
         out_dir: parent of the run folder (see :func:`run_folder`).
         timesteps: overrides ``n_timesteps`` [env steps], the total to reach, not more steps.
@@ -134,7 +151,9 @@ def train(
         The run folder.
 
     Raises:
-        ConfigError: a bad recipe, an unknown env id, or a run folder of a different recipe.
+        ConfigError: a bad recipe, an unknown env id, an algorithm that cannot act in the
+            env's action space, a replay buffer over :data:`MAX_BUFFER_BYTES` for the env's
+            spaces, or a run folder of a different recipe.
     """
     path = resolve_recipe(recipe)
     config = load_recipe(path, env_id, n_timesteps=timesteps, seed=seed, n_envs=n_envs)
@@ -164,6 +183,7 @@ def train(
         raise ConfigError(f"{path}: {env_id}.env_kwargs: {error}") from None
     try:
         _check_policy(config, eval_env)
+        _check_algorithm(config, eval_env)
         if state is None:  # also what a run that never reached a checkpoint left behind
             clear_run(run_dir)
         write_config(run_dir / "config.yml", env_id, config)
@@ -176,7 +196,7 @@ def train(
 def _train(
     run_dir: Path,
     env_id: str,
-    config: Recipe,
+    config: AnyRecipe,
     digest: str,
     state: RunState | None,
     eval_env: VecEnv,
@@ -185,21 +205,34 @@ def _train(
 ) -> None:
     from stable_baselines3.common.callbacks import CallbackList
 
+    algorithm = ALGORITHMS[config.algo]
     env = make_vec_env(env_id, config.n_envs, config.env_kwargs)
     try:
         if state is None:
             model = _new_model(run_dir, config, env)
             history = History()
             if config.imitation is not None:
-                report = imitate(model, env_id, config.env_kwargs, config.imitation, config.seed)
+                episodes: list[Episode] | None = [] if algorithm.off_policy else None
+                report = imitate(
+                    model,
+                    env_id,
+                    config.env_kwargs,
+                    config.imitation,
+                    config.seed,
+                    fit=getattr(config, "bc_init", True),
+                    episodes=episodes,
+                )
+                if episodes is not None:
+                    report["replay_buffer"] = prefill_replay_buffer(model, episodes)
                 write_json_atomic(run_dir / "imitation.json", {"env_id": env_id, **report})
         else:
             model = _load_checkpoint(run_dir, state, config, env)
             history = History.read(run_dir, model.num_timesteps)
         logger.info(
-            "%s: %s from %d to %d steps, %d env(s), recipe %s",
+            "%s: %s %s from %d to %d steps, %d env(s), recipe %s",
             run_dir,
             "training" if state is None else "resuming",
+            algorithm.title,
             model.num_timesteps,
             config.n_timesteps,
             config.n_envs,
@@ -224,7 +257,7 @@ def _train(
                 remaining,
                 callback=CallbackList(callbacks),
                 reset_num_timesteps=state is None,
-                tb_log_name="PPO",
+                tb_log_name=algorithm.title.replace("-", ""),
             )
         run.finish(model)
     finally:
@@ -244,6 +277,37 @@ def _check_policy(config: Recipe, env: VecEnv) -> None:
         )
 
 
+def _check_algorithm(config: AnyRecipe, env: VecEnv) -> None:
+    """The recipe's algorithm acts in the env's action space, and its replay buffer fits."""
+    algorithm = ALGORITHMS[config.algo]
+    space = env.action_space
+    if not isinstance(space, algorithm.action_space):
+        raise ConfigError(
+            f"algo: {algorithm.title} acts in {algorithm.action_space.__name__} action spaces, "
+            f"the env's is {space}"
+        )
+    if algorithm.off_policy:
+        size = replay_buffer_bytes(config.buffer_size, env.observation_space, space)  # type: ignore[union-attr]
+        if size > MAX_BUFFER_BYTES:
+            raise ConfigError(
+                f"buffer_size: {config.buffer_size} transitions of this env take "  # type: ignore[union-attr]
+                f"{size / 2**20:.0f} MiB, over the {MAX_BUFFER_BYTES / 2**20:.0f} MiB a "
+                "checkpoint may carry; lower it"
+            )
+
+
+def replay_buffer_bytes(buffer_size: int, observation: gym.Space, action: gym.Space) -> int:
+    """[bytes] stable-baselines3's replay buffer of ``buffer_size`` transitions: observations
+    and next observations, actions, rewards, done and timeout flags."""
+    if isinstance(observation, gym.spaces.Dict):
+        spaces = list(observation.spaces.values())
+    else:
+        spaces = [observation]
+    observed = sum(int(np.prod(s.shape)) * np.dtype(s.dtype).itemsize for s in spaces)
+    acted = int(np.prod(action.shape or (1,))) * np.dtype(action.dtype).itemsize
+    return buffer_size * (2 * observed + acted + 4 + 4 + 4)
+
+
 def _make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
     return gym.make(env_id, **env_kwargs)
 
@@ -256,11 +320,11 @@ def make_vec_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any]) -> VecEnv
     return VecMonitor(SubprocVecEnv(makers) if n_envs > 1 else DummyVecEnv(makers))
 
 
-def _new_model(run_dir: Path, config: Recipe, env: VecEnv) -> PPO:
-    """A fresh PPO; ``seed`` seeds torch, numpy, the action space and the envs (seed + i)."""
-    from stable_baselines3 import PPO
-
-    return PPO(
+def _new_model(run_dir: Path, config: AnyRecipe, env: VecEnv) -> BaseAlgorithm:
+    """A fresh model of the recipe's algorithm; ``seed`` seeds torch, numpy, the action space
+    and the envs (seed + i)."""
+    algorithm = ALGORITHMS[config.algo]
+    return algorithm.model()(
         config.policy,
         env,
         policy_kwargs=config.policy_kwargs.build(),
@@ -268,11 +332,13 @@ def _new_model(run_dir: Path, config: Recipe, env: VecEnv) -> PPO:
         seed=config.seed,
         device="cpu",
         verbose=0,
-        **{key: getattr(config, key) for key in PPO_KEYS},
+        **{key: getattr(config, key) for key in algorithm.keys},
     )
 
 
-def _load_checkpoint(run_dir: Path, state: RunState, config: Recipe, env: VecEnv) -> PPO:
+def _load_checkpoint(
+    run_dir: Path, state: RunState, config: AnyRecipe, env: VecEnv
+) -> BaseAlgorithm:
     model = newest_usable_checkpoint(run_dir, state, config, env)
     model.set_random_seed(segment_seed(config.seed, model.num_timesteps))
     return model
@@ -298,7 +364,7 @@ class _Run:
         self,
         run_dir: Path,
         env_id: str,
-        config: Recipe,
+        config: AnyRecipe,
         digest: str,
         eval_env: VecEnv,
         history: History,
@@ -317,14 +383,23 @@ class _Run:
         self.last_evaluation = evaluations[-1]["timesteps"] if evaluations else 0  # [env steps]
         self.last_checkpoint = start  # [env steps]
         self.start_checkpoint = False  # evaluate and checkpoint as training starts
+        self.algorithm: Algorithm = ALGORITHMS[config.algo]
 
-    def at_start(self, model: PPO) -> None:
+    def at_start(self, model: BaseAlgorithm) -> None:
         """As ``learn`` starts (its logger set up): the start's evaluation and checkpoint."""
         if self.start_checkpoint:
             self.evaluate(model)
             self.checkpoint(model)
 
-    def after_update(self, model: PPO) -> None:
+    def before_update(self, model: BaseAlgorithm) -> None:
+        """At the end of a rollout, before its update: PPO's actor frozen while the recipe's
+        ``critic_warmup`` updates last (counted from the env steps, so a resume agrees)."""
+        warmup = getattr(self.config, "critic_warmup", 0)
+        if warmup:
+            updates = model.num_timesteps // self.config.rollout  # this one included
+            set_actor_frozen(model, updates <= warmup)
+
+    def after_update(self, model: BaseAlgorithm) -> None:
         """At the start of a rollout: evaluate and checkpoint when they are due."""
         steps = model.num_timesteps
         if steps - self.last_evaluation >= self.config.eval_freq:
@@ -342,7 +417,7 @@ class _Run:
             self.last_report = time.monotonic()
             logger.info("%s: %d of %d steps", self.env_id, num_timesteps, self.config.n_timesteps)
 
-    def evaluate(self, model: PPO) -> None:
+    def evaluate(self, model: BaseAlgorithm) -> None:
         """``n_eval_episodes`` deterministic episodes, the same seeds every time."""
         from stable_baselines3.common.evaluation import evaluate_policy
 
@@ -366,15 +441,20 @@ class _Run:
         self.last_evaluation = steps
         logger.info("evaluation at %d steps: reward %.2f ± %.2f", steps, mean, std)
 
-    def checkpoint(self, model: PPO) -> None:
-        name = f"checkpoints/ppo_{model.num_timesteps}_steps.zip"
+    def checkpoint(self, model: BaseAlgorithm) -> None:
+        """The model (and, off-policy, its replay buffer first) at the current step."""
+        name = f"checkpoints/{self.algorithm.name}_{model.num_timesteps}_steps.zip"
+        if self.algorithm.off_policy:
+            save_replay_buffer(model, buffer_path(self.run_dir / name))
         save_model(model, self.run_dir / name)
         write_json_atomic(self.run_dir / "episodes.json", self.history.episodes_json())
         self._write_state(model.num_timesteps, name, complete=False)
+        if self.algorithm.off_policy:
+            prune_buffers(self.run_dir, self.algorithm.name)
         self.last_checkpoint = model.num_timesteps
         logger.info("checkpoint %s", self.run_dir / name)
 
-    def finish(self, model: PPO) -> None:
+    def finish(self, model: BaseAlgorithm) -> None:
         """The final evaluation (unless one was just made), model, history, plot, state."""
         evaluations = self.history.evaluations
         if not evaluations or evaluations[-1]["timesteps"] != model.num_timesteps:
@@ -383,7 +463,7 @@ class _Run:
         save_model(model, self.run_dir / "model.zip")
         write_json_atomic(self.run_dir / "evaluations.json", self._evaluations_json())
         write_json_atomic(self.run_dir / "episodes.json", self.history.episodes_json())
-        title = f"PPO on {self.env_id}, seed {self.config.seed}"
+        title = f"{self.algorithm.title} on {self.env_id}, seed {self.config.seed}"
         if self.config.imitation is not None:
             title += " (at 0 steps: the imitation of the stack)"
         plot_training_curve(self.history, title, self.run_dir / "training_curve.png")
@@ -409,6 +489,25 @@ class _Run:
         write_json_atomic(self.run_dir / "state.json", to_dict(state))
 
 
+def set_actor_frozen(model: BaseAlgorithm, frozen: bool) -> None:
+    """Freeze (or free) a PPO policy's actor: its own layers, its action head and log std.
+
+    With the actor's parameters out of the gradient, PPO's update moves the value function
+    alone (Adam passes over parameters without a gradient). The features extractor is the
+    actor's too only where it is not shared (``share_features_extractor=False``).
+    """
+    policy = model.policy
+    parts = [policy.mlp_extractor.policy_net, policy.action_net]
+    if not policy.share_features_extractor:
+        parts.append(policy.pi_features_extractor)
+    parameters = [p for part in parts for p in part.parameters()]
+    log_std = getattr(policy, "log_std", None)  # Gaussian actions only
+    if log_std is not None:
+        parameters.append(log_std)
+    for parameter in parameters:
+        parameter.requires_grad_(not frozen)
+
+
 def _callback(run: _Run) -> BaseCallback:
     """A stable-baselines3 callback that hands the training loop's events to ``run``."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -419,6 +518,9 @@ def _callback(run: _Run) -> BaseCallback:
 
         def _on_rollout_start(self) -> None:
             run.after_update(self.model)
+
+        def _on_rollout_end(self) -> None:
+            run.before_update(self.model)
 
         def _on_step(self) -> bool:
             run.on_step(self.model.num_timesteps, self.locals["infos"])
