@@ -15,8 +15,11 @@ Each subcommand is a module of this package (its options and its run), registere
 - ``envs``: every registered id with its purpose, spaces and step limit.
 - ``render``: one top-down ``rgb_array`` frame after a few steps, as a PNG (with the stack's
   mode and reference path when it drives).
-- ``train``: a PPO agent from a recipe in ``training/`` (stable-baselines3, or RLlib with
-  ``--engine rllib``).
+- ``train``: an agent (PPO, SAC or QR-DQN) from a recipe in ``training/`` (stable-baselines3,
+  or RLlib's PPO with ``--engine rllib``).
+- ``aggregate``: training runs of one task over algorithms and training seeds, with rliable:
+  IQM with stratified-bootstrap intervals, probability of improvement, performance profiles,
+  and the learning curves with a band over seeds (:mod:`cropnav_gym.rl.aggregate`).
 - ``tune``: the stack's MPC gains tuned on training seeds.
 - ``dataset``: ``collect`` drives episodes into a Minari dataset, ``list`` checks the local
   ones (:mod:`cropnav_gym.datasets`).
@@ -42,7 +45,17 @@ from types import ModuleType
 from typing import NoReturn
 
 import cropnav_gym
-from cropnav_gym.cli import dataset, envs, experiment, render, serpentine, train, tune, zoo
+from cropnav_gym.cli import (
+    aggregate,
+    dataset,
+    envs,
+    experiment,
+    render,
+    serpentine,
+    train,
+    tune,
+    zoo,
+)
 from cropnav_gym.config import ConfigError
 from cropnav_gym.errors import UsageError
 from cropnav_gym.experiments import evaluate
@@ -72,6 +85,7 @@ COMMANDS: dict[str, Command] = {
     "envs": Command.of(envs),
     "render": Command.of(render),
     "train": Command.of(train),
+    "aggregate": Command.of(aggregate),
     "tune": Command.of(tune),
     "dataset": Command.of(dataset),
     "zoo": Command.of(zoo),

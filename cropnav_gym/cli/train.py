@@ -1,5 +1,5 @@
-"""``cropnav train``: a PPO agent from a recipe in ``training/``
-(:func:`cropnav_gym.rl.train.train`, or RLlib's with ``--engine rllib``:
+"""``cropnav train``: an agent (PPO, SAC or QR-DQN, as the recipe names) from a recipe in
+``training/`` (:func:`cropnav_gym.rl.train.train`, or RLlib's PPO with ``--engine rllib``:
 :func:`cropnav_gym.ray.train.train_rllib`). Its options, its checks before the first env step
 and its summary of the run folder are here; the training is the library's."""
 
@@ -17,8 +17,8 @@ from cropnav_gym.cli.output import aligned, check_writable
 from cropnav_gym.errors import UsageError, positive_int
 
 HELP = (
-    "train a PPO agent from a recipe (training/, hyperparameters keyed by env id); needs "
-    "the rl extra"
+    "train an agent (PPO, SAC or QR-DQN) from a recipe (training/ppo.yaml, sac.yaml, "
+    "qrdqn.yaml: hyperparameters keyed by env id); needs the rl extra"
 )
 
 #: The command that installs what ``cropnav train`` needs, from the repository root.
@@ -40,19 +40,23 @@ def recipe_env_ids(recipe: str = "ppo") -> list[str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``cropnav train`` options."""
     parser.add_argument(
-        "recipe", help="recipe file (YAML keyed by env id), or its name in training/, e.g. ppo"
+        "recipe",
+        help="recipe file (YAML keyed by env id), or its name in training/: ppo, sac, qrdqn "
+        "(the algorithm of the same name), ppo_critic_warmup",
     )
     parser.add_argument(
         "--env-id",
         required=True,
         help="the env id to train, a key of the recipe: training/ppo.yaml has "
-        f"{', '.join(recipe_env_ids())} (cropnav envs describes them)",
+        f"{', '.join(recipe_env_ids())}; sac.yaml {', '.join(recipe_env_ids('sac'))}; "
+        f"qrdqn.yaml {', '.join(recipe_env_ids('qrdqn'))} (cropnav envs describes them)",
     )
     parser.add_argument(
         "--out",
         type=folder_path,
         default="runs",
-        help="the run folder is OUT/<recipe>/<env id>_seed<seed> (default: runs)",
+        help="the run folder is OUT/<recipe>/<env id>_seed<seed>, e.g. runs/sac/"
+        "CropNav-Assist-v0_seed1 (default: runs)",
     )
     parser.add_argument(
         "--timesteps", type=positive_int, help="total env steps, instead of the recipe's"
@@ -119,7 +123,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--lidar-encoder chooses RLlib's network: it needs --engine rllib")
     if args.engine == "rllib":
         return run_rllib(args)
-    missing = [name for name in ("torch", "stable_baselines3") if not installed(name)]
+    missing = [
+        name for name in ("torch", "stable_baselines3", "sb3_contrib") if not installed(name)
+    ]
     if missing:
         raise UsageError(
             f"training needs the rl extra ({', '.join(missing)} not installed in "
@@ -176,6 +182,11 @@ def run_rllib(args: argparse.Namespace) -> int:
         )
     if args.torch_threads != 1:
         raise UsageError("--torch-threads is for --engine sb3; RLlib sets its learner's own")
+    from cropnav_gym.rl.recipe import load_recipe
+
+    algo = load_recipe(args.recipe, args.env_id).algo
+    if algo != "ppo":
+        raise UsageError(f"--engine rllib trains PPO; the recipe's algo is {algo}: use --engine sb3")
     from cropnav_gym.ray.train import train_rllib
 
     check_writable(Path(args.out))

@@ -215,7 +215,9 @@ def task_baselines(task: LearningTask, agents: Path) -> tuple[Baseline, ...]:
 
 def learned_protocols(agents: str | Path = "agents") -> tuple[Protocol, ...]:
     """Every trained agent in ``agents`` (a folder with ``model.zip`` and ``config.yml``, or an
-    RLlib run folder with ``rllib.json``, as ``cropnav train --engine rllib`` writes) on
+    RLlib run folder with ``rllib.json``, as ``cropnav train --engine rllib`` writes; several
+    per task, one folder per task, algorithm and training seed, named
+    ``<algo>_<task>_seed<seed>`` as ``sac_assist_seed1``, each titled with its algorithm) on
     the paper's serpentine and on randomised fields, each beside its baselines
     (:func:`task_baselines`) on the same fields and seeds (an agent's env passes the seed to the
     base env it wraps), and the row followers on single lanes (:func:`lane_protocols`). After
@@ -383,8 +385,20 @@ def _agent_driver(path: Path) -> str:
     return f"{RLLIB_PREFIX if _is_rllib_run(path) else PPO_PREFIX}{path}"
 
 
+#: How a trained agent's protocol title names its algorithm (its recipe's ``algo``).
+ALGORITHM_TITLES = {"ppo": "PPO", "sac": "SAC", "qrdqn": "QR-DQN"}
+
+
 def _agent_kind(path: Path) -> str:
-    return "RLlib PPO" if _is_rllib_run(path) else "PPO"
+    """The agent's algorithm, as its title names it: its ``config.yml``'s ``algo`` (PPO where
+    it names none), or RLlib's PPO."""
+    if _is_rllib_run(path):
+        return "RLlib PPO"
+    from cropnav_gym.config import load_yaml
+
+    recipe = next(iter(load_yaml(path / "config.yml").values())) or {}
+    algo = str(recipe.get("algo", "ppo"))
+    return ALGORITHM_TITLES.get(algo, algo)
 
 
 def _trained_env_id(path: Path) -> str:
