@@ -97,7 +97,9 @@ def trained_run(path: str | Path) -> TrainedRun:
 
     algo = (recipe or {}).get("algo", "ppo")
     if algo not in ALGOS:
-        raise ConfigError(f"{config_path}: {env_id}.algo must be one of {list(ALGOS)}, got {algo!r}")
+        raise ConfigError(
+            f"{config_path}: {env_id}.algo must be one of {list(ALGOS)}, got {algo!r}"
+        )
     _check_state(folder, env_id)
     return TrainedRun(folder, env_id, dict(env_kwargs), model, algo)
 

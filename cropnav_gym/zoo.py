@@ -37,7 +37,7 @@ import yaml
 from cropnav_gym.config import load_yaml
 from cropnav_gym.fileio import write_text_atomic
 from cropnav_gym.loading import TrainedRun, load, trained_run
-from cropnav_gym.rl.recipe import PPO_KEYS, load_recipe, resolve_recipe
+from cropnav_gym.rl.recipe import load_recipe, resolve_recipe
 
 __all__ = ["ZOO_FLAGS", "check_agent", "export_agent", "zoo_hyperparams"]
 
@@ -50,13 +50,13 @@ ZOO_FLAGS = {
     "imitation": None,  # no counterpart: the zoo trains PPO alone
 }
 
-#: The zoo's algorithm folder for a PPO agent (its ``--algo``).
-ALGO = "ppo"
-
 
 def zoo_hyperparams(recipe: str | Path = "ppo") -> dict[str, dict[str, Any]]:
-    """Every env id's recipe in ``recipe`` (a recipe file or a shipped name) as the zoo's
-    hyperparameters; imports torch (the activation classes)."""
+    """Every env id's recipe in ``recipe`` (a recipe file or a shipped name: ``ppo``, ``sac``,
+    ``qrdqn``) as the zoo's hyperparameters for its algorithm; imports torch (the activation
+    classes)."""
+    from cropnav_gym.rl.algorithms import ALGORITHMS
+
     path = resolve_recipe(recipe)
     entries = {}
     for env_id in load_yaml(path):
@@ -65,7 +65,7 @@ def zoo_hyperparams(recipe: str | Path = "ppo") -> dict[str, dict[str, Any]]:
             "n_timesteps": loaded.n_timesteps,
             "policy": loaded.policy,
             "n_envs": loaded.n_envs,
-            **{key: getattr(loaded, key) for key in PPO_KEYS},
+            **{key: getattr(loaded, key) for key in ALGORITHMS[loaded.algo].keys},
             "policy_kwargs": loaded.policy_kwargs.build(),
         }
         if loaded.env_kwargs:
@@ -105,7 +105,8 @@ def export_agent(
 ) -> Path:
     """Write the trained agent in ``folder`` in the zoo's layout under ``out``.
 
-    ``out/ppo/<env id>_<run_id>/`` gets the model as ``<env id>.zip`` and, in ``<env id>/``,
+    ``out/<algo>/<env id>_<run_id>/`` (``ppo``, ``sac``, ``qrdqn``: the agent's recipe's
+    algorithm, the zoo's ``--algo``) gets the model as ``<env id>.zip`` and, in ``<env id>/``,
     the zoo's ``config.yml`` (the recipe's policy, no normalisation, the env kwargs the agent
     was trained with) and ``args.yml`` (the env id, the seed and the same env kwargs: the zoo's
     enjoy reads them from either). An existing export of the same env id and run id is
@@ -129,7 +130,7 @@ def export_agent(
         check_agent(folder)
     run = trained_run(folder)
     recipe = load_yaml(run.config)[run.env_id] or {}
-    target = Path(out) / ALGO / f"{run.env_id}_{run_id}"
+    target = Path(out) / run.algo / f"{run.env_id}_{run_id}"
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
     try:
@@ -159,7 +160,7 @@ def _write_export(
         "env_kwargs": run.env_kwargs,
     }
     arguments = {
-        "algo": ALGO,
+        "algo": run.algo,
         "env": run.env_id,
         "seed": recipe.get("seed", 0),
         "env_kwargs": run.env_kwargs or None,

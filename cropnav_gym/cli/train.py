@@ -186,7 +186,9 @@ def run_rllib(args: argparse.Namespace) -> int:
 
     algo = load_recipe(args.recipe, args.env_id).algo
     if algo != "ppo":
-        raise UsageError(f"--engine rllib trains PPO; the recipe's algo is {algo}: use --engine sb3")
+        raise UsageError(
+            f"--engine rllib trains PPO; the recipe's algo is {algo}: use --engine sb3"
+        )
     from cropnav_gym.ray.train import train_rllib
 
     check_writable(Path(args.out))

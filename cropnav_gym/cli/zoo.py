@@ -23,9 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "export",
         help="write trained agents in rl-baselines3-zoo's layout, for rl_zoo3.enjoy",
         description="Write each trained agent's folder (agents/ppo_*, a cropnav train run) as "
-        "OUT/ppo/<env id>_1/ with the model, config.yml and args.yml (the env kwargs it was "
-        "trained with). Then: python -m rl_zoo3.enjoy --algo ppo --env <env id> --folder OUT "
-        "--gym-packages cropnav_gym",
+        "OUT/<algo>/<env id>_1/ (algo: ppo, sac or qrdqn, its recipe's) with the model, "
+        "config.yml and args.yml (the env kwargs it was trained with). Then: python -m "
+        "rl_zoo3.enjoy --algo <algo> --env <env id> --folder OUT --gym-packages cropnav_gym",
     )
     export.add_argument("agents", nargs="+", help="trained agents' folders")
     export.add_argument("--out", type=out_path, default="zoo", help="the zoo folder (zoo)")
@@ -39,31 +39,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Check every agent's folder, then export each and print how to enjoy it."""
     from cropnav_gym.loading import trained_run
-    from cropnav_gym.zoo import ALGO, check_agent, export_agent
+    from cropnav_gym.zoo import check_agent, export_agent
 
-    env_ids: dict[str, str] = {}
+    env_ids: dict[tuple[str, str], str] = {}
     for folder in args.agents:  # every folder checked before anything is written
         try:
-            env_id = trained_run(folder).env_id
+            run = trained_run(folder)
             check_agent(folder)  # a damaged model.zip is refused, never published
         except FileNotFoundError as error:
             raise UsageError(str(error)) from None
-        if env_id in env_ids:
+        key = (run.algo, run.env_id)
+        if key in env_ids:
             raise UsageError(
-                f"{folder} and {env_ids[env_id]} were both trained on {env_id}: a zoo folder "
-                "holds one run per env id here; export them to different --out folders"
+                f"{folder} and {env_ids[key]} are both {run.algo} agents of {run.env_id}: a zoo "
+                "folder holds one run per algorithm and env id here; export them to different "
+                "--out folders"
             )
-        env_ids[env_id] = folder
-    check_writable(Path(args.out), f"{ALGO}/")
+        env_ids[key] = folder
+    check_writable(Path(args.out), *sorted({f"{algo}/" for algo, _ in env_ids}))
     for folder in args.agents:
         try:
             target = export_agent(folder, args.out, link=args.link, checked=True)
         except OSError as error:
             raise UsageError(f"cannot write to {args.out!r}: {error.strerror or error}") from None
         print(f"{folder} -> {target}")
-    for env_id in env_ids:
+    for algo, env_id in env_ids:
         print(
-            f"python -m rl_zoo3.enjoy --algo ppo --env {env_id} --folder {args.out} "
+            f"python -m rl_zoo3.enjoy --algo {algo} --env {env_id} --folder {args.out} "
             "--gym-packages cropnav_gym"
         )
     return 0

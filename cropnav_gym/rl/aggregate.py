@@ -168,7 +168,9 @@ def _read_run(folder: Path) -> Run:
         config = load_yaml(config_path)
         evaluations = json.loads((folder / "evaluations.json").read_bytes())
         env_id, recipe = next(iter(config.items()))
-        points = [(int(e["timesteps"]), float(e["mean_reward"])) for e in evaluations["evaluations"]]
+        points = [
+            (int(e["timesteps"]), float(e["mean_reward"])) for e in evaluations["evaluations"]
+        ]
     except (OSError, ValueError, KeyError, TypeError, StopIteration, AttributeError) as error:
         raise ConfigError(f"{folder}: not a readable training run ({error})") from None
     if not points:
@@ -219,7 +221,7 @@ def read_scores(path: str | Path) -> dict[str, Scores]:
 
 
 def aggregate(scores: Scores, reps: int = REPS, progress: bool | None = None) -> TaskSummary:
-    """rliable's interval estimates for one task's ``scores`` (see the module's description).
+    """Rliable's interval estimates for one task's ``scores`` (see the module's description).
 
     Args:
         scores: the task's per-run scores, by algorithm.
@@ -234,7 +236,9 @@ def aggregate(scores: Scores, reps: int = REPS, progress: bool | None = None) ->
     everything = np.concatenate([a.ravel() for a in data.values()])
     thresholds = np.linspace(everything.min(), everything.max(), PROFILE_POINTS)
     steps = ["IQM", "mean", "profiles"] + [f"P({x} > {y})" for x, y in pairs]
-    bar = tqdm(steps, desc=f"bootstrap {scores.env_id}", disable=None if progress is None else not progress)
+    bar = tqdm(
+        steps, desc=f"bootstrap {scores.env_id}", disable=None if progress is None else not progress
+    )
 
     def estimates(score_dict: Mapping[str, Any], func: Any) -> tuple[dict, dict]:
         state = np.random.RandomState(BOOTSTRAP_SEED)
@@ -263,9 +267,7 @@ def aggregate(scores: Scores, reps: int = REPS, progress: bool | None = None) ->
         bar.set_postfix_str("IQM")
         iqms = intervals(metrics.aggregate_iqm)
         means = intervals(metrics.aggregate_mean)
-        points, bounds = estimates(
-            data, lambda x: library.score_distributions(x, thresholds)
-        )
+        points, bounds = estimates(data, lambda x: library.score_distributions(x, thresholds))
         profiles = {
             key: (np.asarray(points[key]), np.asarray(bounds[key][0]), np.asarray(bounds[key][1]))
             for key in algorithms
@@ -382,7 +384,9 @@ def write_report(
         if env_id in curves:
             path = out / f"{_safe(env_id)}_curves.png"
             written.append(plot_learning_curves(env_id, curves[env_id], path))
-            sections.append(f"Learning curves: `{path.name}`; profiles: `{_safe(env_id)}_profiles.png`.\n")
+            sections.append(
+                f"Learning curves: `{path.name}`; profiles: `{_safe(env_id)}_profiles.png`.\n"
+            )
         else:
             sections.append(f"Performance profiles: `{_safe(env_id)}_profiles.png`.\n")
     written.append(write_text_atomic(out / "aggregate.md", "\n".join(sections)))

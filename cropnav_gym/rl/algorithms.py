@@ -89,7 +89,13 @@ ALGORITHMS: dict[str, Algorithm] = {
         keys=SAC_KEYS,
         only_keys=("target_entropy",),
         checked=(
-            "batch_size", "buffer_size", "gamma", "tau", "train_freq", "gradient_steps", "n_envs"
+            "batch_size",
+            "buffer_size",
+            "gamma",
+            "tau",
+            "train_freq",
+            "gradient_steps",
+            "n_envs",
         ),
         off_policy=True,
         action_space=gym.spaces.Box,
@@ -102,7 +108,13 @@ ALGORITHMS: dict[str, Algorithm] = {
         keys=QRDQN_KEYS,
         only_keys=("exploration_final_eps",),
         checked=(
-            "batch_size", "buffer_size", "gamma", "tau", "train_freq", "gradient_steps", "n_envs"
+            "batch_size",
+            "buffer_size",
+            "gamma",
+            "tau",
+            "train_freq",
+            "gradient_steps",
+            "n_envs",
         ),
         off_policy=True,
         action_space=gym.spaces.Discrete,

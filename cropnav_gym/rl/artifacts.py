@@ -446,9 +446,7 @@ def _load_usable(
         reason = " ".join(str(error).split())[:200]
         raise _UnusableCheckpointError(f"{type(error).__name__}: {reason}") from None
     differing = [
-        key
-        for key in algorithm.checked
-        if algorithm.setting(model, key) != getattr(config, key)
+        key for key in algorithm.checked if algorithm.setting(model, key) != getattr(config, key)
     ]
     if differing:
         raise _UnusableCheckpointError(

@@ -220,7 +220,8 @@ def imitate(
 
     Args:
         model: a PPO or SAC model, whose policy is fitted in place.
-        env_id, env_kwargs: the task's env.
+        env_id: the task's registered id.
+        env_kwargs: its ``gym.make`` keywords, the recipe's.
         imitation: the recipe's imitation section.
         seed: the recipe's seed.
         fit: fit the policy and the value function; False collects the episodes alone (the

@@ -138,7 +138,11 @@ def test_the_command_writes_the_table_json_and_figures(
     out = tmp_path / "report"
     assert main(["-q", "aggregate", str(runs), "--out", str(out), "--reps", "200"]) == 0
     table = (out / "aggregate.md").read_text()
-    assert f"## {TASK}" in table and "| ppo | 4 | 2.5 [" in table and "| sac | ppo | 1 [1, 1] |" in table
+    assert (
+        f"## {TASK}" in table
+        and "| ppo | 4 | 2.5 [" in table
+        and "| sac | ppo | 1 [1, 1] |" in table
+    )
     numbers = json.loads((out / "aggregate.json").read_text())[TASK]
     assert numbers["iqm"]["sac"]["estimate"] == pytest.approx(12.5)
     for name in (f"{TASK}_curves.png", f"{TASK}_profiles.png"):

@@ -123,7 +123,10 @@ def crashed_sac(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def copy_of(crashed: Path, tmp_path: Path) -> tuple[Path, Path]:
     shutil.copytree(crashed, tmp_path / "copy")
-    return tmp_path / "copy" / "smoke.yaml", tmp_path / "copy" / "runs" / "smoke" / f"{SAC_ENV}_seed3"
+    return (
+        tmp_path / "copy" / "smoke.yaml",
+        tmp_path / "copy" / "runs" / "smoke" / f"{SAC_ENV}_seed3",
+    )
 
 
 def test_an_interrupted_sac_run_resumes_with_its_replay_buffer(
@@ -231,8 +234,10 @@ def test_a_model_of_another_algorithm_than_its_config_is_refused(
         ({**SAC_SMOKE, "policy_kwargs": {"ortho_init": True}}, "policy_kwargs.ortho_init"),
         ({**SAC_SMOKE, "algo": "ddpg"}, "Pendulum-v1.algo"),
         ({**QRDQN_SMOKE, "imitation": {}}, "Pendulum-v1.imitation"),
-        ({**QRDQN_SMOKE, "exploration_final_eps": 1.0, "exploration_initial_eps": 0.5},
-         "Pendulum-v1.exploration_final_eps"),
+        (
+            {**QRDQN_SMOKE, "exploration_final_eps": 1.0, "exploration_initial_eps": 0.5},
+            "Pendulum-v1.exploration_final_eps",
+        ),
         ({**QRDQN_SMOKE, "policy_kwargs": {"n_quantiles": 0}}, "policy_kwargs.n_quantiles"),
         ({**QRDQN_SMOKE, "clip_range": 0.2}, "Pendulum-v1.clip_range"),
     ],
@@ -248,7 +253,9 @@ def test_every_algorithms_keys_are_checked_by_name(
 
 def test_the_algorithm_is_the_entrys_or_the_files_stem(tmp_path: Path) -> None:
     entry = {k: v for k, v in SAC_SMOKE.items() if k != "algo"}
-    assert isinstance(load_recipe(write_recipe(tmp_path, SAC_ENV, entry, "sac"), SAC_ENV), SACRecipe)
+    assert isinstance(
+        load_recipe(write_recipe(tmp_path, SAC_ENV, entry, "sac"), SAC_ENV), SACRecipe
+    )
     with pytest.raises(ConfigError, match=r"unknown key\(s\) Pendulum-v1.buffer_size"):
         load_recipe(write_recipe(tmp_path, SAC_ENV, entry, "other"), SAC_ENV)  # PPO by default
 
@@ -265,7 +272,9 @@ def test_a_replay_buffer_too_big_for_a_checkpoint_is_refused_when_the_env_is_mad
 ) -> None:
     entry = {**SAC_SMOKE, "buffer_size": MAX_BUFFER_SIZE, "env_kwargs": {"observation": "grid"}}
     recipe = write_recipe(tmp_path, "CropNav-RowFollow-v0", entry)
-    with pytest.raises(ConfigError, match=r"buffer_size: 200000 transitions of this env take \d+ MiB"):
+    with pytest.raises(
+        ConfigError, match=r"buffer_size: 200000 transitions of this env take \d+ MiB"
+    ):
         train(recipe, "CropNav-RowFollow-v0", tmp_path / "runs")
     assert not (tmp_path / "runs" / "smoke").exists()
 
@@ -398,10 +407,10 @@ def sac_model(n_envs: int) -> Any:
 
 
 def test_without_bc_init_the_imitation_only_collects_the_episodes() -> None:
-    from cropnav_gym.rl.imitation import Episode, Imitation, imitate
-
     from stable_baselines3 import SAC
     from stable_baselines3.common.env_util import make_vec_env
+
+    from cropnav_gym.rl.imitation import Episode, Imitation, imitate
 
     env_id = "CropNav-RowFollow-v0"
     env = make_vec_env(env_id, n_envs=1, env_kwargs={"max_episode_steps": 15})
@@ -409,7 +418,9 @@ def test_without_bc_init_the_imitation_only_collects_the_episodes() -> None:
     before = parameters(model.policy)
     episodes: list[Episode] = []
     imitation = Imitation(episodes=1, rounds=(1.0,), round_episodes=1, epochs=1)
-    report = imitate(model, env_id, {"max_episode_steps": 15}, imitation, 5, fit=False, episodes=episodes)
+    report = imitate(
+        model, env_id, {"max_episode_steps": 15}, imitation, 5, fit=False, episodes=episodes
+    )
     env.close()
     after = parameters(model.policy)
     for name in before:

@@ -1,0 +1,83 @@
+"""Several trained agents per task in the learned suite: one folder per task, algorithm and
+training seed, each a protocol beside the task's baselines and oracle, titled with its
+algorithm, and each loading and acting through the experiment runner's driver."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from cropnav_gym.experiments.drivers import ppo_driver
+from cropnav_gym.experiments.protocols import learned_protocols
+from cropnav_gym.rl.train import train
+
+ROOT = Path(__file__).resolve().parents[2]
+TASK = "CropNav-Assist-v0"
+
+#: 32 SAC steps on the assist task, evaluated on one 10-step episode: an agent, not a good one.
+TINY_SAC = {
+    "algo": "sac",
+    "n_timesteps": 32,
+    "seed": 0,
+    "buffer_size": 100,
+    "learning_starts": 16,
+    "batch_size": 8,
+    "policy_kwargs": {"net_arch": [8]},
+    "env_kwargs": {"max_episode_steps": 10},
+    "eval_freq": 10_000,
+    "n_eval_episodes": 1,
+    "checkpoint_freq": 10_000,
+}
+
+
+@pytest.fixture(scope="module")
+def agents(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An agents folder with the committed PPO assist agent and two SAC agents (seeds 0, 1)."""
+    root = tmp_path_factory.mktemp("agents")
+    recipe = root / "sac.yaml"
+    recipe.write_text(yaml.safe_dump({TASK: TINY_SAC}))
+    folder = root / "agents"
+    folder.mkdir()
+    shutil.copytree(ROOT / "agents" / "ppo_assist", folder / "ppo_assist")
+    for seed in (0, 1):
+        run = train(recipe, TASK, root / "runs", seed=seed)
+        shutil.copytree(run, folder / f"sac_assist_seed{seed}")
+    return folder
+
+
+def test_every_agent_of_a_task_is_a_protocol_beside_its_baselines_and_oracle(
+    agents: Path,
+) -> None:
+    protocols = {p.name: p for p in learned_protocols(agents)}
+    for field in ("serpentine", "random"):
+        names = [name for name in protocols if name.startswith(f"{field}/")]
+        assert names.count(f"{field}/cropnav") == 1 and names.count(f"{field}/oracle-assist") == 1
+        agent_names = [
+            f"{field}/{a}" for a in ("ppo_assist", "sac_assist_seed0", "sac_assist_seed1")
+        ]
+        assert set(agent_names) <= set(names)
+        for name in agent_names:
+            assert protocols[name].env_id == TASK
+            assert protocols[name].baselines == protocols[agent_names[0]].baselines
+            assert f"{field}/cropnav" in protocols[name].baselines
+        assert protocols[f"{field}/ppo_assist"].title == f"{field}: ppo_assist (PPO)"
+        assert protocols[f"{field}/sac_assist_seed1"].title == f"{field}: sac_assist_seed1 (SAC)"
+
+
+def test_each_agents_driver_loads_its_algorithm_and_acts(agents: Path) -> None:
+    import gymnasium as gym
+
+    env = gym.make(TASK, max_episode_steps=10)
+    try:
+        observation, _ = env.reset(seed=3)
+        for name, algorithm in (("ppo_assist", "PPO"), ("sac_assist_seed0", "SAC")):
+            driver = ppo_driver(str(agents / name))
+            assert type(driver.policy).__name__ == algorithm
+            action = driver.predict(observation)
+            assert env.action_space.contains(np.asarray(action, dtype=np.float32))
+    finally:
+        env.close()
