@@ -160,13 +160,16 @@ def load(
             f"env_id: {run.folder} was trained on {run.env_id}, whose observations its policy "
             f"expects; got {env_id!r}"
         )
-    try:
-        import stable_baselines3  # noqa: F401  (only to say what is missing, before loading)
-    except ImportError:
+    import importlib.util
+
+    # only to say what is missing, before loading: QR-DQN is sb3-contrib's
+    needed = ["stable_baselines3"] + (["sb3_contrib"] if run.algo == "qrdqn" else [])
+    missing = [name for name in needed if importlib.util.find_spec(name) is None]
+    if missing:
         raise UsageError(
-            f"{run.folder} is a stable-baselines3 agent, which needs the rl extra: run "
-            'pip install -c constraints.txt -e ".[rl]" from the repository root'
-        ) from None
+            f"{run.folder} is a {run.algo} agent, which needs the rl extra ({', '.join(missing)} "
+            'missing): run pip install -c constraints.txt -e ".[rl]" from the repository root'
+        )
     from cropnav_gym.rl.artifacts import _load_trained
 
     recorded = f"{run.config} ({run.env_id}.env_kwargs)"

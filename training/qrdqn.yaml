@@ -5,7 +5,9 @@
 # max_grad_norm (DQN's 10). QR-DQN rather than RecurrentPPO: CropNav-Supervisor-v1's features
 # carry what the hold rule and the failure detector read over time, so a memoryless policy can
 # express the rules, and a replay buffer reuses every decision of the slowest env (a decision
-# is 5 control steps of the whole stack). target_update_interval counts env steps.
+# is 5 control steps of the whole stack). target_update_interval counts env steps. Measured side
+# by side with PPO on the shared 2-core machine, one torch thread: QR-DQN makes about 0.7 of
+# PPO's decisions/s (57 against 80 on CropNav-Supervisor-v0, the machine loaded).
 
 # The features without their history: a memoryless policy cannot express the hold rule here.
 CropNav-Supervisor-v0:

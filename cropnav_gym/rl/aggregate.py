@@ -349,7 +349,7 @@ def summary_markdown(summary: TaskSummary, source: str) -> str:
             f"{_interval_text(summary.mean[algorithm])} |"
         )
     if summary.improvement:
-        lines += ["", f"| P(X > Y) [{percent} CI] | Y | value |", "|---|---|---|"]
+        lines += ["", f"| X | Y | P(X > Y) [{percent} CI] |", "|---|---|---|"]
         for (x, y), interval in summary.improvement.items():
             lines.append(f"| {x} | {y} | {_interval_text(interval)} |")
     return "\n".join(lines) + "\n"

@@ -286,11 +286,11 @@ def _check_algorithm(config: AnyRecipe, env: VecEnv) -> None:
             f"algo: {algorithm.title} acts in {algorithm.action_space.__name__} action spaces, "
             f"the env's is {space}"
         )
-    if algorithm.off_policy:
-        size = replay_buffer_bytes(config.buffer_size, env.observation_space, space)  # type: ignore[union-attr]
+    if not isinstance(config, Recipe):  # off-policy: a replay buffer, which checkpoints carry
+        size = replay_buffer_bytes(config.buffer_size, env.observation_space, space)
         if size > MAX_BUFFER_BYTES:
             raise ConfigError(
-                f"buffer_size: {config.buffer_size} transitions of this env take "  # type: ignore[union-attr]
+                f"buffer_size: {config.buffer_size} transitions of this env take "
                 f"{size / 2**20:.0f} MiB, over the {MAX_BUFFER_BYTES / 2**20:.0f} MiB a "
                 "checkpoint may carry; lower it"
             )
