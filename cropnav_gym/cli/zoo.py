@@ -51,9 +51,9 @@ def run(args: argparse.Namespace) -> int:
         key = (run.algo, run.env_id)
         if key in env_ids:
             raise UsageError(
-                f"{folder} and {env_ids[key]} are both {run.algo} agents of {run.env_id}: a zoo "
-                "folder holds one run per algorithm and env id here; export them to different "
-                "--out folders"
+                f"{folder} and {env_ids[key]} were both trained on {run.env_id} with {run.algo}: "
+                "a zoo folder holds one run per algorithm and env id here; export them to "
+                "different --out folders"
             )
         env_ids[key] = folder
     check_writable(Path(args.out), *sorted({f"{algo}/" for algo, _ in env_ids}))

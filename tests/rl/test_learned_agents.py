@@ -81,3 +81,22 @@ def test_each_agents_driver_loads_its_algorithm_and_acts(agents: Path) -> None:
             assert env.action_space.contains(np.asarray(action, dtype=np.float32))
     finally:
         env.close()
+
+
+def test_the_zoo_export_puts_each_agent_under_its_algorithm(
+    agents: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from cropnav_gym.cli import main
+
+    out = tmp_path / "zoo"
+    folders = [str(agents / "ppo_assist"), str(agents / "sac_assist_seed0")]
+    assert main(["zoo", "export", *folders, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "rl_zoo3.enjoy --algo sac --env CropNav-Assist-v0" in printed
+    for algo in ("ppo", "sac"):
+        run = out / algo / f"{TASK}_1"
+        arguments = yaml.safe_load((run / TASK / "args.yml").read_text())
+        assert arguments["algo"] == algo and (run / f"{TASK}.zip").is_file()
+    twice = [str(agents / "sac_assist_seed0"), str(agents / "sac_assist_seed1")]
+    assert main(["zoo", "export", *twice, "--out", str(tmp_path / "again")]) == 2
+    assert "both trained on CropNav-Assist-v0 with sac" in capsys.readouterr().err
