@@ -448,3 +448,23 @@ def test_the_demonstrations_fill_the_buffer_rows_in_order() -> None:
     np.testing.assert_array_equal(buffer.dones[:2], [[0, 0], [1, 0]])
     np.testing.assert_array_equal(buffer.timeouts[:2], [[0, 0], [1, 0]])
     model.env.close()
+
+
+def test_cropnav_train_trains_the_recipes_algorithm_into_a_folder_naming_it_and_the_seed(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from cropnav_gym.cli import main
+
+    recipe = write_recipe(tmp_path, SAC_ENV, {**SAC_SMOKE, "n_timesteps": 64}, name="sac")
+    out = tmp_path / "runs"
+    assert (
+        main(["-q", "train", str(recipe), "--env-id", SAC_ENV, "--seed", "4", "--out", str(out)])
+        == 0
+    )
+    run_dir = out / "sac" / f"{SAC_ENV}_seed4"
+    assert f"run folder       {run_dir}" in capsys.readouterr().out
+    assert type(loaded(run_dir)).__name__ == "SAC"
+    args = ["train", str(recipe), "--env-id", SAC_ENV, "--engine", "rllib", "--out", str(out)]
+    assert main(args) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and ("the recipe's algo is sac" in error or "ray extra" in error)
