@@ -436,7 +436,8 @@ def plot_learning_curves(env_id: str, curves: Mapping[str, Curve], path: Path) -
     fig = _figure(7.0, 4.0)
     ax = fig.add_subplot()
     for algorithm, curve in curves.items():
-        (line,) = ax.plot(curve.timesteps, curve.median, label=f"{algorithm} ({curve.seeds} seeds)")
+        seeds = f"{curve.seeds} seed{'s' if curve.seeds != 1 else ''}"
+        (line,) = ax.plot(curve.timesteps, curve.median, label=f"{algorithm} ({seeds})")
         ax.fill_between(curve.timesteps, curve.low, curve.high, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("env steps")
     ax.set_ylabel("validation return")

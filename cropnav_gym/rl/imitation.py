@@ -449,6 +449,12 @@ def _minibatches(n: int, batch_size: int, generator: Any) -> list[Any]:
     return list(torch.randperm(n, generator=generator).split(batch_size))
 
 
+def mean_action(model: BaseAlgorithm, observations: Any) -> Any:
+    """The mean action of a PPO or SAC ``model``'s policy for a batch of observations (a torch
+    tensor), differentiable: what the imitation fits."""
+    return _Learner(model).mean_action(observations)
+
+
 def _policy_loss(learner: _Learner, observations: Any, labels: Any) -> float:
     """Mean squared error of the policy's mean action against the labels."""
     import torch
@@ -556,4 +562,11 @@ def prefill_replay_buffer(model: BaseAlgorithm, episodes: list[Episode]) -> dict
     return {"transitions": rows * n_envs, "left_out": len(steps) - rows * n_envs}
 
 
-__all__ = ["IMITATION_SEED_OFFSET", "Episode", "Imitation", "imitate", "prefill_replay_buffer"]
+__all__ = [
+    "IMITATION_SEED_OFFSET",
+    "Episode",
+    "Imitation",
+    "imitate",
+    "mean_action",
+    "prefill_replay_buffer",
+]

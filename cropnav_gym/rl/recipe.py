@@ -244,10 +244,14 @@ class RunRecipe:
 class Recipe(RunRecipe):
     """One env id's PPO training recipe: an entry of a recipe file.
 
-    The PPO hyperparameters default to stable-baselines3's. ``critic_warmup`` is a remedy for a
-    PPO phase that undoes its imitation: for that many updates the actor stays as imitated and
-    only the value function learns, from the imitated policy's own rollouts, so that the
-    actor's first steps follow advantages of a critic fitted to it.
+    The PPO hyperparameters default to stable-baselines3's. ``critic_warmup`` and ``bc_coef``
+    are remedies for a PPO phase that undoes its imitation. ``critic_warmup``: for that many
+    updates the actor stays as imitated and only the value function learns, from the imitated
+    policy's own rollouts, so that the actor's first steps follow advantages of a critic fitted
+    to it. ``bc_coef``: after each PPO update, one pass over the rollout's observations pulls
+    the policy's mean action towards the imitated policy's, gradient steps on their squared
+    distance of ``learning_rate`` times ``bc_coef * bc_decay ** (k - 1)`` after update k
+    (:meth:`bc_weight`).
     """
 
     algo: Literal["ppo"] = "ppo"
@@ -263,6 +267,9 @@ class Recipe(RunRecipe):
     max_grad_norm: float = 0.5  # gradient clipping (L2 norm)
     policy_kwargs: PolicyKwargs = field(default_factory=PolicyKwargs)
     critic_warmup: int = 0  # [PPO updates] first updates with the actor frozen (value only)
+    bc_coef: float = 0.0  # weight of the pull towards the imitated policy after update 1
+    # (its gradient steps are learning_rate * weight)
+    bc_decay: float = 1.0  # the weight's factor from one update to the next
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -283,6 +290,17 @@ class Recipe(RunRecipe):
         check_range("vf_coef", self.vf_coef, 0.0, math.inf)
         check_range("max_grad_norm", self.max_grad_norm, 0.0, math.inf, low_open=True)
         check_range("critic_warmup", self.critic_warmup, 0, math.inf)
+        check_range("bc_coef", self.bc_coef, 0.0, math.inf)
+        check_range("bc_decay", self.bc_decay, 0.0, 1.0, low_open=True)
+        if self.bc_coef > 0 and self.imitation is None:
+            raise ValueError(
+                "bc_coef: pulls the policy towards the imitated one, which needs an imitation "
+                "section"
+            )
+
+    def bc_weight(self, update: int) -> float:
+        """The weight of the pull towards the imitated policy after update ``update`` (from 1)."""
+        return self.bc_coef * self.bc_decay ** (update - 1)
 
     @property
     def rollout(self) -> int:
@@ -455,15 +473,17 @@ def recipe_hash(env_id: str, recipe: AnyRecipe) -> str:
 
 def recipe_identity(recipe: AnyRecipe) -> dict[str, Any]:
     """The recipe's fields that define a run: all but ``n_timesteps``; an unset ``imitation``,
-    an imitation's unset ``dataset``, and a PPO recipe's ``algo`` and unset ``critic_warmup``
-    left out, so that the recipes written before they existed keep their hash (and their runs
-    stay resumable)."""
+    an imitation's unset ``dataset``, and a PPO recipe's ``algo`` and unset ``critic_warmup``,
+    ``bc_coef`` and ``bc_decay`` left out, so that the recipes written before they existed keep
+    their hash (and their runs stay resumable)."""
     data = to_dict(recipe)
     del data["n_timesteps"]
     if data["algo"] == "ppo":
         del data["algo"]
         if data["critic_warmup"] == 0:
             del data["critic_warmup"]
+        if data["bc_coef"] == 0 and data["bc_decay"] == 1:
+            del data["bc_coef"], data["bc_decay"]
     if data["imitation"] is None:
         del data["imitation"]
     elif data["imitation"].get("dataset") is None:

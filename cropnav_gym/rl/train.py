@@ -10,10 +10,14 @@ for PPO, ``train_freq * n_envs`` off-policy); so is the final count, the first s
 or above ``n_timesteps``. An off-policy checkpoint carries its replay buffer, so that a resumed
 SAC or QR-DQN run goes on learning from what it had collected.
 
-Two remedies for an RL phase that falls below the imitation it starts from are recipe options:
-PPO's ``critic_warmup`` (the actor frozen for the first updates, while the value function
-learns the imitated policy's returns) and SAC's ``imitation`` (the imitation's episodes in the
-replay buffer before the first step, the actor and critics fitted to them with ``bc_init``).
+Three remedies for an RL phase that falls below the imitation it starts from are recipe
+options: PPO's ``critic_warmup`` (the actor frozen for the first updates, while the value
+function learns the imitated policy's returns), PPO's ``bc_coef`` and ``bc_decay`` (after each
+update a decaying pull of the policy's mean action towards the imitated policy's, on the
+rollout's observations, gradient steps of ``learning_rate`` times the weight:
+:func:`pull_towards`) and SAC's ``imitation`` (the imitation's episodes
+in the replay buffer before the first step, the actor and critics fitted to them with
+``bc_init``).
 
 The recipe's and the run folder's names are re-exported here (``from cropnav_gym.rl.train
 import Recipe, load_recipe, train``), as users have imported them from this module; a trained
@@ -37,6 +41,7 @@ from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from cropnav_gym.config import ConfigError, to_dict
+from cropnav_gym.errors import RunFileError
 from cropnav_gym.fileio import write_json_atomic
 from cropnav_gym.plotting import plot_training_curve
 from cropnav_gym.rl.algorithms import ALGORITHMS, Algorithm
@@ -58,7 +63,7 @@ from cropnav_gym.rl.artifacts import (
     versions,
     write_config,
 )
-from cropnav_gym.rl.imitation import Episode, imitate, prefill_replay_buffer
+from cropnav_gym.rl.imitation import Episode, imitate, mean_action, prefill_replay_buffer
 from cropnav_gym.rl.recipe import (
     ACTIVATIONS,
     EVAL_SEED_OFFSET,
@@ -95,6 +100,7 @@ __all__ = [
     "cropnav_ids",
     "load_recipe",
     "make_vec_env",
+    "pull_towards",
     "read_state",
     "recipe_hash",
     "replay_buffer_bytes",
@@ -247,6 +253,8 @@ def _train(
             mininterval=0.5,
         )
         run = _Run(run_dir, env_id, config, digest, eval_env, history, model.num_timesteps, bar)
+        if getattr(config, "bc_coef", 0.0) > 0:
+            run.teacher = _imitated_policy(run_dir, model, state is None)
         # the imitation's policy is evaluated at 0 steps, and a resume goes on from it
         run.start_checkpoint = state is None and config.imitation is not None
         callbacks = [_callback(run)] + ([callback] if callback is not None else [])
@@ -336,6 +344,73 @@ def _new_model(run_dir: Path, config: AnyRecipe, env: VecEnv) -> BaseAlgorithm:
     )
 
 
+def _imitated_policy(run_dir: Path, model: BaseAlgorithm, fresh: bool) -> Any:
+    """The imitated policy that ``bc_coef`` pulls towards, frozen: a copy of ``model``'s on a
+    fresh run (it has just imitated), else the one of the run's 0-step checkpoint.
+
+    Raises:
+        RunFileError: a resumed run whose 0-step checkpoint is missing or damaged.
+    """
+    import copy
+
+    from stable_baselines3 import PPO
+
+    if fresh:
+        teacher = copy.deepcopy(model.policy)
+    else:
+        path = run_dir / "checkpoints" / "ppo_0_steps.zip"
+        try:
+            teacher = PPO.load(path, device="cpu").policy
+        except Exception as error:  # as artifacts._damaged: any error is the file's damage
+            raise RunFileError(
+                f"{path}: the imitated policy that bc_coef pulls towards is missing or damaged "
+                f"({type(error).__name__}); pass --no-resume (resume=False) to start over"
+            ) from None
+    teacher.set_training_mode(False)
+    for parameter in teacher.parameters():
+        parameter.requires_grad_(False)
+    return teacher
+
+
+def pull_towards(
+    model: BaseAlgorithm,
+    teacher: Any,
+    observations: np.ndarray,
+    step_size: float,
+    batch_size: int,
+    generator: Any,
+) -> tuple[float, float]:
+    """One pass over ``observations`` in minibatches, each a gradient step of ``step_size`` on
+    the squared distance between the policy's mean action and ``teacher``'s, summed over the
+    action's dimensions and averaged over the minibatch.
+
+    Plain gradient steps, not Adam's: Adam's steps do not scale with the loss, and a decaying
+    weight must shrink them. A zero ``step_size`` leaves the policy as it is.
+
+    Returns:
+        The mean squared distance before the pass and after it.
+    """
+    import torch
+
+    inputs = torch.as_tensor(observations, dtype=torch.float32)
+    parameters = [p for p in model.policy.parameters() if p.requires_grad]
+    optimizer = torch.optim.SGD(parameters, lr=step_size)
+    with torch.no_grad():
+        target = teacher.action_net(teacher.mlp_extractor(teacher.extract_features(inputs))[0])
+
+    def distance() -> float:
+        with torch.no_grad():
+            return float(((mean_action(model, inputs) - target) ** 2).sum(dim=1).mean())
+
+    before = distance()
+    for batch in torch.randperm(len(inputs), generator=generator).split(batch_size):
+        loss = ((mean_action(model, inputs[batch]) - target[batch]) ** 2).sum(dim=1).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    return before, distance()
+
+
 def _load_checkpoint(
     run_dir: Path, state: RunState, config: AnyRecipe, env: VecEnv
 ) -> BaseAlgorithm:
@@ -384,6 +459,8 @@ class _Run:
         self.last_checkpoint = start  # [env steps]
         self.start_checkpoint = False  # evaluate and checkpoint as training starts
         self.algorithm: Algorithm = ALGORITHMS[config.algo]
+        self.teacher: Any = None  # the imitated policy bc_coef pulls towards
+        self.pending: np.ndarray | None = None  # the last rollout's observations, for the pull
 
     def at_start(self, model: BaseAlgorithm) -> None:
         """As ``learn`` starts (its logger set up): the start's evaluation and checkpoint."""
@@ -398,9 +475,34 @@ class _Run:
         if warmup:
             updates = model.num_timesteps // self.config.rollout  # this one included
             set_actor_frozen(model, updates <= warmup)
+        if self.teacher is not None:  # the buffer is cleared before the next rollout
+            observations = model.rollout_buffer.observations
+            self.pending = observations.reshape(-1, *observations.shape[2:]).copy()
+
+    def pull(self, model: BaseAlgorithm) -> None:
+        """After an update: the pull towards the imitated policy on its rollout's observations,
+        weighted as the recipe says for this update."""
+        if self.pending is None:
+            return
+        import torch
+
+        assert isinstance(self.config, Recipe)
+        update = model.num_timesteps // self.config.rollout
+        weight = self.config.bc_weight(update)
+        generator = torch.Generator().manual_seed(self.config.seed * 1_000_003 + update)
+        step_size = self.config.learning_rate * weight
+        before, after = pull_towards(
+            model, self.teacher, self.pending, step_size, self.config.batch_size, generator
+        )
+        self.pending = None
+        model.logger.record("train/bc_weight", weight)
+        model.logger.record("train/bc_distance_before", before)
+        model.logger.record("train/bc_distance", after)
 
     def after_update(self, model: BaseAlgorithm) -> None:
-        """At the start of a rollout: evaluate and checkpoint when they are due."""
+        """At the start of a rollout: the pull towards the imitated policy, then evaluate and
+        checkpoint when they are due."""
+        self.pull(model)
         steps = model.num_timesteps
         if steps - self.last_evaluation >= self.config.eval_freq:
             self.evaluate(model)
@@ -456,6 +558,7 @@ class _Run:
 
     def finish(self, model: BaseAlgorithm) -> None:
         """The final evaluation (unless one was just made), model, history, plot, state."""
+        self.pull(model)
         evaluations = self.history.evaluations
         if not evaluations or evaluations[-1]["timesteps"] != model.num_timesteps:
             self.evaluate(model)

@@ -240,6 +240,8 @@ def test_a_model_of_another_algorithm_than_its_config_is_refused(
         ),
         ({**QRDQN_SMOKE, "policy_kwargs": {"n_quantiles": 0}}, "policy_kwargs.n_quantiles"),
         ({**QRDQN_SMOKE, "clip_range": 0.2}, "Pendulum-v1.clip_range"),
+        ({"n_timesteps": 64, "bc_coef": 1.0}, "Pendulum-v1.bc_coef: pulls the policy"),
+        ({"n_timesteps": 64, "bc_decay": 0.0}, "Pendulum-v1.bc_decay"),
     ],
 )
 def test_every_algorithms_keys_are_checked_by_name(
@@ -340,6 +342,17 @@ def test_ppo_critic_warmup_freezes_the_actor_for_its_updates_and_resumes(tmp_pat
             np.testing.assert_array_equal(actor[name], start_actor[name], err_msg=f"{n}: {name}")
         assert any(not np.array_equal(value[k], start_value[k]) for k in start_value)
     assert any(not np.array_equal(final_actor[k], start_actor[k]) for k in start_actor)
+
+
+def test_the_shipped_remedy_recipes_are_ppo_yamls_row_follower_with_their_option() -> None:
+    from dataclasses import replace
+
+    env_id = "CropNav-RowFollow-v0"
+    plain = load_recipe("ppo", env_id)
+    warm, pull = load_recipe("ppo_critic_warmup", env_id), load_recipe("ppo_bc", env_id)
+    assert replace(warm, critic_warmup=0, n_timesteps=plain.n_timesteps) == plain
+    assert replace(pull, bc_coef=0.0, bc_decay=1.0, n_timesteps=plain.n_timesteps) == plain
+    assert pull.bc_weight(1) == 100.0 and pull.bc_weight(35) == pytest.approx(100 * 0.98**34)
 
 
 def test_without_critic_warmup_the_ppo_recipe_keeps_its_hash() -> None:
@@ -468,3 +481,79 @@ def test_cropnav_train_trains_the_recipes_algorithm_into_a_folder_naming_it_and_
     assert main(args) == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and ("the recipe's algo is sac" in error or "ray extra" in error)
+
+
+def test_the_pull_towards_a_policy_moves_the_mean_action_to_it() -> None:
+    import copy
+
+    import torch
+    from stable_baselines3 import PPO
+
+    from cropnav_gym.rl.train import pull_towards
+
+    model = PPO("MlpPolicy", SAC_ENV, policy_kwargs={"net_arch": [8]}, seed=0, device="cpu")
+    teacher = copy.deepcopy(model.policy)
+    with torch.no_grad():
+        teacher.action_net.bias.add_(0.5)
+    observations = np.stack([model.observation_space.sample() for _ in range(64)])
+    unchanged = parameters(model.policy)
+    before, after = pull_towards(model, teacher, observations, 0.0, 16, torch.Generator())
+    assert before == pytest.approx(0.25) and after == before  # a zero weight moves nothing
+    for name, value in parameters(model.policy).items():
+        np.testing.assert_array_equal(value, unchanged[name], err_msg=name)
+    before, after = pull_towards(model, teacher, observations, 0.05, 16, torch.Generator())
+    assert after < before
+
+
+def test_the_pull_towards_the_imitation_decays_as_specified_and_resumes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """After update k the weight is bc_coef * bc_decay ** (k - 1); a resumed run pulls towards
+    the same imitated policy, read back from its 0-step checkpoint."""
+    from cropnav_gym.rl import train as train_module
+
+    env_id = "CropNav-RowFollow-v0"
+    entry = {
+        "n_timesteps": 128,
+        "seed": 5,
+        "n_steps": 32,
+        "batch_size": 16,
+        "n_epochs": 1,
+        "policy_kwargs": {"net_arch": [16]},
+        "env_kwargs": {"max_episode_steps": 40},
+        "eval_freq": 10_000,
+        "n_eval_episodes": 1,
+        "checkpoint_freq": 64,
+        "imitation": {"episodes": 1, "rounds": [], "epochs": 2},
+        "learning_rate": 1.0e-3,
+        "bc_coef": 20.0,
+        "bc_decay": 0.5,
+    }
+    recipe = write_recipe(tmp_path, env_id, entry, "pull")
+    calls: list[tuple[int, float, float, float]] = []
+    teachers: list[dict[str, np.ndarray]] = []
+    real = train_module.pull_towards
+
+    def recorded(model: Any, teacher: Any, observations: Any, step: float, *args: Any) -> Any:
+        teachers.append(parameters(teacher))
+        before, after = real(model, teacher, observations, step, *args)
+        calls.append((model.num_timesteps, step / model.learning_rate, before, after))
+        return before, after
+
+    monkeypatch.setattr(train_module, "pull_towards", recorded)
+    out = tmp_path / "runs"
+    with pytest.raises(SimulatedCrashError):
+        train(recipe, env_id, out, callback=StopAt(100))
+    train(recipe, env_id, out)
+    assert [(steps, pytest.approx(weight)) for steps, weight, _, _ in calls] == [
+        (32, 20.0),
+        (64, 10.0),
+        (96, 5.0),  # the crashed run's
+        (96, 5.0),  # the resumed run's, from the checkpoint at 64
+        (128, 2.5),  # at the end
+    ]
+    assert all(after < before for _, _, before, after in calls)
+    for teacher in teachers[1:]:
+        for name, value in teacher.items():
+            np.testing.assert_array_equal(value, teachers[0][name], err_msg=name)
+    assert loaded(out / "pull" / f"{env_id}_seed5").num_timesteps == 128
