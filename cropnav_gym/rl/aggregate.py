@@ -133,8 +133,9 @@ def read_runs(folders: Iterable[str | Path]) -> list[Run]:
     ``runs/sac/``), found by their ``evaluations.json`` and ``config.yml``.
 
     A run's algorithm is its recipe's name, the folder above it in ``cropnav train``'s layout
-    (``runs/ppo_critic_warmup/CropNav-RowFollow-v0_seed1`` is ``ppo_critic_warmup``); a folder
-    outside that layout (a committed ``agents/ppo_row_follow``) is named by its recipe's algo.
+    (``runs/ppo_critic_warmup/CropNav-RowFollow-v0_seed1`` is ``ppo_critic_warmup``); an agents
+    folder ``<name>_seed<seed>`` is ``<name>`` (``agents/sac_assist_seed1`` is ``sac_assist``);
+    any other folder (a committed ``agents/ppo_row_follow``) is named by its recipe's algo.
 
     Raises:
         ConfigError: a folder holds no run, a run's files are damaged, or two runs share an
@@ -177,8 +178,10 @@ def _read_run(folder: Path) -> Run:
         raise ConfigError(f"{folder}: evaluations.json holds no evaluation")
     recipe = recipe if isinstance(recipe, dict) else {}
     match = _RUN_NAME.match(folder.name)
-    if match is not None and match["env_id"] == env_id:
+    if match is not None and match["env_id"] == env_id:  # <out>/<recipe>/<env id>_seed<seed>
         algorithm, seed = folder.parent.name, int(match["seed"])
+    elif match is not None:  # an agents folder, <name>_seed<seed>
+        algorithm, seed = match["env_id"], int(match["seed"])
     else:
         algorithm, seed = str(recipe.get("algo", "ppo")), int(recipe.get("seed", 0))
     points.sort()

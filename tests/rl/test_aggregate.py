@@ -104,6 +104,26 @@ def test_a_shorter_run_cuts_its_algorithms_curve(tmp_path: Path) -> None:
     np.testing.assert_allclose(curve.median, [0.0, 2.0])
 
 
+def test_agents_folders_are_grouped_by_their_name_before_the_seed(tmp_path: Path) -> None:
+    for seed in (0, 1):
+        run = write_run(tmp_path / "runs", "ppo_critic_warmup", seed, [0.0, 1.0 + seed])
+        run.rename(tmp_path / f"ppo_critic_warmup_assist_seed{seed}")
+    committed = write_run(tmp_path / "runs", "ppo", 7, [2.0])
+    committed.rename(tmp_path / "ppo_assist")
+    runs = read_runs(
+        [
+            tmp_path / "ppo_critic_warmup_assist_seed0",
+            tmp_path / "ppo_critic_warmup_assist_seed1",
+            tmp_path / "ppo_assist",
+        ]
+    )
+    assert sorted((r.algorithm, r.seed) for r in runs) == [
+        ("ppo", 7),  # from its config.yml
+        ("ppo_critic_warmup_assist", 0),
+        ("ppo_critic_warmup_assist", 1),
+    ]
+
+
 def test_per_run_scores_from_a_file(tmp_path: Path) -> None:
     path = tmp_path / "scores.json"
     path.write_text(json.dumps({TASK: {"a": [[1, 2], [3, 4]], "b": [[5, 6], [7, 8]]}}))
