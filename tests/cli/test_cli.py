@@ -112,6 +112,9 @@ def test_the_default_driver_is_the_cropnav_stack(tmp_path: Path) -> None:
 class StalledDriver:
     """Stands still, so that the simulated person steps in when the stuck window runs out."""
 
+    def __init__(self, config: object = None) -> None:
+        del config
+
     def reset(self, info: dict) -> None:
         del info
 
@@ -152,7 +155,7 @@ def test_envs_lists_every_registered_id(capsys: pytest.CaptureFixture) -> None:
             name, value = re.split(r"\s{2,}", line.strip(), maxsplit=1)
             fields[name] = value
     registered = sorted(i for i in gym.registry if i.startswith("CropNav"))
-    assert len(registered) == 7 and sorted(blocks) == registered
+    assert len(registered) == len(ENV_RECORDS) and sorted(blocks) == registered
     for env_id, fields in blocks.items():
         env = gym.make(env_id)
         assert fields["step limit"] == str(gym.spec(env_id).max_episode_steps)
