@@ -175,7 +175,8 @@ PPO_PREFIX = "ppo:"
 
 
 def ppo_driver(path: str) -> PolicyDriver:
-    """A trained agent (a model zip, or the folder holding ``model.zip``) as a driver.
+    """A trained agent (a model zip, or the folder holding ``model.zip``) as a driver, of any
+    algorithm the trainer has (the prefix is ``ppo:`` for each of them).
 
     The agent is loaded as :func:`cropnav_gym.load` loads it, checked against the env its
     ``config.yml`` records: a damaged zip or a model of another task is a ConfigError naming
@@ -190,7 +191,8 @@ def ppo_driver(path: str) -> PolicyDriver:
     torch.set_num_threads(1)
     policy, env = load(path)
     env.close()
-    return PolicyDriver(policy, f"PPO agent {Path(path).name}")
+    # the label names the algorithm the agent was trained with (PPO, SAC, QRDQN)
+    return PolicyDriver(policy, f"{type(policy).__name__} agent {Path(path).name}")
 
 
 RLLIB_PREFIX = "rllib:"
