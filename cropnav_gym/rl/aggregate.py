@@ -245,17 +245,24 @@ def aggregate(scores: Scores, reps: int = REPS, progress: bool | None = None) ->
 
     def estimates(score_dict: Mapping[str, Any], func: Any) -> tuple[dict, dict]:
         state = np.random.RandomState(BOOTSTRAP_SEED)
-        with warnings.catch_warnings():
-            # rliable hands arch a RandomState by the keyword arch is deprecating; the draws
-            # are the same either way
-            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-            return library.get_interval_estimates(
-                score_dict,
-                func,
-                reps=reps,
-                confidence_interval_size=CONFIDENCE,
-                random_state=state,
-            )
+        # rliable's stratified bootstrap draws its resamples from numpy's global generator,
+        # not from the random_state it is given: seed that too, and put it back afterwards
+        saved = np.random.get_state()
+        np.random.seed(BOOTSTRAP_SEED)
+        try:
+            with warnings.catch_warnings():
+                # rliable hands arch a RandomState by the keyword arch is deprecating; the
+                # draws are the same either way
+                warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+                return library.get_interval_estimates(
+                    score_dict,
+                    func,
+                    reps=reps,
+                    confidence_interval_size=CONFIDENCE,
+                    random_state=state,
+                )
+        finally:
+            np.random.set_state(saved)
 
     def interval(point: Any, bounds: Any) -> Interval:
         low, high = np.ravel(bounds)

@@ -81,8 +81,17 @@ def test_a_dominating_algorithm_improves_with_probability_one(runs: Path) -> Non
 
 
 def test_the_same_runs_give_the_same_intervals(runs: Path) -> None:
+    """Whatever numpy's global generator holds (rliable's stratified bootstrap draws from it),
+    and without moving it."""
     scores = final_scores(read_runs([runs]))[TASK]
-    first, second = (aggregate(scores, reps=300, progress=False) for _ in range(2))
+    summaries = []
+    for seed in (1, 2):
+        np.random.seed(seed)
+        summaries.append(aggregate(scores, reps=300, progress=False))
+        after = np.random.random()
+        np.random.seed(seed)
+        assert after == np.random.random()  # the global generator is where it was
+    first, second = summaries
     assert first.iqm == second.iqm and first.improvement == second.improvement
 
 
