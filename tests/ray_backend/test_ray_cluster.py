@@ -34,6 +34,22 @@ def two_node_cluster():
     cluster.shutdown()
 
 
+# First of the module: its one run compiles the stack's numba kernels in the shipped copy, once
+# for the cluster (both nodes unpack the package into the session's one folder, and the
+# kernels cache beside it), so the next test's three runs on two nodes find them compiled
+# instead of compiling on both nodes at once.
+def test_the_cli_joins_the_cluster_at_its_address(two_node_cluster, tmp_path) -> None:
+    argv = ["-q", "experiment", "paper", "--seeds", "1", "--max-steps", "20", "--no-video"]
+    argv += ["--only", "cropnav", "--engine", "ray", "--ray-address", two_node_cluster.address]
+    assert main([*argv, "--ray-ship-package", "--out", str(tmp_path / "cluster")]) == 0
+    local = ["-q", "experiment", "paper", "--seeds", "1", "--max-steps", "20", "--no-video"]
+    assert (
+        main([*local, "--only", "cropnav", "--workers", "1", "--out", str(tmp_path / "here")]) == 0
+    )
+    for name in ("table.md", "table.csv"):
+        assert (tmp_path / "cluster" / name).read_text() == (tmp_path / "here" / name).read_text()
+
+
 def test_tasks_on_a_two_node_cluster_give_the_local_records(two_node_cluster) -> None:
     tasks = [Task(GNSS_ONLY, 1, 30), Task(CROPNAV, 1, 30), Task(CROPNAV, 2, 30)]
     address = two_node_cluster.address
@@ -50,15 +66,3 @@ def test_tasks_on_a_two_node_cluster_give_the_local_records(two_node_cluster) ->
         assert len(alive) == 2 and ray.cluster_resources()["CPU"] == 2
     finally:
         ray.shutdown()
-
-
-def test_the_cli_joins_the_cluster_at_its_address(two_node_cluster, tmp_path) -> None:
-    argv = ["-q", "experiment", "paper", "--seeds", "1", "--max-steps", "20", "--no-video"]
-    argv += ["--only", "cropnav", "--engine", "ray", "--ray-address", two_node_cluster.address]
-    assert main([*argv, "--ray-ship-package", "--out", str(tmp_path / "cluster")]) == 0
-    local = ["-q", "experiment", "paper", "--seeds", "1", "--max-steps", "20", "--no-video"]
-    assert (
-        main([*local, "--only", "cropnav", "--workers", "1", "--out", str(tmp_path / "here")]) == 0
-    )
-    for name in ("table.md", "table.csv"):
-        assert (tmp_path / "cluster" / name).read_text() == (tmp_path / "here" / name).read_text()

@@ -13,10 +13,15 @@ import ray
 
 import cropnav_gym
 from cropnav_gym.experiments import PAPER_PROTOCOLS
+from cropnav_gym.experiments.protocols import Protocol
 from cropnav_gym.experiments.runner import Task, run_tasks
 from cropnav_gym.ray.envs import runtime_env
 
 CROPNAV = next(p for p in PAPER_PROTOCOLS if p.name == "cropnav")
+#: The oracle on the stack's env: a run of the shipped env, sensors and runner whose numba
+#: kernels compile in seconds in a fresh Ray's unpacked copy (the stack's take a minute or more;
+#: tests/ray_backend/test_ray_cluster.py runs the stack on a shipped copy).
+ORACLE = Protocol("oracle", "oracle", CROPNAV.env_id, "oracle")
 TIMING = {"wall_time_s", "steps_per_s"}
 
 
@@ -40,9 +45,10 @@ def test_workers_import_the_uploaded_package_with_its_package_data() -> None:
 
 
 def test_runs_on_the_shipped_package_give_the_local_records() -> None:
-    task = Task(CROPNAV, 1, 20)
+    task = Task(ORACLE, 1, 20)
     (shipped,) = run_tasks([task], workers=1, progress=False, engine="ray", ship_package=True)
     (local,) = run_tasks([task], workers=1, progress=False)
+    assert shipped["steps"] == 20
     assert {k: v for k, v in shipped.items() if k not in TIMING} == {
         k: v for k, v in local.items() if k not in TIMING
     }
