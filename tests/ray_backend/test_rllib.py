@@ -79,7 +79,8 @@ def test_train_rllib_checkpoints_resumes_and_drives_in_the_runner(tmp_path, caps
     run.rename(agents / "rllib_row_follow")
     out = tmp_path / "learned"
     argv = ["-q", "experiment", "learned", "--agents", str(agents), "--only", "lanes/*"]
-    assert main([*argv, "--seeds", "1", "--max-steps", "30", "--no-video", "--out", str(out)]) == 0
+    argv += ["--seeds", "1", "--max-steps", "30", "--no-video", "--workers", "1"]
+    assert main([*argv, "--out", str(out)]) == 0
     table = (out / "table.md").read_text()
     assert "lanes: rllib_row_follow (RLlib PPO)" in table and "row follower" in table
 

@@ -143,33 +143,44 @@ def test_a_run_writes_model_config_evaluations_curve_checkpoints(finished_run: P
 
 
 def test_an_interrupted_run_resumes_from_its_last_checkpoint(tmp_path: Path) -> None:
-    recipe = write_recipe(tmp_path, n_envs=2, n_timesteps=1280, eval_freq=256, checkpoint_freq=512)
+    recipe = write_recipe(
+        tmp_path,
+        n_envs=2,
+        n_steps=64,
+        n_timesteps=640,
+        eval_freq=128,
+        checkpoint_freq=256,
+        n_eval_episodes=1,
+    )
     out = tmp_path / "runs"
-    # A rollout is 256 steps here. The crash at 900 comes after the checkpoint at 512 and the
-    # evaluation at 768, which the resumed run must drop and redo.
+    # A rollout is 128 steps here. The crash at 450 comes after the checkpoint at 256 and the
+    # evaluation at 384, which the resumed run must drop and redo.
     with pytest.raises(SimulatedCrashError):
-        train(recipe, ENV_ID, out, callback=StopAt(900))
+        train(recipe, ENV_ID, out, callback=StopAt(450))
     run_dir = out / "smoke" / f"{ENV_ID}_seed5"
     state = read_state(run_dir)
     assert state is not None and not state.complete
-    assert state.num_timesteps == 512 and state.checkpoint == "checkpoints/ppo_512_steps.zip"
+    assert state.num_timesteps == 256 and state.checkpoint == "checkpoints/ppo_256_steps.zip"
     assert not (run_dir / "model.zip").exists()
     crashed = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
-    assert [e["timesteps"] for e in crashed] == [256, 512, 768]
+    assert [e["timesteps"] for e in crashed] == [128, 256, 384]
     started = StartedAt()
     train(recipe, ENV_ID, out, callback=started)
-    assert started.started == 512  # continued, not restarted
+    assert started.started == 256  # continued, not restarted
     state = read_state(run_dir)
-    assert state is not None and state.complete and state.num_timesteps == 1280
-    assert trained_model(run_dir / "model.zip").num_timesteps == 1280
+    assert state is not None and state.complete and state.num_timesteps == 640
+    assert trained_model(run_dir / "model.zip").num_timesteps == 640
     checkpoints = sorted(p.name for p in (run_dir / "checkpoints").iterdir())
-    assert checkpoints == ["ppo_1024_steps.zip", "ppo_512_steps.zip"]
+    assert checkpoints == ["ppo_256_steps.zip", "ppo_512_steps.zip"]
     evaluations = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
-    assert [e["timesteps"] for e in evaluations] == [256, 512, 768, 1024, 1280]
+    assert [e["timesteps"] for e in evaluations] == [128, 256, 384, 512, 640]
     assert evaluations[:2] == crashed[:2]
     assert evaluations[2] != crashed[2]  # redone with the resumed model
+    # both envs end an episode together every 200 steps (100 steps each): at 200 and 400 before
+    # the crash, of which the resumed run keeps those before its checkpoint, and at 456 after
+    # it (the envs reset at 256)
     episodes = json.loads((run_dir / "episodes.json").read_text())["timesteps"]
-    assert episodes == sorted(episodes) and 1000 < episodes[-1] <= 1280
+    assert episodes == [200, 200, 456, 456]
     assert len(list((run_dir / "tb").iterdir())) == 1  # one TensorBoard curve, continued
     assert no_temporary_files(run_dir)
 
