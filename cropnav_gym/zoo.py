@@ -48,6 +48,7 @@ ZOO_FLAGS = {
     "n_eval_episodes": "--eval-episodes",
     "checkpoint_freq": "--save-freq",
     "imitation": None,  # no counterpart: the zoo trains PPO alone
+    "plateau": None,  # no counterpart: the zoo trains to n_timesteps
 }
 
 

@@ -36,7 +36,8 @@ CropNav-Supervisor-v0:
 CropNav-Supervisor-v1:
   policy: MlpPolicy
   n_envs: 2
-  n_timesteps: 80_000
+  n_timesteps: 1_500_000  # the cap; the plateau rule stops it earlier
+  plateau: {min_timesteps: 500_000, window: 5, tolerance: 0.05}
   seed: 0
   learning_rate: 3.0e-4
   n_steps: 1024
@@ -67,7 +68,8 @@ CropNav-Supervisor-v1:
 CropNav-RowFollow-v0:
   policy: MlpPolicy
   n_envs: 2
-  n_timesteps: 500_000
+  n_timesteps: 3_000_000  # the cap; the plateau rule stops it earlier
+  plateau: {min_timesteps: 1_000_000, window: 5, tolerance: 0.05}
   seed: 0
   learning_rate: 1.0e-4
   n_steps: 2048
@@ -102,7 +104,8 @@ CropNav-RowFollow-v0:
 CropNav-Assist-v0:
   policy: MlpPolicy
   n_envs: 2
-  n_timesteps: 300_000
+  n_timesteps: 3_000_000  # the cap; the plateau rule stops it earlier
+  plateau: {min_timesteps: 1_000_000, window: 5, tolerance: 0.05}
   seed: 0
   learning_rate: 3.0e-4
   n_steps: 1024

@@ -39,12 +39,14 @@ CropNav-Supervisor-v0:
   checkpoint_freq: 20_000
 
 # The features with the time since the row was last seen, the time in the mode and μ̂'s recent
-# minimum (issue 25, item 2): the same recipe.
+# minimum: v0's recipe with the plateau rule (training/README.md) from 500 k decisions, capped
+# at 1.5 M, the exploration schedule kept at v0's 50 k decisions.
 CropNav-Supervisor-v1:
   algo: qrdqn
   policy: MlpPolicy
   n_envs: 2
-  n_timesteps: 500_000
+  n_timesteps: 1_500_000  # the cap; the plateau rule stops it earlier
+  plateau: {min_timesteps: 500_000, window: 5, tolerance: 0.05}
   seed: 0
   learning_rate: 1.0e-4
   buffer_size: 100_000
@@ -55,7 +57,7 @@ CropNav-Supervisor-v1:
   train_freq: 4
   gradient_steps: 1
   target_update_interval: 5_000
-  exploration_fraction: 0.1
+  exploration_fraction: 0.0333  # of the cap: ε falls over 50 k decisions, as v0's 0.1 of 500 k
   exploration_initial_eps: 1.0
   exploration_final_eps: 0.02
   max_grad_norm: 10.0

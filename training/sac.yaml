@@ -15,7 +15,8 @@ CropNav-Assist-v0:
   algo: sac
   policy: MlpPolicy
   n_envs: 2
-  n_timesteps: 1_000_000
+  n_timesteps: 3_000_000  # the cap; the plateau rule stops it earlier
+  plateau: {min_timesteps: 1_000_000, window: 5, tolerance: 0.05}
   seed: 0
   learning_rate: 3.0e-4
   buffer_size: 200_000
@@ -45,7 +46,8 @@ CropNav-RowFollow-v0:
   algo: sac
   policy: MlpPolicy
   n_envs: 2
-  n_timesteps: 1_000_000
+  n_timesteps: 3_000_000  # the cap; the plateau rule stops it earlier
+  plateau: {min_timesteps: 1_000_000, window: 5, tolerance: 0.05}
   seed: 0
   learning_rate: 1.0e-4
   buffer_size: 50_000

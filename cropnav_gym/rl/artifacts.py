@@ -113,6 +113,7 @@ class RunState:
     checkpoint: str  # the model to resume from, relative to the run folder
     complete: bool  # the final model, evaluation and plot are written
     versions: dict[str, str] = field(default_factory=dict)  # package -> version
+    plateaued: bool = False  # stopped before n_timesteps by the recipe's plateau rule
 
 
 @dataclass

@@ -6,7 +6,8 @@ entry is trained by one algorithm, its ``algo`` key (by default the file's stem 
 one, else ``ppo``): :class:`Recipe` for PPO, :class:`SACRecipe` for SAC, :class:`QRDQNRecipe`
 for QR-DQN, each checking its hyperparameters by name. :func:`load_recipe` reads one entry into
 the checked recipe of its algorithm; :func:`recipe_hash` names the run it defines, leaving
-``n_timesteps`` out so that a run can be extended. :mod:`cropnav_gym.rl.train` trains it.
+``n_timesteps`` and the stopping rule (:class:`Plateau`) out so that a run can be extended.
+:mod:`cropnav_gym.rl.train` trains it.
 
 torch is imported inside :meth:`PolicyKwargs.build` alone: importing this module costs nothing.
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -215,6 +217,42 @@ class QRDQNPolicyKwargs:
 
 
 @dataclass(frozen=True)
+class Plateau:
+    """A recipe's ``plateau`` section: stop once the validation curve has flattened.
+
+    The rule, read after every evaluation (the mean return of its ``n_eval_episodes``): once
+    the run has reached ``min_timesteps`` and holds at least ``2 * window`` evaluations, the
+    curve has flattened when the mean of the last ``window`` evaluations exceeds the mean of the
+    ``window`` before them by at most ``tolerance`` times the curve's whole range so far
+    (its highest evaluation less its lowest; a curve without range has flattened). It is
+    scale-free, so one rule serves tasks whose returns differ by orders of magnitude, and it is
+    computed from ``evaluations.json`` alone, so a resumed run reads it as the interrupted one
+    would have. ``n_timesteps`` stays the cap: a curve that still rises trains on to it.
+    """
+
+    min_timesteps: int  # [env steps] the budget trained in any case
+    window: int = 5  # evaluations in each of the two windows compared
+    tolerance: float = 0.05  # the last window's largest gain [share of the curve's range]
+
+    def __post_init__(self) -> None:
+        check_range("min_timesteps", self.min_timesteps, 1, math.inf)
+        check_range("window", self.window, 1, math.inf)
+        check_range("tolerance", self.tolerance, 0.0, 1.0)
+
+    def reached(self, evaluations: Sequence[Mapping[str, Any]]) -> bool:
+        """Whether the curve of ``evaluations`` (``evaluations.json``'s records, in order)
+        has flattened by the rule above."""
+        if not evaluations or evaluations[-1]["timesteps"] < self.min_timesteps:
+            return False
+        means = [float(e["mean_reward"]) for e in evaluations]
+        if len(means) < 2 * self.window:
+            return False
+        last = sum(means[-self.window :]) / self.window
+        before = sum(means[-2 * self.window : -self.window]) / self.window
+        return last - before <= self.tolerance * (max(means) - min(means))
+
+
+@dataclass(frozen=True)
 class RunRecipe:
     """What every algorithm's recipe holds: the run's length, envs, seed and schedule.
 
@@ -230,6 +268,7 @@ class RunRecipe:
     n_eval_episodes: int = 5  # episodes per evaluation, deterministic actions
     checkpoint_freq: int = 10_000  # [env steps] between checkpoints
     imitation: Imitation | None = None  # imitate the CropNav stack first (rl.imitation)
+    plateau: Plateau | None = None  # stop before n_timesteps once the curve has flattened
 
     def __post_init__(self) -> None:
         for name in ("n_timesteps", "n_envs", "eval_freq", "n_eval_episodes"):
@@ -465,19 +504,21 @@ def load_recipe(recipe: str | Path, env_id: str, **overrides: Any) -> AnyRecipe:
 
 
 def recipe_hash(env_id: str, recipe: AnyRecipe) -> str:
-    """16 hex digits of sha256 over the env id and the recipe without ``n_timesteps``."""
+    """16 hex digits of sha256 over the env id and the recipe without ``n_timesteps`` and
+    ``plateau`` (when to stop)."""
     identity = {"env_id": env_id, **recipe_identity(recipe)}
     text = json.dumps(identity, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def recipe_identity(recipe: AnyRecipe) -> dict[str, Any]:
-    """The recipe's fields that define a run: all but ``n_timesteps``; an unset ``imitation``,
+    """The recipe's fields that define a run: all but ``n_timesteps`` and ``plateau``, which say
+    only when it stops (a run can be extended, or given a stopping rule); an unset ``imitation``,
     an imitation's unset ``dataset``, and a PPO recipe's ``algo`` and unset ``critic_warmup``,
     ``bc_coef`` and ``bc_decay`` left out, so that the recipes written before they existed keep
     their hash (and their runs stay resumable)."""
     data = to_dict(recipe)
-    del data["n_timesteps"]
+    del data["n_timesteps"], data["plateau"]
     if data["algo"] == "ppo":
         del data["algo"]
         if data["critic_warmup"] == 0:

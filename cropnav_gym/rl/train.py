@@ -7,8 +7,11 @@ checks :mod:`cropnav_gym.rl.artifacts` describes; the training curve is drawn by
 (:mod:`cropnav_gym.cli`). Evaluations and checkpoints happen at rollout boundaries, right after
 an update, so their timesteps are multiples of the recipe's ``rollout`` (``n_steps * n_envs``
 for PPO, ``train_freq * n_envs`` off-policy); so is the final count, the first such multiple at
-or above ``n_timesteps``. An off-policy checkpoint carries its replay buffer, so that a resumed
-SAC or QR-DQN run goes on learning from what it had collected.
+or above ``n_timesteps``, unless the recipe's ``plateau`` rule
+(:class:`~cropnav_gym.rl.recipe.Plateau`) finds the validation curve flat at an evaluation
+before it: the run then ends there, its final model the policy that evaluation scored. An
+off-policy checkpoint carries its replay buffer, so that a resumed SAC or QR-DQN run goes on
+learning from what it had collected.
 
 Three remedies for an RL phase that falls below the imitation it starts from are recipe
 options: PPO's ``critic_warmup`` (the actor frozen for the first updates, while the value
@@ -177,8 +180,13 @@ def train(
         state = resume_state(run_dir, env_id)
     if state is not None:
         check_same_recipe(run_dir, state, digest, env_id, config)
-        if state.complete and state.num_timesteps >= config.n_timesteps:
-            logger.info("%s: already trained for %d steps", run_dir, state.num_timesteps)
+        if state.complete and (state.num_timesteps >= config.n_timesteps or state.plateaued):
+            logger.info(
+                "%s: already trained for %d steps%s",
+                run_dir,
+                state.num_timesteps,
+                " (its validation curve flattened)" if state.plateaued else "",
+            )
             return run_dir
     import torch
 
@@ -461,6 +469,7 @@ class _Run:
         self.algorithm: Algorithm = ALGORITHMS[config.algo]
         self.teacher: Any = None  # the imitated policy bc_coef pulls towards
         self.pending: np.ndarray | None = None  # the last rollout's observations, for the pull
+        self.plateaued = False  # the plateau rule found the curve flat: stop the run
 
     def at_start(self, model: BaseAlgorithm) -> None:
         """As ``learn`` starts (its logger set up): the start's evaluation and checkpoint."""
@@ -542,6 +551,18 @@ class _Run:
         write_json_atomic(self.run_dir / "evaluations.json", self._evaluations_json())
         self.last_evaluation = steps
         logger.info("evaluation at %d steps: reward %.2f ± %.2f", steps, mean, std)
+        plateau = self.config.plateau
+        early = steps < self.config.n_timesteps
+        if plateau is not None and early and plateau.reached(self.history.evaluations):
+            self.plateaued = True
+            logger.info(
+                "%s: the validation curve flattened at %d steps (the last %d evaluations gained "
+                "at most %.0f %% of its range): stopping",
+                self.env_id,
+                steps,
+                plateau.window,
+                100 * plateau.tolerance,
+            )
 
     def checkpoint(self, model: BaseAlgorithm) -> None:
         """The model (and, off-policy, its replay buffer first) at the current step."""
@@ -557,12 +578,20 @@ class _Run:
         logger.info("checkpoint %s", self.run_dir / name)
 
     def finish(self, model: BaseAlgorithm) -> None:
-        """The final evaluation (unless one was just made), model, history, plot, state."""
-        self.pull(model)
+        """The final evaluation (unless one was just made), model, history, plot, state.
+
+        A run the plateau rule stopped ends at the evaluation that found the curve flat: the
+        env step stable-baselines3 takes before it reads the stop changes no weight, so the
+        model saved is the policy that evaluation scored, and the state counts its steps.
+        """
         evaluations = self.history.evaluations
-        if not evaluations or evaluations[-1]["timesteps"] != model.num_timesteps:
-            self.evaluate(model)
-            model.logger.dump(model.num_timesteps)
+        if self.plateaued:
+            model.num_timesteps = evaluations[-1]["timesteps"]
+        else:
+            self.pull(model)
+            if not evaluations or evaluations[-1]["timesteps"] != model.num_timesteps:
+                self.evaluate(model)
+                model.logger.dump(model.num_timesteps)
         save_model(model, self.run_dir / "model.zip")
         write_json_atomic(self.run_dir / "evaluations.json", self._evaluations_json())
         write_json_atomic(self.run_dir / "episodes.json", self.history.episodes_json())
@@ -580,6 +609,7 @@ class _Run:
 
     def _write_state(self, num_timesteps: int, checkpoint: str, *, complete: bool) -> None:
         state = RunState(
+            plateaued=complete and self.plateaued,
             env_id=self.env_id,
             recipe_hash=self.digest,
             seed=self.config.seed,
@@ -627,6 +657,6 @@ def _callback(run: _Run) -> BaseCallback:
 
         def _on_step(self) -> bool:
             run.on_step(self.model.num_timesteps, self.locals["infos"])
-            return True
+            return not run.plateaued  # False ends learn() before the next update
 
     return RunCallback()

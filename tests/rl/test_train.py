@@ -17,6 +17,7 @@ from cropnav_gym.cli import main
 from cropnav_gym.config import ConfigError
 from cropnav_gym.errors import RunFileError
 from cropnav_gym.rl import train as train_module
+from cropnav_gym.rl.recipe import Plateau
 from cropnav_gym.rl.train import (
     ACTIVATIONS,
     Recipe,
@@ -558,3 +559,87 @@ def test_another_recipe_is_refused_even_with_a_damaged_config_file(
     changed = write_recipe(tmp_path, learning_rate=5.0e-4)
     with pytest.raises(ConfigError, match=r"holds a run of another recipe.*--no-resume"):
         train(changed, ENV_ID, out)
+
+
+# The plateau rule: when a validation curve has flattened, and a run that stops there.
+def curve(means: list[float], every: int = 100) -> list[dict[str, Any]]:
+    """Evaluation records as evaluations.json holds them, one every ``every`` steps."""
+    return [{"timesteps": every * (i + 1), "mean_reward": m} for i, m in enumerate(means)]
+
+
+def test_a_rising_curve_has_not_flattened() -> None:
+    rule = Plateau(min_timesteps=100, window=3)
+    assert not rule.reached(curve([float(i) for i in range(12)]))
+
+
+def test_a_curve_whose_last_window_gains_little_of_its_range_has_flattened() -> None:
+    rule = Plateau(min_timesteps=100, window=2, tolerance=0.05)
+    rising_then_flat = [0.0, 40.0, 80.0, 100.0, 100.0, 101.0, 100.5, 101.5]
+    # the last two (mean 101.0) gain 0.5 over the two before (100.5): under 5 % of the range
+    assert rule.reached(curve(rising_then_flat))
+    # a gain of 6 over a range of 106 (5.7 %) is not flat
+    assert not rule.reached(curve([0.0, 100.0, 100.0, 100.0, 106.0, 106.0]))
+    # either side of the tolerance: 5.3 > 5 % of 105.3, and 5.2 <= 5 % of 105.2
+    assert not Plateau(100, window=1, tolerance=0.05).reached(curve([0.0, 100.0, 105.3]))
+    assert Plateau(100, window=1, tolerance=0.05).reached(curve([0.0, 100.0, 105.2]))
+
+
+def test_a_falling_or_constant_curve_has_flattened() -> None:
+    rule = Plateau(min_timesteps=100, window=2)
+    assert rule.reached(curve([5.0, 9.0, 8.0, 3.0]))
+    assert rule.reached(curve([7.0, 7.0, 7.0, 7.0]))  # no range at all
+
+
+def test_the_rule_waits_for_its_budget_and_two_full_windows() -> None:
+    flat = [7.0] * 6
+    assert not Plateau(min_timesteps=601, window=2).reached(curve(flat))  # last at 600
+    assert Plateau(min_timesteps=600, window=2).reached(curve(flat))
+    assert not Plateau(min_timesteps=100, window=4).reached(curve(flat))  # 6 < 2 * 4
+    assert not Plateau(min_timesteps=100, window=3).reached([])
+
+
+def test_a_bad_plateau_section_names_its_key(tmp_path: Path) -> None:
+    for section, key in (
+        ({"min_timesteps": 0}, "min_timesteps"),
+        ({"min_timesteps": 100, "window": 0}, "window"),
+        ({"min_timesteps": 100, "tolerance": 1.5}, "tolerance"),
+        ({"min_timesteps": 100, "patience": 3}, "patience"),
+        ({"window": 3}, "min_timesteps"),
+    ):
+        recipe = write_recipe(tmp_path, plateau=section)
+        with pytest.raises(ConfigError, match=key):
+            load_recipe(recipe, ENV_ID)
+
+
+def test_the_plateau_rule_does_not_change_the_run_it_stops(tmp_path: Path) -> None:
+    """A run can be given a stopping rule, or have it changed, and still resume."""
+    plain = load_recipe(write_recipe(tmp_path / "a"), ENV_ID)
+    ruled = load_recipe(write_recipe(tmp_path / "b", plateau={"min_timesteps": 256}), ENV_ID)
+    assert ruled.plateau == Plateau(min_timesteps=256)
+    assert recipe_hash(ENV_ID, plain) == recipe_hash(ENV_ID, ruled)
+
+
+def test_a_run_stops_at_the_evaluation_that_finds_its_curve_flat(tmp_path: Path) -> None:
+    # tolerance 1 holds for any curve (no window gains more than the whole range): the run
+    # stops at its first evaluation past min_timesteps with two windows of one evaluation
+    plateau = {"min_timesteps": 256, "window": 1, "tolerance": 1.0}
+    recipe = write_recipe(tmp_path, n_timesteps=12_800, plateau=plateau)
+    run_dir = train(recipe, ENV_ID, tmp_path / "runs")
+    evaluations = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
+    assert [e["timesteps"] for e in evaluations] == [128, 256]
+    state = read_state(run_dir)
+    assert state is not None and state.complete and state.plateaued
+    assert state.num_timesteps == 256 and state.n_timesteps == 12_800
+    assert trained_model(run_dir / "model.zip").num_timesteps == 256
+    assert (run_dir / "training_curve.png").is_file()
+    started = StartedAt()
+    assert train(recipe, ENV_ID, tmp_path / "runs", callback=started) == run_dir
+    assert started.started is None  # a flattened run is finished: nothing trains again
+
+
+def test_a_run_that_reaches_its_cap_first_is_not_marked_flat(tmp_path: Path) -> None:
+    plateau = {"min_timesteps": 256, "window": 1, "tolerance": 1.0}
+    run_dir = train(write_recipe(tmp_path, plateau=plateau), ENV_ID, tmp_path / "runs")
+    state = read_state(run_dir)
+    assert state is not None and state.complete and not state.plateaued
+    assert state.num_timesteps == 256
