@@ -67,6 +67,17 @@ def _attribute(spec: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
+#: The settings an off-policy checkpoint must share with its recipe to be resumed.
+OFF_POLICY_CHECKED = (
+    "batch_size",
+    "buffer_size",
+    "gamma",
+    "tau",
+    "train_freq",
+    "gradient_steps",
+    "n_envs",
+)
+
 #: Every algorithm, by name (the order of :data:`cropnav_gym.rl.recipe.ALGOS`).
 ALGORITHMS: dict[str, Algorithm] = {
     "ppo": Algorithm(
@@ -88,15 +99,7 @@ ALGORITHMS: dict[str, Algorithm] = {
         policy_base="stable_baselines3.sac.policies:SACPolicy",
         keys=SAC_KEYS,
         only_keys=("target_entropy",),
-        checked=(
-            "batch_size",
-            "buffer_size",
-            "gamma",
-            "tau",
-            "train_freq",
-            "gradient_steps",
-            "n_envs",
-        ),
+        checked=OFF_POLICY_CHECKED,
         off_policy=True,
         action_space=gym.spaces.Box,
     ),
@@ -107,15 +110,7 @@ ALGORITHMS: dict[str, Algorithm] = {
         policy_base="sb3_contrib.qrdqn.policies:QRDQNPolicy",
         keys=QRDQN_KEYS,
         only_keys=("exploration_final_eps",),
-        checked=(
-            "batch_size",
-            "buffer_size",
-            "gamma",
-            "tau",
-            "train_freq",
-            "gradient_steps",
-            "n_envs",
-        ),
+        checked=OFF_POLICY_CHECKED,
         off_policy=True,
         action_space=gym.spaces.Discrete,
     ),

@@ -9,7 +9,8 @@ the checked recipe of its algorithm; :func:`recipe_hash` names the run it define
 ``n_timesteps`` and the stopping rule (:class:`Plateau`) out so that a run can be extended.
 :mod:`cropnav_gym.rl.train` trains it.
 
-torch is imported inside :meth:`PolicyKwargs.build` alone: importing this module costs nothing.
+torch is imported inside :func:`activation_class` alone (the policies' ``build``): importing this
+module costs nothing.
 """
 
 from __future__ import annotations
@@ -97,6 +98,18 @@ QRDQN_KEYS = (
 )
 
 
+def _check_activation(name: str) -> None:
+    if name not in ACTIVATIONS:
+        raise ValueError(f"activation_fn: must be one of {list(ACTIVATIONS)}, got {name!r}")
+
+
+def activation_class(name: str) -> type:
+    """The ``torch.nn`` class of an :data:`ACTIVATIONS` name (imports torch)."""
+    import torch
+
+    return getattr(torch.nn, ACTIVATIONS[name])
+
+
 def _check_layers(name: str, layers: tuple[int, ...]) -> None:
     if not layers or any(width < 1 for width in layers):
         raise ValueError(f"{name}: must be a non-empty list of positive widths, got {list(layers)}")
@@ -126,20 +139,15 @@ class PolicyKwargs:
     def __post_init__(self) -> None:
         if isinstance(self.net_arch, tuple):
             _check_layers("net_arch", self.net_arch)
-        if self.activation_fn not in ACTIVATIONS:
-            raise ValueError(
-                f"activation_fn: must be one of {list(ACTIVATIONS)}, got {self.activation_fn!r}"
-            )
+        _check_activation(self.activation_fn)
         check_range("log_std_init", self.log_std_init, -20.0, 2.0)
 
     def build(self) -> dict[str, Any]:
         """The ``policy_kwargs`` mapping for stable-baselines3 (imports torch)."""
-        import torch
-
         arch = self.net_arch
         return {
             "net_arch": list(arch) if isinstance(arch, tuple) else to_dict(arch),
-            "activation_fn": getattr(torch.nn, ACTIVATIONS[self.activation_fn]),
+            "activation_fn": activation_class(self.activation_fn),
             "ortho_init": self.ortho_init,
             "log_std_init": self.log_std_init,
         }
@@ -169,21 +177,16 @@ class SACPolicyKwargs:
     def __post_init__(self) -> None:
         if isinstance(self.net_arch, tuple):
             _check_layers("net_arch", self.net_arch)
-        if self.activation_fn not in ACTIVATIONS:
-            raise ValueError(
-                f"activation_fn: must be one of {list(ACTIVATIONS)}, got {self.activation_fn!r}"
-            )
+        _check_activation(self.activation_fn)
         check_range("log_std_init", self.log_std_init, -20.0, 2.0)
         check_range("n_critics", self.n_critics, 1, 10)
 
     def build(self) -> dict[str, Any]:
         """The ``policy_kwargs`` mapping for stable-baselines3's SAC (imports torch)."""
-        import torch
-
         arch = self.net_arch
         return {
             "net_arch": list(arch) if isinstance(arch, tuple) else to_dict(arch),
-            "activation_fn": getattr(torch.nn, ACTIVATIONS[self.activation_fn]),
+            "activation_fn": activation_class(self.activation_fn),
             "log_std_init": self.log_std_init,
             "n_critics": self.n_critics,
         }
@@ -199,19 +202,14 @@ class QRDQNPolicyKwargs:
 
     def __post_init__(self) -> None:
         _check_layers("net_arch", self.net_arch)
-        if self.activation_fn not in ACTIVATIONS:
-            raise ValueError(
-                f"activation_fn: must be one of {list(ACTIVATIONS)}, got {self.activation_fn!r}"
-            )
+        _check_activation(self.activation_fn)
         check_range("n_quantiles", self.n_quantiles, 1, 1000)
 
     def build(self) -> dict[str, Any]:
         """The ``policy_kwargs`` mapping for sb3-contrib's QRDQN (imports torch)."""
-        import torch
-
         return {
             "net_arch": list(self.net_arch),
-            "activation_fn": getattr(torch.nn, ACTIVATIONS[self.activation_fn]),
+            "activation_fn": activation_class(self.activation_fn),
             "n_quantiles": self.n_quantiles,
         }
 
