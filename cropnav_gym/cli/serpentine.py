@@ -1,11 +1,15 @@
 """``cropnav serpentine``: one mission, its metrics table, its plot and its metrics as JSON
-(and, on a field with a geodetic origin, its map as GeoJSON)."""
+(and, on a field with a geodetic origin, its map as GeoJSON); with several ``--driver``, the
+same mission once per driver, and with ``--results-page``, their table and plots as the main
+job's results page (``docs/results/serpentine.md``)."""
 
 from __future__ import annotations
 
 import argparse
 import logging
+import shutil
 import sys
+from pathlib import Path
 from typing import Any
 
 from cropnav_gym.cli.arguments import (
@@ -58,12 +62,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--driver",
         choices=list(DRIVERS),
-        default="cropnav",
-        help="cropnav (the stack, default), its ablations no-recovery and gnss-only, "
+        nargs="+",
+        default=["cropnav"],
+        metavar="DRIVER",
+        help="one or more of: cropnav (the stack, default), its ablations no-recovery and "
+        "gnss-only, "
         "cropnav-engineered (with the rules beyond the paper), cropnav-hold (in-row held "
         "through a short loss of row points), row-follower (in-row mode throughout), the "
         "ground-truth oracle, or a learning task's privileged oracle (oracle-supervisor, "
-        "oracle-row-follow, oracle-assist: its decision from the simulator's truth)",
+        "oracle-row-follow, oracle-assist: its decision from the simulator's truth); several "
+        "drive the same mission in turn, each file named with its driver",
+    )
+    parser.add_argument(
+        "--results-page",
+        default=None,
+        metavar="FILE",
+        help="also write the drivers' metrics table and plots as a Markdown page headed by this "
+        "command, the date, the commit and the machine, the plots beside it as "
+        "FILE-stem_DRIVER.png (the committed one: docs/results/serpentine.md)",
     )
     add_agent_argument(parser)
     parser.add_argument(
@@ -76,11 +92,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Drive the mission, write its files, print its metrics table."""
-    out = output_base(args.out, run_name(args))
-    png, json_path = out.with_name(out.name + ".png"), out.with_name(out.name + ".json")
-    check_writable(out.parent)
+    """Drive the mission once per driver, write its files, print its metrics table; write the
+    results page."""
+    runs = [_with_driver(args, driver) for driver in dict.fromkeys(args.driver)]
+    bases = [output_base(args.out, run_name(r)) for r in runs]
+    if len(set(bases)) < len(bases):  # one --out file base for several drivers
+        bases = [
+            base.with_name(f"{base.name}_{r.driver}") for base, r in zip(bases, runs, strict=True)
+        ]
+    for folder in dict.fromkeys(base.parent for base in bases):
+        check_writable(folder)
+    page = Path(args.results_page) if args.results_page is not None else None
+    if page is not None:
+        check_writable(page.parent, page.name)
     require_extra("matplotlib", "cropnav serpentine's plot")  # before the episode, not after it
+    for r in runs:  # a driver that does not take --agent is refused before any run starts
+        stack_driver(r)
+    results = []
+    for r, base in zip(runs, bases, strict=True):
+        metrics = _drive(r, base)
+        results.append((r.driver, metrics, base.with_name(base.name + ".png")))
+        sys.stdout.write(("\n" if len(results) > 1 else "") + metrics_table(metrics) + "\n")
+        sys.stdout.flush()
+    if page is not None:
+        _write_results_page(page, args, results)
+    return 0
+
+
+def _with_driver(args: argparse.Namespace, driver: str) -> argparse.Namespace:
+    """``args`` for one driver's run: ``driver`` one name."""
+    return argparse.Namespace(**{**vars(args), "driver": driver})
+
+
+def _drive(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """One mission with ``args.driver``: its plot, JSON (and GeoJSON) under ``out``; its
+    metrics."""
+    png, json_path = out.with_name(out.name + ".png"), out.with_name(out.name + ".json")
     env = make_env(args.env_id, **({"scenario": args.scenario} if args.scenario else {}))
     try:
         driver = stack_driver(args)
@@ -104,9 +151,58 @@ def run(args: argparse.Namespace) -> int:
                 run_geojson(frame, mission, record, geojson, keys=tuple(metrics))
     finally:
         env.close()
-    sys.stdout.write(metrics_table(metrics) + "\n")
-    sys.stdout.flush()
-    return 0
+    return metrics
+
+
+def _write_results_page(
+    page: Path, args: argparse.Namespace, results: list[tuple[str, dict[str, Any], Path]]
+) -> None:
+    """The drivers' table and plots as a results page (:mod:`~cropnav_gym.experiments.
+    results_page`), each plot copied beside it as ``<page stem>_<driver>.png``."""
+    from cropnav_gym.experiments.experiment import stack_provenance
+    from cropnav_gym.experiments.references import run_provenance
+    from cropnav_gym.experiments.results_page import results_page
+    from cropnav_gym.fileio import write_text_atomic
+    from cropnav_gym.seeds import split_of
+
+    rows = [
+        "| driver (`--driver`) | distance | plant contacts | recoveries | interventions "
+        "| m / intervention |",
+        "|---|---|---|---|---|---|",
+    ]
+    figures = []
+    for driver, metrics, png in results:
+        per = metrics["m_per_intervention"]
+        rows.append(
+            f"| {metrics['driver']} (`{driver}`) | {metrics['distance_m']:.1f} m "
+            f"| {_thousands(metrics['contacts'])} | {metrics['recoveries']} "
+            f"| {metrics['interventions']} | {per if isinstance(per, str) else _thousands(per)} |"
+        )
+        name = f"{page.stem}_{driver}.png"
+        shutil.copyfile(png, page.parent / name)
+        figures.append(f"![{args.env_id} seed {args.seed}, {metrics['driver']}]({name})")
+    body = (
+        f"`{args.env_id}`, seed {args.seed}. One seed is one field: the paper's Table I over "
+        "many of them is [paper.md](paper.md).\n\n"
+        + "\n".join(rows)
+        + "\n\n"
+        + "\n\n".join(figures)
+    )
+    text = results_page(
+        "serpentine",
+        (int(args.seed),),
+        str(split_of(int(args.seed))),
+        body,
+        run_provenance(),
+        stack_provenance(args.agent)["agent"]["sha256"],
+    )
+    write_text_atomic(page, text)
+    logger.info("wrote %s", page)
+
+
+def _thousands(value: float) -> str:
+    """``value`` rounded, its thousands set apart by a thin space (1 236)."""
+    return f"{value:,.0f}".replace(",", "\u2009")
 
 
 def metrics_table(metrics: dict[str, Any]) -> str:

@@ -3,7 +3,8 @@
 ``cropnav experiment SUITE --results-page docs/results/SUITE.md`` writes, beside its results
 folder, a Markdown page with the suite's summary table and paired comparisons under a header
 that says where they came from: the command, the date, the git commit, the machine, the seeds
-and the dependency versions. The pages under ``docs/results/`` are only ever written this way,
+and the dependency versions (``cropnav serpentine --results-page`` writes the main job's page
+the same way). The pages under ``docs/results/`` are only ever written this way,
 so a rerun replaces a page whole and git keeps its history.
 """
 
@@ -13,6 +14,7 @@ from typing import Any
 
 #: What each suite's page is called.
 TITLES = {
+    "serpentine": "The main job: one serpentine run",
     "paper": "Table I: the paper's protocols",
     "stress": "Stress: the serpentine protocols on every scenario",
     "learned": "Learned agents beside their baselines",
@@ -33,6 +35,12 @@ def _machine(provenance: dict[str, Any]) -> str:
     parts = [machine.get("system"), machine.get("machine")]
     cpus = machine.get("cpus")
     return ", ".join(str(p) for p in parts if p) + (f", {cpus} CPUs" if cpus else "")
+
+
+def _seeds(seeds: tuple[int, ...], split: str) -> str:
+    if len(seeds) == 1:
+        return f"{seeds[0]} ({split})"
+    return f"{len(seeds)} per protocol, {seeds[0]}–{seeds[-1]} ({split})"
 
 
 def results_page(
@@ -59,7 +67,7 @@ def results_page(
         ("date (UTC)", str(provenance.get("date"))),
         ("commit", _commit(provenance)),
         ("machine", _machine(provenance)),
-        ("seeds", f"{len(seeds)} per protocol, {seeds[0]}–{seeds[-1]} ({split})"),
+        ("seeds", _seeds(seeds, split)),
         ("stack config", f"sha256 `{stack_sha256[:12]}`"),
         ("versions", versions),
     ]

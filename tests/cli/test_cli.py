@@ -364,6 +364,41 @@ def test_out_as_a_folder_writes_inside_it(
     assert (folder / f"render_CropNav-v0_cropnav_seed{seed}.png").is_file()
 
 
+def test_several_drivers_drive_the_same_mission_and_write_the_results_page(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One file set per driver (an --out file base gets the driver's name), one table each on
+    stdout, and the page: its header, one row per driver in order, each plot beside it."""
+    page = tmp_path / "docs" / "serpentine.md"
+    args = ["serpentine", "--env-id", "CropNav-v0", "--max-steps", "3", "--seed", "7"]
+    drivers = ["oracle", "gnss-only", "oracle"]  # a repeated driver runs once
+    assert (
+        main(
+            [
+                *args,
+                "--driver",
+                *drivers,
+                "--out",
+                str(tmp_path / "run"),
+                "--results-page",
+                str(page),
+            ]
+        )
+        == 0
+    )
+    for driver in ("oracle", "gnss-only"):
+        metrics = json.loads((tmp_path / f"run_{driver}.json").read_text())
+        assert metrics["seed"] == 7 and metrics["steps"] == 3
+        assert (page.parent / f"serpentine_{driver}.png").read_bytes().startswith(b"\x89PNG")
+    assert capsys.readouterr().out.count("env / seed") == 2
+    text = page.read_text()
+    assert text.startswith("# The main job: one serpentine run\n")
+    assert "| seeds | 7 (train split" in text
+    rows = [line for line in text.splitlines() if line.startswith("| ") and " m | " in line]
+    assert [row.split("(`")[-1].split("`)")[0] for row in rows] == ["oracle", "gnss-only"]
+    assert "](serpentine_oracle.png)" in text and "](serpentine_gnss-only.png)" in text
+
+
 def test_main_sh_keeps_its_documented_output() -> None:
     """scripts/main.sh passes --out, so the main job still writes results/serpentine.*."""
     script = (Path(__file__).parents[2] / "scripts" / "main.sh").read_text()

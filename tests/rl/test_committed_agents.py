@@ -16,12 +16,15 @@ from cropnav_gym.experiments.drivers import PolicyDriver
 from cropnav_gym.rl.train import load_recipe, read_state, recipe_hash
 
 AGENTS = Path(__file__).resolve().parents[2] / "agents"
-FOLDERS = sorted(p.parent for p in AGENTS.glob("ppo_*/model.zip"))
+TRAINING = AGENTS.parent / "training"
+FOLDERS = sorted(p.parent for p in AGENTS.glob("*/model.zip"))
 
 
 def test_the_three_learning_tasks_have_a_committed_agent() -> None:
     env_ids = {next(iter(load_yaml(folder / "config.yml"))) for folder in FOLDERS}
-    assert env_ids == {"CropNav-Supervisor-v0", "CropNav-RowFollow-v0", "CropNav-Assist-v0"}
+    assert {"CropNav-RowFollow-v0", "CropNav-Assist-v0"} <= env_ids
+    assert env_ids & {"CropNav-Supervisor-v0", "CropNav-Supervisor-v1"}
+    assert env_ids <= set(LEARNING_TASKS)
 
 
 @pytest.mark.parametrize("folder", FOLDERS, ids=[p.name for p in FOLDERS])
@@ -29,7 +32,12 @@ def test_a_committed_agent_loads_and_acts_in_its_env(folder: Path, drive) -> Non
     (env_id,) = load_yaml(folder / "config.yml")
     state = read_state(folder)
     assert state is not None and state.complete and state.env_id == env_id
-    assert state.num_timesteps >= state.n_timesteps
+    # trained to its budget, or stopped on a flat validation curve past its minimum
+    if state.plateaued:
+        recipe_plateau = load_yaml(folder / "config.yml")[env_id]["plateau"]
+        assert state.num_timesteps >= recipe_plateau["min_timesteps"]
+    else:
+        assert state.num_timesteps >= state.n_timesteps
     evaluations = json.loads((folder / "evaluations.json").read_text())
     assert evaluations["evaluations"][-1]["timesteps"] == state.num_timesteps
     assert (folder / "training_curve.png").read_bytes().startswith(b"\x89PNG")
@@ -57,10 +65,24 @@ def test_a_committed_agent_loads_and_acts_in_its_env(folder: Path, drive) -> Non
         env.close()
 
 
+def _shipped_hashes(env_id: str, seed: int) -> dict[str, str]:
+    """The hash of ``env_id``'s recipe, at ``seed``, in each shipped recipe file that has one."""
+    hashes = {}
+    for path in sorted(TRAINING.glob("*.yaml")):
+        if env_id in load_yaml(path):
+            hashes[path.stem] = recipe_hash(env_id, load_recipe(path, env_id, seed=seed))
+    return hashes
+
+
 def test_recipe_hashes_match_the_shipped_recipes() -> None:
-    """An agent's state names the recipe it was trained with: the one in training/ppo.yaml."""
+    """An agent's state names the recipe it was trained with: one in training/, at its seed;
+    a folder named ``<recipe>_..._seed<N>`` by that recipe's."""
     for folder in FOLDERS:
         (env_id,) = load_yaml(folder / "config.yml")
         state = read_state(folder)
         assert state is not None
-        assert state.recipe_hash == recipe_hash(env_id, load_recipe("ppo", env_id)), folder.name
+        hashes = _shipped_hashes(env_id, state.seed)
+        assert state.recipe_hash in hashes.values(), folder.name
+        if folder.name.endswith(f"_seed{state.seed}"):
+            stems = [stem for stem, value in hashes.items() if value == state.recipe_hash]
+            assert any(folder.name.startswith(stem + "_") for stem in stems), (folder.name, stems)
