@@ -326,6 +326,12 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
     )
     banner = f"**{QUICK_BANNER}**\n\n" if settings.pipeline_check else ""
     paired = _paired_markdown(comparisons, lanes)
+    verdicts = []
+    if settings.suite == "learned":
+        from cropnav_gym.experiments.by_task import markdown_task_verdicts, task_verdicts
+
+        verdicts = task_verdicts(protocols, by_protocol, comparisons)
+        paired += markdown_task_verdicts(verdicts)
     write_text_atomic(
         out / "table.md",
         head
@@ -351,6 +357,7 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
             for c in comparisons
         ],
         "lanes": [asdict(c) for c in lanes],
+        "by_task": [asdict(v) for v in verdicts],
     }
     write_json_atomic(out / "summary.json", json_ready(meta))
     write_json_atomic(out / "provenance.json", json_ready(provenance))

@@ -223,6 +223,45 @@ def read_scores(path: str | Path) -> dict[str, Scores]:
     return tasks
 
 
+def _rliable_estimates(score_dict: Mapping[str, Any], func: Any, reps: int) -> tuple[dict, dict]:
+    """The point estimates and stratified-bootstrap intervals of ``func`` (rliable), seeded."""
+    from rliable import library
+
+    state = np.random.RandomState(BOOTSTRAP_SEED)
+    # rliable's stratified bootstrap draws its resamples from numpy's global generator, not
+    # from the random_state it is given: seed that too, and put it back afterwards
+    saved = np.random.get_state()
+    np.random.seed(BOOTSTRAP_SEED)
+    try:
+        with warnings.catch_warnings():
+            # rliable hands arch a RandomState by the keyword arch is deprecating; the draws
+            # are the same either way
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            return library.get_interval_estimates(
+                score_dict,
+                func,
+                reps=reps,
+                confidence_interval_size=CONFIDENCE,
+                random_state=state,
+            )
+    finally:
+        np.random.set_state(saved)
+
+
+def _interval(point: Any, bounds: Any) -> Interval:
+    low, high = np.ravel(bounds)
+    return Interval(float(np.ravel(point)[0]), float(low), float(high))
+
+
+def interval_estimates(
+    score_dict: Mapping[str, np.ndarray], func: Any, reps: int = REPS
+) -> dict[str, Interval]:
+    """``func`` (an rliable aggregate, e.g. ``metrics.aggregate_iqm``) of each algorithm's
+    (runs, columns) scores with its 95 % stratified-bootstrap interval, seeded."""
+    points, bounds = _rliable_estimates(score_dict, func, reps)
+    return {key: _interval(points[key], bounds[key]) for key in score_dict}
+
+
 def aggregate(scores: Scores, reps: int = REPS, progress: bool | None = None) -> TaskSummary:
     """Rliable's interval estimates for one task's ``scores`` (see the module's description).
 
@@ -244,34 +283,12 @@ def aggregate(scores: Scores, reps: int = REPS, progress: bool | None = None) ->
     )
 
     def estimates(score_dict: Mapping[str, Any], func: Any) -> tuple[dict, dict]:
-        state = np.random.RandomState(BOOTSTRAP_SEED)
-        # rliable's stratified bootstrap draws its resamples from numpy's global generator,
-        # not from the random_state it is given: seed that too, and put it back afterwards
-        saved = np.random.get_state()
-        np.random.seed(BOOTSTRAP_SEED)
-        try:
-            with warnings.catch_warnings():
-                # rliable hands arch a RandomState by the keyword arch is deprecating; the
-                # draws are the same either way
-                warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-                return library.get_interval_estimates(
-                    score_dict,
-                    func,
-                    reps=reps,
-                    confidence_interval_size=CONFIDENCE,
-                    random_state=state,
-                )
-        finally:
-            np.random.set_state(saved)
-
-    def interval(point: Any, bounds: Any) -> Interval:
-        low, high = np.ravel(bounds)
-        return Interval(float(np.ravel(point)[0]), float(low), float(high))
+        return _rliable_estimates(score_dict, func, reps)
 
     def intervals(func: Any) -> dict[str, Interval]:
         points, bounds = estimates(data, func)
         bar.update()
-        return {key: interval(points[key], bounds[key]) for key in algorithms}
+        return {key: _interval(points[key], bounds[key]) for key in algorithms}
 
     with bar:
         bar.set_postfix_str("IQM")
@@ -288,7 +305,7 @@ def aggregate(scores: Scores, reps: int = REPS, progress: bool | None = None) ->
             point, bound = estimates(
                 {"pair": [data[x], data[y]]}, metrics.probability_of_improvement
             )
-            improvement[(x, y)] = interval(point["pair"], bound["pair"])
+            improvement[(x, y)] = _interval(point["pair"], bound["pair"])
             bar.update()
     return TaskSummary(
         scores.env_id,
