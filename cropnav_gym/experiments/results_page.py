@@ -43,6 +43,35 @@ def _seeds(seeds: tuple[int, ...], split: str) -> str:
     return f"{len(seeds)} per protocol, {seeds[0]}–{seeds[-1]} ({split})"
 
 
+def provenance_page(
+    title: str, provenance: dict[str, Any], body: str, *rows: tuple[str, str]
+) -> str:
+    """A page titled ``title``: the header table (the command, the date, the commit, the
+    machine, then ``rows``, then the dependency versions) above ``body``.
+
+    Args:
+        title: The page's heading.
+        provenance: :func:`~cropnav_gym.experiments.references.run_provenance`.
+        body: The page's Markdown below the header.
+        rows: More (key, value) rows of the header, e.g. the seeds.
+    """
+    versions = ", ".join(f"{k} {v}" for k, v in sorted(provenance.get("versions", {}).items()))
+    header = [
+        ("command", f"`{provenance.get('command')}`"),
+        ("date (UTC)", str(provenance.get("date"))),
+        ("commit", _commit(provenance)),
+        ("machine", _machine(provenance)),
+        *rows,
+        ("versions", versions),
+    ]
+    table = "\n".join(f"| {key} | {value} |" for key, value in header)
+    return (
+        f"# {title}\n\n"
+        "Written by the command below; rerun it to update this page (do not edit it by "
+        "hand).\n\n| | |\n|---|---|\n" + table + "\n\n" + body.strip() + "\n"
+    )
+
+
 def results_page(
     suite: str,
     seeds: tuple[int, ...],
@@ -61,19 +90,10 @@ def results_page(
         provenance: :func:`~cropnav_gym.experiments.references.run_provenance`.
         stack_sha256: The digest of the stack config the stack drivers ran with.
     """
-    versions = ", ".join(f"{k} {v}" for k, v in sorted(provenance.get("versions", {}).items()))
-    rows = [
-        ("command", f"`{provenance.get('command')}`"),
-        ("date (UTC)", str(provenance.get("date"))),
-        ("commit", _commit(provenance)),
-        ("machine", _machine(provenance)),
+    return provenance_page(
+        TITLES.get(suite, suite),
+        provenance,
+        body,
         ("seeds", _seeds(seeds, split)),
         ("stack config", f"sha256 `{stack_sha256[:12]}`"),
-        ("versions", versions),
-    ]
-    header = "\n".join(f"| {key} | {value} |" for key, value in rows)
-    return (
-        f"# {TITLES.get(suite, suite)}\n\n"
-        "Written by the command below; rerun it to update this page (do not edit it by "
-        "hand).\n\n| | |\n|---|---|\n" + header + "\n\n" + body.strip() + "\n"
     )

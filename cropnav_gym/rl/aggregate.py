@@ -47,6 +47,8 @@ REPS = 10_000
 CONFIDENCE = 0.95
 #: Thresholds of a performance profile: this many, from the lowest score to the highest.
 PROFILE_POINTS = 51
+#: The report's heading.
+TITLE = "Training over seeds: IQM, probability of improvement, learning curves"
 #: Seeds the bootstraps: the same runs give the same intervals.
 BOOTSTRAP_SEED = 0
 
@@ -391,32 +393,36 @@ def write_report(
     reps: int = REPS,
     progress: bool | None = None,
 ) -> list[Path]:
-    """Aggregate each task's scores and write, atomically, ``out/aggregate.md`` (a section per
-    task), ``out/aggregate.json`` (the same numbers), and per task
+    """Aggregate each task's scores and write, atomically, ``out/aggregate.md`` (a page headed
+    by the command, date, commit and machine, a section per task with its figures),
+    ``out/aggregate.json`` (the same numbers), and per task
     ``<env id>_profiles.png`` and, from ``runs``, ``<env id>_curves.png``.
 
     Returns:
         The files written.
     """
+    from cropnav_gym.experiments.references import run_provenance
+    from cropnav_gym.experiments.results_page import provenance_page
+
     out = Path(out)
     written = []
-    sections = ["# Aggregates over training seeds", ""]
+    sections = []
     numbers: dict[str, Any] = {}
     curves = learning_curves(runs) if runs else {}
     for env_id, scores in tasks.items():
         summary = aggregate(scores, reps=reps, progress=progress)
         sections.append(summary_markdown(summary, source))
         numbers[env_id] = _summary_json(summary)
-        written.append(plot_profiles(summary, out / f"{_safe(env_id)}_profiles.png"))
+        profiles = plot_profiles(summary, out / f"{_safe(env_id)}_profiles.png")
         if env_id in curves:
             path = out / f"{_safe(env_id)}_curves.png"
             written.append(plot_learning_curves(env_id, curves[env_id], path))
-            sections.append(
-                f"Learning curves: `{path.name}`; profiles: `{_safe(env_id)}_profiles.png`.\n"
-            )
-        else:
-            sections.append(f"Performance profiles: `{_safe(env_id)}_profiles.png`.\n")
-    written.append(write_text_atomic(out / "aggregate.md", "\n".join(sections)))
+            sections.append(f"![{env_id}: validation return over training]({path.name})\n")
+        written.append(profiles)
+        sections.append(f"![{env_id}: performance profiles]({profiles.name})\n")
+    runs_row = ("runs", f"{len(runs)} ({len(tasks)} tasks)") if runs else ("tasks", str(len(tasks)))
+    page = provenance_page(TITLE, run_provenance(), "\n".join(sections), runs_row)
+    written.append(write_text_atomic(out / "aggregate.md", page))
     written.append(write_json_atomic(out / "aggregate.json", numbers))
     return written
 
