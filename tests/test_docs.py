@@ -105,7 +105,7 @@ def test_serpentine_help_describes_every_driver(capsys):
     with pytest.raises(SystemExit):
         main(["serpentine", "-h"])
     text = capsys.readouterr().out
-    # the help after the choices' line, up to the next option; argparse wraps at hyphens too
-    described = text.split("--driver {")[-1].split("\n", 1)[1].split("--agent")[0]
+    # the help after the option's line, up to the next option; argparse wraps at hyphens too
+    described = text.split("--driver DRIVER")[-1].split("\n", 1)[1].split("--results-page")[0]
     described = re.sub(r"-\s+", "-", " ".join(described.split()))
     assert [name for name in DRIVERS if name not in described] == [], described

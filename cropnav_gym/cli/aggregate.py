@@ -69,8 +69,22 @@ def run(args: argparse.Namespace) -> int:
         tasks = final_scores(runs)
         source = "each run's final validation return (evaluations.json)"
     check_writable(Path(args.out), "aggregate.md", "aggregate.json")
+    from cropnav_gym.experiments.references import run_provenance
+    from cropnav_gym.experiments.results_page import provenance_page
+
+    count = ("runs", f"{len(runs)} ({len(tasks)} tasks)") if runs else ("tasks", str(len(tasks)))
+
+    def header(title: str, body: str) -> str:  # the page headed by this command's provenance
+        return provenance_page(title, run_provenance(), body, count)
+
     written = write_report(
-        tasks, args.out, runs, source=source, reps=args.reps, progress=False if args.quiet else None
+        tasks,
+        args.out,
+        runs,
+        source=source,
+        reps=args.reps,
+        progress=False if args.quiet else None,
+        header=header,
     )
     for path in written:
         sys.stdout.write(f"{path}\n")

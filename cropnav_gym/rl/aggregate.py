@@ -30,7 +30,7 @@ from __future__ import annotations
 import json
 import re
 import warnings
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -392,18 +392,17 @@ def write_report(
     source: str = "each run's final validation return (evaluations.json)",
     reps: int = REPS,
     progress: bool | None = None,
+    header: Callable[[str, str], str] | None = None,
 ) -> list[Path]:
-    """Aggregate each task's scores and write, atomically, ``out/aggregate.md`` (a page headed
-    by the command, date, commit and machine, a section per task with its figures),
+    """Aggregate each task's scores and write, atomically, ``out/aggregate.md`` (a section per
+    task with its figures; ``header(title, body)`` makes the page, e.g. with the command's
+    provenance, else the title heads it),
     ``out/aggregate.json`` (the same numbers), and per task
     ``<env id>_profiles.png`` and, from ``runs``, ``<env id>_curves.png``.
 
     Returns:
         The files written.
     """
-    from cropnav_gym.experiments.references import run_provenance
-    from cropnav_gym.experiments.results_page import provenance_page
-
     out = Path(out)
     written = []
     sections = []
@@ -420,8 +419,8 @@ def write_report(
             sections.append(f"![{env_id}: validation return over training]({path.name})\n")
         written.append(profiles)
         sections.append(f"![{env_id}: performance profiles]({profiles.name})\n")
-    runs_row = ("runs", f"{len(runs)} ({len(tasks)} tasks)") if runs else ("tasks", str(len(tasks)))
-    page = provenance_page(TITLE, run_provenance(), "\n".join(sections), runs_row)
+    body = "\n".join(sections)
+    page = f"# {TITLE}\n\n{body}" if header is None else header(TITLE, body)
     written.append(write_text_atomic(out / "aggregate.md", page))
     written.append(write_json_atomic(out / "aggregate.json", numbers))
     return written
