@@ -140,6 +140,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "the date, the commit and the machine (the committed ones: docs/results/SUITE.md)",
     )
     parser.add_argument(
+        "--reuse-references",
+        default=None,
+        metavar="DIR",
+        help="take the runs of the reference results in DIR (references/) for the protocols "
+        "they match, run as this suite runs them, once one of them driven again behaves the "
+        "same: only the others run (paper and learned suites; not with --agent)",
+    )
+    parser.add_argument(
         "--fresh",
         action="store_true",
         help="run every protocol again: without it, the runs stored in OUT/runs/ by an earlier "
@@ -162,6 +170,11 @@ def run(args: argparse.Namespace) -> int:
 
         AgentConfig.from_yaml(args.agent)
     check_engine(args)
+    if args.reuse_references is not None and args.agent is not None:
+        raise UsageError(
+            "--reuse-references takes the references' runs of the default stack: not with "
+            "--agent, whose stack ran none of them"
+        )
     count = 1 if args.quick and args.seeds is None else args.seeds
     try:
         seeds = suite_seeds(args.suite, count, args.split, args.first_seed)
@@ -184,6 +197,7 @@ def run(args: argparse.Namespace) -> int:
         reference_out=args.reference_out,
         results_page=args.results_page,
         fresh=args.fresh,
+        reuse_references=args.reuse_references,
     )
     out = Path(args.out or f"results/{'quick' if args.quick else args.suite}")
     check_protocol_envs(settings)

@@ -142,6 +142,9 @@ class Settings:
     reference_out: str | None = None
     # discard the runs stored in the results folder (run_store.py) instead of reusing them
     fresh: bool = False
+    # a folder of reference results (references.py) whose runs the suite adopts for the
+    # protocols they match (run_store.RunStore.adopt), None: none
+    reuse_references: str | None = None
     # a Markdown page to write the summary and comparisons to, with where they came from
     # (results_page.py; e.g. docs/results/paper.md), None: none
     results_page: str | None = None
@@ -253,6 +256,11 @@ def _run_or_reuse(tasks: list[Task], settings: Settings, out: Path) -> list[dict
         shutil.rmtree(out / RUNS, ignore_errors=True)
     protocols = {task.protocol.name: task.protocol for task in tasks}
     store = RunStore(out, protocols, settings.max_steps, settings.agent)
+    if settings.reuse_references is not None and settings.agent is None:
+        from cropnav_gym.experiments.references import read_references
+
+        adopted = store.adopt(read_references(settings.reuse_references, settings.suite))
+        logger.info("adopted %d runs of the references in %s", adopted, settings.reuse_references)
     records: dict[tuple[str, int], dict[str, Any]] = {}
     for name in protocols:
         seeds = [t.seed for t in tasks if t.protocol.name == name]

@@ -112,9 +112,10 @@ def _events(runs: list[dict[str, Any]], key: str) -> np.ndarray:
 
 
 def _trajectory(run: dict[str, Any]) -> np.ndarray:
-    """(k, 2) a run record's driven path [m], NaN rows where JSON holds None (a break)."""
+    """(k, 2) a run record's driven path [m], NaN rows where JSON holds None (a break); none
+    for a run adopted from a reference result, which keeps no path."""
     return np.array(
-        [(np.nan, np.nan) if p is None else p for p in run["trajectory"]], dtype=float
+        [(np.nan, np.nan) if p is None else p for p in run.get("trajectory", ())], dtype=float
     ).reshape(-1, 2)
 
 

@@ -13,6 +13,10 @@ their protocol is shown to behave as it did: one stored run per protocol is driv
 its digested steps and must give the same digest. A change to the env, its random streams, the
 driver or its config changes those steps, and the protocol's stored runs are run again.
 
+A suite can also adopt the runs of committed reference results (``cropnav experiment
+--reuse-references references/``) for the protocols they match, so that a learned suite with a
+new agent runs only the agent: the same check stands between them and the tables.
+
 The check is a sample of behaviour, not a proof: a change that leaves the first steps of the
 checked seed alone (a rule that fires only late in a mission) keeps old runs. ``fresh=True``
 (``cropnav experiment --fresh``) discards them.
@@ -23,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -134,6 +139,31 @@ class RunStore:
             )
             return {}
         return runs
+
+    def adopt(self, references: Iterable[Any]) -> int:
+        """Store the runs of ``references`` (:class:`~cropnav_gym.experiments.references.
+        Reference`) whose protocol is one of the suite's, run as the suite runs it (the same
+        env id, driver, env kwargs and step limit, by this version of the package), on every
+        seed that has no stored run yet. They are then reused like the suite's own: once one of
+        them, driven again, gives its behaviour digest (:meth:`reusable`). Returns how many
+        runs were adopted."""
+        adopted = 0
+        for reference in references:
+            protocol = self.protocols.get(reference.protocol.name)
+            if (
+                protocol is None
+                or reference.version != cropnav_gym.__version__
+                or reference.max_steps != self.max_steps
+                or (reference.protocol.env_id, reference.protocol.driver)
+                != (protocol.env_id, protocol.driver)
+                or reference.protocol.env_kwargs != protocol.env_kwargs
+            ):
+                continue
+            for run in reference.runs:
+                if run.get("behaviour") and self._read(protocol.name, run["seed"]) is None:
+                    self.save(run)
+                    adopted += 1
+        return adopted
 
     def save(self, record: dict[str, Any]) -> None:
         """Store one finished run (atomically: a killed suite leaves whole files only)."""

@@ -272,6 +272,19 @@ def test_bad_arguments_are_one_line_and_exit_2(
     assert not any(tmp_path.iterdir())
 
 
+def test_reusing_references_is_refused_with_another_stack(
+    capsys: pytest.CaptureFixture, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The references ran the default stack: a suite of another config adopts none of them."""
+    config = Path(__file__).parents[2] / "agents" / "cropnav.yaml"
+    monkeypatch.chdir(tmp_path)
+    args = ["experiment", "paper", "--reuse-references", "refs", "--agent", str(config)]
+    assert main(args) == 2
+    line = one_line_error(capsys, "experiment")
+    assert "--reuse-references" in line and "--agent" in line
+    assert not any(tmp_path.iterdir())
+
+
 def test_a_learning_task_id_is_refused_saying_which_ids_and_why(
     capsys: pytest.CaptureFixture,
 ) -> None:

@@ -108,3 +108,29 @@ def test_a_run_digests_what_driving_it_again_digests():
     # the ablations drive alike in the headland: the digested steps reach the first row
     gnss_only = behaviour_digest(named["gnss_only"], 1_000_000, BEHAVIOUR_STEPS)
     assert gnss_only != record["behaviour"]
+
+
+def test_a_suite_adopts_the_runs_of_matching_references_and_reruns_a_changed_one(
+    tmp_path, monkeypatch
+):
+    refs = tmp_path / "refs"
+    first = run_experiment(dataclasses.replace(SETTINGS, reference_out=str(refs)), tmp_path / "a")
+    (reference,) = refs.glob("paper__*.json")
+    counting = Counting()
+    monkeypatch.setattr(experiment, "run_tasks", counting)
+    adopting = dataclasses.replace(SETTINGS, reuse_references=str(refs))
+    again = run_experiment(adopting, tmp_path / "b")
+    assert counting.ran == []  # every run came from the references, after one drove again
+    assert again.summaries == first.summaries
+    # a reference whose protocol now behaves otherwise (here: its digests altered) is rerun
+    record = json.loads(reference.read_text())
+    for run in record["runs"]:
+        run["behaviour"] = "0" * 64
+    reference.write_text(json.dumps(record))
+    third = run_experiment(adopting, tmp_path / "c")
+    assert sorted(counting.ran) == [("cropnav", 1_000_000), ("cropnav", 1_000_001)]
+    assert third.summaries == first.summaries
+    # a step limit other than the references' adopts nothing
+    counting.ran.clear()
+    run_experiment(dataclasses.replace(adopting, max_steps=25), tmp_path / "d")
+    assert len(counting.ran) == 2
