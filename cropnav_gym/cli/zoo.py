@@ -22,8 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     export = actions.add_parser(
         "export",
         help="write trained agents in rl-baselines3-zoo's layout, for rl_zoo3.enjoy",
-        description="Write each trained agent's folder (agents/ppo_*, a cropnav train run) as "
-        "OUT/<algo>/<env id>_1/ (algo: ppo, sac or qrdqn, its recipe's) with the model, "
+        description="Write each trained agent's folder (agents/*/, a cropnav train run) as "
+        "OUT/<algo>/<env id>_<N>/ (algo: ppo, sac or qrdqn, its recipe's; N: 1, 2, ... for the "
+        "agents of one algorithm and env id, in the order given) with the model, "
         "config.yml and args.yml (the env kwargs it was trained with). Then: python -m "
         "rl_zoo3.enjoy --algo <algo> --env <env id> --folder OUT --gym-packages cropnav_gym",
     )
@@ -41,31 +42,30 @@ def run(args: argparse.Namespace) -> int:
     from cropnav_gym.loading import trained_run
     from cropnav_gym.zoo import check_agent, export_agent
 
-    env_ids: dict[tuple[str, str], str] = {}
+    run_ids: dict[str, int] = {}  # folder -> its run id: 1, 2, ... per algorithm and env id
+    counts: dict[tuple[str, str], int] = {}
     for folder in args.agents:  # every folder checked before anything is written
         try:
             run = trained_run(folder)
             check_agent(folder)  # a damaged model.zip is refused, never published
         except FileNotFoundError as error:
             raise UsageError(str(error)) from None
+        if any(Path(folder).resolve() == Path(other).resolve() for other in run_ids):
+            raise UsageError(f"{folder} is given twice: a zoo folder holds each run once")
         key = (run.algo, run.env_id)
-        if key in env_ids:
-            raise UsageError(
-                f"{folder} and {env_ids[key]} were both trained on {run.env_id} with {run.algo}: "
-                "a zoo folder holds one run per algorithm and env id here; export them to "
-                "different --out folders"
-            )
-        env_ids[key] = folder
-    check_writable(Path(args.out), *sorted({f"{algo}/" for algo, _ in env_ids}))
-    for folder in args.agents:
+        counts[key] = counts.get(key, 0) + 1
+        run_ids[folder] = counts[key]
+    check_writable(Path(args.out), *sorted({f"{algo}/" for algo, _ in counts}))
+    for folder, run_id in run_ids.items():
         try:
-            target = export_agent(folder, args.out, link=args.link, checked=True)
+            target = export_agent(folder, args.out, run_id, link=args.link, checked=True)
         except OSError as error:
             raise UsageError(f"cannot write to {args.out!r}: {error.strerror or error}") from None
         print(f"{folder} -> {target}")
-    for algo, env_id in env_ids:
+    for (algo, env_id), count in counts.items():
+        exp, which = (f" --exp-id {count}", f"  # --exp-id 1 to {count}") if count > 1 else ("", "")
         print(
-            f"python -m rl_zoo3.enjoy --algo {algo} --env {env_id} --folder {args.out} "
-            "--gym-packages cropnav_gym"
+            f"python -m rl_zoo3.enjoy --algo {algo} --env {env_id} --folder {args.out}{exp} "
+            f"--gym-packages cropnav_gym{which}"
         )
     return 0

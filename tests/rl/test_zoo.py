@@ -89,14 +89,22 @@ def test_the_zoo_enjoys_a_committed_agent(tmp_path):
     assert "Episode Length" in result.stdout  # it drove a lane to its end
 
 
-@pytest.mark.parametrize("agent", ["ppo_row_follow", "ppo_supervisor", "ppo_assist"])
+COMMITTED = sorted(p.parent.name for p in (ROOT / "agents").glob("*/model.zip"))
+
+
+@pytest.mark.parametrize("agent", COMMITTED)
 def test_the_committed_agents_have_a_current_zoo_view(tmp_path, agent):
-    """agents/ppo/ is the zoo's layout of the committed agents (cropnav zoo export --link):
+    """agents/<algo>/ is the zoo's layout of the committed agents (cropnav zoo export --link):
     rl_zoo3.enjoy --folder agents finds each with the env kwargs it was trained with."""
     run = trained_run(ROOT / "agents" / agent)
-    view = ROOT / "agents" / "ppo" / f"{run.env_id}_1"
-    model = view / f"{run.env_id}.zip"
-    assert model.is_symlink() and model.resolve() == run.model.resolve()
+    views = [
+        view
+        for view in (ROOT / "agents" / run.algo).glob(f"{run.env_id}_*")
+        if (view / f"{run.env_id}.zip").resolve() == run.model.resolve()
+    ]
+    assert len(views) == 1, f"rerun cropnav zoo export --link --out agents: {agent}"
+    (view,) = views
+    assert (view / f"{run.env_id}.zip").is_symlink()
     fresh = export_agent(ROOT / "agents" / agent, tmp_path)
     for name in ("args.yml", "config.yml"):
         committed = (view / run.env_id / name).read_text()
@@ -109,7 +117,7 @@ def test_export_refuses_what_it_cannot_write(tmp_path, capsys):
     agents = ROOT / "agents"
     twice = [str(agents / "ppo_row_follow"), str(agents / "ppo_row_follow")]
     assert main(["zoo", "export", *twice, "--out", str(tmp_path)]) == 2
-    assert "both trained on CropNav-RowFollow-v0" in capsys.readouterr().err
+    assert "ppo_row_follow is given twice" in capsys.readouterr().err
     assert not (tmp_path / "ppo").exists()  # nothing written before the check
     assert main(["zoo", "export", str(tmp_path / "nothing"), "--out", str(tmp_path)]) == 2
     assert "no trained agent" in capsys.readouterr().err
