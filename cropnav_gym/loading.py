@@ -1,7 +1,7 @@
 """One call from an agent's files to a running agent and the env it was made for.
 
 :func:`load` takes a trained agent's folder (a run folder of ``cropnav train``, or a committed
-``agents/ppo_*/``), its ``model.zip``, or a YAML config of the CropNav stack
+``agents/*/``), its ``model.zip``, or a YAML config of the CropNav stack
 (``agents/cropnav.yaml``), and returns the agent with an env to run it on::
 
     agent, env = cropnav_gym.load("agents/ppo_row_follow")
@@ -71,7 +71,7 @@ def trained_run(path: str | Path) -> TrainedRun:
     if not model.is_file():
         raise FileNotFoundError(
             f"no trained agent at {str(path)!r}: expected a model zip, or a folder holding "
-            f"{MODEL_FILE} and {CONFIG_FILE} (the committed agents/ppo_*/ come with the "
+            f"{MODEL_FILE} and {CONFIG_FILE} (the committed agents/*/ come with the "
             "repository, not the wheel; cropnav train writes runs/ppo/<env id>_seed<seed>/)"
         )
     config_path = folder / CONFIG_FILE

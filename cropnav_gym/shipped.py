@@ -5,7 +5,7 @@ The scenarios (``envs/*.yaml``), the stack's configs (``agents/cropnav.yaml``,
 of ``cropnav evaluate`` (``references/*.json``) have one home: the repository's top level,
 where the docs name them. A wheel carries those folders as package data,
 inside the package as ``cropnav_gym/_data/<folder>`` (pyproject.toml's ``package-dir``), so an
-installed copy finds the same files without a checkout. The trained agents (``agents/ppo_*/``,
+installed copy finds the same files without a checkout. The trained agents (``agents/*/``,
 up to 18 MB each) are not package data: they come with the repository.
 
 A repo-relative path such as ``envs/gappy_stand.yaml`` is therefore an alias that works from any
