@@ -97,6 +97,13 @@ def test_the_zoo_export_puts_each_agent_under_its_algorithm(
         run = out / algo / f"{TASK}_1"
         arguments = yaml.safe_load((run / TASK / "args.yml").read_text())
         assert arguments["algo"] == algo and (run / f"{TASK}.zip").is_file()
-    twice = [str(agents / "sac_assist_seed0"), str(agents / "sac_assist_seed1")]
+    # two seeds of one algorithm and env id: run ids 1 and 2, in the order given
+    seeds = [str(agents / "sac_assist_seed1"), str(agents / "sac_assist_seed0")]
+    assert main(["zoo", "export", *seeds, "--out", str(tmp_path / "seeds")]) == 0
+    assert "--exp-id 2" in capsys.readouterr().out
+    for run_id, seed in ((1, 1), (2, 0)):
+        run = tmp_path / "seeds" / "sac" / f"{TASK}_{run_id}"
+        assert yaml.safe_load((run / TASK / "args.yml").read_text())["seed"] == seed
+    twice = [str(agents / "sac_assist_seed0"), str(agents / "sac_assist_seed0")]
     assert main(["zoo", "export", *twice, "--out", str(tmp_path / "again")]) == 2
-    assert "both trained on CropNav-Assist-v0 with sac" in capsys.readouterr().err
+    assert "given twice" in capsys.readouterr().err
