@@ -106,11 +106,11 @@ def run(args: argparse.Namespace) -> int:
     if page is not None:
         check_writable(page.parent, page.name)
     require_extra("matplotlib", "cropnav serpentine's plot")  # before the episode, not after it
-    for r in runs:  # a driver that does not take --agent is refused before any run starts
-        stack_driver(r)
+    # every driver built before any run starts: one that does not take --agent is refused
+    drivers = [stack_driver(r) for r in runs]
     results = []
-    for r, base in zip(runs, bases, strict=True):
-        metrics = _drive(r, base)
+    for r, driver, base in zip(runs, drivers, bases, strict=True):
+        metrics = _drive(r, driver, base)
         results.append((r.driver, metrics, base.with_name(base.name + ".png")))
         sys.stdout.write(("\n" if len(results) > 1 else "") + metrics_table(metrics) + "\n")
         sys.stdout.flush()
@@ -124,13 +124,12 @@ def _with_driver(args: argparse.Namespace, driver: str) -> argparse.Namespace:
     return argparse.Namespace(**{**vars(args), "driver": driver})
 
 
-def _drive(args: argparse.Namespace, out: Path) -> dict[str, Any]:
-    """One mission with ``args.driver``: its plot, JSON (and GeoJSON) under ``out``; its
-    metrics."""
+def _drive(args: argparse.Namespace, driver: Any, out: Path) -> dict[str, Any]:
+    """One mission of ``driver`` (``args.driver``'s): its plot, JSON (and GeoJSON) under
+    ``out``; its metrics."""
     png, json_path = out.with_name(out.name + ".png"), out.with_name(out.name + ".json")
     env = make_env(args.env_id, **({"scenario": args.scenario} if args.scenario else {}))
     try:
-        driver = stack_driver(args)
         logger.info("%s seed %d, driven by the %s", args.env_id, args.seed, driver.label)
         rollout = run_episode(env, args.seed, driver, args.max_steps)
         metrics = episode_metrics(args.env_id, args.seed, rollout)

@@ -149,18 +149,17 @@ class RunStore:
         runs were adopted."""
         adopted = 0
         for reference in references:
-            protocol = self.protocols.get(reference.protocol.name)
-            if (
-                protocol is None
-                or reference.version != cropnav_gym.__version__
-                or reference.max_steps != self.max_steps
-                or (reference.protocol.env_id, reference.protocol.driver)
-                != (protocol.env_id, protocol.driver)
-                or reference.protocol.env_kwargs != protocol.env_kwargs
+            name = reference.protocol.name
+            key = {
+                **protocol_key(reference.protocol, reference.max_steps),
+                "version": reference.version,
+            }
+            if key != self.keys.get(name) or (
+                reference.protocol.env_kwargs != self.protocols[name].env_kwargs
             ):
                 continue
             for run in reference.runs:
-                if run.get("behaviour") and self._read(protocol.name, run["seed"]) is None:
+                if run.get("behaviour") and self._read(name, run["seed"]) is None:
                     self.save(run)
                     adopted += 1
         return adopted

@@ -284,19 +284,15 @@ def aggregate(scores: Scores, reps: int = REPS, progress: bool | None = None) ->
         steps, desc=f"bootstrap {scores.env_id}", disable=None if progress is None else not progress
     )
 
-    def estimates(score_dict: Mapping[str, Any], func: Any) -> tuple[dict, dict]:
-        return _rliable_estimates(score_dict, func, reps)
-
-    def intervals(func: Any) -> dict[str, Interval]:
-        points, bounds = estimates(data, func)
-        bar.update()
-        return {key: _interval(points[key], bounds[key]) for key in algorithms}
-
     with bar:
         bar.set_postfix_str("IQM")
-        iqms = intervals(metrics.aggregate_iqm)
-        means = intervals(metrics.aggregate_mean)
-        points, bounds = estimates(data, lambda x: library.score_distributions(x, thresholds))
+        iqms = interval_estimates(data, metrics.aggregate_iqm, reps)
+        bar.update()
+        means = interval_estimates(data, metrics.aggregate_mean, reps)
+        bar.update()
+        points, bounds = _rliable_estimates(
+            data, lambda x: library.score_distributions(x, thresholds), reps
+        )
         profiles = {
             key: (np.asarray(points[key]), np.asarray(bounds[key][0]), np.asarray(bounds[key][1]))
             for key in algorithms
@@ -304,8 +300,8 @@ def aggregate(scores: Scores, reps: int = REPS, progress: bool | None = None) ->
         bar.update()
         improvement = {}
         for x, y in pairs:
-            point, bound = estimates(
-                {"pair": [data[x], data[y]]}, metrics.probability_of_improvement
+            point, bound = _rliable_estimates(
+                {"pair": [data[x], data[y]]}, metrics.probability_of_improvement, reps
             )
             improvement[(x, y)] = _interval(point["pair"], bound["pair"])
             bar.update()
