@@ -1,0 +1,6 @@
+algo: qrdqn
+env: CropNav-Supervisor-v1
+seed: 1
+env_kwargs: null
+gym_packages:
+- cropnav_gym
