@@ -74,8 +74,12 @@ def run(args: argparse.Namespace) -> int:
 
     count = ("runs", f"{len(runs)} ({len(tasks)} tasks)") if runs else ("tasks", str(len(tasks)))
 
+    # read before the figures are written: a page inside the checkout would see its own
+    # figures as local changes
+    provenance = run_provenance()
+
     def header(title: str, body: str) -> str:  # the page headed by this command's provenance
-        return provenance_page(title, run_provenance(), body, count)
+        return provenance_page(title, provenance, body, count)
 
     written = write_report(
         tasks,

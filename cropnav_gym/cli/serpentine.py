@@ -108,6 +108,10 @@ def run(args: argparse.Namespace) -> int:
     require_extra("matplotlib", "cropnav serpentine's plot")  # before the episode, not after it
     # every driver built before any run starts: one that does not take --agent is refused
     drivers = [stack_driver(r) for r in runs]
+    # the checkout's state before this command writes into it (the page's plots)
+    from cropnav_gym.experiments.references import run_provenance
+
+    provenance = run_provenance() if page is not None else {}
     results = []
     for r, driver, base in zip(runs, drivers, bases, strict=True):
         metrics = _drive(r, driver, base)
@@ -115,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(("\n" if len(results) > 1 else "") + metrics_table(metrics) + "\n")
         sys.stdout.flush()
     if page is not None:
-        _write_results_page(page, args, results)
+        _write_results_page(page, args, results, provenance)
     return 0
 
 
@@ -154,12 +158,15 @@ def _drive(args: argparse.Namespace, driver: Any, out: Path) -> dict[str, Any]:
 
 
 def _write_results_page(
-    page: Path, args: argparse.Namespace, results: list[tuple[str, dict[str, Any], Path]]
+    page: Path,
+    args: argparse.Namespace,
+    results: list[tuple[str, dict[str, Any], Path]],
+    provenance: dict[str, Any],
 ) -> None:
     """The drivers' table and plots as a results page (:mod:`~cropnav_gym.experiments.
-    results_page`), each plot copied beside it as ``<page stem>_<driver>.png``."""
+    results_page`) headed by ``provenance`` (the run's, read before it wrote anything), each
+    plot copied beside it as ``<page stem>_<driver>.png``."""
     from cropnav_gym.experiments.experiment import stack_provenance
-    from cropnav_gym.experiments.references import run_provenance
     from cropnav_gym.experiments.results_page import results_page
     from cropnav_gym.fileio import write_text_atomic
     from cropnav_gym.seeds import split_of
@@ -192,7 +199,7 @@ def _write_results_page(
         (int(args.seed),),
         str(split_of(int(args.seed))),
         body,
-        run_provenance(),
+        provenance,
         stack_provenance(args.agent)["agent"]["sha256"],
     )
     write_text_atomic(page, text)

@@ -302,6 +302,8 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
     if settings.reference_out is not None:
         check_suite(settings.suite)
     provenance = stack_provenance(settings.agent)  # a bad config fails before any run
+    # the checkout's state before this run writes anything (a results page inside it)
+    page_provenance = run_provenance() if settings.results_page is not None else {}
     provenance["drivers"] = driver_provenance(protocols)
     # the figures and the video come after every run: a missing extra fails before the first
     require_extra("matplotlib", "the experiment's figures")
@@ -377,7 +379,7 @@ def run_experiment(settings: Settings, out: str | Path) -> Results:
             seeds,
             str(split),
             body,
-            run_provenance(),
+            page_provenance,
             provenance["agent"]["sha256"],
         )
         write_text_atomic(Path(settings.results_page), page)

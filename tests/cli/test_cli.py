@@ -21,6 +21,7 @@ from cropnav_gym.cli import train as train_command
 from cropnav_gym.cli.driving import DRIVABLE_IDS
 from cropnav_gym.cli.output import output_base
 from cropnav_gym.envs.registration import ENV_RECORDS, RL_ENV_IDS
+from cropnav_gym.experiments import references
 from cropnav_gym.seeds import EVAL
 
 ALL_IDS = (*cropnav_gym.ENV_IDS, *RL_ENV_IDS)
@@ -378,11 +379,20 @@ def test_out_as_a_folder_writes_inside_it(
 
 
 def test_several_drivers_drive_the_same_mission_and_write_the_results_page(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """One file set per driver (an --out file base gets the driver's name), one table each on
-    stdout, and the page: its header, one row per driver in order, each plot beside it."""
+    stdout, and the page: its header (the checkout as it was before the command wrote into
+    it), one row per driver in order, each plot beside it."""
     page = tmp_path / "docs" / "serpentine.md"
+    monkeypatch.setattr(
+        references,
+        "git_commit",
+        lambda: {
+            "commit": "0" * 40,
+            "modified": page.parent.exists() and any(page.parent.iterdir()),
+        },
+    )
     args = ["serpentine", "--env-id", "CropNav-v0", "--max-steps", "3", "--seed", "7"]
     drivers = ["oracle", "gnss-only", "oracle"]  # a repeated driver runs once
     assert (
@@ -407,6 +417,7 @@ def test_several_drivers_drive_the_same_mission_and_write_the_results_page(
     text = page.read_text()
     assert text.startswith("# The main job: one serpentine run\n")
     assert "| seeds | 7 (train split" in text
+    assert "| commit | `000000000000` |" in text
     rows = [line for line in text.splitlines() if line.startswith("| ") and " m | " in line]
     assert [row.split("(`")[-1].split("`)")[0] for row in rows] == ["oracle", "gnss-only"]
     assert "](serpentine_oracle.png)" in text and "](serpentine_gnss-only.png)" in text

@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from cropnav_gym.experiments import experiment
+from cropnav_gym.experiments import experiment, references
 from cropnav_gym.experiments.experiment import Settings, run_experiment
 from cropnav_gym.experiments.run_store import RUNS, behaviour_digest
 from cropnav_gym.experiments.runner import run_tasks as real_run_tasks
@@ -42,6 +42,17 @@ def test_a_second_run_reuses_every_stored_run_and_writes_the_same_tables(tmp_pat
     counting = Counting()
     monkeypatch.setattr(experiment, "run_tasks", counting)
     page = tmp_path / "docs" / "paper.md"
+    # a checkout that the suite's own outputs would make modified: the page's header says the
+    # state before the suite wrote anything
+    before = (tmp_path / "table.md").stat().st_mtime_ns
+    monkeypatch.setattr(
+        references,
+        "git_commit",
+        lambda: {
+            "commit": "0" * 40,
+            "modified": (tmp_path / "table.md").stat().st_mtime_ns != before,
+        },
+    )
     again = run_experiment(dataclasses.replace(SETTINGS, results_page=str(page)), tmp_path)
     assert counting.ran == []
     assert again.runs == first.runs
@@ -49,7 +60,12 @@ def test_a_second_run_reuses_every_stored_run_and_writes_the_same_tables(tmp_pat
     # the results page: where the figures came from, then the table as table.md has it
     text = page.read_text()
     assert text.startswith("# Table I")
-    for row in ("| command |", "| commit |", "| machine |", "| seeds | 2 per protocol"):
+    for row in (
+        "| command |",
+        "| commit | `000000000000` |",
+        "| machine |",
+        "| seeds | 2 per protocol",
+    ):
         assert row in text
     table = (tmp_path / "table.md").read_text()
     summary = table[table.index("| protocol |") : table.index("## Every run")].strip()

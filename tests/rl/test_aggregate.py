@@ -13,6 +13,7 @@ import yaml
 
 from cropnav_gym.cli import main
 from cropnav_gym.config import ConfigError
+from cropnav_gym.experiments import references
 from cropnav_gym.rl.aggregate import (
     Scores,
     aggregate,
@@ -162,11 +163,19 @@ def test_bad_run_folders_name_what_is_wrong(tmp_path: Path, runs: Path) -> None:
 
 
 def test_the_command_writes_the_table_json_and_figures(
-    runs: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+    runs: Path, tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     out = tmp_path / "report"
+    # a checkout that the command's own figures would make modified: the page's header says
+    # the state before it wrote anything
+    monkeypatch.setattr(
+        references,
+        "git_commit",
+        lambda: {"commit": "0" * 40, "modified": out.exists() and any(out.iterdir())},
+    )
     assert main(["-q", "aggregate", str(runs), "--out", str(out), "--reps", "200"]) == 0
     table = (out / "aggregate.md").read_text()
+    assert "| commit | `000000000000` |" in table
     assert (
         f"## {TASK}" in table
         and "| ppo | 4 | 2.5 [" in table
