@@ -20,6 +20,8 @@ Each subcommand is a module of this package (its options and its run), registere
 - ``aggregate``: training runs of one task over algorithms and training seeds, with rliable:
   IQM with stratified-bootstrap intervals, probability of improvement, performance profiles,
   and the learning curves with a band over seeds (:mod:`cropnav_gym.rl.aggregate`).
+- ``select``: a training run's checkpoints scored on the same validation episodes, the best
+  copied to ``selected_model.zip`` (:mod:`cropnav_gym.rl.selection`).
 - ``tune``: the stack's MPC gains tuned on training seeds.
 - ``dataset``: ``collect`` drives episodes into a Minari dataset, ``list`` checks the local
   ones (:mod:`cropnav_gym.datasets`).
@@ -51,6 +53,7 @@ from cropnav_gym.cli import (
     envs,
     experiment,
     render,
+    select_checkpoint,
     serpentine,
     train,
     tune,
@@ -86,6 +89,7 @@ COMMANDS: dict[str, Command] = {
     "render": Command.of(render),
     "train": Command.of(train),
     "aggregate": Command.of(aggregate),
+    "select": Command.of(select_checkpoint),
     "tune": Command.of(tune),
     "dataset": Command.of(dataset),
     "zoo": Command.of(zoo),
