@@ -61,8 +61,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     sys.stdout.write("| checkpoint | env steps | mean validation return |\n|---|---|---|\n")
+    chosen = selection.chosen
     for scored in selection.scored:
-        mark = " **chosen**" if scored is selection.chosen else ""
+        mark = " **chosen**" if scored is chosen else ""
         sys.stdout.write(
             f"| {scored.checkpoint}{mark} | {scored.timesteps} | {scored.mean:.2f} |\n"
         )

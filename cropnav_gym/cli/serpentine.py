@@ -30,6 +30,7 @@ from cropnav_gym.cli.output import (
 from cropnav_gym.errors import positive_int, require_extra
 from cropnav_gym.experiments.drivers import DRIVERS
 from cropnav_gym.experiments.episode import episode_metrics, run_episode
+from cropnav_gym.experiments.references import run_provenance
 
 logger = logging.getLogger(__name__)
 
@@ -109,8 +110,6 @@ def run(args: argparse.Namespace) -> int:
     # every driver built before any run starts: one that does not take --agent is refused
     drivers = [stack_driver(r) for r in runs]
     # the checkout's state before this command writes into it (the page's plots)
-    from cropnav_gym.experiments.references import run_provenance
-
     provenance = run_provenance() if page is not None else {}
     results = []
     for r, driver, base in zip(runs, drivers, bases, strict=True):

@@ -61,17 +61,16 @@ class Selection:
         return max(self.scored, key=lambda s: (s.mean, s.timesteps))
 
 
-def checkpoints(run_dir: Path, algo: str) -> list[tuple[Path, int]]:
+def checkpoints(run_dir: Path, algo: str, final_timesteps: int) -> list[tuple[Path, int]]:
     """The run's checkpoints (``checkpoints/<algo>_<steps>_steps.zip``) and its final
-    ``model.zip`` (at ``state.json``'s step count, where it is not a checkpoint's), oldest
-    first."""
-    from cropnav_gym.rl.artifacts import checkpoint_candidates, read_state
+    ``model.zip`` (at ``final_timesteps``, ``state.json``'s count, where it is not a
+    checkpoint's), oldest first."""
+    from cropnav_gym.rl.artifacts import checkpoint_candidates
 
-    state = read_state(run_dir)
     found = {steps: path for path, steps in checkpoint_candidates(run_dir, None, algo)}
     final = run_dir / "model.zip"
-    if state is not None and final.is_file() and state.num_timesteps not in found:
-        found[state.num_timesteps] = final
+    if final.is_file() and final_timesteps not in found:
+        found[final_timesteps] = final
     return [(found[steps], steps) for steps in sorted(found)]
 
 
@@ -120,7 +119,7 @@ def _stored(path: Path, seeds: tuple[int, ...]) -> dict[str, Scored]:
     return stored
 
 
-def _write(selection: Selection, episodes: int) -> None:
+def _write(selection: Selection) -> None:
     rows = [
         {"checkpoint": s.checkpoint, "timesteps": s.timesteps, "mean": s.mean, "returns": s.returns}
         for s in selection.scored
@@ -129,7 +128,7 @@ def _write(selection: Selection, episodes: int) -> None:
     write_json_atomic(
         selection.run_dir / SELECTION_FILE,
         {
-            "episodes": episodes,
+            "episodes": len(selection.seeds),
             "seeds": list(selection.seeds),
             "rule": "highest mean validation return; the later checkpoint on a tie",
             "chosen": {
@@ -182,7 +181,9 @@ def select(
         )
     recipe = load_recipe(run_dir / "config.yml", state.env_id)
     seeds = validation_seeds(recipe.seed, episodes)
-    candidates = [c for c in checkpoints(run_dir, recipe.algo) if c[1] >= min_timesteps]
+    candidates = [
+        c for c in checkpoints(run_dir, recipe.algo, state.num_timesteps) if c[1] >= min_timesteps
+    ]
     if not candidates:
         raise ConfigError(f"{run_dir}: no checkpoint at or after {min_timesteps} env steps")
     candidates = candidates[::-1][::every][::-1]
@@ -198,7 +199,7 @@ def select(
                 returns = tuple(_episode_return(model, env, seed) for seed in seeds)
                 result = Scored(name, steps, returns)
             scored.append(result)
-            _write(Selection(run_dir, seeds, tuple(scored)), episodes)
+            _write(Selection(run_dir, seeds, tuple(scored)))
             logger.info("%s at %d steps: mean return %.2f", name, steps, result.mean)
             if on_checkpoint is not None:
                 on_checkpoint(result)
